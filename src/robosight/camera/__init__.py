@@ -1,0 +1,5 @@
+"""Camera models: intrinsics, lens distortion, projection, undistortion, and calibration file I/O."""
+
+from robosight.camera.model import DISTORTION_LENGTHS, CameraModel
+
+__all__ = ["DISTORTION_LENGTHS", "CameraModel"]

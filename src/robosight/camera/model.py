@@ -1,0 +1,251 @@
+"""The one camera API: :class:`CameraModel` (pinhole with OpenCV distortion, or fisheye).
+
+Pixels follow the library convention (``(0, 0)`` is the centre of the top-left pixel, as OpenCV), points
+are in the camera frame (x right, y down, z forward), metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from robosight.errors import InputError, ParameterError
+
+CameraModelName = Literal["pinhole", "fisheye"]
+
+#: Valid numbers of distortion coefficients per model. Pinhole uses OpenCV's order
+#: ``(k1, k2, p1, p2[, k3[, k4, k5, k6[, s1, s2, s3, s4[, tau_x, tau_y]]]])``; fisheye is ``(k1..k4)``.
+DISTORTION_LENGTHS: dict[str, tuple[int, ...]] = {
+    "pinhole": (0, 4, 5, 8, 12, 14),
+    "fisheye": (4,),
+}
+
+# Iterate undistortion to convergence: OpenCV's default is a fixed 5 iterations, which leaves
+# sub-pixel error towards the image corners.
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+
+
+@dataclass(frozen=True, eq=False)
+class CameraModel:
+    """Intrinsics ``K`` (3x3), distortion coefficients, image size in pixels and model name.
+
+    Raises :class:`~robosight.errors.ParameterError` (naming the field) on a wrong K shape,
+    non-positive focal length, non-finite values, a distortion length the model does not know, or a
+    non-positive image size.
+    """
+
+    K: NDArray[np.float64]
+    dist: NDArray[np.float64]
+    width: int
+    height: int
+    model: CameraModelName = "pinhole"
+    _maps: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.model not in DISTORTION_LENGTHS:
+            raise ParameterError(
+                "model", f"unknown camera model '{self.model}' (valid: {', '.join(DISTORTION_LENGTHS)})"
+            )
+        try:
+            k = np.array(self.K, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError("K", f"not a numeric matrix ({exc})") from None
+        if k.shape != (3, 3):
+            if k.size == 9:
+                k = k.reshape(3, 3)
+            else:
+                raise ParameterError("K", f"must be 3x3 (9 numbers), got shape {k.shape}")
+        if not np.all(np.isfinite(k)):
+            raise ParameterError("K", "contains non-finite values")
+        if k[0, 0] <= 0 or k[1, 1] <= 0:
+            raise ParameterError("K", f"focal lengths must be positive, got fx={k[0, 0]}, fy={k[1, 1]}")
+        if abs(k[1, 0]) > 0 or abs(k[2, 0]) > 0 or abs(k[2, 1]) > 0 or abs(k[2, 2] - 1.0) > 1e-9:
+            raise ParameterError("K", "must be upper-triangular with K[2, 2] = 1")
+        try:
+            d = np.array(self.dist if self.dist is not None else [], dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError("dist", f"not a numeric vector ({exc})") from None
+        if d.size not in DISTORTION_LENGTHS[self.model]:
+            raise ParameterError(
+                "dist",
+                f"{d.size} coefficients is not a valid length for the {self.model} model "
+                f"(valid: {DISTORTION_LENGTHS[self.model]})",
+            )
+        if not np.all(np.isfinite(d)):
+            raise ParameterError("dist", "contains non-finite values")
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or int(v) <= 0:
+                raise ParameterError(name, f"must be a positive integer number of pixels, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        k.setflags(write=False)
+        d.setflags(write=False)
+        object.__setattr__(self, "K", k)
+        object.__setattr__(self, "dist", d)
+
+    # ----- convenience ---------------------------------------------------------------------------
+    @classmethod
+    def from_intrinsics(
+        cls,
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        width: int,
+        height: int,
+        dist: ArrayLike = (),
+        model: CameraModelName = "pinhole",
+    ) -> CameraModel:
+        k = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+        return cls(k, np.asarray(dist, dtype=np.float64), width, height, model)
+
+    @property
+    def fx(self) -> float:
+        return float(self.K[0, 0])
+
+    @property
+    def fy(self) -> float:
+        return float(self.K[1, 1])
+
+    @property
+    def cx(self) -> float:
+        return float(self.K[0, 2])
+
+    @property
+    def cy(self) -> float:
+        return float(self.K[1, 2])
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """``(width, height)`` in pixels, OpenCV's order."""
+        return self.width, self.height
+
+    @property
+    def has_distortion(self) -> bool:
+        return bool(np.any(self.dist != 0))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, CameraModel):
+            return NotImplemented
+        return (
+            self.model == other.model
+            and self.size == other.size
+            and np.array_equal(self.K, other.K)
+            and np.array_equal(self.dist, other.dist)
+        )
+
+    __hash__ = object.__hash__
+
+    def _dist_for_cv(self) -> NDArray[np.float64]:
+        return self.dist if self.dist.size else np.zeros(4)
+
+    # ----- projection ----------------------------------------------------------------------------
+    def project(self, points_cam: ArrayLike) -> NDArray[np.float64]:
+        """Project camera-frame points (N, 3) metres to distorted pixels (N, 2).
+
+        Points must be in front of the camera (z > 0); others raise :class:`InputError`.
+        """
+        p = _points3(points_cam)
+        if p.shape[0] == 0:
+            return np.zeros((0, 2))
+        if np.any(p[:, 2] <= 0):
+            raise InputError("cannot project points with z <= 0 (behind the camera)")
+        zero = np.zeros(3)
+        if self.model == "fisheye":
+            uv, _ = cv2.fisheye.projectPoints(p.reshape(-1, 1, 3), zero, zero, self.K, self.dist)
+        else:
+            uv, _ = cv2.projectPoints(p, zero, zero, self.K, self._dist_for_cv())
+        return uv.reshape(-1, 2).astype(np.float64)
+
+    def normalize(self, uv: ArrayLike) -> NDArray[np.float64]:
+        """Distorted pixels (N, 2) -> undistorted normalised image coordinates ``(x/z, y/z)`` (N, 2)."""
+        q = _points2(uv)
+        if q.shape[0] == 0:
+            return np.zeros((0, 2))
+        if self.model == "fisheye":
+            crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+            xy = cv2.fisheye.undistortPoints(q.reshape(-1, 1, 2), self.K, self.dist, criteria=crit)
+        else:
+            xy = cv2.undistortPoints(
+                q.reshape(-1, 1, 2), self.K, self._dist_for_cv(), criteria=_UNDISTORT_CRITERIA
+            )
+        return xy.reshape(-1, 2).astype(np.float64)
+
+    def unproject(self, uv: ArrayLike, depth: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Distorted pixels (N, 2) -> camera-frame rays (N, 3) with z = 1, or points at ``depth``.
+
+        ``depth`` (N,) or scalar, metres along z (not along the ray).
+        """
+        xy = self.normalize(uv)
+        rays = np.column_stack([xy, np.ones(len(xy))])
+        if depth is None:
+            return rays
+        return rays * np.asarray(depth, dtype=np.float64).reshape(-1, 1)
+
+    def undistort_points(self, uv: ArrayLike, new_K: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Distorted pixels (N, 2) -> pixels of the ideal pinhole camera ``new_K`` (default: ``K``)."""
+        xy = self.normalize(uv)
+        k = self.K if new_K is None else np.asarray(new_K, dtype=np.float64)
+        return xy @ k[:2, :2].T + k[:2, 2]
+
+    def undistort_image(
+        self, image: NDArray, new_K: ArrayLike | None = None, interpolation: int = cv2.INTER_LINEAR
+    ) -> NDArray:
+        """Resample ``image`` (this camera's size) into the ideal pinhole camera ``new_K`` (default K).
+
+        The remap tables are computed once per ``new_K`` and cached on this model.
+        """
+        if image.shape[:2] != (self.height, self.width):
+            raise InputError(
+                f"image is {image.shape[1]}x{image.shape[0]}, camera is {self.width}x{self.height}"
+            )
+        k = self.K if new_K is None else np.asarray(new_K, dtype=np.float64)
+        key = ("undistort", k.tobytes())
+        maps = self._maps.get(key)
+        if maps is None:
+            if self.model == "fisheye":
+                maps = cv2.fisheye.initUndistortRectifyMap(
+                    self.K, self.dist, np.eye(3), k, self.size, cv2.CV_32FC1
+                )
+            else:
+                maps = cv2.initUndistortRectifyMap(
+                    self.K, self._dist_for_cv(), np.eye(3), k, self.size, cv2.CV_32FC1
+                )
+            self._maps[key] = maps
+        return cv2.remap(image, maps[0], maps[1], interpolation, borderMode=cv2.BORDER_CONSTANT)
+
+    def normalized_grid(self) -> NDArray[np.float32]:
+        """Undistorted normalised coordinates of every pixel centre, shape (H, W, 2), float32; cached.
+
+        Used by the renderer to trace rays through the lens exactly.
+        """
+        grid = self._maps.get("normalized_grid")
+        if grid is None:
+            u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+            xy = self.normalize(np.column_stack([u.ravel(), v.ravel()]))
+            grid = xy.reshape(self.height, self.width, 2).astype(np.float32)
+            grid.setflags(write=False)
+            self._maps["normalized_grid"] = grid
+        return grid
+
+
+def _points3(points: ArrayLike) -> NDArray[np.float64]:
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim == 1 and p.shape == (3,):
+        p = p.reshape(1, 3)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise InputError(f"points must have shape (N, 3), got {p.shape}")
+    return p
+
+
+def _points2(points: ArrayLike) -> NDArray[np.float64]:
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim == 1 and p.shape == (2,):
+        p = p.reshape(1, 2)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise InputError(f"pixel coordinates must have shape (N, 2), got {p.shape}")
+    return p

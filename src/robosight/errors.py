@@ -1,0 +1,58 @@
+"""One exception hierarchy for the whole library.
+
+Every error a user can cause (a bad file, a bad value, a missing optional dependency) is a
+:class:`RobosightError`; the CLI prints its message on one line and exits non-zero. Messages say what
+was wrong and what to do about it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class RobosightError(Exception):
+    """Base class of every error robosight raises on purpose."""
+
+
+class InputError(RobosightError, ValueError):
+    """A value, argument or path given by the caller is invalid (wrong shape, range, missing file)."""
+
+
+class FileFormatError(RobosightError):
+    """A file exists but its content is malformed or inconsistent.
+
+    ``path`` and ``field`` name where the problem is, so the message can be acted on.
+    """
+
+    def __init__(self, path: str | Path, field: str | None, problem: str) -> None:
+        self.path = str(path)
+        self.field = field
+        self.problem = problem
+        where = f"{self.path}: field '{field}'" if field else self.path
+        super().__init__(f"{where}: {problem}")
+
+
+class CameraFileError(FileFormatError):
+    """A camera calibration file (OpenCV YAML, ROS camera_info, JSON) is malformed or inconsistent."""
+
+
+class MissingDependencyError(RobosightError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install."""
+
+    def __init__(self, package: str, extra: str, purpose: str) -> None:
+        super().__init__(
+            f"{purpose} needs the optional package '{package}': pip install 'robosight[{extra}]'"
+        )
+
+
+class FrameError(RobosightError):
+    """One frame could not be processed (corrupt, wrong shape). The runner skips it and counts it."""
+
+
+class ParameterError(InputError):
+    """A named parameter has a bad value; ``field`` is its name (used to point into files)."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        self.field = field
+        self.problem = problem
+        super().__init__(f"{field}: {problem}")
