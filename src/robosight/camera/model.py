@@ -43,7 +43,8 @@ class CameraModel:
     width: int
     height: int
     model: CameraModelName = "pinhole"
-    _maps: dict = field(default_factory=dict, repr=False, compare=False)
+    # init=False: dataclasses.replace() must not hand the old camera's cached maps to the new one.
+    _maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.model not in DISTORTION_LENGTHS:

@@ -11,8 +11,14 @@ from robosight.errors import InputError
 
 def _check_k(K: ArrayLike) -> NDArray[np.float64]:
     k = np.asarray(K, dtype=np.float64)
-    if k.shape != (3, 3) or k[0, 0] <= 0 or k[1, 1] <= 0:
-        raise InputError(f"K must be a 3x3 intrinsic matrix with positive focal lengths, got {k.shape}")
+    if k.shape != (3, 3) or not np.all(np.isfinite(k)) or not (k[0, 0] > 0 and k[1, 1] > 0):
+        raise InputError(
+            f"K must be a finite 3x3 intrinsic matrix with positive focal lengths, got shape {k.shape}"
+        )
+    # pixels_to_rays reads fx, s, cx, fy, cy only while rays_to_pixels multiplies by all of K, so any other
+    # bottom row (e.g. a K scaled whole for a resized image) would make the two silently disagree.
+    if k[1, 0] != 0 or np.any(k[2] != [0.0, 0.0, 1.0]):
+        raise InputError(f"K must have the form [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got {k.tolist()}")
     return k
 
 
@@ -33,8 +39,8 @@ def rays_to_pixels(points_cam: ArrayLike, K: ArrayLike) -> NDArray[np.float64]:
     p = np.asarray(points_cam, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3:
         raise InputError(f"points must have shape (N, 3), got {p.shape}")
-    if np.any(p[:, 2] <= 0):
-        raise InputError("points must be in front of the camera (z > 0)")
+    if not np.all(p[:, 2] > 0):  # written so that NaN z fails too
+        raise InputError("points must be in front of the camera (z > 0, not NaN)")
     h = p @ k.T
     return h[:, :2] / h[:, 2:3]
 

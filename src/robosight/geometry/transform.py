@@ -23,13 +23,24 @@ def matrix_to_rpy(rotation: ArrayLike) -> NDArray[np.float64]:
     """Inverse of :func:`rpy_to_matrix`: returns ``[roll, pitch, yaw]`` in radians.
 
     Pitch is in ``[-pi/2, pi/2]``; at pitch = +-pi/2 (gimbal lock) SciPy sets roll to 0 and warns.
+    Raises :class:`InputError` unless ``rotation`` is one finite, proper 3x3 rotation matrix.
     """
-    yaw, pitch, roll = Rotation.from_matrix(np.asarray(rotation, dtype=np.float64)).as_euler("ZYX")
+    # Validate: SciPy would silently orthonormalise a scaled matrix, and a stack of three matrices would
+    # unpack into three rows of angles that are not roll/pitch/yaw at all.
+    r = _as_rotation_matrix(rotation, "rotation")
+    yaw, pitch, roll = Rotation.from_matrix(r).as_euler("ZYX")
     return np.array([roll, pitch, yaw])
 
 
+def _as_float_array(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:  # ragged nested lists, strings, objects
+        raise InputError(f"{name} must be a numeric array: {exc}") from exc
+
+
 def _as_rotation_matrix(rotation: ArrayLike, name: str) -> NDArray[np.float64]:
-    r = np.asarray(rotation, dtype=np.float64)
+    r = _as_float_array(rotation, name)
     if r.shape != (3, 3) or not np.all(np.isfinite(r)):
         raise InputError(f"{name} must be a finite 3x3 rotation matrix, got shape {r.shape}")
     if np.abs(r @ r.T - np.eye(3)).max() > _ORTHO_TOL or np.linalg.det(r) < 0:
@@ -52,7 +63,8 @@ class Transform:
     _validated: bool = field(default=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        m = np.array(self.matrix, dtype=np.float64)  # private copy: frozen means nobody mutates it
+        # Private copy: frozen means nobody mutates it, including through the caller's array.
+        m = _as_float_array(self.matrix, "Transform matrix").copy()
         if m.shape != (4, 4) or not np.all(np.isfinite(m)):
             raise InputError(f"Transform matrix must be a finite 4x4 array, got shape {m.shape}")
         if not self._validated:
@@ -179,7 +191,7 @@ class Transform:
 
     def apply(self, points: ArrayLike) -> NDArray[np.float64]:
         """Map points from ``from_frame`` to ``to_frame``. ``points``: (3,) or (N, 3) metres."""
-        p = np.asarray(points, dtype=np.float64)
+        p = _as_float_array(points, "points")
         if p.shape[-1:] != (3,) or p.ndim > 2:
             raise InputError(f"points must have shape (3,) or (N, 3), got {p.shape}")
         return p @ self.rotation.T + self.translation
@@ -187,8 +199,9 @@ class Transform:
     def distance_to(self, other: Transform) -> tuple[float, float]:
         """(translation difference in metres, rotation angle of ``self^-1 @ other`` in radians)."""
         dt = float(np.linalg.norm(self.translation - other.translation))
-        r = self.rotation.T @ other.rotation
-        angle = float(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)))
+        # Not arccos((trace - 1) / 2): near zero that loses half the digits (a pose is ~5e-8 rad from
+        # itself); SciPy's magnitude goes through atan2 and stays exact at both ends.
+        angle = float(Rotation.from_matrix(self.rotation.T @ other.rotation).magnitude())
         return dt, angle
 
     def __eq__(self, other: object) -> bool:
@@ -201,7 +214,8 @@ class Transform:
         )
 
     def __hash__(self) -> int:
-        return hash((self.matrix.tobytes(), self.to_frame, self.from_frame))
+        # + 0.0 turns -0.0 into 0.0: __eq__ holds them equal, so their hashes must match too.
+        return hash(((self.matrix + 0.0).tobytes(), self.to_frame, self.from_frame))
 
     def __repr__(self) -> str:
         name = f"T_{self.to_frame or '?'}_{self.from_frame or '?'}"

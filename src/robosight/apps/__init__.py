@@ -1,0 +1,1 @@
+"""Compositions of the library for one job each (the demo now; arm, drone, alarm later)."""

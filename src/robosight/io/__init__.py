@@ -1,0 +1,14 @@
+"""Sources (video file, image folder, camera, synthetic scene) and sinks (JSONL, video)."""
+
+from robosight.io.sinks import JsonlSink, VideoSink, pose_record
+from robosight.io.sources import CameraSource, ImageFolderSource, SyntheticSource, VideoSource
+
+__all__ = [
+    "CameraSource",
+    "ImageFolderSource",
+    "JsonlSink",
+    "SyntheticSource",
+    "VideoSink",
+    "VideoSource",
+    "pose_record",
+]

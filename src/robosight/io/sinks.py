@@ -1,0 +1,119 @@
+"""Sinks: JSONL records and video files. Both write as they go and are complete after ``close()``,
+which the runner calls on every exit path, Ctrl-C included."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight.errors import InputError
+from robosight.frames import Frame, Result
+
+JSONL_FORMAT_VERSION = 1
+
+
+def pose_record(frame: Frame, result: Result) -> dict[str, Any]:
+    """The JSONL record of one frame: ``t`` (s), ``index``, and per marker id its ``T_cam_marker`` as a
+    4x4 and as ``xyz_m`` + ``quat_xyzw``, ``rpy_deg`` (intrinsic Z-Y-X), ``distance_m``,
+    ``reprojection_error_px``, ``ambiguous``, ``corners_px``."""
+    markers: dict[str, Any] = {}
+    corners = {}
+    if result.markers is not None:
+        corners = {int(i): c for i, c in zip(result.markers.ids, result.markers.corners)}
+    for p in result.marker_poses:
+        T = p.T_cam_marker
+        entry = {
+            "T_cam_marker": np.round(T.matrix, 9).tolist(),
+            "xyz_m": np.round(T.translation, 9).tolist(),
+            "quat_xyzw": np.round(T.as_quaternion(), 9).tolist(),
+            "rpy_deg": np.round(np.degrees(T.as_rpy()), 6).tolist(),
+            "distance_m": round(p.distance_m, 9),
+            "reprojection_error_px": round(p.reprojection_error_px, 6),
+            "ambiguous": p.ambiguous,
+        }
+        if p.marker_id in corners:
+            entry["corners_px"] = np.round(corners[p.marker_id], 4).tolist()
+        markers[str(p.marker_id)] = entry
+    return {"t": round(float(frame.t), 6), "index": int(frame.index), "markers": markers}
+
+
+class JsonlSink:
+    """One JSON object per line per frame (default :func:`pose_record`); flushed line by line."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        record: Callable[[Frame, Result], dict[str, Any]] = pose_record,
+        header: dict[str, Any] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._record = record
+        self._file = self.path.open("w", encoding="utf-8")
+        self.count = 0
+        if header is not None:
+            meta = {"format": "robosight.poses", "format_version": JSONL_FORMAT_VERSION,
+                    "units": {"t": "s", "xyz_m": "m", "rpy_deg": "deg", "corners_px": "px"}}
+            meta.update(header)
+            self._file.write(json.dumps({"header": meta}) + "\n")
+            self._file.flush()
+
+    def write(self, frame: Frame, result: Result) -> None:
+        self._file.write(json.dumps(self._record(frame, result)) + "\n")
+        self._file.flush()
+        self.count += 1
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._file.close()
+
+
+class VideoSink:
+    """Writes frames (optionally annotated by ``annotate(frame, result) -> image``) to a video file.
+
+    MP4 (``mp4v``) by default; the writer opens at the first frame, with that frame's size.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        fps: float,
+        annotate: Callable[[Frame, Result], NDArray[np.uint8]] | None = None,
+        fourcc: str = "mp4v",
+    ) -> None:
+        if not fps > 0:
+            raise InputError("video fps must be positive")
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.fps = float(fps)
+        self._annotate = annotate
+        self._fourcc = fourcc
+        self._writer: cv2.VideoWriter | None = None
+        self._size: tuple[int, int] | None = None
+        self.count = 0
+
+    def write(self, frame: Frame, result: Result) -> None:
+        if frame.image is None:
+            return
+        image = self._annotate(frame, result) if self._annotate else frame.image
+        h, w = image.shape[:2]
+        if self._writer is None:
+            self._writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*self._fourcc), self.fps, (w, h))
+            if not self._writer.isOpened():
+                raise InputError(f"cannot write video {self.path} with codec {self._fourcc}")
+            self._size = (w, h)
+        if (w, h) != self._size:
+            image = cv2.resize(image, self._size)
+        self._writer.write(image)
+        self.count += 1
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.release()
+            self._writer = None

@@ -1,0 +1,170 @@
+"""Frame sources. Each is an iterable of :class:`~robosight.frames.Frame` with ``close()``.
+
+A frame that cannot be decoded is yielded with ``image=None`` (the runner skips and counts it) rather
+than ending the stream, unless the source has clearly ended.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+
+from robosight.camera import CameraModel
+from robosight.errors import InputError
+from robosight.frames import Frame
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
+
+
+def _to_bgr(image):
+    if image is None:
+        return None
+    if image.ndim == 2:
+        return cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    if image.shape[2] == 4:
+        return cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
+    return image
+
+
+class _CaptureSource:
+    """Shared reading loop over a cv2.VideoCapture."""
+
+    max_consecutive_failures = 5
+
+    def __init__(self, capture: cv2.VideoCapture, name: str, camera: CameraModel | None) -> None:
+        self._cap = capture
+        self.name = name
+        self.camera = camera
+        fps = float(capture.get(cv2.CAP_PROP_FPS) or 0.0)
+        self.fps = fps if fps > 0 else 0.0
+        n = int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        self.frame_count = n if n > 0 else None
+
+    def _timestamp(self, index: int) -> float:
+        return index / self.fps if self.fps else float(index)
+
+    def __iter__(self) -> Iterator[Frame]:
+        index = 0
+        failures = 0
+        while True:
+            ok, image = self._cap.read()
+            if not ok or image is None:
+                # A failed read before the known end is a bad frame; after it (or repeated) the end.
+                if self.frame_count is not None and index < self.frame_count and failures < self.max_consecutive_failures:
+                    failures += 1
+                    yield Frame(None, self._timestamp(index), index, self.camera, source=self.name)
+                    index += 1
+                    continue
+                return
+            failures = 0
+            yield Frame(_to_bgr(image), self._timestamp(index), index, self.camera, source=self.name)
+            index += 1
+
+    def close(self) -> None:
+        self._cap.release()
+
+    def __len__(self) -> int:
+        return self.frame_count or 0
+
+
+class VideoSource(_CaptureSource):
+    """Frames of a video file; ``t`` = index / the file's frame rate."""
+
+    def __init__(self, path: str | Path, camera: CameraModel | None = None) -> None:
+        p = Path(path)
+        if not p.is_file():
+            raise InputError(f"video file not found: {p}")
+        cap = cv2.VideoCapture(str(p))
+        if not cap.isOpened():
+            raise InputError(f"cannot open video file {p} (unsupported or corrupt)")
+        super().__init__(cap, str(p), camera)
+
+
+class CameraSource(_CaptureSource):
+    """A live camera by index (``0``) or device/URL string, via OpenCV; ``t`` from a monotonic clock.
+
+    Tested here with a video file standing in for the device (no camera on this machine).
+    """
+
+    def __init__(
+        self,
+        device: int | str = 0,
+        camera: CameraModel | None = None,
+        width: int | None = None,
+        height: int | None = None,
+        fps: float | None = None,
+    ) -> None:
+        cap = cv2.VideoCapture(device)
+        if not cap.isOpened():
+            raise InputError(f"cannot open camera {device!r}: is it connected and not in use?")
+        if width:
+            cap.set(cv2.CAP_PROP_FRAME_WIDTH, width)
+        if height:
+            cap.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
+        if fps:
+            cap.set(cv2.CAP_PROP_FPS, fps)
+        super().__init__(cap, f"camera:{device}", camera)
+        self.frame_count = None  # live: no known end
+        self._t0: float | None = None
+
+    def _timestamp(self, index: int) -> float:
+        now = time.monotonic()
+        if self._t0 is None:
+            self._t0 = now
+        return now - self._t0
+
+
+class ImageFolderSource:
+    """Images of a folder in name order; ``t`` = index / ``fps``. Unreadable files become bad frames."""
+
+    def __init__(self, folder: str | Path, fps: float = 1.0, camera: CameraModel | None = None) -> None:
+        d = Path(folder)
+        if not d.is_dir():
+            raise InputError(f"image folder not found: {d}")
+        self.paths = sorted(p for p in d.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not self.paths:
+            raise InputError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in {d}")
+        if not fps > 0:
+            raise InputError("fps must be positive")
+        self.fps = float(fps)
+        self.camera = camera
+        self.name = str(d)
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    def __iter__(self) -> Iterator[Frame]:
+        for i, p in enumerate(self.paths):
+            yield Frame(_to_bgr(cv2.imread(str(p), cv2.IMREAD_UNCHANGED)), i / self.fps, i, self.camera, source=str(p))
+
+    def close(self) -> None:
+        pass
+
+
+class SyntheticSource:
+    """Frames rendered from a synthetic scene (see :mod:`robosight.synth`), with ground truth in
+    ``Frame.truth`` (a tuple of :class:`~robosight.synth.TargetTruth`)."""
+
+    def __init__(self, scene, n_frames: int | None = None) -> None:
+        self.scene = scene
+        self.camera = scene.camera
+        self.fps = float(scene.fps)
+        self.n_frames = scene.n_frames if n_frames is None else int(n_frames)
+        self.name = "synthetic"
+        self.render_time_s = 0.0
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    def __iter__(self) -> Iterator[Frame]:
+        for i in range(self.n_frames):
+            t0 = time.perf_counter()
+            t, res = self.scene.frame(i)
+            self.render_time_s += time.perf_counter() - t0
+            yield Frame(res.image, t, i, self.camera, truth=res.truth, source=self.name)
+
+    def close(self) -> None:
+        pass

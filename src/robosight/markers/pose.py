@@ -1,0 +1,101 @@
+"""Single-marker 6-DoF pose by IPPE (both solutions kept), in the camera frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight.camera import CameraModel
+from robosight.errors import InputError
+from robosight.geometry import Transform
+from robosight.markers.detect import MarkerDetections
+
+#: Reprojection-error ratio (second best / best) below which the two IPPE solutions are called ambiguous.
+AMBIGUITY_RATIO = 1.5
+
+
+def marker_object_points(marker_length_m: float) -> NDArray[np.float64]:
+    """Corners of a marker in its own frame (x right, y up, z out of the face), TL, TR, BR, BL; metres."""
+    if not marker_length_m > 0:
+        raise InputError(f"marker_length_m must be a positive length in metres, got {marker_length_m}")
+    h = marker_length_m / 2
+    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+
+@dataclass(frozen=True)
+class MarkerPose:
+    """The pose of one marker: ``T_cam_marker`` and the quality of the fit.
+
+    ``reprojection_error_px``: RMS over the 4 corners. ``alternative`` is IPPE's other solution (the
+    mirror-flipped pose a planar square always admits) and its error; ``ambiguous`` is True when the two
+    errors are within :data:`AMBIGUITY_RATIO`, i.e. the image cannot tell them apart reliably.
+    """
+
+    marker_id: int
+    T_cam_marker: Transform
+    reprojection_error_px: float
+    ambiguous: bool
+    alternative: Transform | None = None
+    alternative_error_px: float = float("inf")
+
+    @property
+    def distance_m(self) -> float:
+        return float(np.linalg.norm(self.T_cam_marker.translation))
+
+
+def solve_marker_pose(
+    corners_px: NDArray, marker_length_m: float, camera: CameraModel, marker_id: int = -1
+) -> MarkerPose:
+    """Pose of one square marker from its 4 distorted corner pixels (TL, TR, BR, BL).
+
+    Uses ``SOLVEPNP_IPPE_SQUARE`` on the camera's distortion model, returning the lower-error solution and
+    keeping the other. Raises :class:`InputError` on a wrong corner shape or non-positive length.
+    """
+    c = np.asarray(corners_px, dtype=np.float64).reshape(-1, 2)
+    if c.shape != (4, 2) or not np.all(np.isfinite(c)):
+        raise InputError(f"corners_px must be 4 finite (u, v) points, got shape {np.shape(corners_px)}")
+    obj = marker_object_points(marker_length_m)
+    if camera.model == "fisheye":
+        # IPPE needs a pinhole: undistort the corners into the ideal camera with the same K.
+        img = camera.undistort_points(c)
+        dist = np.zeros(4)
+    else:
+        img = c
+        dist = camera.dist if camera.dist.size else np.zeros(4)
+    n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
+        obj, img.reshape(-1, 1, 2), camera.K, dist, flags=cv2.SOLVEPNP_IPPE_SQUARE
+    )
+    if n == 0:
+        raise InputError("IPPE found no pose for these corners (degenerate quad)")
+    errs = np.asarray(errs, dtype=np.float64).reshape(-1)
+    order = np.argsort(errs)
+    best = order[0]
+    T = Transform.from_rvec_tvec(rvecs[best], tvecs[best], "cam", f"marker_{marker_id}")
+    alt = alt_err = None
+    ambiguous = False
+    if n > 1:
+        k = order[1]
+        alt = Transform.from_rvec_tvec(rvecs[k], tvecs[k], "cam", f"marker_{marker_id}")
+        alt_err = float(errs[k])
+        ambiguous = bool(alt_err < AMBIGUITY_RATIO * max(float(errs[best]), 1e-9))
+    return MarkerPose(
+        marker_id=int(marker_id),
+        T_cam_marker=T,
+        reprojection_error_px=float(errs[best]),
+        ambiguous=ambiguous,
+        alternative=alt,
+        alternative_error_px=float("inf") if alt_err is None else alt_err,
+    )
+
+
+def solve_marker_poses(
+    detections: MarkerDetections, marker_length_m: float, camera: CameraModel
+) -> list[MarkerPose]:
+    """:func:`solve_marker_pose` for every detection, in detection order."""
+    return [
+        solve_marker_pose(c, marker_length_m, camera, int(i))
+        for i, c in zip(detections.ids, detections.corners)
+    ]

@@ -1,0 +1,71 @@
+"""Overlays on BGR images: marker outlines and IDs, pose axes, distances, frame info."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight.camera import CameraModel
+from robosight.errors import InputError
+from robosight.frames import Frame, Result
+from robosight.geometry import Transform
+
+_GREEN = (60, 220, 60)
+_RED = (40, 40, 230)
+_BLUE = (230, 120, 30)
+_YELLOW = (0, 220, 255)
+_WHITE = (255, 255, 255)
+
+
+def _text(img: NDArray, text: str, org: tuple[int, int], color=_WHITE, scale: float = 0.45) -> None:
+    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
+
+
+def draw_marker_outlines(img: NDArray, corners: NDArray, ids: NDArray) -> None:
+    """Draw each (4, 2) quad with its first corner marked and its ID, in place."""
+    for quad, mid in zip(corners, ids):
+        pts = np.round(quad * 16).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(img, [pts], True, _GREEN, 1, cv2.LINE_AA, shift=4)
+        c0 = tuple(np.round(quad[0]).astype(int))
+        cv2.circle(img, c0, 3, _RED, -1, cv2.LINE_AA)
+
+
+def draw_axes(img: NDArray, camera: CameraModel, T_cam_obj: Transform, length_m: float) -> None:
+    """Draw the x (red), y (green), z (blue) axes of frame ``obj`` through the camera, in place."""
+    pts = T_cam_obj.apply(np.array([[0, 0, 0], [length_m, 0, 0], [0, length_m, 0], [0, 0, length_m]], float))
+    if np.any(pts[:, 2] <= 1e-3):
+        return
+    uv = camera.project(pts)
+    if not np.all(np.isfinite(uv)) or np.abs(uv).max() > 1e5:
+        return
+    o = np.round(uv[0] * 16).astype(int)
+    for k, color in ((1, _RED), (2, _GREEN), (3, _BLUE)):
+        cv2.line(img, tuple(o), tuple(np.round(uv[k] * 16).astype(int)), color, 2, cv2.LINE_AA, shift=4)
+
+
+def annotate_markers(frame: Frame, result: Result, marker_length_m: float | None = None) -> NDArray[np.uint8]:
+    """A copy of the frame with marker outlines, IDs, pose axes and distance (mm), plus frame time."""
+    if frame.image is None:
+        raise InputError("cannot annotate a frame without an image")
+    img = frame.image.copy()
+    camera = frame.camera
+    if result.markers is not None and len(result.markers):
+        draw_marker_outlines(img, result.markers.corners, result.markers.ids)
+    corners = {}
+    if result.markers is not None:
+        corners = {int(i): c for i, c in zip(result.markers.ids, result.markers.corners)}
+    for p in result.marker_poses:
+        if camera is not None:
+            draw_axes(img, camera, p.T_cam_marker, 0.6 * (marker_length_m or 0.05))
+        quad = corners.get(p.marker_id)
+        if quad is None:
+            continue
+        top = quad[:, 1].min()
+        u = int(quad[:, 0].mean()) - 30
+        v = int(top) - 6 if top > 30 else int(quad[:, 1].max()) + 14
+        flag = " ?" if p.ambiguous else ""
+        _text(img, f"id {p.marker_id}  {p.distance_m * 1000:.0f} mm{flag}", (max(u, 2), v), _YELLOW)
+    _text(img, f"t {frame.t:6.2f} s  frame {frame.index}  markers {len(result.marker_poses)}", (8, 18))
+    return img
