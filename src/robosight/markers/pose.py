@@ -13,8 +13,11 @@ from robosight.errors import InputError
 from robosight.geometry import Transform
 from robosight.markers.detect import MarkerDetections
 
-#: Reprojection-error ratio (second best / best) below which the two IPPE solutions are called ambiguous.
-AMBIGUITY_RATIO = 1.5
+#: The two IPPE solutions are called ambiguous when the second's RMS reprojection error is below
+#: ``max(AMBIGUITY_RATIO * best, best + AMBIGUITY_MARGIN_PX)``: either comparable in ratio, or both within
+#: what ordinary corner noise (a few tenths of a pixel) can explain.
+AMBIGUITY_RATIO = 2.0
+AMBIGUITY_MARGIN_PX = 0.25
 
 
 def marker_object_points(marker_length_m: float) -> NDArray[np.float64]:
@@ -31,7 +34,7 @@ class MarkerPose:
 
     ``reprojection_error_px``: RMS over the 4 corners. ``alternative`` is IPPE's other solution (the
     mirror-flipped pose a planar square always admits) and its error; ``ambiguous`` is True when the two
-    errors are within :data:`AMBIGUITY_RATIO`, i.e. the image cannot tell them apart reliably.
+    errors are close (see :data:`AMBIGUITY_RATIO`), i.e. the image cannot tell them apart reliably.
     """
 
     marker_id: int
@@ -65,13 +68,18 @@ def solve_marker_pose(
     else:
         img = c
         dist = camera.dist if camera.dist.size else np.zeros(4)
-    n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
-        obj, img.reshape(-1, 1, 2), camera.K, dist, flags=cv2.SOLVEPNP_IPPE_SQUARE
-    )
-    if n == 0:
-        raise InputError("IPPE found no pose for these corners (degenerate quad)")
-    errs = np.asarray(errs, dtype=np.float64).reshape(-1)
-    order = np.argsort(errs)
+    n, rvecs, tvecs, errs, finite = _ippe(obj, img, camera.K, dist, cv2.SOLVEPNP_IPPE_SQUARE)
+    if not finite:
+        # OpenCV 5.1's IPPE_SQUARE returns NaN for some exactly fronto-parallel squares; the general
+        # planar IPPE gives the same two solutions there.
+        n, rvecs, tvecs, errs, finite = _ippe(obj, img, camera.K, dist, cv2.SOLVEPNP_IPPE)
+    if not finite:
+        # Both IPPE variants can fail on an exactly frontal square; SQPNP (one global solution) does not.
+        n, rvecs, tvecs, errs, finite = _ippe(obj, img, camera.K, dist, cv2.SOLVEPNP_SQPNP)
+    if not finite:
+        raise InputError("IPPE found no finite pose for these corners (degenerate quad)")
+    order = sorted(finite, key=lambda k: errs[k])
+    n = len(order)
     best = order[0]
     T = Transform.from_rvec_tvec(rvecs[best], tvecs[best], "cam", f"marker_{marker_id}")
     alt = alt_err = None
@@ -80,7 +88,8 @@ def solve_marker_pose(
         k = order[1]
         alt = Transform.from_rvec_tvec(rvecs[k], tvecs[k], "cam", f"marker_{marker_id}")
         alt_err = float(errs[k])
-        ambiguous = bool(alt_err < AMBIGUITY_RATIO * max(float(errs[best]), 1e-9))
+        e0 = float(errs[best])
+        ambiguous = bool(alt_err < max(AMBIGUITY_RATIO * e0, e0 + AMBIGUITY_MARGIN_PX))
     return MarkerPose(
         marker_id=int(marker_id),
         T_cam_marker=T,
@@ -91,11 +100,25 @@ def solve_marker_pose(
     )
 
 
+def _ippe(obj, img, K, dist, flag):
+    n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img.reshape(-1, 1, 2), K, dist, flags=flag)
+    errs = np.asarray(errs, dtype=np.float64).reshape(-1)
+    finite = [
+        k for k in range(n)
+        if np.all(np.isfinite(rvecs[k])) and np.all(np.isfinite(tvecs[k])) and np.isfinite(errs[k])
+    ]
+    return n, rvecs, tvecs, errs, finite
+
+
 def solve_marker_poses(
     detections: MarkerDetections, marker_length_m: float, camera: CameraModel
 ) -> list[MarkerPose]:
-    """:func:`solve_marker_pose` for every detection, in detection order."""
-    return [
-        solve_marker_pose(c, marker_length_m, camera, int(i))
-        for i, c in zip(detections.ids, detections.corners)
-    ]
+    """:func:`solve_marker_pose` for every detection, in detection order; a degenerate quad (no finite
+    pose) is left out rather than failing the frame."""
+    poses = []
+    for i, c in zip(detections.ids, detections.corners):
+        try:
+            poses.append(solve_marker_pose(c, marker_length_m, camera, int(i)))
+        except InputError:
+            continue
+    return poses

@@ -1,0 +1,5 @@
+import sys
+
+from robosight.cli import main
+
+sys.exit(main())
