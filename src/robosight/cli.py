@@ -51,6 +51,7 @@ def demo(
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
     """Render a synthetic marker scene with ground truth, run the pose pipeline on it, report accuracy."""
+    from rich import box
     from rich.console import Console
     from rich.table import Table
 
@@ -65,6 +66,8 @@ def demo(
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
     console = Console()
+    if not console.is_terminal:
+        console = Console(width=110)  # piped or captured: don't wrap the table at 80 columns
     summary, folder = run_demo(
         out,
         duration_s=duration,
@@ -74,9 +77,9 @@ def demo(
         write_video=video,
         progress=progress,
     )
-    table = Table(title="Marker poses vs ground truth (5 cm markers, IPPE)")
+    table = Table(title="Marker poses vs ground truth (5 cm markers, IPPE)", box=box.SIMPLE_HEAD)
     for col in TABLE_COLUMNS:
-        table.add_column(col, justify="right" if col != "distance" else "left")
+        table.add_column(col, justify="right" if col != "distance" else "left", no_wrap=True)
     for row in table_rows(summary):
         table.add_row(*row)
     console.print(table)

@@ -160,8 +160,8 @@ def _fmt(x: float, digits: int = 1) -> str:
     return "–" if not np.isfinite(x) else f"{x:.{digits}f}"
 
 
-TABLE_COLUMNS = ("distance", "markers", "detected", "rate", "t median mm", "t p95 mm", "r median °",
-                 "r p95 °", ">10° flips")
+TABLE_COLUMNS = ("distance", "markers", "found", "rate", "t med mm", "t p95 mm", "r med °", "r p95 °",
+                 ">10°")
 
 
 def table_rows(summary: DemoSummary) -> list[tuple[str, ...]]:
@@ -180,6 +180,8 @@ def summary_markdown(summary: DemoSummary, scene_text: str) -> str:
     lines += ["| " + " | ".join(r) + " |" for r in table_rows(summary)]
     lines += [
         "",
+        "- t: translation error |t_est - t_true|; r: rotation error angle(R_est^T R_true); '>10°': poses more"
+        " than 10° off in rotation (mostly the mirror-image IPPE solution of small, frontal markers)",
         f"- frames: {summary.frames} (skipped {summary.frames_skipped}){' — interrupted' if summary.interrupted else ''}",
         f"- 'markers' counts fully visible, in-image markers with sides >= {MIN_SIDE_PX:.0f} px; errors are over"
         " every detection with the right ID",

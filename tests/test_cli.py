@@ -1,0 +1,76 @@
+"""The command line: one-line errors with non-zero exits on bad input; the demo end to end."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import cv2
+import pytest
+
+from robosight import __version__
+from robosight.cli import main
+
+
+def test_version_prints_the_package_version(capsys):
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"robosight {__version__}"
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["demo", "--duration", "-1"], "--duration"),
+        (["demo", "--duration", "0"], "--duration"),
+        (["demo", "--fps", "abc"], "--fps"),
+        (["demo", "--fps", "1000"], "--fps"),
+        (["demo", "--no-such-option"], "no-such-option"),
+        (["no-such-command"], "no-such-command"),
+    ],
+)
+def test_bad_input_prints_one_line_and_exits_non_zero(capsys, argv, needle):
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code != 0
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("robosight: error:") and needle in lines[0]
+
+
+def test_out_path_that_is_a_file_is_a_user_error(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["demo", "--out", str(f), "--no-progress"]) == 2
+    assert "not a folder" in capsys.readouterr().err
+
+
+def test_bad_input_in_a_real_process_has_no_traceback():
+    proc = subprocess.run(
+        [sys.executable, "-m", "robosight", "demo", "--fps", "-3"],
+        capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL,
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1
+
+
+def test_demo_end_to_end_at_a_small_size_writes_the_three_outputs(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--duration", "1", "--fps", "8", "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "t med mm" in printed and "< 1 m" in printed and "false positives 0" in printed
+    lines = (out / "poses.jsonl").read_text().splitlines()
+    header = json.loads(lines[0])["header"]
+    assert header["marker_length_m"] == 0.05 and header["format_version"] == 1
+    records = [json.loads(line) for line in lines[1:]]
+    assert [r["index"] for r in records] == list(range(8))
+    assert records[0]["markers"], "the first frame has visible markers"
+    m = next(iter(records[0]["markers"].values()))
+    assert {"T_cam_marker", "xyz_m", "quat_xyzw", "rpy_deg", "reprojection_error_px"} <= set(m)
+    cap = cv2.VideoCapture(str(out / "demo.mp4"))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    assert n == 8
+    summary = (out / "summary.md").read_text()
+    assert "| distance |" in summary and "false positives" in summary
