@@ -49,6 +49,10 @@ def demo(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the scene's noise and motion.")] = 0,
     video: Annotated[bool, typer.Option("--video/--no-video", help="Write the annotated MP4.")] = True,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+    corners: Annotated[
+        str,
+        typer.Option("--corners", help="Corner method: edges (robosight), or OpenCV's none, subpix, contour, apriltag."),
+    ] = "edges",
 ) -> None:
     """Render a synthetic marker scene with ground truth, run the pose pipeline on it, report accuracy."""
     from rich import box
@@ -76,8 +80,9 @@ def demo(
         annotate=lambda f, r: annotate_markers(f, r, 0.05),
         write_video=video,
         progress=progress,
+        corner_refinement=corners,
     )
-    table = Table(title="Marker poses vs ground truth (5 cm markers, IPPE)", box=box.SIMPLE_HEAD)
+    table = Table(title=f"Marker poses vs ground truth (5 cm markers, IPPE, corners: {corners})", box=box.SIMPLE_HEAD)
     for col in TABLE_COLUMNS:
         table.add_column(col, justify="right" if col != "distance" else "left", no_wrap=True)
     for row in table_rows(summary):
