@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import TYPE_CHECKING, Annotated, Optional, cast
 
 import typer
 
 from robosight import __version__
 from robosight.errors import RobosightError
+
+if TYPE_CHECKING:
+    from robosight.markers.detect import CornerRefinement
 
 app = typer.Typer(
     name="robosight",
@@ -80,7 +83,7 @@ def demo(
         annotate=lambda f, r: annotate_markers(f, r, 0.05),
         write_video=video,
         progress=progress,
-        corner_refinement=corners,
+        corner_refinement=cast("CornerRefinement", corners),  # validated by MarkerDetector
     )
     table = Table(title=f"Marker poses vs ground truth (5 cm markers, IPPE, corners: {corners})", box=box.SIMPLE_HEAD)
     for col in TABLE_COLUMNS:

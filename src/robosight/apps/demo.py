@@ -15,6 +15,7 @@ from robosight import __version__
 from robosight.frames import Frame, Result
 from robosight.io import JsonlSink, SyntheticSource, VideoSink
 from robosight.markers import MarkerDetector
+from robosight.markers.detect import CornerRefinement
 from robosight.markers.stage import MarkerPoseStage
 from robosight.pipeline import RunStats, run_pipeline
 from robosight.synth import MarkerScene, demo_scene
@@ -166,7 +167,7 @@ TABLE_COLUMNS = ("distance", "markers", "found", "rate", "t med mm", "t p95 mm",
 
 def table_rows(summary: DemoSummary) -> list[tuple[str, ...]]:
     """Rows of the summary table (strings), bins first, then '< 1 m' and 'all'."""
-    out = []
+    out: list[tuple[str, ...]] = []
     for r in [*summary.rows, summary.within_1m, summary.overall]:
         rate = "–" if not r.eligible else f"{100 * r.detection_rate:.1f} %"
         out.append((r.label, str(r.eligible), str(r.detected_eligible), rate, _fmt(r.t_median_mm, 2),
@@ -214,7 +215,7 @@ def run_demo(
     annotate: Callable[[Frame, Result], NDArray[np.uint8]] | None = None,
     write_video: bool = True,
     progress: bool = True,
-    corner_refinement: str = "edges",
+    corner_refinement: CornerRefinement = "edges",
 ) -> tuple[DemoSummary, Path]:
     """Render the demo scene, run detection -> refinement -> IPPE pose on every frame, write
     ``poses.jsonl``, ``demo.mp4`` (annotated by ``annotate`` when given) and ``summary.md`` in

@@ -222,7 +222,7 @@ class CameraModel:
     def normalized_grid(self) -> NDArray[np.float32]:
         """Undistorted normalised coordinates of every pixel centre, shape (H, W, 2), float32; cached.
 
-        Used by the renderer to trace rays through the lens exactly.
+        A lookup table for per-pixel ray directions (e.g. back-projecting a whole depth image).
         """
         grid = self._maps.get("normalized_grid")
         if grid is None:
@@ -234,19 +234,19 @@ class CameraModel:
         return grid
 
 
-def _points3(points: ArrayLike) -> NDArray[np.float64]:
+def _points(points: ArrayLike, dim: int, what: str) -> NDArray[np.float64]:
+    """``points`` as an (N, dim) float64 array; a single (dim,) point becomes (1, dim)."""
     p = np.asarray(points, dtype=np.float64)
-    if p.ndim == 1 and p.shape == (3,):
-        p = p.reshape(1, 3)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise InputError(f"points must have shape (N, 3), got {p.shape}")
+    if p.shape == (dim,):
+        p = p.reshape(1, dim)
+    if p.ndim != 2 or p.shape[1] != dim:
+        raise InputError(f"{what} must have shape (N, {dim}), got {p.shape}")
     return p
+
+
+def _points3(points: ArrayLike) -> NDArray[np.float64]:
+    return _points(points, 3, "points")
 
 
 def _points2(points: ArrayLike) -> NDArray[np.float64]:
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim == 1 and p.shape == (2,):
-        p = p.reshape(1, 2)
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise InputError(f"pixel coordinates must have shape (N, 2), got {p.shape}")
-    return p
+    return _points(points, 2, "pixel coordinates")

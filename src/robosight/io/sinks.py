@@ -104,13 +104,11 @@ class VideoSink:
         image = self._annotate(frame, result) if self._annotate else frame.image
         h, w = image.shape[:2]
         if self._writer is None:
-            self._writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*self._fourcc), self.fps, (w, h))
+            self._writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter.fourcc(*self._fourcc), self.fps, (w, h))
             if not self._writer.isOpened():
                 raise InputError(f"cannot write video {self.path} with codec {self._fourcc}")
             self._size = (w, h)
-        if (w, h) != self._size:
-            image = cv2.resize(image, self._size)
-        self._writer.write(image)
+        self._writer.write(image if (w, h) == self._size else cv2.resize(image, self._size))
         self.count += 1
 
     def close(self) -> None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import cv2
 import numpy as np
@@ -30,8 +30,8 @@ class MarkerDetections:
     """N detected markers: ``ids`` (N,) int32 and ``corners`` (N, 4, 2) float64 distorted pixels,
     ordered top-left, top-right, bottom-right, bottom-left of the printed marker."""
 
-    ids: NDArray[np.int32]
-    corners: NDArray[np.float64]
+    ids: NDArray[Any]  # (N,) int32 after construction
+    corners: NDArray[Any]  # (N, 4, 2) float64 after construction
 
     def __post_init__(self) -> None:
         ids = np.asarray(self.ids, dtype=np.int32).reshape(-1)

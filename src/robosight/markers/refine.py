@@ -6,6 +6,8 @@ contours run through the centres of the dark boundary pixels); this removes that
 
 from __future__ import annotations
 
+from typing import Any
+
 import cv2
 import numpy as np
 from numpy.typing import NDArray
@@ -17,7 +19,7 @@ _ACROSS = np.linspace(-1.0, 1.0, 21)  # across the side, scaled by the half-wind
 
 
 def refine_corners_edges(
-    gray: NDArray[np.uint8],
+    gray: NDArray[Any],
     corners_px: NDArray[np.float64],
     cells_per_side: int,
     camera: CameraModel | None = None,

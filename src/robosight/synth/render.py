@@ -10,6 +10,7 @@ keypoints are the analytic projection :meth:`CameraModel.project` of the same 3-
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -69,7 +70,7 @@ class TargetTruth:
 
 @dataclass(frozen=True)
 class RenderResult:
-    image: NDArray[np.uint8]  # (H, W, 3) BGR
+    image: NDArray[Any]  # (H, W, 3) uint8 BGR
     truth: tuple[TargetTruth, ...]
 
 
@@ -190,7 +191,7 @@ class Renderer:
         and one :class:`TargetTruth` per placement, in the order given.
         """
         w, h = self.camera.size
-        if np.isscalar(background):
+        if isinstance(background, (int, float, np.number)):
             canvas = np.full((h, w), float(background), dtype=np.float32)
         else:
             bg = np.asarray(background)

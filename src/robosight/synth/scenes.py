@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from robosight.camera import CameraModel
 from robosight.geometry import Transform
@@ -32,7 +32,7 @@ def facing_rotation(position_cam: NDArray) -> NDArray:
     return np.column_stack([x, y, z])
 
 
-def _axis_angle(axis: NDArray, angle: float) -> NDArray:
+def _axis_angle(axis: ArrayLike, angle: float) -> NDArray:
     return cv2.Rodrigues(np.asarray(axis, dtype=np.float64) * angle)[0]
 
 

@@ -8,6 +8,7 @@ texture, x to the right and y up as printed, z out of the printed face. Texture 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -30,7 +31,7 @@ class PlanarTarget:
     """
 
     name: str
-    texture: NDArray[np.uint8]
+    texture: NDArray[Any]  # (Ht, Wt) uint8, checked at construction
     width_m: float
     height_m: float
     keypoints_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
