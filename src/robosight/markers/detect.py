@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import cv2
@@ -12,6 +13,7 @@ from numpy.typing import NDArray
 from robosight.camera import CameraModel
 from robosight.errors import InputError
 from robosight.markers.dictionary import get_dictionary
+from robosight.markers.decode import decode_candidates
 from robosight.markers.refine import refine_corners_edges
 
 CornerRefinement = Literal["edges", "none", "subpix", "contour", "apriltag"]
@@ -67,8 +69,12 @@ class MarkerDetector:
     slower), ``"subpix"``, ``"contour"``, ``"none"`` (corners biased ~0.5 px inwards).
     Markers whose ID appears more than once in a frame are all kept.
 
-    Detector parameters differ from OpenCV's defaults in two places, chosen on the demo scene (small,
-    blurred markers): 8 pixels per cell when reading bits, and an error-correction rate of 0.8.
+    With ``"edges"``, candidates OpenCV rejected are refined and decoded a second time
+    (:mod:`robosight.markers.decode`), which recovers small, blurred markers whose bits OpenCV misread.
+
+    Detector parameters differ from OpenCV's defaults, chosen on the demo and benchmark renders (small,
+    blurred markers): 8 pixels per cell when reading bits, an error-correction rate of 0.8, and two
+    adaptive-threshold windows (5 and 15 px) instead of three (3, 13, 23), which is ~40 % faster.
     """
 
     def __init__(self, dictionary: str = "6x6_250", corner_refinement: CornerRefinement = "edges") -> None:
@@ -82,21 +88,95 @@ class MarkerDetector:
         params.cornerRefinementMethod = _REFINE[corner_refinement]
         params.perspectiveRemovePixelPerCell = 8
         params.errorCorrectionRate = 0.8
-        self._cells = get_dictionary(dictionary).markerSize + 2
+        params.adaptiveThreshWinSizeMin = 5
+        params.adaptiveThreshWinSizeMax = 15
+        params.adaptiveThreshWinSizeStep = 10
+        self._dictionary = get_dictionary(dictionary)
+        self._cells = self._dictionary.markerSize + 2
+        self.second_chance = True
         self._detector = cv2.aruco.ArucoDetector(get_dictionary(dictionary), params)
 
-    def __call__(self, image: NDArray[np.uint8], camera: CameraModel | None = None) -> MarkerDetections:
-        """Detect markers in ``image``. ``camera`` (optional) lets the edge refinement undistort."""
-        if image.ndim == 3:
-            gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        elif image.ndim == 2:
-            gray = image
+    def __call__(
+        self,
+        image: NDArray[np.uint8],
+        camera: CameraModel | None = None,
+        rois: Sequence[tuple[int, int, int, int]] | None = None,
+    ) -> MarkerDetections:
+        """Detect markers in ``image`` ((H, W) grey or (H, W, 3) BGR, ``uint8``).
+
+        ``camera`` (optional) lets the edge refinement fit sides in the undistorted image. ``rois``:
+        search only these pixel boxes ``(x0, y0, x1, y1)`` (used by :class:`MarkerTracker`); corners are
+        always refined on the full image. Raises :class:`InputError` on an empty or non-``uint8`` image.
+        """
+        gray = to_gray(image)
+        if rois is None:
+            ids, quads, rejected = self._candidates(gray)
         else:
-            raise InputError(f"image must be (H, W) grey or (H, W, 3) BGR, got shape {image.shape}")
-        corners, ids, _ = self._detector.detectMarkers(gray)
-        if ids is None or len(ids) == 0:
+            parts = [self._candidates(gray[y0:y1, x0:x1], (x0, y0)) for x0, y0, x1, y1 in _clip_rois(rois, gray.shape)]
+            if not parts:
+                return MarkerDetections.empty()
+            ids = np.concatenate([p[0] for p in parts])
+            quads = np.concatenate([p[1] for p in parts])
+            rejected = np.concatenate([p[2] for p in parts])
+            ids, quads = _dedupe(ids, quads)
+        if self.corner_refinement != "edges":
+            return MarkerDetections(ids, quads)
+        n = len(ids)
+        if not self.second_chance:
+            rejected = rejected[:0]
+        allq = np.concatenate([quads, rejected])
+        if len(allq) == 0:
             return MarkerDetections.empty()
-        quads = np.stack([c.reshape(4, 2) for c in corners]).astype(np.float64)
-        if self.corner_refinement == "edges":
-            quads = refine_corners_edges(gray, quads, self._cells, camera)
-        return MarkerDetections(ids.reshape(-1), quads)
+        refined = refine_corners_edges(gray, allq, self._cells, camera)  # one vectorised pass for all
+        if len(rejected):
+            extra_ids, extra = decode_candidates(gray, refined[n:], self._dictionary, camera, refine=False)
+            keep = ~np.isin(extra_ids, ids)
+            ids = np.concatenate([ids, extra_ids[keep]])
+            refined = np.concatenate([refined[:n], extra[keep]])
+        return MarkerDetections(ids, refined[: len(ids)])
+
+    def _candidates(
+        self, gray: NDArray[Any], offset: tuple[int, int] = (0, 0)
+    ) -> tuple[NDArray[np.int32], NDArray[np.float64], NDArray[np.float64]]:
+        """OpenCV's accepted (ids, quads) and rejected quads, in full-image pixels."""
+        corners, ids, rejected = self._detector.detectMarkers(gray)
+        n = 0 if ids is None else len(ids)
+        off = np.asarray(offset, np.float64)
+        quads = np.stack([c.reshape(4, 2) for c in corners]).astype(np.float64) + off if n else np.zeros((0, 4, 2))
+        found = ids.reshape(-1).astype(np.int32) if n else np.zeros(0, np.int32)
+        rej = (np.stack([r.reshape(4, 2) for r in rejected]).astype(np.float64) + off
+               if len(rejected) else np.zeros((0, 4, 2)))
+        return found, quads, rej
+
+
+def to_gray(image: NDArray[Any]) -> NDArray[np.uint8]:
+    """A ``uint8`` grey view or copy of ``image``; :class:`InputError` on anything else."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise InputError(f"image must be uint8 (0-255), got {img.dtype}")
+    if img.ndim not in (2, 3) or img.size == 0 or (img.ndim == 3 and img.shape[2] not in (1, 3, 4)):
+        raise InputError(f"image must be a non-empty (H, W) grey or (H, W, 3) BGR array, got shape {img.shape}")
+    if img.ndim == 2:
+        return img
+    if img.shape[2] == 1:
+        return img[:, :, 0]
+    return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+
+
+def _clip_rois(rois, shape) -> list[tuple[int, int, int, int]]:
+    h, w = shape[:2]
+    out = []
+    for x0, y0, x1, y1 in rois:
+        x0, y0, x1, y1 = max(int(x0), 0), max(int(y0), 0), min(int(x1), w), min(int(y1), h)
+        if x1 - x0 >= 8 and y1 - y0 >= 8:
+            out.append((x0, y0, x1, y1))
+    return out
+
+
+def _dedupe(ids: NDArray[np.int32], quads: NDArray[np.float64]) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
+    """Drop repeats of the same marker found in overlapping search regions (same id, same place)."""
+    keep: list[int] = []
+    for k in range(len(ids)):
+        if not any(ids[j] == ids[k] and np.abs(quads[j] - quads[k]).max() < 2.0 for j in keep):
+            keep.append(k)
+    return ids[keep], quads[keep]

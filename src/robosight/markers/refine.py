@@ -25,6 +25,7 @@ def refine_corners_edges(
     camera: CameraModel | None = None,
     iterations: int = 2,
     max_shift_px: float = 3.0,
+    initial_offset_px: float = 0.5,
 ) -> NDArray[np.float64]:
     """Refine (N, 4, 2) marker corners (distorted pixels, TL, TR, BR, BL) in grey image ``gray``.
 
@@ -33,13 +34,17 @@ def refine_corners_edges(
     pixels. The search window across each
     side is 0.4 cell (clipped to 0.75-3 px) so that it never reaches the next bit edge. A marker whose fit
     fails or moves a corner more than ``max_shift_px`` keeps its input corners.
+
+    ``initial_offset_px`` first moves every side outwards by that much: OpenCV's contour corners sit
+    ~0.5 px inside the true edges, and starting the search window centred on the edge removes the
+    truncation bias of the gradient centroid in few iterations. Pass 0 for corners from other sources.
     """
     c = np.asarray(corners_px, dtype=np.float64).reshape(-1, 4, 2)
     if len(c) == 0:
         return c.copy()
     img = gray.astype(np.float32)
     out = c.copy()
-    cur = c.copy()
+    cur = _offset_sides(c, initial_offset_px) if initial_offset_px else c.copy()
     ok = np.ones(len(c), dtype=bool)
     for _ in range(iterations):
         new, valid = _one_pass(img, cur, camera, cells_per_side)
@@ -49,6 +54,16 @@ def refine_corners_edges(
     ok &= shift <= max_shift_px
     out[ok] = cur[ok]
     return out
+
+
+def _offset_sides(c: NDArray[np.float64], d: float) -> NDArray[np.float64]:
+    """Move every side of each quad outwards by ``d`` px (corners move along the bisectors)."""
+    e = np.roll(c, -1, axis=1) - c
+    e /= np.maximum(np.linalg.norm(e, axis=2, keepdims=True), 1e-9)
+    n_next = np.stack([e[..., 1], -e[..., 0]], axis=-1)  # outward normal of the side leaving corner k
+    n_prev = np.roll(n_next, 1, axis=1)  # ... of the side arriving at corner k
+    denom = 1.0 + (n_prev * n_next).sum(axis=-1, keepdims=True)
+    return c + d * (n_prev + n_next) / np.maximum(denom, 1e-3)
 
 
 def _one_pass(img, c, camera, cells_per_side):
@@ -64,8 +79,9 @@ def _one_pass(img, c, camera, cells_per_side):
     base = p0[:, :, None, :] + _ALONG[None, None, :, None] * edge[:, :, None, :]  # (N,4,A,2)
     off = half[:, None, None, None] * _ACROSS[None, None, None, :]  # (N,1,1,K)
     pts = base[..., None, :] + off[..., None] * normal[:, :, None, None, :]  # (N,4,A,K,2)
-    flat = pts.reshape(-1, 2).astype(np.float32)
-    vals = cv2.remap(img, flat[:, 0].reshape(1, -1), flat[:, 1].reshape(1, -1), cv2.INTER_LINEAR,
+    # remap wants maps under 32767 in each dimension: one row per side, its samples along the columns.
+    flat = pts.reshape(n * 4, -1, 2).astype(np.float32)
+    vals = cv2.remap(img, flat[..., 0], flat[..., 1], cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE).reshape(pts.shape[:-1])
     d = np.diff(vals, axis=-1)  # derivative outward, (N,4,A,K-1)
     w = np.clip(d, 0.0, None)

@@ -1,0 +1,243 @@
+"""``robosight bench markers``: corner and pose accuracy, detection rate and speed of marker detectors
+on the same fixed-seed renders, robosight against OpenCV (and AprilTag 3 when installed).
+
+Every method's corners go through the same pose solver (:func:`solve_marker_pose`, IPPE), so the table
+compares detectors, not solvers. Times are per 640x480 frame, detection (and refinement) only.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight import __version__
+from robosight.bench.scenes import bench_camera, marker_views
+from robosight.camera import CameraModel
+from robosight.markers import MarkerDetector, get_dictionary, solve_marker_pose
+
+Detect = Callable[[NDArray[np.uint8]], tuple[NDArray, NDArray]]  # grey -> (ids (N,), corners (N,4,2))
+
+DISTANCE_BINS = ((0.3, 0.7), (0.7, 1.3), (1.3, 2.0))
+TILT_BINS = ((0.0, 30.0), (30.0, 50.0), (50.0, 70.0))
+MARKER_LENGTH_M = 0.05
+
+
+@dataclass
+class MethodRecord:
+    name: str
+    distance_m: list[float] = field(default_factory=list)
+    tilt_deg: list[float] = field(default_factory=list)
+    detected: list[bool] = field(default_factory=list)
+    radial_px: list[float] = field(default_factory=list)  # mean signed radial corner offset per detection
+    corner_sq_px: list[float] = field(default_factory=list)  # mean squared corner error per detection
+    t_err_mm: list[float] = field(default_factory=list)
+    r_err_deg: list[float] = field(default_factory=list)
+    frame_ms: list[float] = field(default_factory=list)
+    false_positives: int = 0
+
+    def arrays(self) -> dict[str, NDArray]:
+        return {k: np.asarray(getattr(self, k), float) for k in
+                ("distance_m", "tilt_deg", "detected", "radial_px", "corner_sq_px", "t_err_mm", "r_err_deg")}
+
+
+def _opencv(dictionary: str, refinement: int) -> Detect:
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = refinement
+    det = cv2.aruco.ArucoDetector(get_dictionary(dictionary), params)
+
+    def run(gray):
+        corners, ids, _ = det.detectMarkers(gray)
+        if ids is None or len(ids) == 0:
+            return np.zeros(0, int), np.zeros((0, 4, 2))
+        return ids.ravel(), np.stack([c.reshape(4, 2) for c in corners]).astype(float)
+
+    return run
+
+
+def _robosight(dictionary: str, camera: CameraModel) -> Detect:
+    det = MarkerDetector(dictionary)
+
+    def run(gray):
+        d = det(gray, camera)
+        return d.ids, d.corners
+
+    return run
+
+
+def _apriltag3(dictionary: str, shift_px: float = 0.0) -> Detect | None:
+    """pupil-apriltags (AprilTag 3), decimate 1, 1 thread. Its corners run counter-clockwise from the
+    bottom-left with (0, 0) at the top-left pixel's corner; reorder to OpenCV's TL, TR, BR, BL and,
+    with ``shift_px=-0.5``, move them to the pixel-centre convention."""
+    if not dictionary.startswith("apriltag_"):
+        return None
+    try:
+        import pupil_apriltags
+    except ImportError:
+        return None
+    family = "tag" + dictionary.split("_", 1)[1]
+    det = pupil_apriltags.Detector(families=family, quad_decimate=1.0, nthreads=1, refine_edges=True)
+
+    def run(gray):
+        found = det.detect(gray)
+        if not found:
+            return np.zeros(0, int), np.zeros((0, 4, 2))
+        ids = np.array([f.tag_id for f in found])
+        corners = np.stack([np.asarray(f.corners)[[1, 0, 3, 2]] for f in found]) + shift_px
+        return ids, corners
+
+    run.detector = det  # type: ignore[attr-defined]  # keep alive for the whole run
+    return run
+
+
+def default_methods(dictionary: str, camera: CameraModel) -> dict[str, Detect]:
+    methods: dict[str, Detect] = {
+        "robosight (edges)": _robosight(dictionary, camera),
+        "OpenCV default": _opencv(dictionary, cv2.aruco.CORNER_REFINE_NONE),
+        "OpenCV SUBPIX": _opencv(dictionary, cv2.aruco.CORNER_REFINE_SUBPIX),
+        "OpenCV APRILTAG": _opencv(dictionary, cv2.aruco.CORNER_REFINE_APRILTAG),
+    }
+    at = _apriltag3(dictionary)
+    if at is not None:
+        methods["AprilTag 3"] = at
+        methods["AprilTag 3, -0.5 px"] = _apriltag3(dictionary, -0.5)  # type: ignore[assignment]
+    return methods
+
+
+@dataclass
+class MarkerBenchReport:
+    records: dict[str, MethodRecord]
+    n_views: int
+    markers_per_view: int
+    dictionary: str
+    camera: CameraModel
+    seed: int
+    environment: dict[str, str]
+
+
+def run_marker_bench(
+    n_views: int = 120,
+    seed: int = 0,
+    dictionary: str = "apriltag_36h11",
+    methods: dict[str, Detect] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> MarkerBenchReport:
+    camera = bench_camera()
+    methods = methods or default_methods(dictionary, camera)
+    records = {name: MethodRecord(name) for name in methods}
+    views = marker_views(camera, dictionary, n_views, seed)
+    for k, view in enumerate(views):
+        gray = cv2.cvtColor(view.image, cv2.COLOR_BGR2GRAY)
+        truth = {t.marker_id: t for t in view.truth}
+        for name, detect in methods.items():
+            t0 = time.perf_counter()
+            ids, corners = detect(gray)
+            records[name].frame_ms.append(1000 * (time.perf_counter() - t0))
+            _score(records[name], ids, corners, truth, camera)
+        if progress:
+            progress(k + 1, n_views)
+    env = {
+        "robosight": __version__,
+        "opencv": cv2.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+    }
+    try:
+        import pupil_apriltags  # noqa: F401
+        from importlib.metadata import version
+
+        env["pupil-apriltags"] = version("pupil-apriltags")
+    except Exception:
+        env["pupil-apriltags"] = "not installed (pip install 'robosight[apriltag]')"
+    return MarkerBenchReport(records, n_views, 3, dictionary, camera, seed, env)
+
+
+def _score(rec: MethodRecord, ids, corners, truth, camera: CameraModel) -> None:
+    got = {}
+    for i, c in zip(np.asarray(ids).ravel(), corners):
+        if int(i) in truth:
+            got[int(i)] = np.asarray(c, float)
+        else:
+            rec.false_positives += 1
+    for mid, t in truth.items():
+        rec.distance_m.append(t.distance_m)
+        rec.tilt_deg.append(float(np.degrees(t.tilt_rad)))
+        c = got.get(mid)
+        if c is not None and np.abs(c - t.keypoints_px).max() > 10:
+            rec.false_positives += 1  # right id, wrong place
+            c = None
+        rec.detected.append(c is not None)
+        if c is None:
+            for lst in (rec.radial_px, rec.corner_sq_px, rec.t_err_mm, rec.r_err_deg):
+                lst.append(np.nan)
+            continue
+        k = t.keypoints_px
+        out = k - k.mean(axis=0)
+        out /= np.linalg.norm(out, axis=1, keepdims=True)
+        rec.radial_px.append(float(((c - k) * out).sum(axis=1).mean()))
+        rec.corner_sq_px.append(float((np.linalg.norm(c - k, axis=1) ** 2).mean()))
+        pose = solve_marker_pose(c, MARKER_LENGTH_M, camera)
+        dt, da = t.T_cam_target.distance_to(pose.T_cam_marker)
+        rec.t_err_mm.append(1000 * dt)
+        rec.r_err_deg.append(float(np.degrees(da)))
+
+
+def _f(x: float, d: int = 1) -> str:
+    return "–" if not np.isfinite(x) else f"{x:.{d}f}"
+
+
+def _pct(a: NDArray, q: float) -> float:
+    a = a[np.isfinite(a)]
+    return float(np.percentile(a, q)) if len(a) else float("nan")
+
+
+def format_report(rep: MarkerBenchReport) -> str:
+    """The benchmark as Markdown tables (summary, by distance, by tilt), with ratios to robosight."""
+    ours = rep.records[next(iter(rep.records))]
+    ours_ms = float(np.median(ours.frame_ms))
+    ours_t = _pct(ours.arrays()["t_err_mm"], 50)
+    lines = [
+        f"# Marker benchmark: {rep.n_views} renders x {rep.markers_per_view} markers ({rep.dictionary}, 50 mm), "
+        f"{rep.camera.width}x{rep.camera.height}, f {rep.camera.fx:g} px, lens distortion, 0.3–2 m, tilt 0–70°, "
+        f"noise 2–3 DN, blur 0.4–1.0 px, seed {rep.seed}",
+        "",
+        "| method | detected | false pos. | t median mm | t p90 mm | corner bias px | corner RMSE px | >10° | ms/frame | ms ratio | t-median ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, rec in rep.records.items():
+        a = rec.arrays()
+        ms = float(np.median(rec.frame_ms))
+        tmed = _pct(a["t_err_mm"], 50)
+        lines.append(
+            f"| {name} | {100 * a['detected'].mean():.1f} % | {rec.false_positives} | {_f(tmed, 2)} | "
+            f"{_f(_pct(a['t_err_mm'], 90))} | {np.nanmean(a['radial_px']):+.3f} | "
+            f"{np.sqrt(np.nanmean(a['corner_sq_px'])):.3f} | {int(np.nansum(a['r_err_deg'] > 10))} | {ms:.1f} | "
+            f"{ms / ours_ms:.2f} | {tmed / ours_t:.2f} |"
+        )
+    for title, key, bins, unit in (("distance", "distance_m", DISTANCE_BINS, "m"), ("tilt", "tilt_deg", TILT_BINS, "°")):
+        head = " | ".join(f"{lo:g}–{hi:g} {unit}" for lo, hi in bins)
+        lines += ["", f"By {title}: detection rate · t median / p90 mm · corner RMSE px", "",
+                  f"| method | {head} |", "|---|" + "---|" * len(bins)]
+        for name, rec in rep.records.items():
+            a = rec.arrays()
+            cells = []
+            for lo, hi in bins:
+                m = (a[key] >= lo) & (a[key] < hi + (1e-9 if hi == bins[-1][1] else 0))
+                if not m.any():
+                    cells.append("–")
+                    continue
+                cells.append(
+                    f"{100 * a['detected'][m].mean():.1f} % · {_f(_pct(a['t_err_mm'][m], 50), 2)} / "
+                    f"{_f(_pct(a['t_err_mm'][m], 90))} · {_f(np.sqrt(np.nanmean(a['corner_sq_px'][m])), 3)}"
+                )
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", "Ratios are method / robosight (below 1: the method is faster or more accurate). "
+              "Pose for every method: robosight's IPPE on that method's corners.",
+              "", "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()), ""]
+    return "\n".join(lines)

@@ -1,0 +1,74 @@
+"""Fixed-seed benchmark renders: 5 cm markers at 0.3-2 m and 0-70 deg tilt, with noise and blur."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight.camera import CameraModel
+from robosight.geometry import Transform
+from robosight.synth import Imaging, Placement, Renderer, TargetTruth, marker_target
+from robosight.synth.scenes import cluttered_background, facing_rotation
+
+
+@dataclass(frozen=True)
+class BenchView:
+    image: NDArray[np.uint8]
+    truth: tuple[TargetTruth, ...]
+
+
+def bench_camera(width: int = 640, height: int = 480, f: float = 600.0, distortion: bool = True) -> CameraModel:
+    dist = [-0.08, 0.02, 0.0005, -0.0003, 0.0] if distortion else []
+    return CameraModel.from_intrinsics(f, f, (width - 1) / 2, (height - 1) / 2, width, height, dist)
+
+
+def random_marker_pose(rng: np.random.Generator, distance_m: float, tilt_rad: float,
+                       direction: tuple[float, float]) -> Transform:
+    """A marker at ``distance_m`` along ``direction`` (normalised image coords), tilted by ``tilt_rad``
+    about a random in-plane axis away from facing the camera, with a random in-plane spin."""
+    d = np.array([direction[0], direction[1], 1.0])
+    p = distance_m * d / np.linalg.norm(d)
+    a = rng.uniform(0, 2 * np.pi)
+    tilt = Transform.from_rvec_tvec(tilt_rad * np.array([np.cos(a), np.sin(a), 0.0]), np.zeros(3))
+    spin = Transform.from_rvec_tvec([0.0, 0.0, rng.uniform(0, 2 * np.pi)], np.zeros(3))
+    return Transform.from_rt(facing_rotation(p) @ tilt.rotation @ spin.rotation, p, "cam", "marker")
+
+
+def marker_views(
+    camera: CameraModel,
+    dictionary: str,
+    n_views: int,
+    seed: int = 0,
+    marker_length_m: float = 0.05,
+    markers_per_view: int = 3,
+    distance_range_m: tuple[float, float] = (0.3, 2.0),
+    max_tilt_deg: float = 70.0,
+) -> Iterator[BenchView]:
+    """``n_views`` renders, each with ``markers_per_view`` markers in separate image columns at
+    independent uniform distances and tilts; noise 2-3 grey levels, blur 0.4-1.0 px, gain 0.6-1.1."""
+    rng = np.random.default_rng([seed, 11])
+    renderer = Renderer(camera, 4)
+    bg = cluttered_background(camera.size, seed)
+    ids = list(range(markers_per_view))
+    targets = [marker_target(dictionary, 3 + 7 * i, marker_length_m) for i in ids]
+    half_fov = (camera.width / 2) / camera.fx
+    cols = np.linspace(-0.55, 0.55, markers_per_view) * half_fov if markers_per_view > 1 else [0.0]
+    for k in range(n_views):
+        placements = []
+        for target, x in zip(targets, cols):
+            dist = rng.uniform(*distance_range_m)
+            tilt = np.radians(rng.uniform(0.0, max_tilt_deg))
+            y = rng.uniform(-0.25, 0.25) * (camera.height / 2) / camera.fy
+            placements.append(Placement(target, random_marker_pose(rng, dist, tilt, (float(x), float(y)))))
+        imaging = Imaging(
+            gain=float(rng.uniform(0.6, 1.1)),
+            gradient=(float(rng.uniform(-0.3, 0.3)), float(rng.uniform(-0.2, 0.2))),
+            blur_sigma_px=float(rng.uniform(0.4, 1.0)),
+            noise_sigma=float(rng.uniform(2.0, 3.0)),
+            shot_noise=0.15,
+        )
+        res = renderer.render(placements, bg, imaging, np.random.default_rng([seed, k]))
+        yield BenchView(res.image, res.truth)
