@@ -136,3 +136,32 @@ def test_detector_rejects_unknown_refinement_and_bad_images():
         MarkerDetector("6x6_250", "magic")  # type: ignore[arg-type]
     with pytest.raises(InputError):
         MarkerDetector()(np.zeros((4, 4, 4, 4), np.uint8))
+
+
+def test_custom_dictionary_file_is_read_with_error_correction(tmp_path):
+    """Dictionaries not predefined in OpenCV (e.g. the one of OpenCV's tutorial grid board) load from
+    OpenCV's dictionary file format, with the correctable bits derived from the codes' spacing."""
+    import cv2
+
+    d = cv2.aruco.extendDictionary(12, 5, cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_5X5_50), 7)
+    path = tmp_path / "custom.yml"
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    d.writeDictionary(fs)
+    fs.release()
+    loaded = get_dictionary(str(path))
+    assert loaded.markerSize == 5 and len(loaded.bytesList) == 12
+    assert loaded.maxCorrectionBits >= 1
+    T = _marker_pose(0.4, 20, 30, 40)
+    res = _render(PINHOLE, [Placement(marker_target(str(path), 9, 0.05), T)], Imaging(blur_sigma_px=0.6, noise_sigma=2.0))
+    found = MarkerDetector(str(path))(res.image, PINHOLE)
+    assert found.ids.tolist() == [9]
+    assert np.abs(found.corners[0] - res.truth[0].keypoints_px).max() < 0.5
+    with pytest.raises(InputError):
+        get_dictionary(str(tmp_path / "missing.yml"))
+
+
+def test_detector_rejects_empty_and_non_uint8_images():
+    det = MarkerDetector()
+    for bad in (np.zeros((0, 0), np.uint8), np.zeros((10, 10), np.float32), np.zeros((10, 10, 2), np.uint8)):
+        with pytest.raises(InputError):
+            det(bad)

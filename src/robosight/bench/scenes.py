@@ -72,3 +72,27 @@ def marker_views(
         )
         res = renderer.render(placements, bg, imaging, np.random.default_rng([seed, k]))
         yield BenchView(res.image, res.truth)
+
+
+def tracking_scene(n_frames: int = 150, fps: float = 30.0, seed: int = 0):
+    """A 1280x720 video of 10 markers (6x6_250, 5 cm) moving at 0.4-1.2 m, for the tracking-mode bench."""
+    from robosight.synth.scenes import MarkerMotion, MarkerScene
+
+    camera = CameraModel.from_intrinsics(900.0, 900.0, 639.5, 359.5, 1280, 720, [-0.06, 0.015, 0.0, 0.0, 0.0])
+    rng = np.random.default_rng([seed, 3])
+    markers = []
+    xs = np.linspace(-0.5, 0.5, 5)
+    ys = (-0.2, 0.2)
+    for k in range(10):
+        d = (float(xs[k % 5]), float(ys[k // 5]))
+        motion = MarkerMotion(
+            direction=d, distance_range_m=(0.4, 1.2), distance_period_s=float(rng.uniform(4, 8)),
+            distance_phase=float(rng.uniform(0, 2 * np.pi)), tilt_max_rad=np.radians(50.0),
+            tilt_period_s=float(rng.uniform(3, 6)), tilt_phase=float(rng.uniform(0, 2 * np.pi)),
+            tilt_axis_rate=float(rng.uniform(-0.5, 0.5)), spin_rate=float(rng.uniform(-0.6, 0.6)),
+            spin_phase=float(rng.uniform(0, 2 * np.pi)), wobble=0.03, wobble_period_s=float(rng.uniform(4, 7)),
+        )
+        markers.append((marker_target("6x6_250", 10 + k, 0.05), motion))
+    scene = MarkerScene(camera=camera, dictionary="6x6_250", marker_length_m=0.05, markers=markers, fps=fps,
+                        n_frames=n_frames, seed=seed, occluder=None)
+    return scene

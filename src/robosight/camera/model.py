@@ -233,6 +233,35 @@ class CameraModel:
             self._maps["normalized_grid"] = grid
         return grid
 
+    def normalize_fast(self, uv: ArrayLike) -> NDArray[np.float64]:
+        """:meth:`normalize` by bilinear lookup in :meth:`normalized_grid` (exact at pixel centres; for
+        the mild-to-moderate distortion of real lenses the interpolation error is far below 1e-4 px).
+        Much faster for many points; points outside the image fall back to :meth:`normalize`."""
+        q = _points2(uv)
+        if not self.has_distortion:
+            y = (q[:, 1] - self.cy) / self.fy
+            return np.column_stack([(q[:, 0] - self.cx - self.K[0, 1] * y) / self.fx, y])
+        grid = self.normalized_grid()
+        inside = (q[:, 0] >= 0) & (q[:, 0] < self.width - 1) & (q[:, 1] >= 0) & (q[:, 1] < self.height - 1)
+        out = np.empty((len(q), 2))
+        if inside.any():
+            out[inside] = _bilinear(grid, q[inside])
+        if (~inside).any():
+            out[~inside] = self.normalize(q[~inside])
+        return out
+
+
+def _bilinear(grid: NDArray, uv: NDArray[np.float64]) -> NDArray[np.float64]:
+    u, v = uv[:, 0], uv[:, 1]
+    iu = np.floor(u).astype(np.intp)
+    iv = np.floor(v).astype(np.intp)
+    fu = (u - iu)[:, None]
+    fv = (v - iv)[:, None]
+    g = grid  # gather first, then widen: never convert the whole table
+    top = g[iv, iu].astype(np.float64) * (1 - fu) + g[iv, iu + 1].astype(np.float64) * fu
+    bottom = g[iv + 1, iu].astype(np.float64) * (1 - fu) + g[iv + 1, iu + 1].astype(np.float64) * fu
+    return top * (1 - fv) + bottom * fv
+
 
 def _points(points: ArrayLike, dim: int, what: str) -> NDArray[np.float64]:
     """``points`` as an (N, dim) float64 array; a single (dim,) point becomes (1, dim)."""

@@ -47,7 +47,7 @@ def decode_candidates(
     gy, gx = np.meshgrid(s, s, indexing="ij")
     unit = np.stack([gx.ravel(), gy.ravel(), np.ones(gx.size)], axis=0)  # homogeneous, cell units
     square = np.array([[0, 0], [cells, 0], [cells, cells], [0, cells]], np.float64)
-    img = gray.astype(np.float32)
+    img = np.ascontiguousarray(gray)
     ids, out = [], []
     n = cells + 2
     for quad in refined:
@@ -55,7 +55,7 @@ def decode_candidates(
         p = H @ unit
         uv = (p[:2] / p[2]).astype(np.float32)
         vals = cv2.remap(img, uv[0].reshape(1, -1), uv[1].reshape(1, -1), cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REPLICATE).reshape(n, 3, n, 3).mean(axis=(1, 3))
+                         borderMode=cv2.BORDER_REPLICATE).astype(np.float32).reshape(n, 3, n, 3).mean(axis=(1, 3))
         ring = np.concatenate([vals[0, :], vals[-1, :], vals[1:-1, 0], vals[1:-1, -1]])
         inner = vals[1:-1, 1:-1]  # the marker: border + bits
         border = np.concatenate([inner[0, :], inner[-1, :], inner[1:-1, 0], inner[1:-1, -1]])

@@ -94,35 +94,47 @@ class MarkerDetector:
         self._dictionary = get_dictionary(dictionary)
         self._cells = self._dictionary.markerSize + 2
         self.second_chance = True
-        self._detector = cv2.aruco.ArucoDetector(get_dictionary(dictionary), params)
+        self._params = params
+        self._detector = cv2.aruco.ArucoDetector(self._dictionary, params)
+        self._roi_params = cv2.aruco.DetectorParameters()
+        for name in dir(params):
+            if not name.startswith("_") and not callable(getattr(params, name)):
+                setattr(self._roi_params, name, getattr(params, name))
+        self._roi_rate = -1.0
+        self._roi_detector = cv2.aruco.ArucoDetector(self._dictionary, self._roi_params)
 
     def __call__(
         self,
         image: NDArray[np.uint8],
         camera: CameraModel | None = None,
         rois: Sequence[tuple[int, int, int, int]] | None = None,
+        second_chance: bool | None = None,
     ) -> MarkerDetections:
         """Detect markers in ``image`` ((H, W) grey or (H, W, 3) BGR, ``uint8``).
 
         ``camera`` (optional) lets the edge refinement fit sides in the undistorted image. ``rois``:
         search only these pixel boxes ``(x0, y0, x1, y1)`` (used by :class:`MarkerTracker`); corners are
-        always refined on the full image. Raises :class:`InputError` on an empty or non-``uint8`` image.
+        always refined on the full image. ``second_chance`` overrides :attr:`second_chance` for this call.
+        Raises :class:`InputError` on an empty or non-``uint8`` image.
         """
         gray = to_gray(image)
         if rois is None:
             ids, quads, rejected = self._candidates(gray)
         else:
-            parts = [self._candidates(gray[y0:y1, x0:x1], (x0, y0)) for x0, y0, x1, y1 in _clip_rois(rois, gray.shape)]
-            if not parts:
+            boxes = _clip_rois(rois, gray.shape)
+            if not boxes:
                 return MarkerDetections.empty()
-            ids = np.concatenate([p[0] for p in parts])
-            quads = np.concatenate([p[1] for p in parts])
-            rejected = np.concatenate([p[2] for p in parts])
+            # One OpenCV call on a mosaic of the boxes: its per-call cost dominates for small crops.
+            mosaic, tiles = _mosaic(gray, boxes)
+            min_perimeter = self._params.minMarkerPerimeterRate * max(gray.shape)
+            ids, quads, rejected = self._candidates(mosaic, (0, 0), min_perimeter)
+            ids, quads = _from_mosaic(ids, quads, tiles)
+            _, rejected = _from_mosaic(np.zeros(len(rejected), np.int32), rejected, tiles)
             ids, quads = _dedupe(ids, quads)
         if self.corner_refinement != "edges":
             return MarkerDetections(ids, quads)
         n = len(ids)
-        if not self.second_chance:
+        if not (self.second_chance if second_chance is None else second_chance):
             rejected = rejected[:0]
         allq = np.concatenate([quads, rejected])
         if len(allq) == 0:
@@ -136,10 +148,21 @@ class MarkerDetector:
         return MarkerDetections(ids, refined[: len(ids)])
 
     def _candidates(
-        self, gray: NDArray[Any], offset: tuple[int, int] = (0, 0)
+        self, gray: NDArray[Any], offset: tuple[int, int] = (0, 0), min_perimeter_px: float | None = None
     ) -> tuple[NDArray[np.int32], NDArray[np.float64], NDArray[np.float64]]:
-        """OpenCV's accepted (ids, quads) and rejected quads, in full-image pixels."""
-        corners, ids, rejected = self._detector.detectMarkers(gray)
+        """OpenCV's accepted (ids, quads) and rejected quads, in full-image pixels.
+
+        ``min_perimeter_px``: for a crop, the smallest marker perimeter of the full frame (OpenCV's limit
+        is relative to the image it is given, which would admit tiny noise candidates in a crop)."""
+        detector = self._detector
+        if min_perimeter_px is not None:
+            rate = min(min_perimeter_px / max(gray.shape), 1.0)
+            if rate != self._roi_rate:
+                self._roi_params.minMarkerPerimeterRate = rate
+                self._roi_detector.setDetectorParameters(self._roi_params)
+                self._roi_rate = rate
+            detector = self._roi_detector
+        corners, ids, rejected = detector.detectMarkers(gray)
         n = 0 if ids is None else len(ids)
         off = np.asarray(offset, np.float64)
         quads = np.stack([c.reshape(4, 2) for c in corners]).astype(np.float64) + off if n else np.zeros((0, 4, 2))
@@ -171,6 +194,49 @@ def _clip_rois(rois, shape) -> list[tuple[int, int, int, int]]:
         if x1 - x0 >= 8 and y1 - y0 >= 8:
             out.append((x0, y0, x1, y1))
     return out
+
+
+_TILE_GAP = 6
+
+
+def _mosaic(gray: NDArray[Any], boxes: list[tuple[int, int, int, int]]):
+    """Pack the boxes' pixels into one image (shelf packing, mid-grey gaps). Returns the mosaic and the
+    tiles as rows (mosaic x, mosaic y, image x0, image y0, width, height)."""
+    sizes = [(x1 - x0, y1 - y0) for x0, y0, x1, y1 in boxes]
+    area = sum(w * h for w, h in sizes)
+    width = max(max(w for w, _ in sizes), int(np.sqrt(area) * 1.3)) + 2 * _TILE_GAP
+    order = sorted(range(len(boxes)), key=lambda k: -sizes[k][1])
+    tiles = []
+    x = y = _TILE_GAP
+    shelf = 0
+    for k in order:
+        w, h = sizes[k]
+        if x + w + _TILE_GAP > width:
+            x, y = _TILE_GAP, y + shelf + _TILE_GAP
+            shelf = 0
+        tiles.append((x, y, boxes[k][0], boxes[k][1], w, h))
+        x += w + _TILE_GAP
+        shelf = max(shelf, h)
+    height = y + shelf + _TILE_GAP
+    mosaic = np.full((height, width), 128, np.uint8)
+    for mx, my, x0, y0, w, h in tiles:
+        mosaic[my : my + h, mx : mx + w] = gray[y0 : y0 + h, x0 : x0 + w]
+    return mosaic, np.array(tiles, np.float64)
+
+
+def _from_mosaic(ids: NDArray[np.int32], quads: NDArray[np.float64], tiles: NDArray[np.float64]):
+    """Map quads found in the mosaic back to image pixels; drop any that is not inside one tile."""
+    if len(quads) == 0:
+        return ids, quads
+    lo = quads.min(axis=1)
+    hi = quads.max(axis=1)
+    inside = ((lo[:, None, 0] >= tiles[None, :, 0]) & (lo[:, None, 1] >= tiles[None, :, 1])
+              & (hi[:, None, 0] <= tiles[None, :, 0] + tiles[None, :, 4] - 1)
+              & (hi[:, None, 1] <= tiles[None, :, 1] + tiles[None, :, 5] - 1))
+    ok = inside.any(axis=1)
+    t = tiles[inside.argmax(axis=1)]
+    shift = (t[:, 2:4] - t[:, 0:2])[:, None, :]
+    return ids[ok], (quads + shift)[ok]
 
 
 def _dedupe(ids: NDArray[np.int32], quads: NDArray[np.float64]) -> tuple[NDArray[np.int32], NDArray[np.float64]]:

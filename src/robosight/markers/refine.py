@@ -42,7 +42,7 @@ def refine_corners_edges(
     c = np.asarray(corners_px, dtype=np.float64).reshape(-1, 4, 2)
     if len(c) == 0:
         return c.copy()
-    img = gray.astype(np.float32)
+    img = np.ascontiguousarray(gray)  # uint8: remap's 8-bit rounding is far below sensor noise
     out = c.copy()
     cur = _offset_sides(c, initial_offset_px) if initial_offset_px else c.copy()
     ok = np.ones(len(c), dtype=bool)
@@ -82,7 +82,7 @@ def _one_pass(img, c, camera, cells_per_side):
     # remap wants maps under 32767 in each dimension: one row per side, its samples along the columns.
     flat = pts.reshape(n * 4, -1, 2).astype(np.float32)
     vals = cv2.remap(img, flat[..., 0], flat[..., 1], cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_REPLICATE).reshape(pts.shape[:-1])
+                     borderMode=cv2.BORDER_REPLICATE).reshape(pts.shape[:-1]).astype(np.float32)
     d = np.diff(vals, axis=-1)  # derivative outward, (N,4,A,K-1)
     w = np.clip(d, 0.0, None)
     w = w * w
@@ -95,7 +95,8 @@ def _one_pass(img, c, camera, cells_per_side):
     edge_pts = base + np.nan_to_num(shift)[..., None] * normal[:, :, None, :]
     # Straight lines live in the undistorted image; fit there.
     if camera is not None:
-        ideal = camera.undistort_points(edge_pts.reshape(-1, 2)).reshape(edge_pts.shape)
+        xy = camera.normalize_fast(edge_pts.reshape(-1, 2))
+        ideal = (xy @ camera.K[:2, :2].T + camera.K[:2, 2]).reshape(edge_pts.shape)
     else:
         ideal = edge_pts
     wts = good.astype(np.float64) * np.nan_to_num(np.sqrt(wsum))
