@@ -11,6 +11,7 @@ import platform
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -21,7 +22,7 @@ from robosight.bench.scenes import bench_camera, marker_views
 from robosight.camera import CameraModel
 from robosight.markers import MarkerDetector, get_dictionary, solve_marker_pose
 
-Detect = Callable[[NDArray[np.uint8]], tuple[NDArray, NDArray]]  # grey -> (ids (N,), corners (N,4,2))
+Detect = Callable[[NDArray[Any]], tuple[NDArray, NDArray]]  # grey -> (ids (N,), corners (N,4,2))
 
 DISTANCE_BINS = ((0.3, 0.7), (0.7, 1.3), (1.3, 2.0))
 TILT_BINS = ((0.0, 30.0), (30.0, 50.0), (50.0, 70.0))

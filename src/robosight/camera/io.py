@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 from robosight.camera.model import CameraModel
 from robosight.errors import CameraFileError, InputError, ParameterError
+from robosight.yamlio import Yaml12SafeLoader
 
 CameraFileFlavour = Literal["opencv", "ros", "json"]
 
@@ -243,7 +244,7 @@ def _parse(path: Path, text: str) -> dict[str, Any]:
             raise CameraFileError(path, None, f"not valid JSON: {exc}") from None
     else:
         try:
-            data = yaml.load(text, Loader=_Yaml12FloatLoader)  # noqa: S506 - a SafeLoader subclass
+            data = yaml.load(text, Loader=Yaml12SafeLoader)  # noqa: S506 - a SafeLoader subclass
         except yaml.YAMLError as exc:
             raise CameraFileError(path, None, f"not valid YAML: {_yaml_error_detail(exc)}") from None
     if not isinstance(data, dict):
@@ -310,19 +311,6 @@ def _one_line(msg: str) -> str:
     return " ".join(msg.split())
 
 
-class _Yaml12FloatLoader(yaml.SafeLoader):
-    """SafeLoader that also reads ``1e-05`` as a float.
-
-    PyYAML implements YAML 1.1, where a float needs a dot; C++ writers (yaml-cpp in ROS) emit
-    ``1e-05``, which plain ``safe_load`` would return as a string.
-    """
-
-
-_Yaml12FloatLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?[0-9]+(?:\.[0-9]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"),
-)
 
 
 # ----- reading: dict -> CameraModel ------------------------------------------------------------------

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -220,5 +221,7 @@ class Transform:
     def __repr__(self) -> str:
         name = f"T_{self.to_frame or '?'}_{self.from_frame or '?'}"
         t = np.round(self.translation, 4).tolist()
-        rpy = np.round(np.degrees(self.as_rpy()), 2).tolist()
+        with warnings.catch_warnings():  # a repr must not warn about gimbal lock
+            warnings.simplefilter("ignore", UserWarning)
+            rpy = np.round(np.degrees(self.as_rpy()), 2).tolist()
         return f"Transform({name}, xyz_m={t}, rpy_deg={rpy})"

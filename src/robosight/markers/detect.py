@@ -172,7 +172,7 @@ class MarkerDetector:
         return found, quads, rej
 
 
-def to_gray(image: NDArray[Any]) -> NDArray[np.uint8]:
+def to_gray(image: NDArray[Any]) -> NDArray[Any]:
     """A ``uint8`` grey view or copy of ``image``; :class:`InputError` on anything else."""
     img = np.asarray(image)
     if img.dtype != np.uint8:
