@@ -103,6 +103,163 @@ def demo(
         raise typer.Exit(EXIT_INTERRUPTED)
 
 
+markers_app = typer.Typer(help="Fiducial markers: detect and estimate poses, generate printable sheets.",
+                           no_args_is_help=True)
+bench_app = typer.Typer(help="Benchmarks: our figures against named baselines, measured in the same run.",
+                        no_args_is_help=True)
+app.add_typer(markers_app, name="markers")
+app.add_typer(bench_app, name="bench")
+
+
+@markers_app.command("detect")
+def markers_detect(
+    source: Annotated[Path, typer.Argument(help="An image, a folder of images, or a video file.")],
+    camera: Annotated[Path, typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON).")],
+    length_mm: Annotated[float, typer.Option("--length-mm", help="Marker side (black square), millimetres.")],
+    dictionary: Annotated[str, typer.Option("--dict", help="Dictionary name, e.g. 6x6_250, apriltag_36h11, or a .yml file.")] = "6x6_250",
+    out: Annotated[Path, typer.Option("--out", help="Output folder (annotated images or video, poses.jsonl).")] = Path("robosight-markers"),
+    video_mode: Annotated[bool, typer.Option("--video-mode/--no-video-mode", help="For videos: ROI tracking and temporal disambiguation.")] = True,
+    smooth: Annotated[bool, typer.Option("--smooth/--no-smooth", help="For videos: SE(3) smoothing of each marker's pose.")] = False,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+) -> None:
+    """Detect markers and their 6-DoF poses (T_cam_marker) in images or a video."""
+    from collections import Counter
+
+    from robosight.camera import load_camera
+    from robosight.errors import InputError
+    from robosight.io import ImageFolderSource, JsonlSink, VideoSink, VideoSource
+    from robosight.io.sinks import ImageFolderSink
+    from robosight.markers import MarkerDetector
+    from robosight.markers.stage import MarkerPoseStage
+    from robosight.pipeline import run_pipeline
+    from robosight.viz import annotate_markers
+
+    if not length_mm > 0:
+        raise InputError(f"--length-mm must be a positive length in millimetres, got {length_mm}")
+    length_m = length_mm / 1000.0
+    if not source.exists():
+        raise InputError(f"input not found: {source}")
+    cam = _load_camera_for(camera, source)
+    is_video = source.is_file() and source.suffix.lower() in {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v"}
+    src: object
+    if source.is_dir():
+        src = ImageFolderSource(source, camera=cam)
+    elif is_video:
+        src = VideoSource(source, camera=cam)
+    else:
+        src = ImageFolderSource.from_files([source], camera=cam)
+    stage = MarkerPoseStage(MarkerDetector(dictionary), length_m, cam, video=is_video and video_mode,
+                            smooth=is_video and smooth)
+
+    def annotate(f, r):
+        return annotate_markers(f, r, length_m)
+
+    counts: Counter = Counter()
+
+    class _Count:
+        def write(self, frame, result):
+            counts.update(p.marker_id for p in result.marker_poses)
+
+        def close(self):
+            pass
+
+    image_sink = (VideoSink(out / f"{source.stem}_markers.mp4", getattr(src, "fps", 0) or 30.0, annotate)
+                  if is_video else ImageFolderSink(out, annotate, suffix="_markers.png"))
+    header = {"dictionary": dictionary, "marker_length_m": length_m, "camera_file": str(camera)}
+    stats = run_pipeline(src, [stage], [JsonlSink(out / "poses.jsonl", header=header), image_sink, _Count()],  # type: ignore[arg-type]
+                         progress=progress, description="markers")
+    ids = ", ".join(f"{k}×{v}" for k, v in sorted(counts.items())) or "none"
+    typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
+               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); markers {ids}")
+    typer.echo(f"wrote {out / 'poses.jsonl'} and annotated {'video' if is_video else 'images'} in {out}")
+    if stats.interrupted:
+        raise typer.Exit(EXIT_INTERRUPTED)
+
+
+def _load_camera_for(camera: Path, source: Path):
+    """Load the camera file; if it records no image size (OpenCV's sample files don't), take the size
+    of the input's first frame."""
+    import cv2
+
+    from robosight.camera import load_camera
+    from robosight.errors import CameraFileError
+
+    try:
+        return load_camera(camera)
+    except CameraFileError as exc:
+        if exc.field not in ("image_width", "image_height"):
+            raise
+    first = source
+    if source.is_dir():
+        from robosight.io.sources import IMAGE_SUFFIXES
+
+        files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        first = files[0] if files else source
+    cap = cv2.VideoCapture(str(first))
+    ok, img = cap.read()
+    cap.release()
+    if not ok or img is None:
+        img = cv2.imread(str(first))
+    if img is None:
+        return load_camera(camera)  # re-raise the original, clear error
+    return load_camera(camera, image_size=(img.shape[1], img.shape[0]))
+
+
+@markers_app.command("generate")
+def markers_generate(
+    out: Annotated[Path, typer.Option("--out", help="Output file: .pdf, .svg or .png (the suffix picks the format).")],
+    dictionary: Annotated[str, typer.Option("--dict", help="Dictionary name, e.g. 6x6_250.")] = "6x6_250",
+    ids: Annotated[str, typer.Option("--ids", help="Marker ids, e.g. 0-19,25.")] = "0",
+    length_mm: Annotated[float, typer.Option("--length-mm", help="Marker side (black square), millimetres.")] = 50.0,
+    page: Annotated[str, typer.Option("--page", help="A4, A3, A5, letter, legal, or WxH in mm (e.g. 300x200).")] = "A4",
+    layout: Annotated[str, typer.Option("--layout", help="sheet, grid, charuco or cube.")] = "sheet",
+    dpi: Annotated[float, typer.Option("--dpi", help="Resolution of PNG output.")] = 300.0,
+    cols: Annotated[Optional[int], typer.Option("--cols", help="grid: markers across; charuco: squares across.")] = None,
+    rows: Annotated[Optional[int], typer.Option("--rows", help="grid: markers down; charuco: squares down.")] = None,
+    separation_mm: Annotated[Optional[float], typer.Option("--separation-mm", help="grid: gap between markers.")] = None,
+    square_mm: Annotated[Optional[float], typer.Option("--square-mm", help="charuco: chessboard square side.")] = None,
+    cube_mm: Annotated[Optional[float], typer.Option("--cube-mm", help="cube: edge length of the cube.")] = None,
+) -> None:
+    """Write printable markers at exact physical size (print at 100 %)."""
+    from robosight.errors import InputError
+    from robosight.markers.generate import generate
+
+    page_spec: object = page
+    if "x" in page.lower() and page.lower() not in ("a4", "a3", "a5", "letter", "legal"):
+        try:
+            w, h = (float(v) for v in page.lower().split("x"))
+        except ValueError:
+            raise InputError(f"--page '{page}' is neither a page name nor WxH in millimetres") from None
+        page_spec = (w, h)
+    extra = {k: v for k, v in dict(cols=cols, rows=rows, separation_mm=separation_mm, square_mm=square_mm,
+                                   cube_mm=cube_mm).items() if v is not None}
+    paths = generate(dictionary, ids, length_mm, out, page=page_spec, dpi=dpi, layout=layout, **extra)  # type: ignore[arg-type]
+    typer.echo("wrote " + ", ".join(str(p) for p in paths))
+
+
+@bench_app.command("markers")
+def bench_markers(
+    views: Annotated[int, typer.Option("--views", help="Renders (3 markers each).")] = 120,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the renders.")] = 0,
+    dictionary: Annotated[str, typer.Option("--dict", help="Dictionary of the rendered markers.")] = "apriltag_36h11",
+    tracking: Annotated[bool, typer.Option("--tracking/--no-tracking", help="Also run the tracking-mode video bench.")] = True,
+    tracking_frames: Annotated[int, typer.Option("--tracking-frames", help="Frames of the tracking bench.")] = 150,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+) -> None:
+    """Marker corner/pose accuracy, detection rate and speed vs OpenCV (and AprilTag 3 if installed)."""
+    from robosight.bench.markers import format_report, format_tracking_report, run_marker_bench, run_tracking_bench
+    from robosight.errors import InputError
+
+    if views < 1 or tracking_frames < 1:
+        raise InputError("--views and --tracking-frames must be >= 1")
+    text = format_report(run_marker_bench(n_views=views, seed=seed, dictionary=dictionary))
+    if tracking:
+        text += "\n" + format_tracking_report(run_tracking_bench(n_frames=tracking_frames, seed=seed))
+    typer.echo(text)
+    if out is not None:
+        out.write_text(text, encoding="utf-8")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, turning library errors into one line on stderr and exit code 2."""
     try:

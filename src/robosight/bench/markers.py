@@ -193,6 +193,12 @@ def _f(x: float, d: int = 1) -> str:
     return "–" if not np.isfinite(x) else f"{x:.{d}f}"
 
 
+def _nanmean(a: NDArray) -> float:
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if len(a) else float("nan")
+
+
 def _pct(a: NDArray, q: float) -> float:
     a = a[np.isfinite(a)]
     return float(np.percentile(a, q)) if len(a) else float("nan")
@@ -217,8 +223,8 @@ def format_report(rep: MarkerBenchReport) -> str:
         tmed = _pct(a["t_err_mm"], 50)
         lines.append(
             f"| {name} | {100 * a['detected'].mean():.1f} % | {rec.false_positives} | {_f(tmed, 2)} | "
-            f"{_f(_pct(a['t_err_mm'], 90))} | {np.nanmean(a['radial_px']):+.3f} | "
-            f"{np.sqrt(np.nanmean(a['corner_sq_px'])):.3f} | {int(np.nansum(a['r_err_deg'] > 10))} | {ms:.1f} | "
+            f"{_f(_pct(a['t_err_mm'], 90))} | {_nanmean(a['radial_px']):+.3f} | "
+            f"{np.sqrt(_nanmean(a['corner_sq_px'])):.3f} | {int(np.nansum(a['r_err_deg'] > 10))} | {ms:.1f} | "
             f"{ms / ours_ms:.2f} | {tmed / ours_t:.2f} |"
         )
     for title, key, bins, unit in (("distance", "distance_m", DISTANCE_BINS, "m"), ("tilt", "tilt_deg", TILT_BINS, "°")):
@@ -235,10 +241,70 @@ def format_report(rep: MarkerBenchReport) -> str:
                     continue
                 cells.append(
                     f"{100 * a['detected'][m].mean():.1f} % · {_f(_pct(a['t_err_mm'][m], 50), 2)} / "
-                    f"{_f(_pct(a['t_err_mm'][m], 90))} · {_f(np.sqrt(np.nanmean(a['corner_sq_px'][m])), 3)}"
+                    f"{_f(_pct(a['t_err_mm'][m], 90))} · {_f(np.sqrt(_nanmean(a['corner_sq_px'][m])), 3)}"
                 )
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += ["", "Ratios are method / robosight (below 1: the method is faster or more accurate). "
               "Pose for every method: robosight's IPPE on that method's corners.",
               "", "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()), ""]
     return "\n".join(lines)
+
+
+@dataclass
+class TrackingBenchReport:
+    n_frames: int
+    full_ms: list[float]
+    tracking_ms: list[float]
+    full_detections: int
+    tracking_detections: int
+    missed: int
+    full_frames: int
+    roi_frames: int
+    environment: dict[str, str]
+
+
+def run_tracking_bench(n_frames: int = 150, seed: int = 0, full_frame_every: int = 10,
+                       progress: Callable[[int, int], None] | None = None) -> TrackingBenchReport:
+    """Full-frame detection vs :class:`MarkerTracker` on the same 1280x720 video of 10 moving markers."""
+    from robosight.bench.scenes import tracking_scene
+    from robosight.markers import MarkerTracker
+
+    scene = tracking_scene(n_frames, seed=seed)
+    full = MarkerDetector(scene.dictionary)
+    tracker = MarkerTracker(MarkerDetector(scene.dictionary), full_frame_every=full_frame_every)
+    full_ms, trk_ms = [], []
+    nf = nt = missed = 0
+    for i in range(n_frames):
+        gray = cv2.cvtColor(scene.frame(i)[1].image, cv2.COLOR_BGR2GRAY)
+        t0 = time.perf_counter()
+        a = full(gray, scene.camera)
+        t1 = time.perf_counter()
+        b = tracker(gray, scene.camera)
+        t2 = time.perf_counter()
+        full_ms.append(1000 * (t1 - t0))
+        trk_ms.append(1000 * (t2 - t1))
+        nf += len(a)
+        nt += len(b)
+        missed += len(set(a.ids.tolist()) - set(b.ids.tolist()))
+        if progress:
+            progress(i + 1, n_frames)
+    env = {"opencv": cv2.__version__, "numpy": np.__version__, "machine": platform.machine()}
+    return TrackingBenchReport(n_frames, full_ms, trk_ms, nf, nt, missed, tracker.full_frames, tracker.roi_frames, env)
+
+
+def format_tracking_report(rep: TrackingBenchReport) -> str:
+    f, t = float(np.mean(rep.full_ms)), float(np.mean(rep.tracking_ms))
+    fm, tm = float(np.median(rep.full_ms)), float(np.median(rep.tracking_ms))
+    return "\n".join([
+        f"# Tracking mode: {rep.n_frames} frames 1280x720, 10 markers (6x6_250, 50 mm) at 0.4–1.2 m",
+        "",
+        "| mode | mean ms/frame | median ms/frame | detections | missed vs full | full-frame searches |",
+        "|---|---|---|---|---|---|",
+        f"| full frame every frame (baseline) | {f:.1f} | {fm:.1f} | {rep.full_detections} | – | {rep.n_frames} |",
+        f"| MarkerTracker | {t:.1f} | {tm:.1f} | {rep.tracking_detections} | {rep.missed} | {rep.full_frames} |",
+        "",
+        f"Speed-up (mean): {f / t:.2f}x; (median): {fm / tm:.2f}x. ROI-only frames: {rep.roi_frames}.",
+        "",
+        "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()),
+        "",
+    ])

@@ -1,10 +1,11 @@
 """Sources (video file, image folder, camera, synthetic scene) and sinks (JSONL, video)."""
 
-from robosight.io.sinks import JsonlSink, VideoSink, pose_record
+from robosight.io.sinks import ImageFolderSink, JsonlSink, VideoSink, pose_record
 from robosight.io.sources import CameraSource, ImageFolderSource, SyntheticSource, VideoSource
 
 __all__ = [
     "CameraSource",
+    "ImageFolderSink",
     "ImageFolderSource",
     "JsonlSink",
     "SyntheticSource",

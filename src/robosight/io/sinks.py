@@ -115,3 +115,32 @@ class VideoSink:
         if self._writer is not None:
             self._writer.release()
             self._writer = None
+
+
+class ImageFolderSink:
+    """Writes each frame (optionally annotated) as an image named after its source file (or index)."""
+
+    def __init__(
+        self,
+        folder: str | Path,
+        annotate: Callable[[Frame, Result], NDArray[np.uint8]] | None = None,
+        suffix: str = ".png",
+    ) -> None:
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._annotate = annotate
+        self._suffix = suffix
+        self.count = 0
+
+    def write(self, frame: Frame, result: Result) -> None:
+        if frame.image is None:
+            return
+        image = self._annotate(frame, result) if self._annotate else frame.image
+        stem = Path(frame.source).stem if frame.source else f"frame_{frame.index:06d}"
+        path = self.folder / f"{stem}{self._suffix}"
+        if not cv2.imwrite(str(path), image):
+            raise InputError(f"cannot write image {path}")
+        self.count += 1
+
+    def close(self) -> None:
+        pass

@@ -124,14 +124,28 @@ class ImageFolderSource:
         d = Path(folder)
         if not d.is_dir():
             raise InputError(f"image folder not found: {d}")
-        self.paths = sorted(p for p in d.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-        if not self.paths:
-            raise InputError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in {d}")
+        self._init(sorted(p for p in d.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES), fps, camera, str(d))
+
+    def _init(self, paths: list[Path], fps: float, camera: CameraModel | None, name: str) -> None:
+        if not paths:
+            raise InputError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in {name}")
         if not fps > 0:
             raise InputError("fps must be positive")
+        self.paths = paths
         self.fps = float(fps)
         self.camera = camera
-        self.name = str(d)
+        self.name = name
+
+    @classmethod
+    def from_files(cls, files: list[str | Path], fps: float = 1.0, camera: CameraModel | None = None) -> ImageFolderSource:
+        """A source over the given image files, in the order given."""
+        paths = [Path(f) for f in files]
+        for p in paths:
+            if not p.is_file():
+                raise InputError(f"image file not found: {p}")
+        src = cls.__new__(cls)
+        src._init(paths, fps, camera, ", ".join(str(p) for p in paths))
+        return src
 
     def __len__(self) -> int:
         return len(self.paths)

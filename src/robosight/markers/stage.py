@@ -5,27 +5,41 @@ from __future__ import annotations
 from robosight.camera import CameraModel
 from robosight.errors import FrameError, InputError
 from robosight.frames import Frame, Result
+from robosight.markers.ambiguity import AmbiguityResolver
 from robosight.markers.detect import MarkerDetector
+from robosight.markers.filter import PoseFilterBank
 from robosight.markers.pose import solve_marker_poses
+from robosight.markers.tracking import MarkerTracker
 
 
 class MarkerPoseStage:
     """Fills ``result.markers`` and ``result.marker_poses`` (``T_cam_marker`` per detected marker).
 
     ``marker_length_m`` (the black square's side, metres) is required. The camera comes from the frame,
-    or from ``camera`` when given (which wins).
+    or from ``camera`` when given (which wins). ``video=True`` (one stream, frames in order): search
+    predicted regions first (:class:`MarkerTracker`) and resolve the two-fold pose ambiguity over time
+    (:class:`AmbiguityResolver`). ``smooth=True`` additionally smooths each marker's pose
+    (:class:`~robosight.markers.filter.PoseFilter`, no lag on steps).
     """
 
     name = "markers"
 
     def __init__(
-        self, detector: MarkerDetector, marker_length_m: float, camera: CameraModel | None = None
+        self,
+        detector: MarkerDetector,
+        marker_length_m: float,
+        camera: CameraModel | None = None,
+        video: bool = False,
+        smooth: bool = False,
     ) -> None:
         if not marker_length_m > 0:
             raise InputError(f"marker_length_m must be positive (metres), got {marker_length_m}")
         self.detector = detector
         self.marker_length_m = float(marker_length_m)
         self.camera = camera
+        self._tracker = MarkerTracker(detector) if video else None
+        self._resolver = AmbiguityResolver() if video else None
+        self._filters = PoseFilterBank() if smooth else None
 
     def __call__(self, frame: Frame, result: Result) -> None:
         camera = self.camera or frame.camera
@@ -37,5 +51,13 @@ class MarkerPoseStage:
             raise FrameError(
                 f"image is {frame.image.shape[1]}x{frame.image.shape[0]}, camera is {camera.width}x{camera.height}"
             )
-        result.markers = self.detector(frame.image, camera)
-        result.marker_poses = solve_marker_poses(result.markers, self.marker_length_m, camera)
+        find = self._tracker if self._tracker is not None else self.detector
+        result.markers = find(frame.image, camera)
+        poses = solve_marker_poses(result.markers, self.marker_length_m, camera)
+        if self._resolver is not None:
+            poses = self._resolver.update(poses, frame.index)
+        if self._filters is not None:
+            from dataclasses import replace
+
+            poses = [replace(p, T_cam_marker=self._filters.update(p.marker_id, p.T_cam_marker, frame.t)) for p in poses]
+        result.marker_poses = poses
