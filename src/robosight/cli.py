@@ -125,7 +125,6 @@ def markers_detect(
     """Detect markers and their 6-DoF poses (T_cam_marker) in images or a video."""
     from collections import Counter
 
-    from robosight.camera import load_camera
     from robosight.errors import InputError
     from robosight.io import ImageFolderSource, JsonlSink, VideoSink, VideoSource
     from robosight.io.sinks import ImageFolderSink
@@ -195,11 +194,12 @@ def _load_camera_for(camera: Path, source: Path):
 
         files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         first = files[0] if files else source
-    cap = cv2.VideoCapture(str(first))
-    ok, img = cap.read()
-    cap.release()
-    if not ok or img is None:
-        img = cv2.imread(str(first))
+    img = cv2.imread(str(first))
+    if img is None:  # not an image: try it as a video
+        cap = cv2.VideoCapture(str(first))
+        ok, frame = cap.read()
+        cap.release()
+        img = frame if ok else None
     if img is None:
         return load_camera(camera)  # re-raise the original, clear error
     return load_camera(camera, image_size=(img.shape[1], img.shape[0]))

@@ -165,3 +165,13 @@ def test_detector_rejects_empty_and_non_uint8_images():
     for bad in (np.zeros((0, 0), np.uint8), np.zeros((10, 10), np.float32), np.zeros((10, 10, 2), np.uint8)):
         with pytest.raises(InputError):
             det(bad)
+
+
+def test_pose_reports_camera_pose_rpy_size_and_view_angle():
+    T = _marker_pose(0.6, 35, 20, 50)
+    corners = PINHOLE.project(T.apply(marker_object_points(0.05)))
+    pose = solve_marker_pose(corners, 0.05, PINHOLE, marker_id=3)
+    assert np.allclose((pose.T_marker_cam @ pose.T_cam_marker).matrix, np.eye(4), atol=1e-9)
+    assert np.allclose(pose.rpy_deg, np.degrees(T.as_rpy()), atol=1e-4)
+    assert pose.view_angle_rad == pytest.approx(np.radians(35), abs=1e-6)
+    assert pose.side_px == pytest.approx(np.linalg.norm(corners - np.roll(corners, -1, axis=0), axis=1).mean())

@@ -241,26 +241,25 @@ class CameraModel:
         if not self.has_distortion:
             y = (q[:, 1] - self.cy) / self.fy
             return np.column_stack([(q[:, 0] - self.cx - self.K[0, 1] * y) / self.fx, y])
-        grid = self.normalized_grid()
-        inside = (q[:, 0] >= 0) & (q[:, 0] < self.width - 1) & (q[:, 1] >= 0) & (q[:, 1] < self.height - 1)
+        flat = self._maps.get("normalized_flat")
+        if flat is None:
+            g = self.normalized_grid().astype(np.float64)
+            flat = (np.ascontiguousarray(g[..., 0]).ravel(), np.ascontiguousarray(g[..., 1]).ravel())
+            self._maps["normalized_flat"] = flat
+        u, v = q[:, 0], q[:, 1]
+        inside = (u >= 0) & (u < self.width - 1) & (v >= 0) & (v < self.height - 1)
+        iu = np.floor(np.where(inside, u, 0.0)).astype(np.intp)
+        iv = np.floor(np.where(inside, v, 0.0)).astype(np.intp)
+        fu, fv = u - iu, v - iv
+        i00 = iv * self.width + iu
         out = np.empty((len(q), 2))
-        if inside.any():
-            out[inside] = _bilinear(grid, q[inside])
-        if (~inside).any():
+        for c, g in enumerate(flat):
+            top = g[i00] * (1 - fu) + g[i00 + 1] * fu
+            bottom = g[i00 + self.width] * (1 - fu) + g[i00 + self.width + 1] * fu
+            out[:, c] = top * (1 - fv) + bottom * fv
+        if not inside.all():
             out[~inside] = self.normalize(q[~inside])
         return out
-
-
-def _bilinear(grid: NDArray, uv: NDArray[np.float64]) -> NDArray[np.float64]:
-    u, v = uv[:, 0], uv[:, 1]
-    iu = np.floor(u).astype(np.intp)
-    iv = np.floor(v).astype(np.intp)
-    fu = (u - iu)[:, None]
-    fv = (v - iv)[:, None]
-    g = grid  # gather first, then widen: never convert the whole table
-    top = g[iv, iu].astype(np.float64) * (1 - fu) + g[iv, iu + 1].astype(np.float64) * fu
-    bottom = g[iv + 1, iu].astype(np.float64) * (1 - fu) + g[iv + 1, iu + 1].astype(np.float64) * fu
-    return top * (1 - fv) + bottom * fv
 
 
 def _points(points: ArrayLike, dim: int, what: str) -> NDArray[np.float64]:

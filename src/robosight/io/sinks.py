@@ -21,7 +21,7 @@ JSONL_FORMAT_VERSION = 1
 def pose_record(frame: Frame, result: Result) -> dict[str, Any]:
     """The JSONL record of one frame: ``t`` (s), ``index``, and per marker id its ``T_cam_marker`` as a
     4x4 and as ``xyz_m`` + ``quat_xyzw``, ``rpy_deg`` (intrinsic Z-Y-X), ``distance_m``,
-    ``reprojection_error_px``, ``ambiguous``, ``corners_px``."""
+    ``reprojection_error_px``, ``side_px``, ``view_angle_deg``, ``ambiguous``, ``corners_px``."""
     markers: dict[str, Any] = {}
     corners = {}
     if result.markers is not None:
@@ -35,6 +35,8 @@ def pose_record(frame: Frame, result: Result) -> dict[str, Any]:
             "rpy_deg": np.round(np.degrees(T.as_rpy()), 6).tolist(),
             "distance_m": round(p.distance_m, 9),
             "reprojection_error_px": round(p.reprojection_error_px, 6),
+            "side_px": round(p.side_px, 3) if np.isfinite(p.side_px) else None,
+            "view_angle_deg": round(float(np.degrees(p.view_angle_rad)), 3),
             "ambiguous": p.ambiguous,
         }
         if p.marker_id in corners:

@@ -22,6 +22,45 @@ from robosight.markers.refine import refine_corners_edges
 _CELL_SAMPLES = np.array([0.25, 0.5, 0.75])
 
 
+def _cell_levels(gray: NDArray[Any], quads: NDArray[np.float64], cells: int) -> NDArray[np.float32]:
+    """Mean grey level of every cell from -1 to ``cells`` (a ring of quiet zone around the marker) for
+    each (M, 4, 2) quad, sampled through the quad's homography: (M, cells + 2, cells + 2)."""
+    idx = np.arange(-1, cells + 1)
+    s = (idx[:, None] + _CELL_SAMPLES[None, :]).ravel()
+    gy, gx = np.meshgrid(s, s, indexing="ij")
+    unit = np.stack([gx.ravel(), gy.ravel(), np.ones(gx.size)], axis=0)  # homogeneous, cell units
+    square = np.array([[0, 0], [cells, 0], [cells, cells], [0, cells]], np.float32)
+    H = np.stack([cv2.getPerspectiveTransform(square, q.astype(np.float32)) for q in quads])
+    p = H @ unit  # (M, 3, P)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = (p[:, 0] / p[:, 2]).astype(np.float32)
+        v = (p[:, 1] / p[:, 2]).astype(np.float32)
+    u, v = np.nan_to_num(u, nan=-1e4), np.nan_to_num(v, nan=-1e4)
+    vals = cv2.remap(np.ascontiguousarray(gray), u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    n = cells + 2
+    return vals.astype(np.float32).reshape(len(quads), n, 3, n, 3).mean(axis=(2, 4))
+
+
+def _screen(levels: NDArray[np.float32], min_contrast: float, max_border_errors_rate: float):
+    """Threshold between the white ring and the black border; which candidates look like a marker."""
+    ring = np.concatenate([levels[:, 0, :], levels[:, -1, :], levels[:, 1:-1, 0], levels[:, 1:-1, -1]], axis=1)
+    inner = levels[:, 1:-1, 1:-1]
+    border = np.concatenate([inner[:, 0, :], inner[:, -1, :], inner[:, 1:-1, 0], inner[:, 1:-1, -1]], axis=1)
+    white = np.median(ring, axis=1)
+    black = np.median(border, axis=1)
+    thr = 0.5 * (white + black)
+    ok = (white - black >= min_contrast) & ((border > thr[:, None]).mean(axis=1) <= max_border_errors_rate)
+    return ok, thr, inner
+
+
+def screen_candidates(gray: NDArray[Any], quads: NDArray[np.float64], cells: int) -> NDArray[np.bool_]:
+    """Which (M, 4, 2) unrefined candidates show a dark border inside a bright ring (lenient)."""
+    if len(quads) == 0:
+        return np.zeros(0, bool)
+    ok, _, _ = _screen(_cell_levels(gray, quads, cells), 10.0, 0.5)
+    return ok
+
+
 def decode_candidates(
     gray: NDArray[Any],
     quads: NDArray[np.float64],
@@ -34,44 +73,28 @@ def decode_candidates(
 ) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
     """Decode (M, 4, 2) candidate quads (OpenCV contour corners; pass ``refine=False`` if they are already
     refined). Returns ids (K,) and refined corners (K, 4, 2) in TL, TR, BR, BL order of the printed
-    marker, for the candidates that decode."""
+    marker, for the candidates that decode.
+
+    A lenient look through the unrefined corners first discards candidates with no dark border inside a
+    bright ring (most of them: boxes and blobs of the background), so only plausible ones are refined.
+    """
+    quads = np.asarray(quads, np.float64).reshape(-1, 4, 2)
     if len(quads) == 0:
         return np.zeros(0, np.int32), np.zeros((0, 4, 2))
-    bits = dictionary.markerSize
-    cells = bits + 2
-    quads = np.asarray(quads, np.float64)
-    refined = refine_corners_edges(gray, quads, cells, camera) if refine else quads
-    # Cell-centre sample points for cells -1 .. cells (a ring of quiet zone around the marker).
-    idx = np.arange(-1, cells + 1)
-    s = (idx[:, None] + _CELL_SAMPLES[None, :]).ravel()  # (cells+2)*3 coordinates in cell units
-    gy, gx = np.meshgrid(s, s, indexing="ij")
-    unit = np.stack([gx.ravel(), gy.ravel(), np.ones(gx.size)], axis=0)  # homogeneous, cell units
-    square = np.array([[0, 0], [cells, 0], [cells, cells], [0, cells]], np.float64)
-    img = np.ascontiguousarray(gray)
+    cells = dictionary.markerSize + 2
+    if refine:
+        quads = quads[screen_candidates(gray, quads, cells)]
+        if len(quads) == 0:
+            return np.zeros(0, np.int32), np.zeros((0, 4, 2))
+        quads = refine_corners_edges(gray, quads, cells, camera)
+    ok, thr, inner = _screen(_cell_levels(gray, quads, cells), min_contrast, max_border_errors_rate)
     ids, out = [], []
-    n = cells + 2
-    for quad in refined:
-        H = cv2.getPerspectiveTransform(square.astype(np.float32), quad.astype(np.float32)).astype(np.float64)
-        p = H @ unit
-        uv = (p[:2] / p[2]).astype(np.float32)
-        vals = cv2.remap(img, uv[0].reshape(1, -1), uv[1].reshape(1, -1), cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REPLICATE).astype(np.float32).reshape(n, 3, n, 3).mean(axis=(1, 3))
-        ring = np.concatenate([vals[0, :], vals[-1, :], vals[1:-1, 0], vals[1:-1, -1]])
-        inner = vals[1:-1, 1:-1]  # the marker: border + bits
-        border = np.concatenate([inner[0, :], inner[-1, :], inner[1:-1, 0], inner[1:-1, -1]])
-        white, black = float(np.median(ring)), float(np.median(border))
-        if white - black < min_contrast:
-            continue
-        thr = 0.5 * (white + black)
-        if np.mean(border > thr) > max_border_errors_rate:
-            continue
-        data = (inner[1:-1, 1:-1] > thr).astype(np.uint8)
-        ok, marker_id, rotation = dictionary.identify(data, max_correction_rate)
-        if not ok:
-            continue
-        # Same corner rotation as OpenCV's detector applies after identify().
-        ids.append(int(marker_id))
-        out.append(np.roll(quad, rotation, axis=0))
+    for k in np.flatnonzero(ok):
+        data = (inner[k, 1:-1, 1:-1] > thr[k]).astype(np.uint8)
+        found, marker_id, rotation = dictionary.identify(data, max_correction_rate)
+        if found:
+            ids.append(int(marker_id))
+            out.append(np.roll(quads[k], rotation, axis=0))  # OpenCV's corner rotation after identify()
     if not ids:
         return np.zeros(0, np.int32), np.zeros((0, 4, 2))
     return np.array(ids, np.int32), np.stack(out)

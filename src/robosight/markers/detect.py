@@ -13,8 +13,8 @@ from numpy.typing import NDArray
 from robosight.camera import CameraModel
 from robosight.errors import InputError
 from robosight.markers.dictionary import get_dictionary
-from robosight.markers.decode import decode_candidates
-from robosight.markers.refine import refine_corners_edges
+from robosight.markers.decode import decode_candidates, screen_candidates
+from robosight.markers.refine import _offset_sides, refine_corners_edges
 
 CornerRefinement = Literal["edges", "none", "subpix", "contour", "apriltag"]
 
@@ -73,8 +73,10 @@ class MarkerDetector:
     (:mod:`robosight.markers.decode`), which recovers small, blurred markers whose bits OpenCV misread.
 
     Detector parameters differ from OpenCV's defaults, chosen on the demo and benchmark renders (small,
-    blurred markers): 8 pixels per cell when reading bits, an error-correction rate of 0.8, and two
-    adaptive-threshold windows (5 and 15 px) instead of three (3, 13, 23), which is ~40 % faster.
+    blurred markers): 8 pixels per cell when reading bits and an error-correction rate of 0.8; with
+    ``"edges"`` also one adaptive-threshold window (5 px) instead of three (3, 13, 23), which makes
+    OpenCV's search ~2x faster, plus a half-resolution search for large markers; second-chance decoding
+    recovers what the other windows would have found (``robosight bench markers``).
     """
 
     def __init__(self, dictionary: str = "6x6_250", corner_refinement: CornerRefinement = "edges") -> None:
@@ -88,19 +90,23 @@ class MarkerDetector:
         params.cornerRefinementMethod = _REFINE[corner_refinement]
         params.perspectiveRemovePixelPerCell = 8
         params.errorCorrectionRate = 0.8
-        params.adaptiveThreshWinSizeMin = 5
-        params.adaptiveThreshWinSizeMax = 15
-        params.adaptiveThreshWinSizeStep = 10
+        if corner_refinement == "edges":
+            # One small window is enough with the half-resolution pass and second-chance decoding.
+            params.adaptiveThreshWinSizeMin = 5
+            params.adaptiveThreshWinSizeMax = 5
+            params.adaptiveThreshWinSizeStep = 10
         self._dictionary = get_dictionary(dictionary)
         self._cells = self._dictionary.markerSize + 2
         self.second_chance = True
+        self.pyramid = True
         self._params = params
         self._detector = cv2.aruco.ArucoDetector(self._dictionary, params)
-        self._roi_params = cv2.aruco.DetectorParameters()
-        for name in dir(params):
-            if not name.startswith("_") and not callable(getattr(params, name)):
-                setattr(self._roi_params, name, getattr(params, name))
+        self._roi_params = _copy_params(params)
         self._roi_rate = -1.0
+        # Half resolution only has to find large markers (sides >= ~30 px at full resolution).
+        half_params = _copy_params(params)
+        half_params.minMarkerPerimeterRate = 0.15
+        self._half_detector = cv2.aruco.ArucoDetector(self._dictionary, half_params)
         self._roi_detector = cv2.aruco.ArucoDetector(self._dictionary, self._roi_params)
 
     def __call__(
@@ -120,6 +126,8 @@ class MarkerDetector:
         gray = to_gray(image)
         if rois is None:
             ids, quads, rejected = self._candidates(gray)
+            if self.corner_refinement == "edges" and self.pyramid:
+                ids, quads, rejected = self._add_half_resolution(gray, ids, quads, rejected)
         else:
             boxes = _clip_rois(rois, gray.shape)
             if not boxes:
@@ -136,6 +144,8 @@ class MarkerDetector:
         n = len(ids)
         if not (self.second_chance if second_chance is None else second_chance):
             rejected = rejected[:0]
+        elif len(rejected):
+            rejected = rejected[screen_candidates(gray, rejected, self._cells)]
         allq = np.concatenate([quads, rejected])
         if len(allq) == 0:
             return MarkerDetections.empty()
@@ -147,14 +157,45 @@ class MarkerDetector:
             refined = np.concatenate([refined[:n], extra[keep]])
         return MarkerDetections(ids, refined[: len(ids)])
 
+    def _add_half_resolution(self, gray, ids, quads, rejected):
+        """Search a half-resolution copy too: the small adaptive-threshold window (fast) misses large,
+        low-contrast markers whose cells are wider than it; at half resolution they are found for a
+        quarter of the cost. Their corners (scaled to full resolution, then refined there) join the
+        full-resolution ones; a marker found at both levels keeps its full-resolution corners."""
+        h, w = gray.shape
+        if min(h, w) < 64:
+            return ids, quads, rejected
+        small = cv2.resize(gray, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+        ids2, quads2, rej2 = self._candidates(small, detector=self._half_detector)
+        # Pixel centres: full = 2 * half + 0.5. OpenCV's half-resolution corners sit ~0.5 half-pixel
+        # inside; move them out by another 0.5 full pixel so refinement starts centred on the edge.
+        to_full = lambda q: _offset_sides(2.0 * q + 0.5, 0.5) if len(q) else q  # noqa: E731
+        quads2, rej2 = to_full(quads2), to_full(rej2)
+        new = ~np.isin(ids2, ids)
+        ids = np.concatenate([ids, ids2[new]])
+        quads = np.concatenate([quads, quads2[new]])
+        if len(rej2) and len(quads):
+            # Drop coarse rejects that coincide with an accepted marker.
+            c_rej = rej2.mean(axis=1)
+            c_acc = quads.mean(axis=1)
+            d1, d2 = quads[:, 2] - quads[:, 0], quads[:, 3] - quads[:, 1]
+            area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+            near = (np.linalg.norm(c_rej[:, None] - c_acc[None], axis=2) < 0.35 * np.sqrt(area)[None]).any(axis=1)
+            rej2 = rej2[~near]
+        return ids, quads, np.concatenate([rejected, rej2])
+
     def _candidates(
-        self, gray: NDArray[Any], offset: tuple[int, int] = (0, 0), min_perimeter_px: float | None = None
+        self,
+        gray: NDArray[Any],
+        offset: tuple[int, int] = (0, 0),
+        min_perimeter_px: float | None = None,
+        detector: Any = None,
     ) -> tuple[NDArray[np.int32], NDArray[np.float64], NDArray[np.float64]]:
         """OpenCV's accepted (ids, quads) and rejected quads, in full-image pixels.
 
         ``min_perimeter_px``: for a crop, the smallest marker perimeter of the full frame (OpenCV's limit
         is relative to the image it is given, which would admit tiny noise candidates in a crop)."""
-        detector = self._detector
+        detector = detector or self._detector
         if min_perimeter_px is not None:
             rate = min(min_perimeter_px / max(gray.shape), 1.0)
             if rate != self._roi_rate:
@@ -170,6 +211,14 @@ class MarkerDetector:
         rej = (np.stack([r.reshape(4, 2) for r in rejected]).astype(np.float64) + off
                if len(rejected) else np.zeros((0, 4, 2)))
         return found, quads, rej
+
+
+def _copy_params(params: cv2.aruco.DetectorParameters) -> cv2.aruco.DetectorParameters:
+    out = cv2.aruco.DetectorParameters()
+    for name in dir(params):
+        if not name.startswith("_") and not callable(getattr(params, name)):
+            setattr(out, name, getattr(params, name))
+    return out
 
 
 def to_gray(image: NDArray[Any]) -> NDArray[Any]:

@@ -43,10 +43,30 @@ class MarkerPose:
     ambiguous: bool
     alternative: Transform | None = None
     alternative_error_px: float = float("inf")
+    side_px: float = float("nan")  # mean side of the detected quad, pixels
 
     @property
     def distance_m(self) -> float:
+        """Distance from the camera centre to the marker centre, metres."""
         return float(np.linalg.norm(self.T_cam_marker.translation))
+
+    @property
+    def T_marker_cam(self) -> Transform:
+        """The camera's pose in the marker frame (for localising the camera against a fixed marker)."""
+        return self.T_cam_marker.inverse()
+
+    @property
+    def rpy_deg(self) -> NDArray[np.float64]:
+        """Roll, pitch, yaw of ``T_cam_marker`` in degrees (intrinsic Z-Y-X)."""
+        return np.degrees(self.T_cam_marker.as_rpy())
+
+    @property
+    def view_angle_rad(self) -> float:
+        """Angle between the marker's normal and the line of sight to it (0 = seen face-on)."""
+        t = self.T_cam_marker.translation
+        n = self.T_cam_marker.rotation[:, 2]
+        cos = float(-n @ t) / max(float(np.linalg.norm(t)), 1e-12)
+        return float(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
 def solve_marker_pose(
@@ -97,6 +117,7 @@ def solve_marker_pose(
         ambiguous=ambiguous,
         alternative=alt,
         alternative_error_px=float("inf") if alt_err is None else alt_err,
+        side_px=float(np.linalg.norm(c - np.roll(c, -1, axis=0), axis=1).mean()),
     )
 
 

@@ -68,66 +68,62 @@ def _offset_sides(c: NDArray[np.float64], d: float) -> NDArray[np.float64]:
 
 def _one_pass(img, c, camera, cells_per_side):
     n = len(c)
-    p0 = c
-    p1 = np.roll(c, -1, axis=1)
-    edge = p1 - p0
-    length = np.linalg.norm(edge, axis=2, keepdims=True)
-    e = edge / np.maximum(length, 1e-9)
-    normal = np.stack([e[..., 1], -e[..., 0]], axis=-1)  # outward for TL,TR,BR,BL in image (y down)
-    side = length[..., 0].mean(axis=1)
-    half = np.clip(0.4 * side / cells_per_side, 0.75, 3.0)  # (N,)
-    base = p0[:, :, None, :] + _ALONG[None, None, :, None] * edge[:, :, None, :]  # (N,4,A,2)
-    off = half[:, None, None, None] * _ACROSS[None, None, None, :]  # (N,1,1,K)
-    pts = base[..., None, :] + off[..., None] * normal[:, :, None, None, :]  # (N,4,A,K,2)
+    edge = c[:, [1, 2, 3, 0]] - c  # side k runs from corner k to corner k+1
+    length = np.sqrt((edge * edge).sum(axis=-1))  # (N,4)
+    inv = 1.0 / np.maximum(length, 1e-9)
+    nx, ny = edge[..., 1] * inv, -edge[..., 0] * inv  # outward normal for TL,TR,BR,BL (y down)
+    half = np.clip(0.4 * length.mean(axis=1) / cells_per_side, 0.75, 3.0)  # (N,)
+    bx = c[:, :, 0, None] + _ALONG * edge[:, :, 0, None]  # (N,4,A)
+    by = c[:, :, 1, None] + _ALONG * edge[:, :, 1, None]
+    off = half[:, None, None, None] * _ACROSS  # (N,1,1,K)
+    mx = (bx[..., None] + off * nx[:, :, None, None]).astype(np.float32)  # (N,4,A,K)
+    my = (by[..., None] + off * ny[:, :, None, None]).astype(np.float32)
     # remap wants maps under 32767 in each dimension: one row per side, its samples along the columns.
-    flat = pts.reshape(n * 4, -1, 2).astype(np.float32)
-    vals = cv2.remap(img, flat[..., 0], flat[..., 1], cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_REPLICATE).reshape(pts.shape[:-1]).astype(np.float32)
+    vals = cv2.remap(img, mx.reshape(n * 4, -1), my.reshape(n * 4, -1), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE).reshape(mx.shape).astype(np.float32)
     d = np.diff(vals, axis=-1)  # derivative outward, (N,4,A,K-1)
-    w = np.clip(d, 0.0, None)
-    w = w * w
-    mid = 0.5 * (off[..., 1:] + off[..., :-1])
+    w = np.maximum(d, 0.0)
+    w *= w
     wsum = w.sum(axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        shift = (w * mid).sum(axis=-1) / wsum  # (N,4,A) along the normal
-    contrast = vals[..., -1] - vals[..., 0]
-    good = (wsum > 0) & (contrast > 10.0)
-    edge_pts = base + np.nan_to_num(shift)[..., None] * normal[:, :, None, :]
+    good = (wsum > 0) & (vals[..., -1] - vals[..., 0] > 10.0)
+    mid = 0.5 * (off[..., 1:] + off[..., :-1])
+    shift = np.where(good, (w * mid).sum(axis=-1) / np.where(good, wsum, 1.0), 0.0)  # (N,4,A)
+    ex = bx + shift * nx[..., None]
+    ey = by + shift * ny[..., None]
     # Straight lines live in the undistorted image; fit there.
     if camera is not None:
-        xy = camera.normalize_fast(edge_pts.reshape(-1, 2))
-        ideal = (xy @ camera.K[:2, :2].T + camera.K[:2, 2]).reshape(edge_pts.shape)
-    else:
-        ideal = edge_pts
-    wts = good.astype(np.float64) * np.nan_to_num(np.sqrt(wsum))
-    wn = wts.sum(axis=-1, keepdims=True)
-    valid = (good.sum(axis=-1) >= 5).all(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = (wts[..., None] * ideal).sum(axis=2) / wn  # (N,4,2)
-    dx = ideal - mean[:, :, None, :]
-    cov = np.einsum("nea,neai,neaj->neij", wts, dx, dx)
-    cov = np.nan_to_num(cov)
-    _, vecs = np.linalg.eigh(cov)
-    direction = vecs[..., :, 1]  # principal direction (N,4,2)
-    nrm = np.stack([-direction[..., 1], direction[..., 0]], axis=-1)
-    dist = (nrm * mean).sum(axis=-1)  # line: nrm . x = dist
-    # Corner k is the intersection of side k-1 (ending at k) and side k (starting at k).
-    a1, b1 = np.roll(nrm, 1, axis=1), np.roll(dist, 1, axis=1)
-    a2, b2 = nrm, dist
-    det = a1[..., 0] * a2[..., 1] - a1[..., 1] * a2[..., 0]
-    valid &= (np.abs(det) > 1e-3).all(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        x = (b1 * a2[..., 1] - b2 * a1[..., 1]) / det
-        y = (a1[..., 0] * b2 - a2[..., 0] * b1) / det
-    corners_ideal = np.stack([x, y], axis=-1)
-    valid &= np.all(np.isfinite(corners_ideal), axis=(1, 2))
-    out = c.copy()
-    if valid.any() and camera is None:
-        out[valid] = corners_ideal[valid]
-    elif valid.any():
-        ci = corners_ideal[valid].reshape(-1, 2)
+        xy = camera.normalize_fast(np.column_stack([ex.ravel(), ey.ravel()]))
         k = camera.K
-        yn = (ci[:, 1] - k[1, 2]) / k[1, 1]
-        xn = (ci[:, 0] - k[0, 2] - k[0, 1] * yn) / k[0, 0]
-        out[valid] = camera.project(np.column_stack([xn, yn, np.ones(len(ci))])).reshape(-1, 4, 2)
+        ex = (k[0, 0] * xy[:, 0] + k[0, 1] * xy[:, 1] + k[0, 2]).reshape(bx.shape)
+        ey = (k[1, 1] * xy[:, 1] + k[1, 2]).reshape(bx.shape)
+    wts = np.where(good, np.sqrt(np.where(good, wsum, 0.0)), 0.0)
+    wn = wts.sum(axis=-1)
+    valid = (good.sum(axis=-1) >= 5).all(axis=1)
+    wn_safe = np.where(wn > 0, wn, 1.0)
+    mxl = (wts * ex).sum(axis=-1) / wn_safe  # weighted centroid of each side's edge points (N,4)
+    myl = (wts * ey).sum(axis=-1) / wn_safe
+    dx, dy = ex - mxl[..., None], ey - myl[..., None]
+    sxx, syy, sxy = (wts * dx * dx).sum(-1), (wts * dy * dy).sum(-1), (wts * dx * dy).sum(-1)
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # principal direction of the weighted scatter
+    ax, ay = -np.sin(theta), np.cos(theta)  # line normal
+    dist = ax * mxl + ay * myl  # line: (ax, ay) . x = dist
+    # Corner k is the intersection of side k-1 (ending at k) and side k (starting at k).
+    prev = [3, 0, 1, 2]
+    a1x, a1y, b1 = ax[:, prev], ay[:, prev], dist[:, prev]
+    det = a1x * ay - a1y * ax
+    valid &= (np.abs(det) > 1e-3).all(axis=1)
+    det = np.where(np.abs(det) > 1e-3, det, 1.0)
+    x = (b1 * ay - dist * a1y) / det
+    y = (a1x * dist - ax * b1) / det
+    valid &= np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1)
+    out = c.copy()
+    if not valid.any():
+        return out, valid
+    if camera is None:
+        out[valid] = np.stack([x, y], axis=-1)[valid]
+        return out, valid
+    k = camera.K
+    yn = (y[valid].ravel() - k[1, 2]) / k[1, 1]
+    xn = (x[valid].ravel() - k[0, 2] - k[0, 1] * yn) / k[0, 0]
+    out[valid] = camera.project(np.column_stack([xn, yn, np.ones(len(xn))])).reshape(-1, 4, 2)
     return out, valid
