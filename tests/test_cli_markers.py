@@ -101,3 +101,27 @@ def test_bench_markers_runs_and_prints_every_method(capsys, tmp_path):
     for needle in ("robosight (edges)", "OpenCV default", "OpenCV APRILTAG", "ms ratio", "Tracking mode", "MarkerTracker"):
         assert needle in text
     assert out.read_text().strip() in text
+
+
+def test_markers_detect_with_a_body_file_reports_the_joint_body_pose(tmp_path):
+    from robosight.markers import grid_board_body, save_body
+
+    cam = demo_camera()
+    save_camera(cam, tmp_path / "cam.yaml")
+    body = grid_board_body("6x6_250", 2, 2, 0.04, 0.01, first_id=20, name="plate")
+    save_body(body, tmp_path / "plate.yaml")
+    T_cam_body = Transform.from_rpy(0.3, -0.2, 0.1, (-0.03, -0.02, 0.55))
+    placements = [Placement(marker_target("6x6_250", int(i), 0.04), T_cam_body @ body.T_body_marker(int(i)))
+                  for i in body.ids]
+    res = Renderer(cam).render(placements, cluttered_background(cam.size), Imaging(blur_sigma_px=0.6, noise_sigma=2.0),
+                               np.random.default_rng(0))
+    (tmp_path / "img").mkdir()
+    cv2.imwrite(str(tmp_path / "img" / "plate.png"), res.image)
+    out = tmp_path / "out"
+    assert main(["markers", "detect", str(tmp_path / "img"), "--camera", str(tmp_path / "cam.yaml"),
+                 "--length-mm", "40", "--body", str(tmp_path / "plate.yaml"), "--out", str(out), "--no-progress"]) == 0
+    rec = json.loads((out / "poses.jsonl").read_text().splitlines()[1])
+    plate = rec["bodies"]["plate"]
+    assert sorted(plate["inlier_ids"]) == [20, 21, 22, 23]
+    assert np.linalg.norm(np.array(plate["xyz_m"]) - T_cam_body.translation) < 0.001
+    assert np.allclose(np.array(plate["T_cam_body"])[:3, :3], T_cam_body.rotation, atol=0.005)

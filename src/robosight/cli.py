@@ -56,6 +56,9 @@ def demo(
         str,
         typer.Option("--corners", help="Corner method: edges (robosight), or OpenCV's none, subpix, contour, apriltag."),
     ] = "edges",
+    video_mode: Annotated[
+        bool, typer.Option("--video-mode/--no-video-mode", help="Track regions and resolve pose ambiguity over time.")
+    ] = True,
 ) -> None:
     """Render a synthetic marker scene with ground truth, run the pose pipeline on it, report accuracy."""
     from rich import box
@@ -84,6 +87,7 @@ def demo(
         write_video=video,
         progress=progress,
         corner_refinement=cast("CornerRefinement", corners),  # validated by MarkerDetector
+        video_mode=video_mode,
     )
     table = Table(title=f"Marker poses vs ground truth (5 cm markers, IPPE, corners: {corners})", box=box.SIMPLE_HEAD)
     for col in TABLE_COLUMNS:
@@ -120,6 +124,7 @@ def markers_detect(
     out: Annotated[Path, typer.Option("--out", help="Output folder (annotated images or video, poses.jsonl).")] = Path("robosight-markers"),
     video_mode: Annotated[bool, typer.Option("--video-mode/--no-video-mode", help="For videos: ROI tracking and temporal disambiguation.")] = True,
     smooth: Annotated[bool, typer.Option("--smooth/--no-smooth", help="For videos: SE(3) smoothing of each marker's pose.")] = False,
+    body: Annotated[Optional[list[Path]], typer.Option("--body", help="Rigid marker body YAML (repeatable): adds T_cam_body.")] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
     """Detect markers and their 6-DoF poses (T_cam_marker) in images or a video."""
@@ -129,7 +134,8 @@ def markers_detect(
     from robosight.io import ImageFolderSource, JsonlSink, VideoSink, VideoSource
     from robosight.io.sinks import ImageFolderSink
     from robosight.markers import MarkerDetector
-    from robosight.markers.stage import MarkerPoseStage
+    from robosight.markers import load_body
+    from robosight.markers.stage import BodyPoseStage, MarkerPoseStage
     from robosight.pipeline import run_pipeline
     from robosight.viz import annotate_markers
 
@@ -147,17 +153,21 @@ def markers_detect(
         src = VideoSource(source, camera=cam)
     else:
         src = ImageFolderSource.from_files([source], camera=cam)
-    stage = MarkerPoseStage(MarkerDetector(dictionary), length_m, cam, video=is_video and video_mode,
-                            smooth=is_video and smooth)
+    stages: list = [MarkerPoseStage(MarkerDetector(dictionary), length_m, cam, video=is_video and video_mode,
+                                    smooth=is_video and smooth)]
+    if body:
+        stages.append(BodyPoseStage([load_body(b) for b in body], cam))
 
     def annotate(f, r):
         return annotate_markers(f, r, length_m)
 
     counts: Counter = Counter()
+    body_counts: Counter = Counter()
 
     class _Count:
         def write(self, frame, result):
             counts.update(p.marker_id for p in result.marker_poses)
+            body_counts.update(b.body_name for b in result.body_poses)
 
         def close(self):
             pass
@@ -165,11 +175,12 @@ def markers_detect(
     image_sink = (VideoSink(out / f"{source.stem}_markers.mp4", getattr(src, "fps", 0) or 30.0, annotate)
                   if is_video else ImageFolderSink(out, annotate, suffix="_markers.png"))
     header = {"dictionary": dictionary, "marker_length_m": length_m, "camera_file": str(camera)}
-    stats = run_pipeline(src, [stage], [JsonlSink(out / "poses.jsonl", header=header), image_sink, _Count()],  # type: ignore[arg-type]
+    stats = run_pipeline(src, stages, [JsonlSink(out / "poses.jsonl", header=header), image_sink, _Count()],  # type: ignore[arg-type]
                          progress=progress, description="markers")
     ids = ", ".join(f"{k}×{v}" for k, v in sorted(counts.items())) or "none"
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
-               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); markers {ids}")
+               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); markers {ids}"
+               + (f"; bodies {', '.join(f'{k}×{v}' for k, v in sorted(body_counts.items())) or 'none'}" if body else ""))
     typer.echo(f"wrote {out / 'poses.jsonl'} and annotated {'video' if is_video else 'images'} in {out}")
     if stats.interrupted:
         raise typer.Exit(EXIT_INTERRUPTED)

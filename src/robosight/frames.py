@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 if TYPE_CHECKING:
     from robosight.camera import CameraModel
+    from robosight.markers.body_pose import BodyPose
     from robosight.markers.detect import MarkerDetections
     from robosight.markers.pose import MarkerPose
 
@@ -43,6 +44,7 @@ class Result:
 
     markers: MarkerDetections | None = None
     marker_poses: list[MarkerPose] = field(default_factory=list)
+    body_poses: list[BodyPose] = field(default_factory=list)
     extras: dict[str, Any] = field(default_factory=dict)
 
 

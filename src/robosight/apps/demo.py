@@ -216,16 +216,19 @@ def run_demo(
     write_video: bool = True,
     progress: bool = True,
     corner_refinement: CornerRefinement = "edges",
+    video_mode: bool = True,
 ) -> tuple[DemoSummary, Path]:
     """Render the demo scene, run detection -> refinement -> IPPE pose on every frame, write
     ``poses.jsonl``, ``demo.mp4`` (annotated by ``annotate`` when given) and ``summary.md`` in
     ``out_dir``, and return the summary and the output folder. ``corner_refinement`` selects the corner
-    method of :class:`MarkerDetector` (to compare robosight's with OpenCV's on the same frames)."""
+    method of :class:`MarkerDetector` (to compare robosight's with OpenCV's on the same frames);
+    ``video_mode`` searches predicted regions first and resolves pose ambiguity over time."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     scene = demo_scene(duration_s=duration_s, fps=fps, seed=seed)
     source = SyntheticSource(scene)
-    stage = MarkerPoseStage(MarkerDetector(scene.dictionary, corner_refinement), marker_length_m=scene.marker_length_m)
+    stage = MarkerPoseStage(MarkerDetector(scene.dictionary, corner_refinement), marker_length_m=scene.marker_length_m,
+                            video=video_mode)
     scorer = GroundTruthScorer()
     sinks: list = [
         JsonlSink(out / "poses.jsonl", header={"dictionary": scene.dictionary,
@@ -240,5 +243,6 @@ def run_demo(
     stats = run_pipeline(source, [stage], sinks, progress=progress, description="demo")
     summary = summarize(scorer, stats, source.render_time_s)
     summary.environment["corners"] = corner_refinement
+    summary.environment["video mode"] = "on" if video_mode else "off"
     (out / "summary.md").write_text(summary_markdown(summary, describe_scene(scene)), encoding="utf-8")
     return summary, out

@@ -21,7 +21,9 @@ JSONL_FORMAT_VERSION = 1
 def pose_record(frame: Frame, result: Result) -> dict[str, Any]:
     """The JSONL record of one frame: ``t`` (s), ``index``, and per marker id its ``T_cam_marker`` as a
     4x4 and as ``xyz_m`` + ``quat_xyzw``, ``rpy_deg`` (intrinsic Z-Y-X), ``distance_m``,
-    ``reprojection_error_px``, ``side_px``, ``view_angle_deg``, ``ambiguous``, ``corners_px``."""
+    ``reprojection_error_px``, ``side_px``, ``view_angle_deg``, ``ambiguous``, ``corners_px``; and, when
+    bodies were solved, per body name ``T_cam_body`` the same way plus its 1-sigma ``sigma_xyz_mm`` and
+    ``sigma_rot_deg``, ``inlier_ids`` and ``outlier_ids``."""
     markers: dict[str, Any] = {}
     corners = {}
     if result.markers is not None:
@@ -42,7 +44,25 @@ def pose_record(frame: Frame, result: Result) -> dict[str, Any]:
         if p.marker_id in corners:
             entry["corners_px"] = np.round(corners[p.marker_id], 4).tolist()
         markers[str(p.marker_id)] = entry
-    return {"t": round(float(frame.t), 6), "index": int(frame.index), "markers": markers}
+    record: dict[str, Any] = {"t": round(float(frame.t), 6), "index": int(frame.index), "markers": markers}
+    if result.body_poses:
+        bodies = {}
+        for b in result.body_poses:
+            T = b.T_cam_body
+            bodies[b.body_name] = {
+                "T_cam_body": np.round(T.matrix, 9).tolist(),
+                "xyz_m": np.round(T.translation, 9).tolist(),
+                "quat_xyzw": np.round(T.as_quaternion(), 9).tolist(),
+                "rpy_deg": np.round(np.degrees(T.as_rpy()), 6).tolist(),
+                "reprojection_error_px": round(b.reprojection_error_px, 6),
+                "sigma_xyz_mm": np.round(1000 * b.translation_sigma_m, 4).tolist(),
+                "sigma_rot_deg": np.round(np.degrees(b.rotation_sigma_rad), 4).tolist(),
+                "inlier_ids": list(b.inlier_ids),
+                "outlier_ids": list(b.outlier_ids),
+                "ambiguous": b.ambiguous,
+            }
+        record["bodies"] = bodies
+    return record
 
 
 class JsonlSink:

@@ -6,6 +6,8 @@ from robosight.camera import CameraModel
 from robosight.errors import FrameError, InputError
 from robosight.frames import Frame, Result
 from robosight.markers.ambiguity import AmbiguityResolver
+from robosight.markers.body import MarkerBody
+from robosight.markers.body_pose import solve_body_pose
 from robosight.markers.detect import MarkerDetector
 from robosight.markers.filter import PoseFilterBank
 from robosight.markers.pose import solve_marker_poses
@@ -61,3 +63,27 @@ class MarkerPoseStage:
 
             poses = [replace(p, T_cam_marker=self._filters.update(p.marker_id, p.T_cam_marker, frame.t)) for p in poses]
         result.marker_poses = poses
+
+
+class BodyPoseStage:
+    """Fills ``result.body_poses``: the joint pose ``T_cam_body`` of each rigid multi-marker body (cube,
+    board, bracket) from the markers the previous :class:`MarkerPoseStage` found. Bodies with no visible
+    marker are left out."""
+
+    name = "bodies"
+
+    def __init__(self, bodies: list[MarkerBody], camera: CameraModel | None = None) -> None:
+        names = [b.name for b in bodies]
+        if len(set(names)) != len(names):
+            raise InputError(f"body names must be unique, got {names}")
+        self.bodies = list(bodies)
+        self.camera = camera
+
+    def __call__(self, frame: Frame, result: Result) -> None:
+        camera = self.camera or frame.camera
+        if camera is None:
+            raise InputError("body pose needs a camera model: pass --camera cam.yaml")
+        if result.markers is None:
+            raise InputError("BodyPoseStage must run after MarkerPoseStage")
+        poses = [solve_body_pose(result.markers, body, camera) for body in self.bodies]
+        result.body_poses = [p for p in poses if p is not None]

@@ -67,5 +67,10 @@ def annotate_markers(frame: Frame, result: Result, marker_length_m: float | None
         v = int(top) - 6 if top > 30 else int(quad[:, 1].max()) + 14
         flag = " ?" if p.ambiguous else ""
         _text(img, f"id {p.marker_id}  {p.distance_m * 1000:.0f} mm{flag}", (max(u, 2), v), _YELLOW)
+    for k, b in enumerate(result.body_poses):
+        if camera is not None:
+            draw_axes(img, camera, b.T_cam_body, 1.5 * (marker_length_m or 0.05))
+        _text(img, f"{b.body_name}: {1000 * b.distance_m:.0f} mm, {b.reprojection_error_px:.2f} px, "
+              f"{len(b.inlier_ids)} markers", (8, 38 + 18 * k), _YELLOW)
     _text(img, f"t {frame.t:6.2f} s  frame {frame.index}  markers {len(result.marker_poses)}", (8, 18))
     return img
