@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
+from typing import Any
 
 import yaml
+
+from robosight.errors import FileFormatError
 
 
 class Yaml12SafeLoader(yaml.SafeLoader):
@@ -20,3 +24,26 @@ Yaml12SafeLoader.add_implicit_resolver(
     re.compile(r"^[-+]?[0-9]+(?:\.[0-9]*)?[eE][-+]?[0-9]+$"),
     list("-+0123456789"),
 )
+
+
+def yaml_error_detail(exc: yaml.YAMLError) -> str:
+    """One line saying where PyYAML choked: ``line L, column C: problem``."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None)
+    if mark is not None and problem:
+        return f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
+    return " ".join(str(exc).split())
+
+
+def load_yaml_mapping(
+    path: str | Path, text: str, what: str, error: type[FileFormatError] = FileFormatError
+) -> dict[str, Any]:
+    """Parse ``text`` (the content of ``path``) as YAML whose top level must be a mapping of ``what``
+    fields; raise ``error(path, None, problem)`` otherwise."""
+    try:
+        data = yaml.load(text, Loader=Yaml12SafeLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        raise error(path, None, f"not valid YAML: {yaml_error_detail(exc)}") from None
+    if not isinstance(data, dict):
+        raise error(path, None, f"expected a mapping of {what} fields at the top level, got {type(data).__name__}")
+    return data

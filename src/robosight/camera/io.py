@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from robosight.camera.model import CameraModel
 from robosight.errors import CameraFileError, InputError, ParameterError
-from robosight.yamlio import Yaml12SafeLoader
+from robosight.yamlio import load_yaml_mapping
 
 CameraFileFlavour = Literal["opencv", "ros", "json"]
 
@@ -243,10 +243,7 @@ def _parse(path: Path, text: str) -> dict[str, Any]:
         except json.JSONDecodeError as exc:
             raise CameraFileError(path, None, f"not valid JSON: {exc}") from None
     else:
-        try:
-            data = yaml.load(text, Loader=Yaml12SafeLoader)  # noqa: S506 - a SafeLoader subclass
-        except yaml.YAMLError as exc:
-            raise CameraFileError(path, None, f"not valid YAML: {_yaml_error_detail(exc)}") from None
+        return load_yaml_mapping(path, text, "camera", CameraFileError)
     if not isinstance(data, dict):
         raise CameraFileError(
             path, None, f"expected a mapping of camera fields at the top level, got {type(data).__name__}"
@@ -297,14 +294,6 @@ def _cv_error_detail(exc: cv2.error, added_lines: int) -> str:
         return f"line {int(parse.group(1)) - added_lines}: {parse.group(2)}"
     other = re.search(r"error: \([^)]*\) (.*)$", msg)
     return other.group(1) if other else msg
-
-
-def _yaml_error_detail(exc: yaml.YAMLError) -> str:
-    mark = getattr(exc, "problem_mark", None)
-    problem = getattr(exc, "problem", None)
-    if mark is not None and problem:
-        return f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
-    return _one_line(str(exc))
 
 
 def _one_line(msg: str) -> str:

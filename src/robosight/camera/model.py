@@ -233,6 +233,15 @@ class CameraModel:
             self._maps["normalized_grid"] = grid
         return grid
 
+    def pnp_inputs(self, uv: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(points, dist)`` to hand to OpenCV's pinhole PnP solvers with this camera's ``K``: the pixels
+        and distortion as they are for a pinhole model; for fisheye (which those solvers cannot model)
+        the pixels undistorted into the ideal pinhole camera with the same ``K``, and no distortion."""
+        q = _points2(uv)
+        if self.model == "fisheye":
+            return self.undistort_points(q), np.zeros(4)
+        return q, self._dist_for_cv()
+
     def normalize_fast(self, uv: ArrayLike) -> NDArray[np.float64]:
         """:meth:`normalize` by bilinear lookup in :meth:`normalized_grid` (exact at pixel centres; for
         the mild-to-moderate distortion of real lenses the interpolation error is far below 1e-4 px).

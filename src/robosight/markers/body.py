@@ -50,7 +50,7 @@ import yaml
 from numpy.typing import ArrayLike, NDArray
 
 from robosight.errors import FileFormatError, InputError
-from robosight.yamlio import Yaml12SafeLoader
+from robosight.yamlio import load_yaml_mapping
 from robosight.geometry import Transform
 from robosight.markers.dictionary import DICTIONARY_NAMES, dictionary_size, get_dictionary
 from robosight.markers.pose import (
@@ -335,15 +335,7 @@ def load_body(path: str | Path) -> MarkerBody:
         text = p.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read body file {p}: {exc}") from None
-    try:
-        data = yaml.load(text, Loader=Yaml12SafeLoader)  # noqa: S506 - a SafeLoader subclass
-    except yaml.YAMLError as exc:
-        raise FileFormatError(p, None, f"not valid YAML: {' '.join(str(exc).split())}") from None
-    if not isinstance(data, dict):
-        raise FileFormatError(
-            p, None, f"expected a mapping of body fields at the top level, got {type(data).__name__}"
-        )
-    return _body_from_fields(p, data)
+    return _body_from_fields(p, load_yaml_mapping(p, text, "body"))
 
 
 def save_body(body: MarkerBody, path: str | Path, rotation: RotationField = "rpy_deg") -> Path:

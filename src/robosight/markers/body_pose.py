@@ -351,12 +351,7 @@ def _refine(obj, img, camera, R, t, max_iter: int = 50):
 
 def _planar_pnp(obj, img, camera):
     """Both IPPE solutions for coplanar ``obj`` (K, 3): [(R, t, rms_px), ...], best first."""
-    if camera.model == "fisheye":
-        pix = camera.undistort_points(img)
-        dist = np.zeros(4)
-    else:
-        pix = img
-        dist = camera.dist if camera.dist.size else np.zeros(4)
+    pix, dist = camera.pnp_inputs(img)
     out = []
     for flag in (cv2.SOLVEPNP_IPPE, cv2.SOLVEPNP_SQPNP):
         n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, pix.reshape(-1, 1, 2), camera.K, dist, flags=flag)

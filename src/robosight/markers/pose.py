@@ -81,13 +81,7 @@ def solve_marker_pose(
     if c.shape != (4, 2) or not np.all(np.isfinite(c)):
         raise InputError(f"corners_px must be 4 finite (u, v) points, got shape {np.shape(corners_px)}")
     obj = marker_object_points(marker_length_m)
-    if camera.model == "fisheye":
-        # IPPE needs a pinhole: undistort the corners into the ideal camera with the same K.
-        img = camera.undistort_points(c)
-        dist = np.zeros(4)
-    else:
-        img = c
-        dist = camera.dist if camera.dist.size else np.zeros(4)
+    img, dist = camera.pnp_inputs(c)  # IPPE needs a pinhole: fisheye corners are undistorted first
     n, rvecs, tvecs, errs, finite = _ippe(obj, img, camera.K, dist, cv2.SOLVEPNP_IPPE_SQUARE)
     if not finite:
         # OpenCV 5.1's IPPE_SQUARE returns NaN for some exactly fronto-parallel squares; the general
