@@ -96,9 +96,10 @@ def test_markers_generate_png_has_exact_scale(tmp_path):
 
 def test_bench_markers_runs_and_prints_every_method(capsys, tmp_path):
     out = tmp_path / "bench.md"
-    assert main(["bench", "markers", "--views", "2", "--tracking-frames", "3", "--out", str(out)]) == 0
+    assert main(["bench", "markers", "--views", "2", "--tracking-frames", "3", "--ambiguity-frames", "2",
+                 "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    for needle in ("robosight (edges)", "OpenCV default", "OpenCV APRILTAG", "ms ratio", "Tracking mode", "MarkerTracker"):
+    for needle in ("robosight (edges)", "OpenCV default", "OpenCV APRILTAG", "ms ratio", "Tracking mode", "MarkerTracker", "AmbiguityResolver"):
         assert needle in text
     assert out.read_text().strip() in text
 

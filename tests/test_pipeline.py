@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from robosight.errors import FrameError
-from robosight.frames import Frame, Result
+from robosight.frames import Frame
 from robosight.io import JsonlSink, VideoSink
 from robosight.pipeline import run_pipeline
 

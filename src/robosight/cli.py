@@ -255,17 +255,28 @@ def bench_markers(
     dictionary: Annotated[str, typer.Option("--dict", help="Dictionary of the rendered markers.")] = "apriltag_36h11",
     tracking: Annotated[bool, typer.Option("--tracking/--no-tracking", help="Also run the tracking-mode video bench.")] = True,
     tracking_frames: Annotated[int, typer.Option("--tracking-frames", help="Frames of the tracking bench.")] = 150,
+    ambiguity: Annotated[bool, typer.Option("--ambiguity/--no-ambiguity", help="Also run the frontal-view ambiguity bench.")] = True,
+    ambiguity_frames: Annotated[int, typer.Option("--ambiguity-frames", help="Frames per frontal-view sequence.")] = 120,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
 ) -> None:
     """Marker corner/pose accuracy, detection rate and speed vs OpenCV (and AprilTag 3 if installed)."""
-    from robosight.bench.markers import format_report, format_tracking_report, run_marker_bench, run_tracking_bench
+    from robosight.bench.markers import (
+        format_ambiguity_report,
+        format_report,
+        format_tracking_report,
+        run_ambiguity_bench,
+        run_marker_bench,
+        run_tracking_bench,
+    )
     from robosight.errors import InputError
 
-    if views < 1 or tracking_frames < 1:
-        raise InputError("--views and --tracking-frames must be >= 1")
+    if views < 1 or tracking_frames < 1 or ambiguity_frames < 1:
+        raise InputError("--views, --tracking-frames and --ambiguity-frames must be >= 1")
     text = format_report(run_marker_bench(n_views=views, seed=seed, dictionary=dictionary))
     if tracking:
         text += "\n" + format_tracking_report(run_tracking_bench(n_frames=tracking_frames, seed=seed))
+    if ambiguity:
+        text += "\n" + format_ambiguity_report(run_ambiguity_bench(n_frames=ambiguity_frames))
     typer.echo(text)
     if out is not None:
         out.write_text(text, encoding="utf-8")

@@ -9,7 +9,6 @@ import struct
 import subprocess
 import xml.etree.ElementTree as ET
 import zlib
-from pathlib import Path
 
 import cv2
 import numpy as np

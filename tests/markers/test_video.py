@@ -6,13 +6,11 @@ import cv2
 import numpy as np
 import pytest
 
-from robosight.bench.scenes import bench_camera, tracking_scene
+from robosight.bench.scenes import frontal_sequence, tracking_scene
 from robosight.errors import InputError
 from robosight.geometry import Transform
-from robosight.markers import AmbiguityResolver, MarkerDetector, MarkerTracker, solve_marker_pose
+from robosight.markers import AmbiguityResolver, MarkerDetector, MarkerTracker
 from robosight.markers.filter import PoseFilter
-from robosight.synth import Imaging, Placement, Renderer, marker_target
-from robosight.synth.scenes import MarkerMotion, cluttered_background
 
 
 def test_tracking_mode_finds_the_same_markers_and_corners_as_full_frame_search():
@@ -40,29 +38,10 @@ def test_tracking_mode_falls_back_to_the_full_frame_when_a_marker_jumps():
         MarkerTracker(MarkerDetector(), full_frame_every=0)
 
 
-def _frontal_sequence(distance_m, n=90, seed=0):
-    camera = bench_camera()
-    renderer = Renderer(camera)
-    bg = cluttered_background(camera.size, seed)
-    target = marker_target("6x6_250", 5, 0.05)
-    motion = MarkerMotion(direction=(0.02, -0.01), distance_range_m=(distance_m, distance_m + 0.05),
-                          distance_period_s=7, distance_phase=0, tilt_max_rad=np.radians(10), tilt_period_s=4,
-                          tilt_phase=0, tilt_axis_rate=0.4, spin_rate=0.3, spin_phase=0)
-    det = MarkerDetector("6x6_250")
-    for i in range(n):
-        T = motion.pose(i / 30)
-        res = renderer.render([Placement(target, T)], bg,
-                              Imaging(gain=0.9, blur_sigma_px=0.7, noise_sigma=2.5, shot_noise=0.15),
-                              np.random.default_rng([seed, i]))
-        d = det(res.image, camera)
-        if len(d) == 1:
-            yield i, T, solve_marker_pose(d.corners[0], 0.05, camera, int(d.ids[0]))
-
-
 def _flip_shares(distance_m, seed=0):
     resolver = AmbiguityResolver()
     single, resolved = [], []
-    for i, T, pose in _frontal_sequence(distance_m, seed=seed):
+    for i, T, pose in frontal_sequence(distance_m, seed=seed):
         single.append(np.degrees(T.distance_to(pose.T_cam_marker)[1]))
         resolved.append(np.degrees(T.distance_to(resolver.update([pose], i)[0].T_cam_marker)[1]))
     assert len(resolved) >= 85

@@ -308,3 +308,31 @@ def format_tracking_report(rep: TrackingBenchReport) -> str:
         "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()),
         "",
     ])
+
+
+def run_ambiguity_bench(distances_m: tuple[float, ...] = (0.7, 1.0, 1.5), n_frames: int = 120,
+                        seeds: tuple[int, ...] = (0, 1)) -> list[tuple[float, int, int, float, float]]:
+    """Share of frames whose rotation is > 10 deg off, single-frame IPPE choice vs
+    :class:`AmbiguityResolver`, on nearly frontal sequences. Rows: (distance, seed, frames, single, resolved)."""
+    from robosight.bench.scenes import frontal_sequence
+    from robosight.markers import AmbiguityResolver
+
+    rows = []
+    for dist in distances_m:
+        for seed in seeds:
+            resolver = AmbiguityResolver()
+            single, resolved = [], []
+            for i, T, pose in frontal_sequence(dist, n_frames, seed):
+                single.append(T.distance_to(pose.T_cam_marker)[1])
+                resolved.append(T.distance_to(resolver.update([pose], i)[0].T_cam_marker)[1])
+            lim = np.radians(10.0)
+            rows.append((dist, seed, len(single), float(np.mean(np.array(single) > lim)),
+                         float(np.mean(np.array(resolved) > lim))))
+    return rows
+
+
+def format_ambiguity_report(rows: list[tuple[float, int, int, float, float]]) -> str:
+    lines = ["# Pose ambiguity: nearly frontal 5 cm marker (tilt 0–10°), share of frames > 10° off in rotation",
+             "", "| distance | seed | frames | single frame (IPPE error ratio) | AmbiguityResolver |", "|---|---|---|---|---|"]
+    lines += [f"| {d:.1f} m | {s} | {n} | {100 * a:.1f} % | {100 * b:.1f} % |" for d, s, n, a, b in rows]
+    return "\n".join(lines + [""])

@@ -96,3 +96,28 @@ def tracking_scene(n_frames: int = 150, fps: float = 30.0, seed: int = 0):
     scene = MarkerScene(camera=camera, dictionary="6x6_250", marker_length_m=0.05, markers=markers, fps=fps,
                         n_frames=n_frames, seed=seed, occluder=None)
     return scene
+
+
+def frontal_sequence(distance_m: float, n_frames: int = 90, seed: int = 0, dictionary: str = "6x6_250"):
+    """A nearly frontal 5 cm marker (tilt 0-10 deg, slowly spinning) at ``distance_m`` for ``n_frames``
+    at 30 fps: the case where a single square's two IPPE poses are hardest to tell apart.
+
+    Yields ``(index, T_cam_marker_true, MarkerPose)`` for the frames in which the marker is detected."""
+    from robosight.markers import MarkerDetector, solve_marker_pose
+    from robosight.synth.scenes import MarkerMotion
+
+    camera = bench_camera()
+    renderer = Renderer(camera)
+    bg = cluttered_background(camera.size, seed)
+    target = marker_target(dictionary, 5, 0.05)
+    motion = MarkerMotion(direction=(0.02, -0.01), distance_range_m=(distance_m, distance_m + 0.05),
+                          distance_period_s=7, distance_phase=0, tilt_max_rad=np.radians(10), tilt_period_s=4,
+                          tilt_phase=0, tilt_axis_rate=0.4, spin_rate=0.3, spin_phase=0)
+    det = MarkerDetector(dictionary)
+    imaging = Imaging(gain=0.9, blur_sigma_px=0.7, noise_sigma=2.5, shot_noise=0.15)
+    for i in range(n_frames):
+        T = motion.pose(i / 30)
+        res = renderer.render([Placement(target, T)], bg, imaging, np.random.default_rng([seed, i]))
+        d = det(res.image, camera)
+        if len(d) == 1:
+            yield i, T, solve_marker_pose(d.corners[0], 0.05, camera, int(d.ids[0]))

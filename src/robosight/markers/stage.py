@@ -14,6 +14,14 @@ from robosight.markers.pose import solve_marker_poses
 from robosight.markers.tracking import MarkerTracker
 
 
+def _camera(camera: CameraModel | None, frame: Frame) -> CameraModel:
+    """The stage's own camera if it has one, else the frame's; a clear error if neither."""
+    cam = camera or frame.camera
+    if cam is None:
+        raise InputError("pose needs a camera model: pass --camera cam.yaml")
+    return cam
+
+
 class MarkerPoseStage:
     """Fills ``result.markers`` and ``result.marker_poses`` (``T_cam_marker`` per detected marker).
 
@@ -44,9 +52,7 @@ class MarkerPoseStage:
         self._filters = PoseFilterBank() if smooth else None
 
     def __call__(self, frame: Frame, result: Result) -> None:
-        camera = self.camera or frame.camera
-        if camera is None:
-            raise InputError("marker pose needs a camera model: pass --camera cam.yaml")
+        camera = _camera(self.camera, frame)
         if frame.image is None:
             raise FrameError("no image")
         if frame.image.shape[:2] != (camera.height, camera.width):
@@ -80,9 +86,7 @@ class BodyPoseStage:
         self.camera = camera
 
     def __call__(self, frame: Frame, result: Result) -> None:
-        camera = self.camera or frame.camera
-        if camera is None:
-            raise InputError("body pose needs a camera model: pass --camera cam.yaml")
+        camera = _camera(self.camera, frame)
         if result.markers is None:
             raise InputError("BodyPoseStage must run after MarkerPoseStage")
         poses = [solve_body_pose(result.markers, body, camera) for body in self.bodies]
