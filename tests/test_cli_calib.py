@@ -43,6 +43,7 @@ def test_calibrate_without_any_pattern_is_a_one_line_error(tmp_path, capsys):
         (["--pattern", "charuco"], "--squares"),
         (["--square-mm", "0"], "--square-mm"),
     ],
+    ids=["pattern", "charuco-needs-squares", "square"],
 )
 def test_calibrate_bad_options_are_one_line_errors(tmp_path, capsys, args, needle):
     code = main(["calibrate", str(tmp_path), "--out", str(tmp_path / "c.yaml"), *args])
@@ -77,3 +78,9 @@ def test_handeye_with_mismatched_counts_is_a_one_line_error(tmp_path, capsys):
                  "--out", str(tmp_path / "he.yaml")])
     err = capsys.readouterr().err
     assert code == 2 and "4 robot poses but 3 images" in err and "Traceback" not in err
+
+
+def test_calibrate_from_a_missing_live_camera_is_a_one_line_error(capsys, tmp_path):
+    code = main(["calibrate", "camera:57", "--out", str(tmp_path / "c.yaml")])
+    err = capsys.readouterr().err
+    assert code == 2 and "cannot open camera 57" in err and "Traceback" not in err

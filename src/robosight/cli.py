@@ -284,7 +284,7 @@ def bench_markers(
 
 @app.command()
 def calibrate(
-    inputs: Annotated[list[Path], typer.Argument(help="Images, folders of images, or videos of the pattern.")],
+    inputs: Annotated[list[str], typer.Argument(help="Images, folders of images, videos, or camera:N (live).")],
     out: Annotated[Path, typer.Option("--out", help="Camera file to write (.yaml: OpenCV; use --flavour ros|json).")],
     pattern: Annotated[str, typer.Option("--pattern", help="chessboard or charuco.")] = "chessboard",
     cols: Annotated[int, typer.Option("--cols", help="Chessboard: inner corners across.")] = 9,
@@ -320,7 +320,7 @@ def calibrate(
     out.parent.mkdir(parents=True, exist_ok=True)
     report_dir = report if report is not None else out.parent / f"{out.stem}_report"
     result = run_calibration(
-        inputs if len(inputs) > 1 else inputs[0], pattern=pattern, cols=cols, rows=rows,  # type: ignore[arg-type]
+        list(inputs), pattern=pattern, cols=cols, rows=rows,  # type: ignore[arg-type]
         square_m=square_mm / 1000.0, marker_m=None if marker_mm is None else marker_mm / 1000.0,
         dictionary=dictionary if pattern == "charuco" else None, model=model, n_dist=n_dist,  # type: ignore[arg-type]
         every=every, max_views=max_views, reject_outliers=reject_outliers, out_path=out, report_dir=report_dir,

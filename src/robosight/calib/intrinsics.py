@@ -194,13 +194,18 @@ def _to_gray(image: NDArray) -> NDArray[np.uint8]:
     return np.ascontiguousarray(img)
 
 
+#: How many frames a live camera input ("camera:N") is read for.
+LIVE_FRAMES = 600
+
+
 def load_views(
     inputs: str | Path | Sequence[str | Path],
     every: int = 1,
     skipped: list[tuple[str, str]] | None = None,
 ) -> Iterator[tuple[str, NDArray[np.uint8]]]:
-    """Yield ``(name, grey image)`` from image files, folders of images (sorted by name) and video files
-    (every ``every``-th frame, named ``video.mp4#frame``).
+    """Yield ``(name, grey image)`` from image files, folders of images (sorted by name), video files
+    (every ``every``-th frame, named ``video.mp4#frame``) and live cameras given as ``"camera:N"``
+    (OpenCV device N; every ``every``-th of the first :data:`LIVE_FRAMES` frames, or until Ctrl-C).
 
     Unreadable or corrupt images are skipped; when ``skipped`` is a list, ``(name, reason)`` is appended
     to it for each. A path that does not exist, an empty folder or ``every < 1`` raise
@@ -210,8 +215,14 @@ def load_views(
     items = [inputs] if isinstance(inputs, (str, Path)) else list(inputs)
     if not items:
         raise InputError("no input images given")
-    files: list[Path] = []
+    files: list[Path | int] = []
     for item in items:
+        if isinstance(item, str) and item.startswith("camera:"):
+            try:
+                files.append(int(item.split(":", 1)[1]))
+            except ValueError:
+                raise InputError(f"live camera inputs look like camera:0, got '{item}'") from None
+            continue
         p = Path(item)
         if p.is_dir():
             found = sorted(q for q in p.iterdir()
@@ -226,12 +237,34 @@ def load_views(
     return _iter_views(files, every, skipped)
 
 
-def _iter_views(files: list[Path], every: int, skipped: list[tuple[str, str]] | None):
+def _iter_live(device: int, every: int, skip) -> Iterator[tuple[str, NDArray[np.uint8]]]:
+    """Frames of a live camera (not exercised here: this machine has no camera)."""
+    cap = cv2.VideoCapture(device)
+    if not cap.isOpened():
+        raise InputError(f"cannot open camera {device}: is it connected and not in use?")
+    try:
+        for index in range(LIVE_FRAMES):
+            ok, frame = cap.read()
+            if not ok or frame is None:
+                skip(f"camera{device}#{index:06d}", "camera returned no frame")
+                break
+            if index % every == 0:
+                yield f"camera{device}#{index:06d}", _to_gray(frame)
+    except KeyboardInterrupt:  # stop collecting views; calibrate with what was seen
+        return
+    finally:
+        cap.release()
+
+
+def _iter_views(files: list[Path | int], every: int, skipped: list[tuple[str, str]] | None):
     def skip(name: str, reason: str) -> None:
         if skipped is not None:
             skipped.append((name, reason))
 
     for p in files:
+        if isinstance(p, int):
+            yield from _iter_live(p, every, skip)
+            continue
         if p.suffix.lower() in VIDEO_EXTENSIONS:
             cap = cv2.VideoCapture(str(p))
             if not cap.isOpened():
