@@ -255,6 +255,7 @@ def bench_markers(
     dictionary: Annotated[str, typer.Option("--dict", help="Dictionary of the rendered markers.")] = "apriltag_36h11",
     tracking: Annotated[bool, typer.Option("--tracking/--no-tracking", help="Also run the tracking-mode video bench.")] = True,
     tracking_frames: Annotated[int, typer.Option("--tracking-frames", help="Frames of the tracking bench.")] = 150,
+    only: Annotated[Optional[str], typer.Option("--only", help="Comma-separated method names to run, e.g. 'robosight,opencv default'.")] = None,
     ambiguity: Annotated[bool, typer.Option("--ambiguity/--no-ambiguity", help="Also run the frontal-view ambiguity bench.")] = True,
     ambiguity_frames: Annotated[int, typer.Option("--ambiguity-frames", help="Frames per frontal-view sequence.")] = 120,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
@@ -272,7 +273,8 @@ def bench_markers(
 
     if views < 1 or tracking_frames < 1 or ambiguity_frames < 1:
         raise InputError("--views, --tracking-frames and --ambiguity-frames must be >= 1")
-    text = format_report(run_marker_bench(n_views=views, seed=seed, dictionary=dictionary))
+    text = format_report(run_marker_bench(n_views=views, seed=seed, dictionary=dictionary,
+                                          only=only.split(",") if only else None))
     if tracking:
         text += "\n" + format_tracking_report(run_tracking_bench(n_frames=tracking_frames, seed=seed))
     if ambiguity:

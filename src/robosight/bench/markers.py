@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from robosight import __version__
 from robosight.bench.scenes import bench_camera, marker_views
 from robosight.camera import CameraModel
+from robosight.errors import InputError
 from robosight.markers import MarkerDetector, get_dictionary, solve_marker_pose
 
 Detect = Callable[[NDArray[Any]], tuple[NDArray, NDArray]]  # grey -> (ids (N,), corners (N,4,2))
@@ -127,15 +128,26 @@ def run_marker_bench(
     dictionary: str = "apriltag_36h11",
     methods: dict[str, Detect] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    only: list[str] | None = None,
 ) -> MarkerBenchReport:
+    """Run the benchmark. ``only``: method names to keep (prefix match, case-insensitive, e.g.
+    ``["robosight", "opencv default"]``); the first method is the reference of the ratios."""
     camera = bench_camera()
     methods = methods or default_methods(dictionary, camera)
+    if only:
+        keys = [o.strip().lower() for o in only]
+        methods = {k: v for k, v in methods.items() if any(k.lower().startswith(o) for o in keys)}
+        if not methods:
+            raise InputError(f"no benchmark method matches {only}")
     records = {name: MethodRecord(name) for name in methods}
     views = marker_views(camera, dictionary, n_views, seed)
     for k, view in enumerate(views):
         gray = cv2.cvtColor(view.image, cv2.COLOR_BGR2GRAY)
         truth = {t.marker_id: t for t in view.truth}
-        for name, detect in methods.items():
+        names = list(methods)
+        shift = k % len(names)  # rotate the order each view: no method always runs first (cold caches)
+        for name in names[shift:] + names[:shift]:
+            detect = methods[name]
             t0 = time.perf_counter()
             ids, corners = detect(gray)
             records[name].frame_ms.append(1000 * (time.perf_counter() - t0))
