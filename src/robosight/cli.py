@@ -131,7 +131,7 @@ def markers_detect(
     from collections import Counter
 
     from robosight.errors import InputError
-    from robosight.io import ImageFolderSource, JsonlSink, VideoSink, VideoSource
+    from robosight.io import JsonlSink, VideoSink
     from robosight.io.sinks import ImageFolderSink
     from robosight.markers import MarkerDetector
     from robosight.markers import load_body
@@ -142,17 +142,7 @@ def markers_detect(
     if not length_mm > 0:
         raise InputError(f"--length-mm must be a positive length in millimetres, got {length_mm}")
     length_m = length_mm / 1000.0
-    if not source.exists():
-        raise InputError(f"input not found: {source}")
-    cam = _load_camera_for(camera, source)
-    is_video = source.is_file() and source.suffix.lower() in {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v"}
-    src: object
-    if source.is_dir():
-        src = ImageFolderSource(source, camera=cam)
-    elif is_video:
-        src = VideoSource(source, camera=cam)
-    else:
-        src = ImageFolderSource.from_files([source], camera=cam)
+    src, cam, is_video = _open_input(source, camera)
     stages: list = [MarkerPoseStage(MarkerDetector(dictionary), length_m, cam, video=is_video and video_mode,
                                     smooth=is_video and smooth)]
     if body:
@@ -184,6 +174,18 @@ def markers_detect(
     typer.echo(f"wrote {out / 'poses.jsonl'} and annotated {'video' if is_video else 'images'} in {out}")
     if stats.interrupted:
         raise typer.Exit(EXIT_INTERRUPTED)
+
+
+def _open_input(source: Path, camera: Path):
+    """(source, camera model, is_video) for an image, folder or video and a camera file."""
+    from robosight.errors import InputError
+    from robosight.io import VideoSource, open_source
+
+    if not source.exists():
+        raise InputError(f"input not found: {source}")
+    cam = _load_camera_for(camera, source)
+    src = open_source(source, cam)
+    return src, cam, isinstance(src, VideoSource)
 
 
 def _load_camera_for(camera: Path, source: Path):
@@ -345,22 +347,11 @@ def undistort(
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("robosight-undistorted"),
 ) -> None:
     """Resample images or a video into the ideal pinhole camera (same K, no distortion)."""
-    from robosight.errors import InputError
     from robosight.frames import Frame, Result
-    from robosight.io import ImageFolderSink, ImageFolderSource, VideoSink, VideoSource
+    from robosight.io import ImageFolderSink, VideoSink
     from robosight.pipeline import run_pipeline
 
-    if not source.exists():
-        raise InputError(f"input not found: {source}")
-    cam = _load_camera_for(camera, source)
-    is_video = source.is_file() and source.suffix.lower() in {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v"}
-    src: object
-    if source.is_dir():
-        src = ImageFolderSource(source, camera=cam)
-    elif is_video:
-        src = VideoSource(source, camera=cam)
-    else:
-        src = ImageFolderSource.from_files([source], camera=cam)
+    src, cam, is_video = _open_input(source, camera)
 
     def fix(frame: Frame, result: Result):
         return cam.undistort_image(frame.image)

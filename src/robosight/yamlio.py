@@ -8,7 +8,7 @@ from typing import Any
 
 import yaml
 
-from robosight.errors import FileFormatError
+from robosight.errors import FileFormatError, InputError
 
 
 class Yaml12SafeLoader(yaml.SafeLoader):
@@ -47,3 +47,15 @@ def load_yaml_mapping(
     if not isinstance(data, dict):
         raise error(path, None, f"expected a mapping of {what} fields at the top level, got {type(data).__name__}")
     return data
+
+
+def read_text_file(path: str | Path, what: str) -> tuple[Path, str]:
+    """``(path, text)`` of a UTF-8 (optionally BOM-prefixed) text file; :class:`InputError` naming
+    ``what`` ("body file", "robot pose file") when it is missing or unreadable."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{what} not found: {p}")
+    try:
+        return p, p.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read {what} {p}: {exc}") from None

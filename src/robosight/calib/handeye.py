@@ -84,7 +84,7 @@ from scipy.spatial.transform import Rotation
 from robosight.camera import CameraModel
 from robosight.errors import FileFormatError, InputError
 from robosight.geometry import Transform
-from robosight.yamlio import Yaml12SafeLoader
+from robosight.yamlio import Yaml12SafeLoader, read_text_file
 
 Setup = Literal["eye_in_hand", "eye_to_hand"]
 
@@ -642,13 +642,7 @@ def load_robot_poses(
         raise InputError(f"unknown length unit '{unit}' (valid: m, mm)")
     if rotation is not None and rotation not in _CSV_ROTATION_COLUMNS:
         raise InputError(f"unknown rotation format '{rotation}' (valid: {', '.join(_CSV_ROTATION_COLUMNS)})")
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"robot pose file not found: {p}")
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read robot pose file {p}: {exc}") from None
+    p, text = read_text_file(path, "robot pose file")
     if p.suffix.lower() in (".yaml", ".yml"):
         return _load_yaml_poses(p, text, unit, rotation)
     if p.suffix.lower() in (".csv", ".txt"):

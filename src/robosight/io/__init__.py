@@ -1,7 +1,7 @@
 """Sources (video file, image folder, camera, synthetic scene) and sinks (JSONL, video)."""
 
 from robosight.io.sinks import ImageFolderSink, JsonlSink, VideoSink, pose_record
-from robosight.io.sources import CameraSource, ImageFolderSource, SyntheticSource, VideoSource
+from robosight.io.sources import CameraSource, ImageFolderSource, SyntheticSource, VideoSource, open_source
 
 __all__ = [
     "CameraSource",
@@ -11,5 +11,6 @@ __all__ = [
     "SyntheticSource",
     "VideoSink",
     "VideoSource",
+    "open_source",
     "pose_record",
 ]

@@ -182,3 +182,18 @@ class SyntheticSource:
 
     def close(self) -> None:
         pass
+
+
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
+
+
+def open_source(path: str | Path, camera: CameraModel | None = None) -> VideoSource | ImageFolderSource:
+    """A source for ``path``: a folder of images, a video file (by suffix) or a single image."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"input not found: {p}")
+    if p.is_dir():
+        return ImageFolderSource(p, camera=camera)
+    if p.suffix.lower() in VIDEO_SUFFIXES:
+        return VideoSource(p, camera=camera)
+    return ImageFolderSource.from_files([p], camera=camera)

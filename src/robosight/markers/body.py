@@ -50,7 +50,7 @@ import yaml
 from numpy.typing import ArrayLike, NDArray
 
 from robosight.errors import FileFormatError, InputError
-from robosight.yamlio import load_yaml_mapping
+from robosight.yamlio import load_yaml_mapping, read_text_file
 from robosight.geometry import Transform
 from robosight.markers.dictionary import DICTIONARY_NAMES, dictionary_size, get_dictionary
 from robosight.markers.pose import (
@@ -328,13 +328,7 @@ def load_body(path: str | Path) -> MarkerBody:
     the dictionary is unknown, ``units`` disagree with ``{length: m, angles: deg}``, or ``format_version``
     is newer than :data:`FORMAT_VERSION`.
     """
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"body file not found: {p}")
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read body file {p}: {exc}") from None
+    p, text = read_text_file(path, "body file")
     return _body_from_fields(p, load_yaml_mapping(p, text, "body"))
 
 
