@@ -343,3 +343,20 @@ def test_bad_model_and_distortion_count_are_errors():
         calibrate(obs, model="omni")  # type: ignore[arg-type]
     with pytest.raises(InputError, match="at least 3 views"):
         calibrate(obs[:2])
+
+
+@pytest.mark.parametrize("backend", ["opencv", "matplotlib"])
+def test_report_images_are_drawn_with_either_backend(tmp_path, monkeypatch, backend):
+    import sys
+
+    if backend == "opencv":
+        monkeypatch.setitem(sys.modules, "matplotlib", None)  # import fails: the OpenCV fallback draws
+    else:
+        pytest.importorskip("matplotlib", reason="matplotlib not installed (pip install 'robosight[plots]')")
+    _, obs, _ = _synthetic_views()
+    r = calibrate(obs)
+    paths = save_report_images(r, obs, tmp_path / backend)
+    for p in paths:
+        img = cv2.imread(str(p))
+        assert img is not None and min(img.shape[:2]) > 200
+        assert img.std() > 10  # a drawn chart, not an empty canvas

@@ -957,6 +957,7 @@ def run_calibration(
     notes += [f"no pattern in {name}" for name, found, _ in log if not found]
     result = _with_notes(result, notes)
     if out_path is not None:
+        Path(out_path).parent.mkdir(parents=True, exist_ok=True)
         save_camera(result.camera, out_path, flavour=flavour)  # type: ignore[arg-type]
     if report_dir is not None:
         d = Path(report_dir)
