@@ -398,3 +398,33 @@ def test_runner_detects_the_board_in_images_pairs_them_by_name_and_skips_empty_o
     spec = {"type": "charuco", "squares": [5, 4], "square_length_m": 0.04, "marker_length_m": 0.03, "dictionary": "9x9_1"}
     with pytest.raises(InputError, match="unknown marker dictionary"):
         run_hand_eye(no_names, images=blank, board=spec, camera=CAMERA)
+
+
+def test_runner_with_a_charuco_spec_solves_from_rendered_charuco_images(tmp_path):
+    """The ChArUco path of run_hand_eye, end to end: board textures rendered through the camera."""
+    from robosight.synth import Placement, PlanarTarget, Renderer
+
+    spec = {"type": "charuco", "squares": [5, 4], "square_length_m": 0.04, "marker_length_m": 0.03,
+            "dictionary": "6x6_250"}
+    board = cv2.aruco.CharucoBoard((5, 4), 0.04, 0.03, cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_6X6_250))
+    W, H = 5 * 0.04, 4 * 0.04
+    tex = board.generateImage((500, 400), marginSize=0, borderBits=1)
+    target = PlanarTarget("charuco", tex, W, H)
+    # OpenCV's board frame (origin top-left, y down, z into the board) in the target frame (centre, y up).
+    T_target_board = Transform.from_rt(np.diag([1.0, -1.0, -1.0]), [-W / 2, H / 2, 0.0])
+    corners = board.getChessboardCorners().astype(np.float64)
+    robot, cams, X, _ = scene("eye_in_hand", n=8, seed=5, points=corners)
+    renderer = Renderer(CAMERA)
+    lines = ["image,x,y,z,qx,qy,qz,qw"]
+    paths = []
+    for k, (T, C) in enumerate(zip(robot, cams)):
+        res = renderer.render([Placement(target, C @ T_target_board.inverse())], background=90.0)
+        path = tmp_path / f"c_{k:02d}.png"
+        cv2.imwrite(str(path), res.image)
+        paths.append(path)
+        lines.append(f"{path.name}," + ",".join(repr(float(v)) for v in (*T.translation, *T.as_quaternion())))
+    poses = _write(tmp_path, "robot.csv", "\n".join(lines) + "\n")
+    result = run_hand_eye(poses, images=paths, board=spec, camera=CAMERA, method="all")
+    assert result.n_poses == 8 and not result.skipped
+    dt, dr = result.T_gripper_cam.distance_to(X)
+    assert dt < 2e-3 and np.degrees(dr) < 0.2, (dt, np.degrees(dr))
