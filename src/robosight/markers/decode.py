@@ -9,6 +9,7 @@ around it, and identified against the dictionary with OpenCV's own error correct
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any
 
 import cv2
@@ -22,14 +23,21 @@ from robosight.markers.refine import refine_corners_edges
 _CELL_SAMPLES = np.array([0.25, 0.5, 0.75])
 
 
-def _cell_levels(gray: NDArray[Any], quads: NDArray[np.float64], cells: int) -> NDArray[np.float32]:
-    """Mean grey level of every cell from -1 to ``cells`` (a ring of quiet zone around the marker) for
-    each (M, 4, 2) quad, sampled through the quad's homography: (M, cells + 2, cells + 2)."""
+@lru_cache(maxsize=16)
+def _cell_grid(cells: int) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
+    """Homogeneous sample points (3, P) in cell units for cells -1 .. ``cells``, and the unit square."""
     idx = np.arange(-1, cells + 1)
     s = (idx[:, None] + _CELL_SAMPLES[None, :]).ravel()
     gy, gx = np.meshgrid(s, s, indexing="ij")
-    unit = np.stack([gx.ravel(), gy.ravel(), np.ones(gx.size)], axis=0)  # homogeneous, cell units
+    unit = np.stack([gx.ravel(), gy.ravel(), np.ones(gx.size)], axis=0)
     square = np.array([[0, 0], [cells, 0], [cells, cells], [0, cells]], np.float32)
+    return unit, square
+
+
+def _cell_levels(gray: NDArray[Any], quads: NDArray[np.float64], cells: int) -> NDArray[np.float32]:
+    """Mean grey level of every cell from -1 to ``cells`` (a ring of quiet zone around the marker) for
+    each (M, 4, 2) quad, sampled through the quad's homography: (M, cells + 2, cells + 2)."""
+    unit, square = _cell_grid(cells)
     H = np.stack([cv2.getPerspectiveTransform(square, q.astype(np.float32)) for q in quads])
     p = H @ unit  # (M, 3, P)
     with np.errstate(divide="ignore", invalid="ignore"):
