@@ -72,6 +72,21 @@ def _robosight(dictionary: str, camera: CameraModel) -> Detect:
     return run
 
 
+_APRILTAG_DETECTORS: dict[str, Any] = {}
+
+
+def _apriltag_detector(family: str) -> Any:
+    """One pupil-apriltags Detector per family for the whole process: two Detector instances of the same
+    family free the shared family tables twice when collected (heap corruption, seen here)."""
+    det = _APRILTAG_DETECTORS.get(family)
+    if det is None:
+        import pupil_apriltags
+
+        det = _APRILTAG_DETECTORS[family] = pupil_apriltags.Detector(
+            families=family, quad_decimate=1.0, nthreads=1, refine_edges=True)
+    return det
+
+
 def _apriltag3(dictionary: str, shift_px: float = 0.0) -> Detect | None:
     """pupil-apriltags (AprilTag 3), decimate 1, 1 thread. Its corners run counter-clockwise from the
     bottom-left with (0, 0) at the top-left pixel's corner; reorder to OpenCV's TL, TR, BR, BL and,
@@ -79,11 +94,10 @@ def _apriltag3(dictionary: str, shift_px: float = 0.0) -> Detect | None:
     if not dictionary.startswith("apriltag_"):
         return None
     try:
-        import pupil_apriltags
+        import pupil_apriltags  # noqa: F401
     except ImportError:
         return None
-    family = "tag" + dictionary.split("_", 1)[1]
-    det = pupil_apriltags.Detector(families=family, quad_decimate=1.0, nthreads=1, refine_edges=True)
+    det = _apriltag_detector("tag" + dictionary.split("_", 1)[1])
 
     def run(gray):
         found = det.detect(gray)
@@ -93,7 +107,6 @@ def _apriltag3(dictionary: str, shift_px: float = 0.0) -> Detect | None:
         corners = np.stack([np.asarray(f.corners)[[1, 0, 3, 2]] for f in found]) + shift_px
         return ids, corners
 
-    run.detector = det  # type: ignore[attr-defined]  # keep alive for the whole run
     return run
 
 
