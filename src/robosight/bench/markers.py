@@ -7,6 +7,7 @@ compares detectors, not solvers. Times are per 640x480 frame, detection (and ref
 
 from __future__ import annotations
 
+import atexit
 import platform
 import time
 from collections.abc import Callable
@@ -82,6 +83,10 @@ def _apriltag_detector(family: str) -> Any:
     if det is None:
         import pupil_apriltags
 
+        if not _APRILTAG_DETECTORS:
+            # Free them before interpreter shutdown: their destructor calls into the C library, which
+            # may already be unloaded by then.
+            atexit.register(_APRILTAG_DETECTORS.clear)
         det = _APRILTAG_DETECTORS[family] = pupil_apriltags.Detector(
             families=family, quad_decimate=1.0, nthreads=1, refine_edges=True)
     return det
