@@ -7,7 +7,6 @@ compares detectors, not solvers. Times are per 640x480 frame, detection (and ref
 
 from __future__ import annotations
 
-import atexit
 import platform
 import time
 from collections.abc import Callable
@@ -73,50 +72,46 @@ def _robosight(dictionary: str, camera: CameraModel) -> Detect:
     return run
 
 
-_APRILTAG_DETECTORS: dict[str, Any] = {}
+@dataclass(frozen=True)
+class ChildProcessMethod:
+    """A baseline run in its own process over all views at once (AprilTag 3 here): pupil-apriltags
+    1.0.4 corrupted the heap now and then on these renders (seen as segfaults at interpreter exit), so it
+    must not share the benchmark's process. ``shift_px`` is added to its corners afterwards."""
+
+    family: str
+    shift_px: float = 0.0
 
 
-def _apriltag_detector(family: str) -> Any:
-    """One pupil-apriltags Detector per family for the whole process: two Detector instances of the same
-    family free the shared family tables twice when collected (heap corruption, seen here)."""
-    det = _APRILTAG_DETECTORS.get(family)
-    if det is None:
-        import pupil_apriltags
+def _apriltag_child(grays: list[NDArray[np.uint8]], family: str) -> list[tuple[list[int], list[NDArray], float]]:
+    """Runs in a child process: AprilTag 3 (decimate 1, 1 thread) on every view; corners reordered from
+    its counter-clockwise-from-bottom-left order to OpenCV's TL, TR, BR, BL."""
+    import pupil_apriltags
 
-        if not _APRILTAG_DETECTORS:
-            # Free them before interpreter shutdown: their destructor calls into the C library, which
-            # may already be unloaded by then.
-            atexit.register(_APRILTAG_DETECTORS.clear)
-        det = _APRILTAG_DETECTORS[family] = pupil_apriltags.Detector(
-            families=family, quad_decimate=1.0, nthreads=1, refine_edges=True)
-    return det
+    det = pupil_apriltags.Detector(families=family, quad_decimate=1.0, nthreads=1, refine_edges=True)
+    out = []
+    for gray in grays:
+        t0 = time.perf_counter()
+        found = det.detect(gray)
+        ms = 1000 * (time.perf_counter() - t0)
+        out.append(([int(f.tag_id) for f in found], [np.asarray(f.corners)[[1, 0, 3, 2]] for f in found], ms))
+    return out
 
 
-def _apriltag3(dictionary: str, shift_px: float = 0.0) -> Detect | None:
-    """pupil-apriltags (AprilTag 3), decimate 1, 1 thread. Its corners run counter-clockwise from the
-    bottom-left with (0, 0) at the top-left pixel's corner; reorder to OpenCV's TL, TR, BR, BL and,
-    with ``shift_px=-0.5``, move them to the pixel-centre convention."""
+def _apriltag3(dictionary: str, shift_px: float = 0.0) -> ChildProcessMethod | None:
+    """AprilTag 3 (pupil-apriltags) for an ``apriltag_*`` dictionary when installed, else None. Its
+    corners carry (0, 0) at the top-left pixel's corner; ``shift_px=-0.5`` moves them to the pixel-centre
+    convention."""
     if not dictionary.startswith("apriltag_"):
         return None
-    try:
-        import pupil_apriltags  # noqa: F401
-    except ImportError:
+    import importlib.util
+
+    if importlib.util.find_spec("pupil_apriltags") is None:  # not imported here: see ChildProcessMethod
         return None
-    det = _apriltag_detector("tag" + dictionary.split("_", 1)[1])
-
-    def run(gray):
-        found = det.detect(gray)
-        if not found:
-            return np.zeros(0, int), np.zeros((0, 4, 2))
-        ids = np.array([f.tag_id for f in found])
-        corners = np.stack([np.asarray(f.corners)[[1, 0, 3, 2]] for f in found]) + shift_px
-        return ids, corners
-
-    return run
+    return ChildProcessMethod("tag" + dictionary.split("_", 1)[1], shift_px)
 
 
-def default_methods(dictionary: str, camera: CameraModel) -> dict[str, Detect]:
-    methods: dict[str, Detect] = {
+def default_methods(dictionary: str, camera: CameraModel) -> dict[str, Detect | ChildProcessMethod]:
+    methods: dict[str, Detect | ChildProcessMethod] = {
         "robosight (edges)": _robosight(dictionary, camera),
         "OpenCV default": _opencv(dictionary, cv2.aruco.CORNER_REFINE_NONE),
         "OpenCV SUBPIX": _opencv(dictionary, cv2.aruco.CORNER_REFINE_SUBPIX),
@@ -125,7 +120,7 @@ def default_methods(dictionary: str, camera: CameraModel) -> dict[str, Detect]:
     at = _apriltag3(dictionary)
     if at is not None:
         methods["AprilTag 3"] = at
-        methods["AprilTag 3, -0.5 px"] = _apriltag3(dictionary, -0.5)  # type: ignore[assignment]
+        methods["AprilTag 3, -0.5 px"] = ChildProcessMethod(at.family, -0.5)
     return methods
 
 
@@ -144,7 +139,7 @@ def run_marker_bench(
     n_views: int = 120,
     seed: int = 0,
     dictionary: str = "apriltag_36h11",
-    methods: dict[str, Detect] | None = None,
+    methods: dict[str, Detect | ChildProcessMethod] | None = None,
     progress: Callable[[int, int], None] | None = None,
     only: list[str] | None = None,
 ) -> MarkerBenchReport:
@@ -158,20 +153,27 @@ def run_marker_bench(
         if not methods:
             raise InputError(f"no benchmark method matches {only}")
     records = {name: MethodRecord(name) for name in methods}
+    local = {k: v for k, v in methods.items() if not isinstance(v, ChildProcessMethod)}
+    child = {k: v for k, v in methods.items() if isinstance(v, ChildProcessMethod)}
+    grays, truths = [], []
     views = marker_views(camera, dictionary, n_views, seed)
     for k, view in enumerate(views):
         gray = cv2.cvtColor(view.image, cv2.COLOR_BGR2GRAY)
         truth = {t.marker_id: t for t in view.truth}
-        names = list(methods)
+        if child:
+            grays.append(gray)
+            truths.append(truth)
+        names = list(local)
         shift = k % len(names)  # rotate the order each view: no method always runs first (cold caches)
         for name in names[shift:] + names[:shift]:
-            detect = methods[name]
+            detect = local[name]
             t0 = time.perf_counter()
             ids, corners = detect(gray)
             records[name].frame_ms.append(1000 * (time.perf_counter() - t0))
             _score(records[name], ids, corners, truth, camera)
         if progress:
             progress(k + 1, n_views)
+    notes = _run_child_methods(child, grays, truths, records, camera)
     env = {
         "robosight": __version__,
         "opencv": cv2.__version__,
@@ -180,13 +182,39 @@ def run_marker_bench(
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
     }
     try:
-        import pupil_apriltags  # noqa: F401
         from importlib.metadata import version
 
         env["pupil-apriltags"] = version("pupil-apriltags")
     except Exception:
         env["pupil-apriltags"] = "not installed (pip install 'robosight[apriltag]')"
+    if notes:
+        env["note"] = "; ".join(notes)
     return MarkerBenchReport(records, n_views, 3, dictionary, camera, seed, env)
+
+
+def _run_child_methods(child: dict[str, ChildProcessMethod], grays, truths, records, camera) -> list[str]:
+    """Run each family once in a spawned process and score every method of it; a crash drops them."""
+    import concurrent.futures
+    import multiprocessing
+
+    notes: list[str] = []
+    for family in sorted({m.family for m in child.values()}):
+        names = [n for n, m in child.items() if m.family == family]
+        try:
+            with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as ex:
+                results = ex.submit(_apriltag_child, grays, family).result()
+        except Exception as exc:  # BrokenProcessPool when the library crashes its process
+            notes.append(f"AprilTag 3 ({family}) failed in its process: {type(exc).__name__}")
+            for n in names:
+                records.pop(n, None)
+            continue
+        for n in names:
+            shift = child[n].shift_px
+            for (ids, corners, ms), truth in zip(results, truths):
+                records[n].frame_ms.append(ms)
+                quads = np.stack(corners) + shift if corners else np.zeros((0, 4, 2))
+                _score(records[n], np.asarray(ids, int), quads, truth, camera)
+    return notes
 
 
 def _score(rec: MethodRecord, ids, corners, truth, camera: CameraModel) -> None:
