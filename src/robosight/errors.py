@@ -56,3 +56,12 @@ class ParameterError(InputError):
         self.field = field
         self.problem = problem
         super().__init__(f"{field}: {problem}")
+
+
+def require_int(name: str, value: object, minimum: int) -> int:
+    """``value`` as an int >= ``minimum`` (bools refused); :class:`InputError` naming ``name`` otherwise."""
+    import numbers
+
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < minimum:
+        raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)

@@ -213,7 +213,8 @@ def test_fronto_parallel_views_are_warned_about_and_ill_conditioned():
         assert o is not None
         obs.append(o)
     r = calibrate(obs)
-    print(f"\nfronto-parallel: fx {r.camera.fx:.1f} +- {r.std['fx']:.1f}, warnings {r.warnings}")
+    print(f"\nfronto-parallel: fx {r.camera.fx:.1f} +- {r.std['fx']:.1f} (OpenCV's own: +- "
+          f"{r.opencv_std['fx']:.2f}), warnings {r.warnings}")
     assert any("too little tilt" in w for w in r.warnings)
     assert any("fx is poorly determined" in w for w in r.warnings)
     assert r.std["fx"] > 0.1 * r.camera.fx  # not OpenCV's 0.03 px: fx is not determined at all

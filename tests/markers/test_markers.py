@@ -16,7 +16,7 @@ from robosight.markers import (
     solve_marker_pose,
 )
 from robosight.synth import Imaging, Placement, Renderer, marker_target
-from robosight.synth.scenes import cluttered_background, demo_camera, facing_rotation
+from robosight.synth.scenes import cluttered_background, demo_camera, viewed_pose
 
 CAMERA = demo_camera()
 PINHOLE = CameraModel.from_intrinsics(600.0, 600.0, 319.5, 239.5, 640, 480)
@@ -31,12 +31,8 @@ def _render(camera, placements, imaging=Imaging(), seed=0, background=None):
 
 
 def _marker_pose(distance, tilt_deg, axis_deg, spin_deg, direction=(0.05, -0.03)):
-    d = np.array([direction[0], direction[1], 1.0])
-    p = distance * d / np.linalg.norm(d)
-    a = np.radians(axis_deg)
-    r_tilt = Transform.from_rvec_tvec(np.radians(tilt_deg) * np.array([np.cos(a), np.sin(a), 0]), [0, 0, 0])
-    r_spin = Transform.from_rvec_tvec([0, 0, np.radians(spin_deg)], [0, 0, 0])
-    return Transform.from_rt(facing_rotation(p) @ r_tilt.rotation @ r_spin.rotation, p)
+    T = viewed_pose(direction, distance, np.radians(tilt_deg), np.radians(axis_deg), np.radians(spin_deg))
+    return Transform(T.matrix)  # unnamed frames: tests name their own
 
 
 @pytest.mark.parametrize("camera", [CAMERA, PINHOLE, FISHEYE], ids=["distorted", "pinhole", "fisheye"])

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from robosight.camera import CameraModel
 from robosight.geometry import Transform
 from robosight.synth import Imaging, Placement, Renderer, TargetTruth, marker_target
-from robosight.synth.scenes import cluttered_background, facing_rotation
+from robosight.synth.scenes import cluttered_background, viewed_pose
 
 
 @dataclass(frozen=True)
@@ -29,12 +29,9 @@ def random_marker_pose(rng: np.random.Generator, distance_m: float, tilt_rad: fl
                        direction: tuple[float, float]) -> Transform:
     """A marker at ``distance_m`` along ``direction`` (normalised image coords), tilted by ``tilt_rad``
     about a random in-plane axis away from facing the camera, with a random in-plane spin."""
-    d = np.array([direction[0], direction[1], 1.0])
-    p = distance_m * d / np.linalg.norm(d)
-    a = rng.uniform(0, 2 * np.pi)
-    tilt = Transform.from_rvec_tvec(tilt_rad * np.array([np.cos(a), np.sin(a), 0.0]), np.zeros(3))
-    spin = Transform.from_rvec_tvec([0.0, 0.0, rng.uniform(0, 2 * np.pi)], np.zeros(3))
-    return Transform.from_rt(facing_rotation(p) @ tilt.rotation @ spin.rotation, p, "cam", "marker")
+    axis = rng.uniform(0, 2 * np.pi)
+    T = viewed_pose(direction, distance_m, tilt_rad, axis, rng.uniform(0, 2 * np.pi))
+    return Transform(T.matrix, "cam", "marker")
 
 
 def marker_views(

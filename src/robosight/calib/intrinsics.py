@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.camera import DISTORTION_LENGTHS, CameraModel, save_camera
-from robosight.errors import InputError
+from robosight.errors import InputError, require_int
 from robosight.geometry import Transform
 
 ModelName = Literal["pinhole", "fisheye"]
@@ -69,12 +69,6 @@ def _positive(name: str, value: float) -> float:
     return v
 
 
-def _count(name: str, value: int, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < minimum:
-        raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
 @dataclass(frozen=True)
 class ChessboardPattern:
     """A chessboard with ``cols`` x ``rows`` *inner* corners and squares ``square_m`` metres wide.
@@ -90,8 +84,8 @@ class ChessboardPattern:
     sb: bool = False
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "cols", _count("cols (inner corners per row)", self.cols, 2))
-        object.__setattr__(self, "rows", _count("rows (inner corners per column)", self.rows, 2))
+        object.__setattr__(self, "cols", require_int("cols (inner corners per row)", self.cols, 2))
+        object.__setattr__(self, "rows", require_int("rows (inner corners per column)", self.rows, 2))
         object.__setattr__(self, "square_m", _positive("square_m", self.square_m))
 
     @property
@@ -120,8 +114,8 @@ class CharucoPattern:
     min_corners: int = 6
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "squares_x", _count("squares_x", self.squares_x, 2))
-        object.__setattr__(self, "squares_y", _count("squares_y", self.squares_y, 2))
+        object.__setattr__(self, "squares_x", require_int("squares_x", self.squares_x, 2))
+        object.__setattr__(self, "squares_y", require_int("squares_y", self.squares_y, 2))
         object.__setattr__(self, "square_m", _positive("square_m", self.square_m))
         object.__setattr__(self, "marker_m", _positive("marker_m", self.marker_m))
         if self.marker_m >= self.square_m:
@@ -211,7 +205,7 @@ def load_views(
     to it for each. A path that does not exist, an empty folder or ``every < 1`` raise
     :class:`InputError` before anything is yielded.
     """
-    every = _count("every", every, 1)
+    every = require_int("every", every, 1)
     items = [inputs] if isinstance(inputs, (str, Path)) else list(inputs)
     if not items:
         raise InputError("no input images given")
@@ -478,7 +472,7 @@ def select_views(
        ``tilt_bin_deg`` and 45 degrees of azimuth); stop when no view adds anything or ``max_views`` are
        kept. Ties go to the sharper view.
     """
-    max_views = _count("max_views", max_views, 1)
+    max_views = require_int("max_views", max_views, 1)
     obs = list(observations)
     if not obs:
         return ViewSelection((), (), float("nan"), float("nan"))

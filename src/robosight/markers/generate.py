@@ -31,7 +31,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.errors import InputError
+from robosight.errors import InputError, require_int
 from robosight.markers.dictionary import canonical_name, dictionary_size, get_dictionary
 
 MM_PER_INCH = 25.4
@@ -159,12 +159,6 @@ def _non_negative(name: str, value: Any) -> float:
     if isinstance(value, bool) or not (math.isfinite(v) and v >= 0):
         raise InputError(f"{name} must be a number >= 0, got {value!r}")
     return v
-
-
-def _count(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < minimum:
-        raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def _quiet(value: Any) -> float:
@@ -431,7 +425,7 @@ def marker_sheet(
 
 def _board_ids(name: str, count: int, first_id: int, ids: Sequence[int] | str | None) -> list[int]:
     if ids is None:
-        first = _count("first_id", first_id, 0)
+        first = require_int("first_id", first_id, 0)
         return validate_ids(name, list(range(first, first + count)))
     out = validate_ids(name, ids)
     if len(out) != count:
@@ -477,7 +471,7 @@ def grid_board_sheet(
     corner at ``board_origin_mm + (c, r) * (length_mm + separation_mm)``. The board frame is OpenCV's:
     origin at the first marker's top-left corner, x right, y down the page, z into the paper."""
     name = canonical_name(dictionary)
-    nc, nr = _count("cols", cols, 1), _count("rows", rows, 1)
+    nc, nr = require_int("cols", cols, 1), require_int("rows", rows, 1)
     length = _positive("length_mm", length_mm)
     sep = _positive("separation_mm", separation_mm)
     id_list = _board_ids(name, nc * nr, first_id, ids)
@@ -528,7 +522,7 @@ def charuco_board_sheet(
     chessboard's top-left corner, x right, y down the page. A white margin of ``quiet_zone_cells`` marker
     cells surrounds the board."""
     name = canonical_name(dictionary)
-    sx, sy = _count("squares_x", squares_x, 2), _count("squares_y", squares_y, 2)
+    sx, sy = require_int("squares_x", squares_x, 2), require_int("squares_y", squares_y, 2)
     sq = _positive("square_mm", square_mm)
     mk = _positive("marker_mm", marker_mm)
     if mk >= sq:

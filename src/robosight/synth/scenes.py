@@ -36,6 +36,18 @@ def _axis_angle(axis: ArrayLike, angle: float) -> NDArray:
     return cv2.Rodrigues(np.asarray(axis, dtype=np.float64) * angle)[0]
 
 
+def viewed_pose(direction: tuple[float, float], distance_m: float, tilt_rad: float = 0.0,
+                tilt_axis_rad: float = 0.0, spin_rad: float = 0.0) -> Transform:
+    """``T_cam_target`` of a target ``distance_m`` away along ``direction`` (normalised image coordinates),
+    first facing the camera, then tilted by ``tilt_rad`` about the in-plane axis at ``tilt_axis_rad`` (so
+    ``tilt_rad`` is the angle between its normal and the line of sight) and spun ``spin_rad`` in-plane."""
+    d = np.array([direction[0], direction[1], 1.0])
+    p = distance_m * d / np.linalg.norm(d)
+    r = facing_rotation(p) @ _axis_angle([np.cos(tilt_axis_rad), np.sin(tilt_axis_rad), 0.0], tilt_rad) @ \
+        _axis_angle([0.0, 0.0, 1.0], spin_rad)
+    return Transform.from_rt(r, p, "cam", "target")
+
+
 @dataclass(frozen=True)
 class MarkerMotion:
     """Smooth motion of one marker: its line of sight ``direction`` (normalised image coordinates)
@@ -58,14 +70,10 @@ class MarkerMotion:
         lo, hi = self.distance_range_m
         dist = lo + (hi - lo) * 0.5 * (1 - np.cos(2 * np.pi * t / self.distance_period_s + self.distance_phase))
         a = 2 * np.pi * t / self.wobble_period_s + self.distance_phase
-        d = np.array([self.direction[0] + self.wobble * np.cos(a), self.direction[1] + self.wobble * np.sin(a), 1.0])
-        p = dist * d / np.linalg.norm(d)
+        d = (self.direction[0] + self.wobble * np.cos(a), self.direction[1] + self.wobble * np.sin(a))
         tilt = self.tilt_max_rad * 0.5 * (1 - np.cos(2 * np.pi * t / self.tilt_period_s + self.tilt_phase))
-        psi = self.tilt_axis_rate * t + self.tilt_phase
-        r = facing_rotation(p) @ _axis_angle([np.cos(psi), np.sin(psi), 0.0], tilt) @ _axis_angle(
-            [0.0, 0.0, 1.0], self.spin_phase + self.spin_rate * t
-        )
-        return Transform.from_rt(r, p, "cam", "target")
+        return viewed_pose(d, dist, tilt, self.tilt_axis_rate * t + self.tilt_phase,
+                           self.spin_phase + self.spin_rate * t)
 
 
 @dataclass
