@@ -166,3 +166,34 @@ class ImageFolderSink:
 
     def close(self) -> None:
         pass
+
+
+def detection_record(frame: Frame, result: Result) -> dict[str, Any]:
+    """The JSONL record of one frame's detections (``result.extras["detections"]``): ``t`` (s),
+    ``index``, and a list of objects with ``class_id``, ``class_name``, ``confidence``, ``xyxy_px``
+    (box edges, image pixels), ``tracker_id`` when tracked, and ``position_cam_m`` / ``position_base_m``
+    (metres, ``null`` where depth had no valid reading) when 3-D positions were computed."""
+    det = result.extras.get("detections")
+    objects: list[dict[str, Any]] = []
+    if det is not None:
+        names = det.names
+        pos_cam = det.data.get("position_cam")
+        pos_base = det.data.get("position_base")
+        for i in range(len(det)):
+            obj: dict[str, Any] = {
+                "class_id": int(det.class_id[i]),
+                "class_name": names[i],
+                "confidence": round(float(det.confidence[i]), 5),
+                "xyxy_px": np.round(det.xyxy[i].astype(np.float64), 2).tolist(),
+            }
+            if det.tracker_id is not None:
+                obj["tracker_id"] = int(det.tracker_id[i])
+            for key, arr in (("position_cam_m", pos_cam), ("position_base_m", pos_base)):
+                if arr is not None:
+                    p = np.asarray(arr[i], dtype=np.float64)
+                    obj[key] = np.round(p, 5).tolist() if np.all(np.isfinite(p)) else None
+            objects.append(obj)
+    record: dict[str, Any] = {"t": round(float(frame.t), 6), "index": int(frame.index), "objects": objects}
+    if frame.source:
+        record["source"] = frame.source
+    return record

@@ -79,3 +79,40 @@ def annotate_markers(frame: Frame, result: Result, marker_length_m: float | None
               f"{len(b.inlier_ids)} markers", (8, 38 + 18 * k), _YELLOW)
     _text(img, f"t {frame.t:6.2f} s  frame {frame.index}  markers {len(result.marker_poses)}", (8, 18))
     return img
+
+
+def _class_colour(class_id: int) -> tuple[int, int, int]:
+    """A stable, distinct BGR colour per class (golden-ratio hue steps)."""
+    hue = int((class_id * 0.618033988749895 % 1.0) * 179)
+    bgr = cv2.cvtColor(np.uint8([[[hue, 200, 255]]]), cv2.COLOR_HSV2BGR)[0, 0]
+    return int(bgr[0]), int(bgr[1]), int(bgr[2])
+
+
+def annotate_detections(frame: Frame, result: Result) -> NDArray[np.uint8]:
+    """A copy of the frame with each detection's box, mask (tinted), class, score, track id and 3-D
+    position (metres, camera frame) when known."""
+    if frame.image is None:
+        raise InputError("cannot annotate a frame without an image")
+    img = frame.image.copy()
+    det = result.extras.get("detections")
+    if det is None or len(det) == 0:
+        return img
+    names = det.names
+    pos = det.data.get("position_cam")
+    if det.mask is not None and det.mask.shape[1:] == img.shape[:2]:
+        for i in range(len(det)):
+            colour = np.array(_class_colour(int(det.class_id[i])), np.float32)
+            m = det.mask[i]
+            img[m] = (img[m] * 0.55 + colour * 0.45).astype(np.uint8)
+    for i in range(len(det)):
+        colour = _class_colour(int(det.class_id[i]))
+        x1, y1, x2, y2 = (int(round(float(v))) for v in det.xyxy[i])
+        cv2.rectangle(img, (x1, y1), (max(x2 - 1, x1), max(y2 - 1, y1)), colour, 2, cv2.LINE_AA)
+        label = f"{names[i]} {float(det.confidence[i]):.2f}"
+        if det.tracker_id is not None:
+            label = f"#{int(det.tracker_id[i])} " + label
+        if pos is not None and np.all(np.isfinite(pos[i])):
+            x, y, z = (float(v) for v in pos[i])
+            label += f" ({x:+.2f},{y:+.2f},{z:.2f}) m"
+        _text(img, label, (x1 + 2, max(y1 - 4, 12)), colour)
+    return img
