@@ -383,6 +383,69 @@ def detect(
         raise typer.Exit(EXIT_INTERRUPTED)
 
 
+train_app = typer.Typer(help="Custom detectors: turn annotations into a YOLO data set, then train offline (training needs the ultralytics extra).",
+                         no_args_is_help=True)
+app.add_typer(train_app, name="train")
+
+
+@train_app.command("prepare")
+def train_prepare(
+    images: Annotated[Path, typer.Option("--images", help="Folder of the annotated images.")],
+    out: Annotated[Path, typer.Option("--out", help="Output data-set folder (images/, labels/, data.yaml).")],
+    voc: Annotated[Optional[Path], typer.Option("--voc", help="Pascal VOC XML file or folder (LabelImg).")] = None,
+    coco: Annotated[Optional[Path], typer.Option("--coco", help="COCO instances JSON file.")] = None,
+    classes: Annotated[Optional[str], typer.Option("--classes", help="VOC: class names in id order, e.g. cup,bottle (default: first-seen order).")] = None,
+    val_fraction: Annotated[float, typer.Option("--val-fraction", help="Share of images for validation.")] = 0.2,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the train/val split.")] = 0,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace an existing split in --out.")] = False,
+) -> None:
+    """Convert VOC or COCO annotations to YOLO labels, split train/val (seeded) and write data.yaml."""
+    from robosight.detect.training import coco_to_yolo, split_dataset, voc_to_yolo, write_data_yaml
+    from robosight.errors import InputError
+
+    if (voc is None) == (coco is None):
+        raise InputError("give exactly one of --voc and --coco")
+    if not images.is_dir():
+        raise InputError(f"--images must be a folder of images, got {images}")
+    labels = out / "all_labels"
+    if voc is not None:
+        report = voc_to_yolo(voc, labels, class_names=_split_classes(classes))
+    else:
+        report = coco_to_yolo(coco, labels)  # type: ignore[arg-type]
+    split = split_dataset(images, labels, out, val_fraction=val_fraction, seed=seed, overwrite=overwrite)
+    data_yaml = write_data_yaml(out, report.class_names)
+    typer.echo(f"{report.n_images} annotation files, {report.n_boxes} boxes "
+               f"(clipped {report.n_clipped}, skipped {report.n_skipped}); classes: {', '.join(report.class_names)}")
+    typer.echo(f"train {split.n_train} / val {split.n_val} images"
+               + (f", {len(split.background)} without labels (background)" if split.background else ""))
+    typer.echo(f"wrote {data_yaml}")
+
+
+@train_app.command("run")
+def train_run(
+    data: Annotated[Path, typer.Option("--data", help="data.yaml (from 'robosight train prepare').")],
+    model: Annotated[str, typer.Option("--model", help="A local .pt to fine-tune, or an architecture such as yolo11n.yaml.")] = "yolo11n.yaml",
+    epochs: Annotated[int, typer.Option("--epochs")] = 50,
+    imgsz: Annotated[int, typer.Option("--imgsz")] = 640,
+    batch: Annotated[int, typer.Option("--batch")] = 16,
+    device: Annotated[str, typer.Option("--device", help="cpu, or a CUDA device index.")] = "cpu",
+    project: Annotated[Optional[Path], typer.Option("--project", help="Runs folder (default: runs/ beside data.yaml).")] = None,
+    name: Annotated[str, typer.Option("--name")] = "train",
+    font: Annotated[Optional[Path], typer.Option("--font", help="A local .ttf for plots (else one found on this machine).")] = None,
+    export_onnx: Annotated[bool, typer.Option("--onnx/--no-onnx", help="Also export best.pt to ONNX for 'robosight detect'.")] = True,
+) -> None:
+    """Train an Ultralytics YOLO detector fully offline; prints the path of best.pt (and best.onnx)."""
+    from robosight.detect.training import train_yolo
+
+    best = train_yolo(data, model, epochs=epochs, imgsz=imgsz, batch=batch, device=device, project=project,
+                      name=name, font_path=font)
+    typer.echo(f"best weights: {best}")
+    if export_onnx:
+        from robosight.detect.training import export_onnx as _export
+
+        typer.echo(f"ONNX: {_export(best, imgsz=imgsz)}")
+
+
 @app.command()
 def calibrate(
     inputs: Annotated[list[str], typer.Argument(help="Images, folders of images, videos, or camera:N (live).")],

@@ -184,6 +184,8 @@ def test_letterbox_box_round_trip(h, w, placement):
     rng = np.random.default_rng(h * 7 + w)
     xy = rng.uniform(0, 0.5, (5, 2)) * [w, h]
     boxes = np.hstack([xy, xy + rng.uniform(1, 0.5 * min(h, w), (5, 2))]).astype(np.float64)
-    inp = boxes * box.scale + [box.pad_x, box.pad_y, box.pad_x, box.pad_y]
+    assert box.scale_x == box.resized_size[1] / w and box.scale_y == box.resized_size[0] / h
+    assert abs(box.scale_x - box.scale) * w < 1 and abs(box.scale_y - box.scale) * h < 1  # whole pixels
+    inp = boxes * [box.scale_x, box.scale_y, box.scale_x, box.scale_y] + [box.pad_x, box.pad_y] * 2
     back = box.boxes_to_image(inp)
     np.testing.assert_allclose(back, np.clip(boxes, 0, [w, h, w, h]), rtol=1e-5, atol=1e-3)

@@ -168,7 +168,9 @@ def test_seg_masks_follow_prototypes(constant_model):
     path = constant_model({"output0": head, "output1": protos}, metadata={"names": NAMES})
     det = OnnxDetector(path)
     out = det(image())
-    assert out.mask is not None and out.mask.shape == (2, *IMAGE_HW)
+    # The second box's mask is empty (the rectangle lies outside it): dropped, as Ultralytics does.
+    assert out.mask is not None and out.mask.shape == (1, *IMAGE_HW)
+    assert out.class_id.tolist() == [0]
     truth = np.zeros(IMAGE_HW, bool)
     truth[80:240, 80:240] = True
     truth0 = truth.copy()
@@ -176,7 +178,6 @@ def test_seg_masks_follow_prototypes(constant_model):
     inter = (out.mask[0] & truth0).sum()
     union = (out.mask[0] | truth0).sum()
     assert inter / union > 0.97
-    assert not out.mask[1].any()  # the rectangle lies outside the second box
 
 
 def test_preprocessing_matches_letterbox_by_hand(constant_model):

@@ -25,8 +25,12 @@ Placement = Literal["centre", "top_left"]
 
 @dataclass(frozen=True)
 class Letterbox:
-    """How an image of ``image_size`` (h, w) was placed into an input of ``input_size`` (h, w):
-    ``x_input = x_image * scale + pad_x`` (same for y)."""
+    """How an image of ``image_size`` (h, w) was placed into an input of ``input_size`` (h, w).
+
+    ``scale`` is the nominal ``r = min(H/h, W/w)``; the image is resized to ``resized_size`` (whole
+    pixels), so the exact maps (pixel edges) are ``x_input = x_image * scale_x + pad_x`` with
+    ``scale_x = resized_w / w`` (same for y). Boxes and masks are mapped back with these exact scales.
+    """
 
     image_size: tuple[int, int]
     input_size: tuple[int, int]
@@ -35,15 +39,20 @@ class Letterbox:
     pad_y: float
     resized_size: tuple[int, int]  # (h, w) of the resized image inside the input
 
+    @property
+    def scale_x(self) -> float:
+        return self.resized_size[1] / self.image_size[1]
+
+    @property
+    def scale_y(self) -> float:
+        return self.resized_size[0] / self.image_size[0]
+
     def boxes_to_image(self, xyxy: NDArray[np.floating]) -> NDArray[np.float32]:
         """Boxes (N, 4) in input pixels -> image pixels, clipped to the image."""
         b = np.asarray(xyxy, dtype=np.float32).reshape(-1, 4).copy()
-        b[:, [0, 2]] -= np.float32(self.pad_x)
-        b[:, [1, 3]] -= np.float32(self.pad_y)
-        b /= np.float32(self.scale)
         h, w = self.image_size
-        b[:, [0, 2]] = np.clip(b[:, [0, 2]], 0, w)
-        b[:, [1, 3]] = np.clip(b[:, [1, 3]], 0, h)
+        b[:, [0, 2]] = np.clip((b[:, [0, 2]] - np.float32(self.pad_x)) / np.float32(self.scale_x), 0, w)
+        b[:, [1, 3]] = np.clip((b[:, [1, 3]] - np.float32(self.pad_y)) / np.float32(self.scale_y), 0, h)
         return b
 
 
@@ -57,13 +66,12 @@ def plan_letterbox(
         raise InputError(f"letterbox sizes must be positive, got image {image_size}, input {input_size}")
     r = min(ih / h, iw / w)
     if placement == "centre":
-        nw, nh = int(round(w * r)), int(round(h * r))
+        nw, nh = max(int(round(w * r)), 1), max(int(round(h * r)), 1)
         dw, dh = (iw - nw) / 2.0, (ih - nh) / 2.0
         left, top = int(round(dw - 0.1)), int(round(dh - 0.1))
-        # Ultralytics maps boxes back with this pad (scale_boxes); it equals `left`/`top` above.
         return Letterbox((h, w), (ih, iw), r, float(left), float(top), (nh, nw))
     if placement == "top_left":
-        nw, nh = int(w * r), int(h * r)
+        nw, nh = max(int(w * r), 1), max(int(h * r), 1)
         return Letterbox((h, w), (ih, iw), r, 0.0, 0.0, (nh, nw))
     raise InputError(f"letterbox placement must be 'centre' or 'top_left', got {placement!r}")
 

@@ -268,6 +268,10 @@ class OnnxDetector:
         if self._proto_index is not None and cand.mask_coef is not None:
             protos = outputs[self._proto_index][0]
             masks = masks_from_prototypes(cand.mask_coef[keep], protos, box, xyxy)
+            # As Ultralytics does: a detection whose mask is empty inside its own box is dropped.
+            nonempty = masks.reshape(len(masks), -1).any(axis=1)
+            if not nonempty.all():
+                keep, xyxy, masks = keep[nonempty], xyxy[nonempty], masks[nonempty]
         return Detections(
             xyxy=xyxy,
             confidence=cand.score[keep],
@@ -314,38 +318,63 @@ def masks_from_prototypes(
     xyxy_image: NDArray[np.float32],
 ) -> NDArray[np.bool_]:
     """Instance masks (N, H, W) bool at the original image size from mask coefficients (N, nm) and
-    prototypes (nm, mh, mw): ``coef @ protos``, padding removed, bilinearly resampled to the image
-    (half-pixel centres, as ``torch.nn.functional.interpolate(align_corners=False)``), cut to each box
-    (pixel centres ``x1 <= u < x2``), logit > 0 (probability > 0.5). Only each box's pixels are
-    resampled, so the cost grows with box area, not with the number of masks x image size."""
+    prototypes (nm, mh, mw): the logits ``coef @ protos`` are sampled bilinearly at the position of every
+    image pixel centre inside its box (through the letterbox; padding never leaks in); pixel column ``u``
+    belongs to a box when ``x1 <= u < x2`` (Ultralytics' rule); a pixel is in the mask where the logit is
+    > 0 (probability > 0.5). Only each box's pixels are sampled, so the
+    cost grows with box area, not with the number of masks x image size."""
     nm, mh, mw = protos.shape
     h, w = box.image_size
+    ih, iw = box.input_size
     n = coef.shape[0]
     out = np.zeros((n, h, w), dtype=bool)
     if n == 0:
         return out
-    # The part of the prototype map that covers the image (the letterbox padding, at proto scale).
-    gain = min(mh / h, mw / w)
-    pad_w, pad_h = mw - w * gain, mh - h * gain
-    if box.pad_x == 0 and box.pad_y == 0:
-        top, left = 0, 0
-        bottom, right = mh - int(round(pad_h)), mw - int(round(pad_w))
-    else:
-        pad_w, pad_h = pad_w / 2, pad_h / 2
-        top, left = int(round(pad_h - 0.1)), int(round(pad_w - 0.1))
-        bottom, right = mh - int(round(pad_h + 0.1)), mw - int(round(pad_w + 0.1))
     logits = (coef.astype(np.float32) @ protos.reshape(nm, -1)).reshape(n, mh, mw)
-    sx, sy = (right - left) / w, (bottom - top) / h
+    # Where the letterbox padding is not a whole number of prototype pixels, Ultralytics first upsamples
+    # the prototypes by the factor that makes it whole (bilinear), then resamples; do the same so masks
+    # agree with it pixel for pixel.
+    fct = _proto_upsampling(box, mh, mw)
+    if fct > 1:
+        logits = _upsample(logits, fct)
+        mh, mw = mh * fct, mw * fct
+    # Image pixel centre u (edge coordinate u + 0.5) -> input edge coordinate -> prototype pixel
+    # coordinate (centre convention, as cv2.remap samples).
+    px, py = mw / iw, mh / ih
     for i in range(n):
         x1, y1, x2, y2 = (float(v) for v in xyxy_image[i])
         u0, u1 = max(int(np.ceil(x1)), 0), min(int(np.ceil(x2)), w)
         v0, v1 = max(int(np.ceil(y1)), 0), min(int(np.ceil(y2)), h)
         if u1 <= u0 or v1 <= v0:
             continue
-        mx = ((np.arange(u0, u1, dtype=np.float32) + 0.5) * sx - 0.5).clip(0, right - left - 1)
-        my = ((np.arange(v0, v1, dtype=np.float32) + 0.5) * sy - 0.5).clip(0, bottom - top - 1)
-        map_x = np.broadcast_to(mx[None, :] + left, (v1 - v0, u1 - u0)).astype(np.float32)
-        map_y = np.broadcast_to(my[:, None] + top, (v1 - v0, u1 - u0)).astype(np.float32)
-        roi = cv2.remap(logits[i], map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        mx = ((np.arange(u0, u1) + 0.5) * box.scale_x + box.pad_x) * px - 0.5
+        my = ((np.arange(v0, v1) + 0.5) * box.scale_y + box.pad_y) * py - 0.5
+        map_x = np.broadcast_to(mx.astype(np.float32)[None, :], (v1 - v0, u1 - u0))
+        map_y = np.broadcast_to(my.astype(np.float32)[:, None], (v1 - v0, u1 - u0))
+        roi = cv2.remap(logits[i], np.ascontiguousarray(map_x), np.ascontiguousarray(map_y),
+                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         out[i, v0:v1, u0:u1] = roi > 0
+    return out
+
+
+def _proto_upsampling(box: Letterbox, mh: int, mw: int) -> int:
+    """Ultralytics' factor (1, 2 or 4) that makes the letterbox padding whole prototype pixels."""
+    import math
+
+    ih, iw = box.input_size
+    if ih != 4 * mh or iw != 4 * mw:
+        return 1
+    nh, nw = box.resized_size
+    pad = (ih - nh) | (iw - nw)
+    return 4 // math.gcd(4, pad | (pad // 2))
+
+
+def _upsample(logits: NDArray[np.float32], fct: int) -> NDArray[np.float32]:
+    """(N, h, w) -> (N, h*fct, w*fct), bilinear with half-pixel centres (OpenCV <= 512 channels a call)."""
+    n, h, w = logits.shape
+    out = np.empty((n, h * fct, w * fct), np.float32)
+    for start in range(0, n, 512):
+        part = np.ascontiguousarray(logits[start : start + 512].transpose(1, 2, 0))
+        up = cv2.resize(part, (w * fct, h * fct), interpolation=cv2.INTER_LINEAR)
+        out[start : start + 512] = up.reshape(h * fct, w * fct, -1).transpose(2, 0, 1)
     return out

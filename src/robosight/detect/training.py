@@ -901,3 +901,25 @@ def train_yolo(
     if best is None or not best.is_file():
         raise RobosightError(f"ultralytics training finished without writing best.pt (expected {best})")
     return best
+
+
+def export_onnx(weights: str | Path, imgsz: int = 640, opset: int | None = None) -> Path:
+    """Export an Ultralytics ``.pt`` to ONNX (static input ``imgsz``, no simplifier, so nothing needs to
+    be installed or downloaded) for :class:`robosight.detect.onnx.OnnxDetector`; returns the ``.onnx``
+    path (beside the weights). Needs ``robosight[ultralytics]`` and the ``onnx`` package."""
+    path = Path(weights).expanduser()
+    if not path.is_file() or path.suffix.lower() != ".pt":
+        raise InputError(f"weights not found or not a .pt file: {path}")
+    imgsz = require_int("imgsz", imgsz, 32)
+    os.environ.setdefault("YOLO_OFFLINE", "1")
+    os.environ.setdefault("YOLO_AUTOINSTALL", "false")
+    os.environ.setdefault("YOLO_CONFIG_DIR", str(_default_config_dir()))
+    try:
+        import ultralytics
+    except ImportError as exc:
+        raise MissingDependencyError(package="ultralytics", extra="ultralytics", purpose="exporting to ONNX") from exc
+    kwargs: dict[str, Any] = {"format": "onnx", "imgsz": imgsz, "simplify": False, "dynamic": False}
+    if opset is not None:
+        kwargs["opset"] = int(opset)
+    out = ultralytics.YOLO(str(path)).export(**kwargs)
+    return Path(out)
