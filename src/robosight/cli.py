@@ -446,6 +446,31 @@ def train_run(
         typer.echo(f"ONNX: {_export(best, imgsz=imgsz)}")
 
 
+@bench_app.command("detect")
+def bench_detect(
+    model: Annotated[Path, typer.Option("--model", help="An .onnx detection model (Ultralytics export or YOLOX).")],
+    image: Annotated[Optional[list[Path]], typer.Option("--image", help="Image(s) to time on (repeatable; default: ../shared/data/real/images).")] = None,
+    runs: Annotated[int, typer.Option("--runs", help="Timed calls per image and implementation.")] = 50,
+    warmup: Annotated[int, typer.Option("--warmup", help="Untimed calls first.")] = 5,
+    threads: Annotated[int, typer.Option("--threads", help="Inference threads for both implementations.")] = 1,
+    conf: Annotated[float, typer.Option("--conf")] = 0.25,
+    iou: Annotated[Optional[float], typer.Option("--iou")] = None,
+    compare: Annotated[bool, typer.Option("--compare/--no-compare", help="Also run ultralytics predict (when installed).")] = True,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+) -> None:
+    """Detector latency per stage and end to end vs ultralytics predict on the same model, and box agreement."""
+    from robosight.bench.detect import format_detect_report, run_detect_bench
+    from robosight.errors import InputError
+
+    if runs < 1 or warmup < 0 or threads < 1:
+        raise InputError("--runs and --threads must be >= 1 and --warmup >= 0")
+    text = format_detect_report(run_detect_bench(model, image, runs=runs, warmup=warmup, threads=threads,
+                                                 conf=conf, iou=iou, compare=compare))
+    typer.echo(text)
+    if out is not None:
+        out.write_text(text, encoding="utf-8")
+
+
 @app.command()
 def calibrate(
     inputs: Annotated[list[str], typer.Argument(help="Images, folders of images, videos, or camera:N (live).")],

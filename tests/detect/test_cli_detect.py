@@ -104,3 +104,31 @@ def test_train_prepare_from_voc(tmp_path, capsys):
     # box 20..60 x 10..50 in a 200x100 image: centre (40, 30), size 40x40 -> 0.2 0.3 0.2 0.4
     assert train[0].read_text().split() == ["0", "0.200000", "0.300000", "0.200000", "0.400000"]
     assert "train 4 / val 1" in capsys.readouterr().out
+
+
+def test_detect_with_depth_gives_metric_positions(constant_model, tmp_path):
+    """A synthetic RGB-D render (known 3-D surface points, 10 % holes, noisy depth) and a model whose head
+    returns the true boxes: the JSONL positions must land within 1 % of distance of the truth."""
+    from robosight.camera import save_camera
+    from robosight.synth.rgbd import random_rgbd_scene
+    from robosight.synth.scenes import demo_camera
+
+    cam = demo_camera()
+    scene = random_rgbd_scene(cam, 3, np.random.default_rng(4))
+    # 640x480 into a 640x640 input: scale 1, 80 px of padding above.
+    head = head_for([((x1, y1 + 80, x2, y2 + 80), 0, 0.9 - 0.1 * k)
+                     for k, (x1, y1, x2, y2) in enumerate(scene.xyxy)], cells=8400)
+    model = constant_model({"output0": head}, input_shape=(1, 3, 640, 640), metadata={"names": NAMES})
+    cv2.imwrite(str(tmp_path / "scene.png"), scene.image)
+    cv2.imwrite(str(tmp_path / "scene_depth.png"), np.round(scene.depth * 1000).astype(np.uint16))
+    save_camera(cam, tmp_path / "cam.yaml")
+    out = tmp_path / "out"
+    assert main(["detect", str(tmp_path / "scene.png"), "--model", str(model), "--depth",
+                 str(tmp_path / "scene_depth.png"), "--camera", str(tmp_path / "cam.yaml"), "--out", str(out),
+                 "--iou", "0.99", "--no-progress"]) == 0
+    rec = json.loads((out / "detections.jsonl").read_text().splitlines()[1])
+    assert len(rec["objects"]) == 3
+    for k, obj in enumerate(rec["objects"]):
+        truth = scene.surface_cam[k]
+        err = np.linalg.norm(np.array(obj["position_cam_m"]) - truth) / np.linalg.norm(truth)
+        assert err < 0.01, (k, obj["position_cam_m"], truth)

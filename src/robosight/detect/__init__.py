@@ -4,5 +4,24 @@ boxes into metric 3-D positions. Backends with optional dependencies import them
 
 from robosight.detect.base import Detector
 from robosight.detect.detections import Detections, box_area, box_iou
+from robosight.detect.factory import make_detector
+from robosight.detect.locate import (
+    GraspAxis,
+    distance_from_width,
+    grasp_axis,
+    locate_from_width,
+    locate_in_depth,
+)
 
-__all__ = ["Detections", "Detector", "box_area", "box_iou"]
+__all__ = [
+    "Detections",
+    "Detector",
+    "GraspAxis",
+    "box_area",
+    "box_iou",
+    "distance_from_width",
+    "grasp_axis",
+    "locate_from_width",
+    "locate_in_depth",
+    "make_detector",
+]

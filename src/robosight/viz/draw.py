@@ -84,7 +84,7 @@ def annotate_markers(frame: Frame, result: Result, marker_length_m: float | None
 def _class_colour(class_id: int) -> tuple[int, int, int]:
     """A stable, distinct BGR colour per class (golden-ratio hue steps)."""
     hue = int((class_id * 0.618033988749895 % 1.0) * 179)
-    bgr = cv2.cvtColor(np.uint8([[[hue, 200, 255]]]), cv2.COLOR_HSV2BGR)[0, 0]
+    bgr = cv2.cvtColor(np.array([[[hue, 200, 255]]], np.uint8), cv2.COLOR_HSV2BGR)[0, 0]
     return int(bgr[0]), int(bgr[1]), int(bgr[2])
 
 
@@ -101,9 +101,9 @@ def annotate_detections(frame: Frame, result: Result) -> NDArray[np.uint8]:
     pos = det.data.get("position_cam")
     if det.mask is not None and det.mask.shape[1:] == img.shape[:2]:
         for i in range(len(det)):
-            colour = np.array(_class_colour(int(det.class_id[i])), np.float32)
+            tint = np.array(_class_colour(int(det.class_id[i])), np.float32)
             m = det.mask[i]
-            img[m] = (img[m] * 0.55 + colour * 0.45).astype(np.uint8)
+            img[m] = (img[m] * 0.55 + tint * 0.45).astype(np.uint8)
     for i in range(len(det)):
         colour = _class_colour(int(det.class_id[i]))
         x1, y1, x2, y2 = (int(round(float(v))) for v in det.xyxy[i])
