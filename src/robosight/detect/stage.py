@@ -41,7 +41,8 @@ class DetectStage:
 
 class DepthLocateStage:
     """Adds 3-D positions from a depth image per frame: ``depth_for(frame)`` returns the (H, W) depth
-    registered to the colour image (or None when this frame has none: positions are then left out)."""
+    registered to the colour image (or None when this frame has none: positions are then left out).
+    Detections with masks also get ``grasp_axis_cam``, the unit long axis of the visible surface."""
 
     name = "locate (depth)"
 
@@ -67,9 +68,24 @@ class DepthLocateStage:
         if depth is None:
             result.extras["depth_missing"] = True
             return
-        result.extras[KEY] = locate_in_depth(
-            det, depth, self.camera, T_base_cam=self.T_base_cam, depth_scale=self.depth_scale
-        )
+        located = locate_in_depth(det, depth, self.camera, T_base_cam=self.T_base_cam, depth_scale=self.depth_scale)
+        if located.mask is not None and len(located):
+            located = located.with_data(grasp_axis_cam=self._grasp_axes(located, depth))
+        result.extras[KEY] = located
+
+    def _grasp_axes(self, det: Detections, depth: NDArray[np.generic]) -> NDArray[np.float64]:
+        """(N, 3) unit long axis of each masked object (NaN where too few points): a grasp direction."""
+        from robosight.detect.locate import grasp_axis
+        from robosight.errors import InputError
+
+        axes = np.full((len(det), 3), np.nan)
+        masks = det.mask if det.mask is not None else np.zeros((0,), bool)
+        for i in range(len(masks)):
+            try:
+                axes[i] = grasp_axis(masks[i], depth, self.camera, depth_scale=self.depth_scale).axis_cam
+            except InputError:
+                pass  # too few valid points under this mask: no axis, the position may still be known
+        return axes
 
 
 class WidthLocateStage:

@@ -172,13 +172,15 @@ def detection_record(frame: Frame, result: Result) -> dict[str, Any]:
     """The JSONL record of one frame's detections (``result.extras["detections"]``): ``t`` (s),
     ``index``, and a list of objects with ``class_id``, ``class_name``, ``confidence``, ``xyxy_px``
     (box edges, image pixels), ``tracker_id`` when tracked, and ``position_cam_m`` / ``position_base_m``
-    (metres, ``null`` where depth had no valid reading) when 3-D positions were computed."""
+    (metres, ``null`` where depth had no valid reading) when 3-D positions were computed, and
+    ``grasp_axis_cam`` (unit vector, camera frame) for masked objects with depth."""
     det = result.extras.get("detections")
     objects: list[dict[str, Any]] = []
     if det is not None:
         names = det.names
         pos_cam = det.data.get("position_cam")
         pos_base = det.data.get("position_base")
+        axis = det.data.get("grasp_axis_cam")
         for i in range(len(det)):
             obj: dict[str, Any] = {
                 "class_id": int(det.class_id[i]),
@@ -188,7 +190,7 @@ def detection_record(frame: Frame, result: Result) -> dict[str, Any]:
             }
             if det.tracker_id is not None:
                 obj["tracker_id"] = int(det.tracker_id[i])
-            for key, arr in (("position_cam_m", pos_cam), ("position_base_m", pos_base)):
+            for key, arr in (("position_cam_m", pos_cam), ("position_base_m", pos_base), ("grasp_axis_cam", axis)):
                 if arr is not None:
                     p = np.asarray(arr[i], dtype=np.float64)
                     obj[key] = np.round(p, 5).tolist() if np.all(np.isfinite(p)) else None
