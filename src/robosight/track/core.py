@@ -1,0 +1,338 @@
+"""What every multi-object tracker here shares: the track table (one array per field, one row per track,
+no per-track objects), the Kalman step, camera-motion compensation, births, deaths and the output rows.
+
+A tracker subclass implements :meth:`_BaseTracker._associate` only. Frames are counted from 1 by each
+tracker instance; track IDs are positive, counted by the instance, given when a track is confirmed and
+never reused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight.detect.detections import Detections
+from robosight.errors import InputError, ParameterError
+from robosight.track.kalman import BoxKalman, Parametrization
+
+TENTATIVE = 0
+CONFIRMED = 1
+LOST = 2
+"""Track states reported by :meth:`_BaseTracker.track_states`: ``TENTATIVE`` (not yet ``min_hits``
+matches), ``CONFIRMED`` (matched this frame), ``LOST`` (confirmed, but unmatched for a frame or more;
+deleted after ``max_age`` frames unmatched)."""
+
+OutputBox = Literal["detection", "filtered"]
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Settings shared by the trackers (each tracker's config dataclass extends this).
+
+    - ``max_age``: frames a track may go unmatched before it is deleted;
+    - ``min_hits``: matches a track needs before it is confirmed, gets an ID and is output (tracks born in
+      the first ``min_hits`` frames of a stream are confirmed at once, as SORT does);
+    - ``output_box``: ``"detection"`` outputs the matched detection's box, ``"filtered"`` the Kalman
+      estimate after the update;
+    - ``class_aware``: only match detections to tracks of the same class;
+    - ``parametrization``, ``std_weight_position``, ``std_weight_velocity``: the :class:`BoxKalman`;
+    - ``cmc``: camera-motion compensation method for
+      :class:`robosight.track.cmc.CameraMotionEstimator` (e.g. ``"sparse_flow"``), used when
+      ``update`` is given the frame; ``None`` for none.
+    """
+
+    max_age: int = 30
+    min_hits: int = 3
+    output_box: OutputBox = "detection"
+    class_aware: bool = False
+    parametrization: Parametrization = "xyah"
+    std_weight_position: float = 1.0 / 20
+    std_weight_velocity: float = 1.0 / 160
+    cmc: str | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.max_age, bool) or not isinstance(self.max_age, int) or self.max_age < 0:
+            raise ParameterError("max_age", f"must be an integer >= 0, got {self.max_age!r}")
+        if isinstance(self.min_hits, bool) or not isinstance(self.min_hits, int) or self.min_hits < 1:
+            raise ParameterError("min_hits", f"must be an integer >= 1, got {self.min_hits!r}")
+        if self.output_box not in ("detection", "filtered"):
+            raise ParameterError("output_box", f"must be 'detection' or 'filtered', got {self.output_box!r}")
+        if self.parametrization not in ("xyah", "xywh"):
+            raise ParameterError("parametrization", f"must be 'xyah' or 'xywh', got {self.parametrization!r}")
+
+    @staticmethod
+    def _check_unit(name: str, value: float) -> None:
+        if not 0.0 <= float(value) <= 1.0:
+            raise ParameterError(name, f"must be in [0, 1], got {value!r}")
+
+
+class _Table:
+    """Struct of arrays, one row per live track. A subclass adds fields by extending ``SPEC`` (and
+    annotating them)."""
+
+    mean: NDArray[np.float64]
+    cov: NDArray[np.float64]
+    track_id: NDArray[np.int64]
+    confirmed: NDArray[np.bool_]
+    hits: NDArray[np.int64]
+    streak: NDArray[np.int64]
+    last_frame: NDArray[np.int64]
+    box: NDArray[np.float64]
+    score: NDArray[np.float32]
+    class_id: NDArray[np.int32]
+    det_row: NDArray[np.int64]
+
+    SPEC: dict[str, tuple[tuple[int, ...], Any]] = {
+        "mean": ((8,), np.float64),
+        "cov": ((8, 8), np.float64),
+        "track_id": ((), np.int64),
+        "confirmed": ((), np.bool_),
+        "hits": ((), np.int64),
+        "streak": ((), np.int64),
+        "last_frame": ((), np.int64),
+        "box": ((4,), np.float64),
+        "score": ((), np.float32),
+        "class_id": ((), np.int32),
+        "det_row": ((), np.int64),  # the detection row matched in the track's last matched frame
+    }
+
+    def __init__(self) -> None:
+        self.names = tuple(self.SPEC)
+        for name, (shape, dtype) in self.SPEC.items():
+            setattr(self, name, np.zeros((0, *shape), dtype=dtype))
+
+    def __len__(self) -> int:
+        return int(self.track_id.shape[0])
+
+    def append(self, **rows: NDArray[Any]) -> None:
+        k = next(iter(rows.values())).shape[0]
+        for name in self.names:
+            old = getattr(self, name)
+            new = rows.get(name)
+            if new is None:
+                shape, dtype = self.SPEC[name]
+                new = np.zeros((k, *shape), dtype=dtype)
+            setattr(self, name, np.concatenate([old, new]))
+
+    def keep(self, mask: NDArray[np.bool_]) -> None:
+        for name in self.names:
+            setattr(self, name, getattr(self, name)[mask])
+
+
+class _BaseTracker:
+    """Shared machinery; see :class:`robosight.track.SORT` for the public contract."""
+
+    _table_type: type[_Table] = _Table
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.config = config
+        self._kf = BoxKalman(config.parametrization, config.std_weight_position, config.std_weight_velocity)
+        self._cmc: Any = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all tracks and restart frame and ID counting (a new video)."""
+        self._t = self._table_type()
+        self._frame = 0
+        self._next_id = 1
+        self._cmc = None
+
+    # --- inspection -----------------------------------------------------------------------------------
+
+    @property
+    def frame_index(self) -> int:
+        """Frames seen so far (the last ``update`` was frame ``frame_index``, counted from 1)."""
+        return self._frame
+
+    def track_states(self) -> dict[str, NDArray[Any]]:
+        """A copy of every live track (tentative ones included): ``tracker_id`` (-1 while tentative),
+        ``state`` (TENTATIVE / CONFIRMED / LOST), ``xyxy`` (Kalman estimate), ``mean`` (T, 8), ``cov``
+        (T, 8, 8), ``hits``, ``frames_since_update``."""
+        t = self._t
+        tsu = self._frame - t.last_frame
+        state = np.where(t.confirmed, np.where(tsu == 0, CONFIRMED, LOST), TENTATIVE)
+        return {
+            "tracker_id": t.track_id.copy(),
+            "state": state.astype(np.int8),
+            "xyxy": self._kf.to_xyxy(t.mean),
+            "mean": t.mean.copy(),
+            "cov": t.cov.copy(),
+            "hits": t.hits.copy(),
+            "frames_since_update": tsu,
+        }
+
+    # --- the frame step -------------------------------------------------------------------------------
+
+    def update(self, detections: Detections, frame: NDArray[np.uint8] | None = None) -> Detections:
+        """Track one frame's detections. Returns a new :class:`Detections`: one row per confirmed track
+        matched to a detection in this frame, with ``tracker_id``, ``data["input_index"]`` (the matched
+        row of ``detections``; the row's confidence, class, mask and data columns are carried over) and
+        the box chosen by ``output_box``. Tracks that are coasting (unmatched) are not output.
+        ``frame`` (H×W×3 BGR) is only used for camera-motion compensation. ``detections`` is not
+        modified."""
+        if not isinstance(detections, Detections):
+            raise InputError(f"update() takes a Detections, got {type(detections).__name__}")
+        self._frame += 1
+        t = self._t
+        if len(t):
+            mean, cov = self._kf.predict(t.mean, t.cov)
+            if self.config.cmc is not None and frame is not None:
+                mean, cov = self._compensate(mean, cov, frame, detections.xyxy)
+            t.mean, t.cov = mean, cov
+        elif self.config.cmc is not None and frame is not None:
+            self._compensate(t.mean, t.cov, frame, detections.xyxy)  # keeps the estimator's previous frame
+        boxes = detections.xyxy.astype(np.float64)
+        scores = detections.confidence
+        classes = detections.class_id
+        det_rows, trk_rows, new_rows = self._associate(boxes, scores, classes)
+        if det_rows.size:
+            self._apply_matches(trk_rows, det_rows, boxes, scores, classes)
+        if new_rows.size:
+            self._birth(new_rows, boxes, scores, classes)
+        return self._output(detections, self._finish_frame())
+
+    def _associate(
+        self, boxes: NDArray[np.float64], scores: NDArray[np.float32], classes: NDArray[np.int32]
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+        """(matched detection rows, their track rows, detection rows that start tracks)."""
+        raise NotImplementedError
+
+    def _compensate(
+        self,
+        mean: NDArray[np.float64],
+        cov: NDArray[np.float64],
+        frame: NDArray[np.uint8],
+        foreground_xyxy: NDArray[np.float32],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Predicted states moved by the camera's motion since the previous frame (the detections' boxes
+        are left out of the motion estimate, as BoT-SORT does)."""
+        if self._cmc is None:
+            from robosight.track.cmc import CameraMotionEstimator
+
+            self._cmc = CameraMotionEstimator(method=self.config.cmc)  # type: ignore[arg-type]
+        from robosight.track.cmc import warp_kalman_states
+
+        affine = self._cmc(frame, exclude_xyxy=foreground_xyxy)
+        if mean.shape[0] == 0:
+            return mean, cov
+        return warp_kalman_states(mean, cov, affine, self.config.parametrization)  # type: ignore[no-any-return]
+
+    # --- helpers for subclasses -------------------------------------------------------------------------
+
+    def _predicted_boxes(self) -> NDArray[np.float64]:
+        return self._kf.to_xyxy(self._t.mean)
+
+    def _same_class(self, classes: NDArray[np.int32], trk: NDArray[np.intp] | slice) -> NDArray[np.bool_] | None:
+        if not self.config.class_aware:
+            return None
+        return classes[:, None] == self._t.class_id[trk][None, :]
+
+    def _apply_matches(
+        self,
+        trk: NDArray[np.intp],
+        det: NDArray[np.intp],
+        boxes: NDArray[np.float64],
+        scores: NDArray[np.float32],
+        classes: NDArray[np.int32],
+    ) -> None:
+        t = self._t
+        b = boxes[det]
+        self._before_update(trk, b)
+        m, c = self._kf.update(t.mean[trk], t.cov[trk], b)
+        t.mean[trk] = m
+        t.cov[trk] = c
+        consecutive = t.last_frame[trk] == self._frame - 1
+        t.streak[trk] = np.where(consecutive, t.streak[trk] + 1, 1)
+        t.hits[trk] += 1
+        t.last_frame[trk] = self._frame
+        t.box[trk] = b
+        t.score[trk] = scores[det]
+        t.class_id[trk] = classes[det]
+        t.det_row[trk] = det
+
+    def _before_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
+        """Hook run on the matched tracks before their Kalman update (OC-SORT's re-update, velocity)."""
+
+    def _birth_fields(
+        self, boxes: NDArray[np.float64], mean: NDArray[np.float64], cov: NDArray[np.float64]
+    ) -> dict[str, NDArray[Any]]:
+        """A subclass's own fields for new tracks."""
+        return {}
+
+    def _birth(
+        self,
+        rows: NDArray[np.intp],
+        all_boxes: NDArray[np.float64],
+        scores: NDArray[np.float32],
+        classes: NDArray[np.int32],
+    ) -> None:
+        boxes = all_boxes[rows]
+        k = boxes.shape[0]
+        mean, cov = self._kf.initiate(boxes)
+        self._t.append(
+            mean=mean,
+            cov=cov,
+            track_id=np.full(k, -1, np.int64),
+            hits=np.ones(k, np.int64),
+            streak=np.ones(k, np.int64),
+            last_frame=np.full(k, self._frame, np.int64),
+            box=boxes,
+            score=scores[rows],
+            class_id=classes[rows],
+            det_row=rows.astype(np.int64),
+            **self._birth_fields(boxes, mean, cov),
+        )
+
+    def _finish_frame(self) -> NDArray[np.intp]:
+        """Confirms tracks, deletes expired ones; returns the table rows to output."""
+        t = self._t
+        if len(t) == 0:
+            return np.zeros(0, np.intp)
+        out = self._output_mask()
+        ready = out & ~t.confirmed
+        if ready.any():
+            idx = np.flatnonzero(ready)
+            t.confirmed[idx] = True
+            t.track_id[idx] = np.arange(self._next_id, self._next_id + idx.size)
+            self._next_id += idx.size
+        out_rows = np.flatnonzero(out)
+        dead = self._dead_mask()
+        if dead.any():
+            alive = ~dead
+            out_rows = (np.cumsum(alive) - 1)[out_rows]
+            t.keep(alive)
+        return out_rows
+
+    def _output_mask(self) -> NDArray[np.bool_]:
+        """Tracks matched this frame that are (or now become) confirmed."""
+        t = self._t
+        matched = t.last_frame == self._frame
+        if self._frame <= self.config.min_hits:
+            return matched
+        return matched & (t.confirmed | (t.hits >= self.config.min_hits))
+
+    def _dead_mask(self) -> NDArray[np.bool_]:
+        t = self._t
+        return self._frame - t.last_frame > self.config.max_age
+
+    def _output(self, detections: Detections, rows: NDArray[np.intp]) -> Detections:
+        t = self._t
+        idx = t.det_row[rows]
+        if self.config.output_box == "filtered":
+            xyxy = self._kf.to_xyxy(t.mean[rows]).astype(np.float32)
+        else:
+            xyxy = detections.xyxy[idx]
+        data = {k: v[idx] for k, v in detections.data.items()}
+        data["input_index"] = idx
+        return Detections(
+            xyxy=xyxy,
+            confidence=detections.confidence[idx],
+            class_id=detections.class_id[idx],
+            tracker_id=t.track_id[rows],
+            mask=None if detections.mask is None else detections.mask[idx],
+            data=data,
+            class_names=detections.class_names,
+        )

@@ -1,0 +1,233 @@
+"""OC-SORT (Cao et al. 2023), batched: SORT plus
+
+- observation-centric momentum (OCM): the association score adds how well the direction from a track's
+  observation ``delta_t`` frames ago to a detection agrees with the track's observed direction of motion;
+- observation-centric recovery (OCR): detections left unmatched are tried against the *last observed* box
+  of the tracks left unmatched (a track that stopped or was occluded is found where it was seen);
+- observation-centric re-update (ORU): when a track is found again after a gap, its filter is re-run from
+  its last observation along a straight virtual trajectory to the new one, so the velocity it drifted on
+  while unobserved is replaced;
+
+and BYTE's second stage (weak detections against the tracks still unmatched), as OC-SORT's ``use_byte``.
+Confirmed tracks stay confirmed through a gap (OC-SORT asks for ``min_hits`` consecutive matches again).
+Defaults follow the OC-SORT paper (``use_byte`` off, last observation as output box).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight.errors import ParameterError
+from robosight.track.association import direction_consistency, iou_matrix, linear_assignment
+from robosight.track.core import OutputBox, TrackerConfig, _BaseTracker, _Table
+
+
+@dataclass(frozen=True)
+class OCSORTConfig(TrackerConfig):
+    """:class:`TrackerConfig` plus:
+
+    - ``high_threshold``: detections at or above it are matched first and can start tracks;
+    - ``low_threshold``: detections between it and ``high_threshold`` are matched in the BYTE stage
+      (``use_byte``);
+    - ``iou_threshold``: least IoU of any match;
+    - ``delta_t``: frames back to the observation a track's direction is measured from;
+    - ``inertia``: weight of the direction term (OC-SORT's ``vdc_weight``), scaled by detection
+      confidence;
+    - ``fuse_score``: weigh first-stage IoUs by detection confidence (BoT-SORT's fused score).
+    """
+
+    max_age: int = 30
+    min_hits: int = 3
+    output_box: OutputBox = "detection"
+    high_threshold: float = 0.6
+    low_threshold: float = 0.1
+    iou_threshold: float = 0.3
+    delta_t: int = 3
+    inertia: float = 0.2
+    use_byte: bool = False
+    fuse_score: bool = False
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("high_threshold", "low_threshold", "iou_threshold"):
+            self._check_unit(name, getattr(self, name))
+        if isinstance(self.delta_t, bool) or not isinstance(self.delta_t, int) or self.delta_t < 1:
+            raise ParameterError("delta_t", f"must be an integer >= 1, got {self.delta_t!r}")
+        if self.inertia < 0:
+            raise ParameterError("inertia", f"must be >= 0, got {self.inertia!r}")
+
+
+class _OCTable(_Table):
+    velocity: NDArray[np.float64]  # unit direction (dx, dy) of observed motion, 0 until known
+    fixed_mean: NDArray[np.float64]  # filter state right after the last matched update (for ORU)
+    fixed_cov: NDArray[np.float64]
+    hist_box: NDArray[np.float64]  # ring of the last delta_t observations, slot = frame % delta_t
+    hist_frame: NDArray[np.int64]
+
+    SPEC = {
+        **_Table.SPEC,
+        "velocity": ((2,), np.float64),
+        "fixed_mean": ((8,), np.float64),
+        "fixed_cov": ((8, 8), np.float64),
+    }
+
+
+class OCSORT(_BaseTracker):
+    """OC-SORT multi-object tracker (with BYTE's low-score stage); one instance per video stream.
+    ``update`` has the contract of :class:`robosight.track.SORT` (confirmed tracks matched in this frame,
+    ``tracker_id``, ``data["input_index"]``; input not modified)."""
+
+    config: OCSORTConfig
+    _t: _OCTable
+
+    def __init__(self, config: OCSORTConfig | None = None) -> None:
+        cfg = config or OCSORTConfig()
+        d = cfg.delta_t
+
+        class Table(_OCTable):
+            SPEC = {**_OCTable.SPEC, "hist_box": ((d, 4), np.float64), "hist_frame": ((d,), np.int64)}
+
+        self._table_type = Table
+        super().__init__(cfg)
+
+    def _previous_observation(self) -> NDArray[np.float64]:
+        """Per track, its observation from ``delta_t`` frames ago, or the oldest of the later ones, or the
+        last one (OC-SORT's ``k_previous_obs``)."""
+        t = self._t
+        d = self.config.delta_t
+        frames = self._frame - d + np.arange(d)
+        slots = frames % d
+        present = t.hist_frame[:, slots] == frames
+        first = present.argmax(axis=1)
+        prev = t.hist_box[np.arange(len(t)), slots[first]]
+        none = ~present.any(axis=1)
+        if none.any():
+            prev[none] = t.box[none]
+        return prev
+
+    def _associate(
+        self, boxes: NDArray[np.float64], scores: NDArray[np.float32], classes: NDArray[np.int32]
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+        cfg = self.config
+        t = self._t
+        high = np.flatnonzero(scores >= cfg.high_threshold)
+        n_trk = len(t)
+        if n_trk == 0:
+            self._prev = np.zeros((0, 4))
+            return np.zeros(0, np.intp), np.zeros(0, np.intp), high
+        pred = self._predicted_boxes()
+        self._prev = prev = self._previous_observation()
+        det_parts: list[NDArray[np.intp]] = []
+        trk_parts: list[NDArray[np.intp]] = []
+
+        # 1: confident detections, IoU with the prediction plus the direction term.
+        hb = boxes[high]
+        iou = iou_matrix(hb, pred)
+        same = self._same_class(classes[high], slice(None))
+        if same is not None:
+            iou *= same
+        score = iou * scores[high, None] if cfg.fuse_score else iou.copy()
+        if cfg.inertia > 0 and high.size:
+            score += (cfg.inertia * scores[high, None]) * direction_consistency(t.velocity, prev, hb).T
+        d, k, free_d, free_k = linear_assignment(score, cfg.iou_threshold, gate=iou)
+        det_parts.append(high[d])
+        trk_parts.append(k)
+        high_left = high[free_d]
+        trk_left = free_k
+
+        # 2 (BYTE): weak detections against the predictions of the tracks left.
+        if cfg.use_byte and trk_left.size:
+            low = np.flatnonzero((scores >= cfg.low_threshold) & (scores < cfg.high_threshold))
+            if low.size:
+                iou = iou_matrix(boxes[low], pred[trk_left])
+                same = self._same_class(classes[low], trk_left)
+                if same is not None:
+                    iou *= same
+                d, k, _, free_k = linear_assignment(iou, cfg.iou_threshold)
+                det_parts.append(low[d])
+                trk_parts.append(trk_left[k])
+                trk_left = trk_left[free_k]
+
+        # 3 (OCR): confident detections left against the last observed boxes of the tracks left.
+        if high_left.size and trk_left.size:
+            iou = iou_matrix(boxes[high_left], t.box[trk_left])
+            same = self._same_class(classes[high_left], trk_left)
+            if same is not None:
+                iou *= same
+            d, k, free_d, _ = linear_assignment(iou, cfg.iou_threshold)
+            det_parts.append(high_left[d])
+            trk_parts.append(trk_left[k])
+            high_left = high_left[free_d]
+        return np.concatenate(det_parts), np.concatenate(trk_parts), high_left
+
+    def _before_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
+        t = self._t
+        # OCM: direction of motion from the delta_t-back observation to this one.
+        prev = self._prev[trk]
+        dx = (boxes[:, 0] + boxes[:, 2] - prev[:, 0] - prev[:, 2]) * 0.5
+        dy = (boxes[:, 1] + boxes[:, 3] - prev[:, 1] - prev[:, 3]) * 0.5
+        norm = np.sqrt(dx * dx + dy * dy) + 1e-6
+        t.velocity[trk] = np.stack([dx / norm, dy / norm], axis=1)
+        gap = self._frame - t.last_frame[trk]
+        refound = gap > 1
+        if refound.any():
+            self._reupdate(trk[refound], gap[refound], boxes[refound])
+
+    def _reupdate(self, rows: NDArray[np.intp], gap: NDArray[np.int64], boxes: NDArray[np.float64]) -> None:
+        """ORU: from the state fixed at the last observation, predict and update along the straight line
+        to the new box through the missed frames; the caller then updates with the new box itself."""
+        t = self._t
+        kf = self._kf
+        mean, cov = kf.predict(t.fixed_mean[rows], t.fixed_cov[rows])
+        z0 = _cxcywh(t.box[rows])
+        step = (_cxcywh(boxes) - z0) / gap[:, None]
+        for s in range(1, int(gap.max())):
+            active = np.flatnonzero(gap > s)
+            virtual = _xyxy(z0[active] + s * step[active])
+            m, c = kf.update(mean[active], cov[active], virtual)
+            m, c = kf.predict(m, c)
+            mean[active] = m
+            cov[active] = c
+        t.mean[rows] = mean
+        t.cov[rows] = cov
+
+    def _apply_matches(
+        self,
+        trk: NDArray[np.intp],
+        det: NDArray[np.intp],
+        boxes: NDArray[np.float64],
+        scores: NDArray[np.float32],
+        classes: NDArray[np.int32],
+    ) -> None:
+        super()._apply_matches(trk, det, boxes, scores, classes)
+        t = self._t
+        t.fixed_mean[trk] = t.mean[trk]
+        t.fixed_cov[trk] = t.cov[trk]
+        slot = self._frame % self.config.delta_t
+        t.hist_box[trk, slot] = boxes[det]
+        t.hist_frame[trk, slot] = self._frame
+
+    def _birth_fields(
+        self, boxes: NDArray[np.float64], mean: NDArray[np.float64], cov: NDArray[np.float64]
+    ) -> dict[str, NDArray[Any]]:
+        k = boxes.shape[0]
+        d = self.config.delta_t
+        hist_box = np.zeros((k, d, 4))
+        hist_frame = np.full((k, d), -1, np.int64)
+        slot = self._frame % d
+        hist_box[:, slot] = boxes
+        hist_frame[:, slot] = self._frame
+        return {"fixed_mean": mean, "fixed_cov": cov, "hist_box": hist_box, "hist_frame": hist_frame}
+
+
+def _cxcywh(b: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.stack([(b[:, 0] + b[:, 2]) * 0.5, (b[:, 1] + b[:, 3]) * 0.5, b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]], axis=1)
+
+
+def _xyxy(z: NDArray[np.float64]) -> NDArray[np.float64]:
+    half = z[:, 2:] * 0.5
+    return np.concatenate([z[:, :2] - half, z[:, :2] + half], axis=1)

@@ -1,0 +1,66 @@
+"""SORT (Bewley et al. 2016): Kalman prediction, one IoU assignment, tracks output after ``min_hits``
+consecutive matches. The defaults are the reference implementation's (``max_age=1``, ``min_hits=3``,
+IoU 0.3, the Kalman estimate as output box); the filter is :class:`BoxKalman` (DeepSORT's noise model)
+rather than the reference's hand-set one."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight.track.association import iou_matrix, linear_assignment
+from robosight.track.core import OutputBox, TrackerConfig, _BaseTracker
+
+
+@dataclass(frozen=True)
+class SORTConfig(TrackerConfig):
+    """:class:`TrackerConfig` plus ``iou_threshold`` (least IoU of a match) and ``min_confidence``
+    (detections below it are ignored)."""
+
+    max_age: int = 1
+    min_hits: int = 3
+    output_box: OutputBox = "filtered"
+    iou_threshold: float = 0.3
+    min_confidence: float = 0.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._check_unit("iou_threshold", self.iou_threshold)
+        self._check_unit("min_confidence", self.min_confidence)
+
+
+class SORT(_BaseTracker):
+    """SORT multi-object tracker; one instance per video stream.
+
+    ``update(detections, frame=None) -> Detections`` returns the tracks matched in this frame that have
+    ``min_hits`` consecutive matches (any matched track in the first ``min_hits`` frames), with
+    ``tracker_id`` (positive, counted by this instance, never reused) and ``data["input_index"]`` (their
+    row in ``detections``, whose confidence, class, mask and data they carry). The input is not modified.
+    """
+
+    config: SORTConfig
+
+    def __init__(self, config: SORTConfig | None = None) -> None:
+        super().__init__(config or SORTConfig())
+
+    def _associate(
+        self, boxes: NDArray[np.float64], scores: NDArray[np.float32], classes: NDArray[np.int32]
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+        cfg = self.config
+        cand = np.flatnonzero(scores >= cfg.min_confidence) if cfg.min_confidence > 0 else np.arange(len(scores))
+        iou = iou_matrix(boxes[cand], self._predicted_boxes())
+        same = self._same_class(classes[cand], slice(None))
+        if same is not None:
+            iou *= same
+        d, trk, free, _ = linear_assignment(iou, cfg.iou_threshold)
+        return cand[d], trk, cand[free]
+
+    def _output_mask(self) -> NDArray[np.bool_]:
+        # SORT's rule: after a missed frame a track needs min_hits consecutive matches again.
+        t = self._t
+        matched = t.last_frame == self._frame
+        if self._frame <= self.config.min_hits:
+            return matched
+        return matched & (t.streak >= self.config.min_hits)

@@ -1,0 +1,110 @@
+"""IoU, direction consistency and the assignment solver on hand-made cases and against brute force."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment
+
+from robosight.detect.detections import box_iou
+from robosight.track.association import direction_consistency, iou_matrix, linear_assignment
+
+
+def test_iou_matrix_hand_values():
+    a = np.array([[0, 0, 10, 10], [0, 0, 2, 2]], float)
+    b = np.array([[5, 0, 15, 10], [0, 0, 10, 10], [20, 20, 30, 30], [3, 3, 3, 3]], float)
+    iou = iou_matrix(a, b)
+    np.testing.assert_allclose(iou[0], [50 / 150, 1.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(iou[1], [0.0, 0.04, 0.0, 0.0], atol=1e-6)
+    assert iou_matrix(np.zeros((0, 4)), b).shape == (0, 4)
+
+
+def test_iou_matrix_matches_detections_box_iou():
+    rng = np.random.default_rng(0)
+    a = rng.uniform(0, 100, (30, 4))
+    a[:, 2:] += a[:, :2]
+    b = a[rng.permutation(30)] + rng.normal(0, 5, (30, 4))
+    b[:, 2:] = np.maximum(b[:, 2:], b[:, :2] + 1)
+    np.testing.assert_allclose(iou_matrix(a, b), box_iou(a, b), atol=1e-5)
+
+
+def test_optimal_not_greedy():
+    # Greedy takes (0, 0) = 0.9 and leaves row 1 with nothing allowed; the optimum matches both.
+    score = np.array([[0.9, 0.8], [0.7, 0.0]])
+    rows, cols, free_r, free_c = linear_assignment(score, 0.3)
+    assert rows.tolist() == [0, 1] and cols.tolist() == [1, 0]
+    assert free_r.size == 0 and free_c.size == 0
+
+
+@pytest.mark.parametrize(
+    "score, threshold, want",
+    [
+        (np.array([[0.2, 0.1], [0.1, 0.25]]), 0.3, []),
+        (np.array([[0.5, 0.0, 0.0], [0.0, 0.0, 0.6]]), 0.3, [(0, 0), (1, 2)]),
+        (np.array([[0.31], [0.9], [0.4]]), 0.3, [(1, 0)]),
+        (np.array([[0.31, 0.9, 0.4]]), 0.3, [(0, 1)]),
+        (np.zeros((0, 3)), 0.3, []),
+    ],
+)
+def test_crafted_cases(score, threshold, want):
+    rows, cols, free_r, free_c = linear_assignment(score, threshold)
+    assert list(zip(rows.tolist(), cols.tolist())) == want
+    assert sorted(free_r.tolist() + rows.tolist()) == list(range(score.shape[0]))
+    assert sorted(free_c.tolist() + cols.tolist()) == list(range(score.shape[1]))
+
+
+def test_gate_separates_allowed_pairs_from_their_score():
+    iou = np.array([[0.5, 0.2], [0.4, 0.6]])
+    score = iou + np.array([[0.0, 1.0], [0.0, 0.0]])  # (0, 1) scores high but is gated out
+    rows, cols, _, _ = linear_assignment(score, 0.3, gate=iou)
+    assert list(zip(rows.tolist(), cols.tolist())) == [(0, 0), (1, 1)]
+
+
+def brute_force_best(score, threshold):
+    n, m = score.shape
+    best = 0.0
+    for perm in itertools.permutations(range(max(n, m)), n) if n <= m else []:
+        total = sum(score[i, j] for i, j in enumerate(perm) if j < m and score[i, j] >= threshold)
+        best = max(best, total)
+    return best
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_small_random_matrices_are_optimal(seed):
+    rng = np.random.default_rng(seed)
+    n, m = rng.integers(1, 6), rng.integers(1, 6)
+    if n > m:
+        n, m = m, n
+    score = np.where(rng.random((n, m)) < 0.5, rng.random((n, m)), 0.0)
+    rows, cols, _, _ = linear_assignment(score, 0.3)
+    assert np.all(score[rows, cols] >= 0.3)
+    assert score[rows, cols].sum() == pytest.approx(brute_force_best(score, 0.3))
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_large_sparse_matrices_with_forced_pairs_are_optimal(seed):
+    rng = np.random.default_rng(seed)
+    n, m = 120, 130
+    score = np.zeros((n, m))
+    score[np.arange(n), rng.permutation(m)[:n]] = rng.uniform(0.3, 1.0, n)  # mostly forced pairs
+    conflicts = rng.integers(0, n, 40), rng.integers(0, m, 40)
+    score[conflicts] = rng.uniform(0.0, 1.0, 40)  # plus some contested ones
+    rows, cols, free_r, free_c = linear_assignment(score, 0.3)
+    w = np.where(score >= 0.3, score, 0.0)
+    r, c = linear_sum_assignment(w, maximize=True)
+    assert score[rows, cols].sum() == pytest.approx(w[r, c].sum())
+    assert len(set(rows.tolist())) == rows.size and len(set(cols.tolist())) == cols.size
+    assert np.all(np.diff(rows) > 0)
+    assert free_r.size + rows.size == n and free_c.size + cols.size == m
+
+
+def test_direction_consistency_signs():
+    prev = np.array([[0, 0, 10, 10]] * 3, float)  # centre (5, 5)
+    velocity = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 0.0]])  # right, left, unknown
+    det = np.array([[10, 0, 20, 10], [0, 10, 10, 20]], float)  # right of it, below it
+    d = direction_consistency(velocity, prev, det)
+    np.testing.assert_allclose(d[0], [0.5, 0.0], atol=1e-3)
+    np.testing.assert_allclose(d[1], [-0.5, 0.0], atol=1e-3)
+    np.testing.assert_allclose(d[2], [0.0, 0.0])

@@ -1,0 +1,140 @@
+"""BoxKalman against analytic constant-velocity motion and the textbook Kalman equations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from robosight.errors import InputError
+from robosight.track.kalman import BoxKalman
+
+PARAMS = ["xyah", "xywh"]
+
+
+def moving_boxes(t: int) -> np.ndarray:
+    """Two boxes moving at exactly constant velocity; the second grows at a constant rate keeping its
+    aspect ratio (constant in both parametrizations)."""
+    x0 = np.array([[10.0, 20.0, 50.0, 120.0], [300.0, 100.0, 340.0, 180.0]])
+    v = np.array([[3.0, -1.0, 3.0, -1.0], [-2.0, 0.5, -1.0, 2.5]])
+    return x0 + t * v
+
+
+@pytest.mark.parametrize("param", PARAMS)
+def test_constant_velocity_is_learned_and_prediction_error_vanishes(param):
+    kf = BoxKalman(param)
+    mean, cov = kf.initiate(moving_boxes(0))
+    errors = []
+    for t in range(1, 60):
+        mean, cov = kf.predict(mean, cov)
+        errors.append(np.abs(kf.to_xyxy(mean) - moving_boxes(t)).max())
+        mean, cov = kf.update(mean, cov, moving_boxes(t))
+    assert errors[0] > 1.0  # zero initial velocity: the first prediction is off
+    assert errors[-1] < 0.05
+    assert errors[-1] < errors[5] < errors[0]
+    np.testing.assert_allclose(mean[0, 4:6], [3.0, -1.0], atol=1e-2)
+    np.testing.assert_allclose(mean[1, 4:6], [-1.5, 1.5], atol=1e-2)  # centre velocity of box 2
+
+
+@pytest.mark.parametrize("param", PARAMS)
+def test_update_equals_textbook_equations_with_correlated_covariance(param):
+    kf = BoxKalman(param)
+    rng = np.random.default_rng(3)
+    boxes = moving_boxes(0)
+    mean, cov = kf.initiate(boxes)
+    for t in range(1, 4):
+        mean, cov = kf.predict(mean, cov)
+        mean, cov = kf.update(mean, cov, moving_boxes(t) + rng.normal(0, 1, (2, 4)))
+    rot = np.eye(8)
+    c, s = np.cos(0.3), np.sin(0.3)
+    rot[0, 0] = rot[1, 1] = rot[4, 4] = rot[5, 5] = c
+    rot[0, 1] = rot[4, 5] = -s
+    rot[1, 0] = rot[5, 4] = s
+    cov = rot @ cov @ rot.T  # cross terms, as camera-motion compensation makes
+    mean, cov = kf.predict(mean, cov)
+    z_pred, s_mat = kf.project(mean, cov)
+    meas = kf.to_measurement(moving_boxes(4))
+    h = np.hstack([np.eye(4), np.zeros((4, 4))])
+    gain = cov @ h.T @ np.linalg.inv(s_mat)
+    want_mean = mean + np.einsum("tij,tj->ti", gain, meas - z_pred)
+    want_cov = cov - gain @ s_mat @ gain.transpose(0, 2, 1)
+    got_mean, got_cov = kf.update(mean, cov, moving_boxes(4))
+    np.testing.assert_allclose(got_mean, want_mean, atol=1e-9)
+    np.testing.assert_allclose(got_cov, want_cov, atol=1e-9)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    param=st.sampled_from(PARAMS),
+    seed=st.integers(0, 10_000),
+    steps=st.integers(1, 12),
+)
+def test_covariance_stays_symmetric_positive_definite(param, seed, steps):
+    rng = np.random.default_rng(seed)
+    kf = BoxKalman(param)
+    xy = rng.uniform(0, 500, (5, 2))
+    wh = rng.uniform(5, 200, (5, 2))
+    boxes = np.hstack([xy, xy + wh])
+    mean, cov = kf.initiate(boxes)
+    for _ in range(steps):
+        mean, cov = kf.predict(mean, cov)
+        if rng.random() < 0.7:
+            boxes = boxes + rng.normal(0, 2, boxes.shape)
+            boxes[:, 2:] = np.maximum(boxes[:, 2:], boxes[:, :2] + 1)
+            mean, cov = kf.update(mean, cov, boxes)
+        np.testing.assert_allclose(cov, cov.transpose(0, 2, 1), atol=1e-9)
+        assert np.linalg.eigvalsh(cov).min() > 0
+
+
+@pytest.mark.parametrize("param", PARAMS)
+def test_tracks_are_filtered_independently(param):
+    kf = BoxKalman(param)
+    boxes = moving_boxes(0)
+    mean, cov = kf.initiate(boxes)
+    mean, cov = kf.predict(mean, cov)
+    both = kf.update(mean, cov, moving_boxes(1))
+    one = kf.update(mean[1:], cov[1:], moving_boxes(1)[1:])
+    np.testing.assert_allclose(both[0][1:], one[0])
+    np.testing.assert_allclose(both[1][1:], one[1])
+
+
+@pytest.mark.parametrize("param", PARAMS)
+def test_inputs_are_not_modified_and_boxes_round_trip(param):
+    kf = BoxKalman(param)
+    boxes = moving_boxes(0)
+    mean, cov = kf.initiate(boxes)
+    np.testing.assert_allclose(kf.to_xyxy(mean), boxes)
+    m0, c0 = mean.copy(), cov.copy()
+    m1, c1 = kf.predict(mean, cov)
+    kf.update(m1, c1, boxes)
+    kf.project(m1, c1)
+    np.testing.assert_array_equal(mean, m0)
+    np.testing.assert_array_equal(cov, c0)
+    assert m1 is not mean and c1 is not cov
+
+
+@pytest.mark.parametrize("param", PARAMS)
+def test_shrinking_box_prediction_stays_valid(param):
+    kf = BoxKalman(param)
+    mean, cov = kf.initiate(np.array([[0.0, 0.0, 10.0, 10.0]]))
+    mean = mean.copy()
+    mean[0, 6:8] = -50.0  # size velocity that would invert the box
+    mean, _ = kf.predict(mean, cov)
+    box = kf.to_xyxy(mean)[0]
+    assert box[2] >= box[0] and box[3] >= box[1]
+
+
+def test_empty_batches_and_bad_input():
+    kf = BoxKalman()
+    mean, cov = kf.initiate(np.zeros((0, 4)))
+    assert mean.shape == (0, 8) and cov.shape == (0, 8, 8)
+    mean, cov = kf.predict(mean, cov)
+    assert kf.update(mean, cov, np.zeros((0, 4)))[0].shape == (0, 8)
+    with pytest.raises(InputError):
+        BoxKalman("xysr")  # type: ignore[arg-type]
+    with pytest.raises(InputError):
+        kf.initiate(np.zeros((3, 5)))
+    m, c = kf.initiate(moving_boxes(0))
+    with pytest.raises(InputError):
+        kf.update(m, c, moving_boxes(0)[:1])
