@@ -1,9 +1,10 @@
 """``robosight bench detect``: our ONNX detector against Ultralytics predict on the same model and images,
 in the same run: per-stage latency, end-to-end latency and ratio, and box agreement.
 
-Timing alternates the two implementations frame by frame so that machine load hits both alike; medians
-and 90th percentiles are reported. Both run with the same number of threads: onnxruntime's intra-op
-threads (Ultralytics has no option for it, so its session is rebuilt with ours) and torch's threads.
+Timing alternates ours and Ultralytics (with the same session options: onnxruntime intra-op threads,
+which Ultralytics has no option for, so its session is rebuilt with ours, and torch's threads) call by call
+so that machine load hits both alike; Ultralytics as shipped (onnxruntime's default threads) is timed in a
+block of its own afterwards. Medians and 90th percentiles are reported.
 """
 
 from __future__ import annotations
@@ -223,10 +224,14 @@ def run_detect_bench(
                     t_ref.pre_ms.append(speed.get("preprocess", float("nan")))
                     t_ref.infer_ms.append(speed.get("inference", float("nan")))
                     t_ref.post_ms.append(speed.get("postprocess", float("nan")))
+        # Ultralytics as shipped runs in a block of its own: onnxruntime's default thread pool keeps its
+        # threads spinning after each run, which would slow whatever ran next on a 2-core machine.
+        if shipped is not None and t_shipped is not None:
+            for k in range(warmup + runs):
                 t0 = time.perf_counter()
-                _, speed = shipped(img)  # type: ignore[misc]
+                _, speed = shipped(img)
                 t1 = time.perf_counter()
-                if k >= warmup and t_shipped is not None:
+                if k >= warmup:
                     t_shipped.total_ms.append((t1 - t0) * 1e3)
                     t_shipped.pre_ms.append(speed.get("preprocess", float("nan")))
                     t_shipped.infer_ms.append(speed.get("inference", float("nan")))
