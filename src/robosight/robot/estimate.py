@@ -1,0 +1,556 @@
+"""Joint angles of a marker-tracked arm, two ways.
+
+(a) :func:`joints_from_link_poses` — *relative*: each link's pose from its own markers
+    (:func:`link_poses_from_markers`), then joint ``i`` from the relative pose of links ``i-1`` and ``i``
+    projected on the joint's axis. Closed form, needs no camera pose, but every joint needs both of its
+    neighbouring links seen (joint 1 needs the base: a base marker or a known ``T_cam_base``).
+(b) :class:`ArmFitter` — *joint fit*: all visible marker corners at once against ``FK(q)`` and the
+    camera pose ``T_cam_base``, by robust non-linear least squares in distorted pixels, warm-started
+    from the previous frame. Gives covariances and says which joints the visible markers constrain.
+
+Frames: ``T_cam_link`` is link frame -> camera frame; link frames are the DH frames of
+:mod:`robosight.robot.dh`; ``q`` are joint readings (see :mod:`robosight.robot.arm` for the zero offsets).
+Pixels are distorted pixels of the given :class:`~robosight.camera.CameraModel`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from robosight.camera import CameraModel
+from robosight.errors import InputError
+from robosight.geometry import Transform
+from robosight.markers.detect import MarkerDetections
+from robosight.markers.pose import MarkerPose, solve_marker_pose
+from robosight.robot.arm import ArmDescription
+from robosight.robot.dh import BASE_LINK
+
+#: Lower bound (pixels) on the corner noise behind :attr:`ArmFit.q_cov` (as the body pose does): perfect
+#: synthetic data would otherwise claim zero uncertainty.
+COVARIANCE_SIGMA_FLOOR_PX = 0.1
+
+#: A joint whose pixel Jacobian column is below this (pixels per radian or per metre) is unobservable.
+MIN_JACOBIAN_PX = 1e-3
+
+#: A corner residual above this many ``f_scale_px`` switches the fit to the robust loss.
+OUTLIER_FACTOR = 4.0
+
+
+class ArmNotVisibleError(InputError):
+    """No marker of the arm is among the observations: there is nothing to fit."""
+
+
+# ===================================================================================================
+# (a) relative joint angles from link poses
+# ===================================================================================================
+@dataclass(frozen=True)
+class JointEstimate:
+    """Joint readings ``q`` (n,) (radians / metres), ``valid`` (n,) which of them could be computed, and
+    the ``method`` that made them. Invalid entries are NaN."""
+
+    q: NDArray[np.float64]
+    valid: NDArray[np.bool_]
+    method: str = "relative"
+
+
+def _rotation_mean(rotations: list[NDArray[np.float64]]) -> NDArray[np.float64]:
+    if len(rotations) == 1:
+        return rotations[0]
+    return Rotation.from_matrix(np.array(rotations)).mean().as_matrix()
+
+
+def link_poses_from_markers(arm: ArmDescription, marker_poses: Sequence[MarkerPose]) -> dict[str, Transform]:
+    """``T_cam_link`` for every link with at least one marker in ``marker_poses``.
+
+    Each marker gives ``T_cam_marker @ T_link_marker^-1``; a link's candidates are averaged (chordal
+    rotation mean, mean translation). For a marker whose IPPE solutions are ``ambiguous``, the solution
+    whose link rotation agrees best with the link's unambiguous markers is used (with none, the better
+    one). Poses of ids not on the arm are ignored; so is a second pose of the same id.
+    """
+    by_link: dict[int, list[tuple[MarkerPose, NDArray[np.float64]]]] = {}
+    seen: set[int] = set()
+    for mp in marker_poses:
+        if not isinstance(mp, MarkerPose):
+            raise InputError(f"marker_poses must be MarkerPose objects, got {type(mp).__name__}")
+        mid = int(mp.marker_id)
+        if mid in seen or not arm.has_marker(mid):
+            continue
+        seen.add(mid)
+        inv = np.asarray(arm.T_link_marker(mid).inverse().matrix, dtype=np.float64)
+        by_link.setdefault(arm.marker_link_indices[arm._row(mid)], []).append((mp, inv))
+    out: dict[str, Transform] = {}
+    for li, items in sorted(by_link.items()):
+        firm = [mp.T_cam_marker.matrix @ inv for mp, inv in items if not (mp.ambiguous and mp.alternative is not None)]
+        ref = _rotation_mean([m[:3, :3] for m in firm]) if firm else None
+        cands = []
+        for mp, inv in items:
+            best = mp.T_cam_marker.matrix @ inv
+            if mp.ambiguous and mp.alternative is not None:
+                if ref is None:
+                    ref = best[:3, :3]
+                alt = mp.alternative.matrix @ inv
+                if np.trace(ref.T @ alt[:3, :3]) > np.trace(ref.T @ best[:3, :3]):
+                    best = alt
+            cands.append(best)
+        R = _rotation_mean([c[:3, :3] for c in cands])
+        t = np.mean([c[:3, 3] for c in cands], axis=0)
+        name = arm.link_names[li]
+        out[name] = Transform.from_rt(R, t, "cam", name)
+    return out
+
+
+def _wrap_into(q: float, lo: float, hi: float) -> float:
+    """``q`` moved by whole turns to lie in ``[lo, hi]`` if it can, else next to the limits' centre."""
+    centre = 0.5 * (lo + hi)
+    q = centre + math.remainder(q - centre, 2 * math.pi)
+    for cand in (q, q - 2 * math.pi, q + 2 * math.pi):
+        if lo <= cand <= hi:
+            return cand
+    return q
+
+
+def joint_from_relative_pose(arm: ArmDescription, joint: int, T_prev_link: NDArray[np.float64]) -> float:
+    """Joint reading ``q_joint`` (``joint`` 0-based) from ``T_{i-1,i}`` (4, 4): the pose of link ``i``
+    in link ``i-1``, measured. The rotation is projected on the joint axis (least-squares angle:
+    standard ``N = R Rx(alpha)^T``, modified ``N = Rx(alpha)^T R``, ``theta = atan2(N10 - N01, N00 + N11)``);
+    a prismatic joint reads its slide from the translation along that axis."""
+    link = arm.chain.links[joint]
+    ca, sa = math.cos(link.alpha), math.sin(link.alpha)
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
+    R, t = T_prev_link[:3, :3], T_prev_link[:3, 3]
+    off = float(arm.joint_zero_offsets[joint])
+    if link.joint_type == "prismatic":
+        dz = t[2] if arm.chain.convention == "standard" else (rx.T @ t)[2]
+        return float(dz - link.d - off)
+    N = R @ rx.T if arm.chain.convention == "standard" else rx.T @ R
+    theta = math.atan2(N[1, 0] - N[0, 1], N[0, 0] + N[1, 1])
+    return _wrap_into(theta - link.theta_offset - off, link.q_min, link.q_max)
+
+
+def joints_from_link_poses(
+    arm: ArmDescription, T_cam_link: Mapping[str, Transform], T_cam_base: Transform | None = None
+) -> JointEstimate:
+    """Method (a): joint readings from link poses in the camera frame (``T_cam_link[name]``).
+
+    Joint ``i`` (1-based) is computed exactly when the poses of link ``i-1`` and link ``i`` are both
+    given, from ``T_{i-1,i} = T_cam_link[i-1]^-1 @ T_cam_link[i]``; link 0 is ``"base"``, which may come
+    from ``T_cam_link["base"]`` (base markers) or from ``T_cam_base``. No other joint is involved, so a
+    hidden link only costs the joints on either side of it; the camera pose is never needed. Exact
+    for exact poses; with noisy poses the rotation is projected on the joint axis (least squares).
+    """
+    poses = dict(T_cam_link)
+    if BASE_LINK not in poses and T_cam_base is not None:
+        poses[BASE_LINK] = T_cam_base
+    n = arm.n_joints
+    q = np.full(n, np.nan)
+    valid = np.zeros(n, dtype=bool)
+    names = arm.link_names
+    for j in range(n):
+        a, b = poses.get(names[j]), poses.get(names[j + 1])
+        if a is None or b is None:
+            continue
+        rel = np.linalg.inv(a.matrix) @ b.matrix
+        q[j] = joint_from_relative_pose(arm, j, rel)
+        valid[j] = True
+    return JointEstimate(q, valid, "relative")
+
+
+# ===================================================================================================
+# projection
+# ===================================================================================================
+def observations_from_detections(detections: MarkerDetections) -> dict[int, NDArray[np.float64]]:
+    """``{marker_id: corners (4, 2)}`` from detections; an id detected more than once is left out (one of
+    the two is a misdetection and there is no telling which)."""
+    ids = [int(i) for i in detections.ids]
+    return {i: np.asarray(c, dtype=np.float64) for i, c in zip(ids, detections.corners) if ids.count(i) == 1}
+
+
+def _project(camera: CameraModel, points: NDArray[np.float64], rvec: NDArray[np.float64], tvec: NDArray[np.float64],
+             jac: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """Project base-frame points (N, 3) through ``T_cam_base = (rvec, tvec)``; optionally the Jacobian
+    (2N, 6) of the interleaved pixels w.r.t. ``(rvec, tvec)``."""
+    if camera.model == "fisheye":
+        uv, J = cv2.fisheye.projectPoints(points.reshape(-1, 1, 3), rvec, tvec, camera.K, camera.dist)
+        return np.asarray(uv, dtype=np.float64).reshape(-1, 2), (np.asarray(J[:, 8:14], dtype=np.float64) if jac else None)
+    dist = camera.dist if camera.dist.size else np.zeros(4)
+    uv, J = cv2.projectPoints(points, rvec, tvec, camera.K, dist)
+    return np.asarray(uv, dtype=np.float64).reshape(-1, 2), (np.asarray(J[:, 0:6], dtype=np.float64) if jac else None)
+
+
+def project_arm_markers(
+    arm: ArmDescription,
+    camera: CameraModel,
+    q: ArrayLike,
+    T_cam_base: Transform,
+    ids: ArrayLike | None = None,
+    visible_only: bool = True,
+    max_view_angle_rad: float = math.radians(75.0),
+    margin_px: float = 2.0,
+) -> dict[int, NDArray[np.float64]]:
+    """Distorted corner pixels ``{id: (4, 2)}`` (TL, TR, BR, BL) of the arm's markers at joints ``q``.
+
+    With ``visible_only`` a marker is kept only if it is in front of the camera, seen within
+    ``max_view_angle_rad`` of face-on, and all corners are inside the image by ``margin_px``; links do
+    not occlude each other here. This is the synthetic-observation model the tests use.
+    """
+    ids_arr = arm.marker_ids if ids is None else np.asarray(ids, dtype=np.int64).reshape(-1)
+    if len(ids_arr) == 0:
+        return {}
+    P = arm.marker_corners_in_base(q, ids_arr)  # (M, 4, 3)
+    Tm = T_cam_base.matrix
+    Pc = P @ Tm[:3, :3].T + Tm[:3, 3]
+    keep = np.ones(len(ids_arr), dtype=bool)
+    if visible_only:
+        centre = Pc.mean(axis=1)
+        normal = np.cross(Pc[:, 1] - Pc[:, 0], Pc[:, 3] - Pc[:, 0])  # TR-TL x BL-TL = -z: points into the face
+        cosang = np.einsum("ij,ij->i", normal, centre) / (
+            np.linalg.norm(normal, axis=1) * np.linalg.norm(centre, axis=1))
+        keep &= (Pc[..., 2] > 1e-3).all(axis=1) & (cosang > math.cos(max_view_angle_rad))
+    out: dict[int, NDArray[np.float64]] = {}
+    if not keep.any():
+        return out
+    uv = camera.project(Pc[keep].reshape(-1, 3)).reshape(-1, 4, 2)
+    for mid, c in zip(ids_arr[keep], uv):
+        if visible_only and not (
+            (c[:, 0] >= margin_px - 0.5).all() and (c[:, 0] <= camera.width - 0.5 - margin_px).all()
+            and (c[:, 1] >= margin_px - 0.5).all() and (c[:, 1] <= camera.height - 0.5 - margin_px).all()
+        ):
+            continue
+        out[int(mid)] = c
+    return out
+
+
+# ===================================================================================================
+# (b) the joint fit
+# ===================================================================================================
+@dataclass(frozen=True, eq=False)
+class ArmFit:
+    """The result of one :meth:`ArmFitter.fit`.
+
+    * ``q`` (n,): joint readings (radians / metres); unobservable joints hold their start value.
+    * ``q_cov`` (n, n): Gauss-Newton covariance ``sigma^2 (J^T J)^-1`` of the observable joints (with the
+      camera pose as nuisance), ``sigma`` the residual RMS floored at :data:`COVARIANCE_SIGMA_FLOOR_PX`;
+      rows and columns of unobservable joints are NaN. ``q_std`` (n,) its diagonal's square root.
+    * ``observable`` (n,): joints the visible markers constrain: a visible marker lies on a link the joint
+      moves, and (unless the camera pose is fixed) another on a link before it, and the joint's pixel
+      Jacobian is not ~0.
+    * ``T_cam_base`` / ``T_cam_end``: base and end-effector poses in the camera frame; ``T_base_link``
+      (n + 1, 4, 4) every link frame in the base frame.
+    * ``rms_px``: RMS reprojection error per corner coordinate over the markers used (as
+      :class:`~robosight.markers.MarkerPose`); ``per_marker_rms_px`` the same per marker id.
+    * ``n_markers``, ``marker_ids``: the arm markers used; ``nfev``: residual evaluations;
+      ``warm_started``: began from the previous frame (else from method (a) and PnP).
+    """
+
+    q: NDArray[np.float64]
+    q_cov: NDArray[np.float64]
+    q_std: NDArray[np.float64]
+    observable: NDArray[np.bool_]
+    T_cam_base: Transform
+    T_cam_end: Transform
+    T_base_link: NDArray[np.float64]
+    rms_px: float
+    per_marker_rms_px: dict[int, float]
+    n_markers: int
+    marker_ids: tuple[int, ...]
+    nfev: int
+    success: bool
+    warm_started: bool
+    link_names: tuple[str, ...] = field(default=())
+
+    def T_cam_link(self, name: str) -> Transform:
+        """Pose of link ``name`` in the camera frame."""
+        if name not in self.link_names:
+            raise InputError(f"no link '{name}' (links: {', '.join(self.link_names)})")
+        m = self.T_cam_base.matrix @ self.T_base_link[self.link_names.index(name)]
+        return Transform(m, "cam", name, _validated=True)
+
+
+class ArmFitter:
+    """Method (b): fits joints and camera pose to marker corners, frame after frame (a thin class: its state
+    is the last solution, used as the next frame's start).
+
+    ``T_cam_base_fixed``: a known, fixed camera pose (then only joints are fitted and joint 1 is observable
+    without base markers). ``loss`` / ``f_scale_px``: SciPy's robust loss and its scale in pixels.
+    ``reinit_rms_px``: a warm-started fit worse than this is redone from scratch (and the better kept).
+    """
+
+    def __init__(
+        self,
+        arm: ArmDescription,
+        camera: CameraModel,
+        T_cam_base_fixed: Transform | None = None,
+        loss: str = "soft_l1",
+        f_scale_px: float = 1.5,
+        max_nfev: int = 50,
+        reinit_rms_px: float = 4.0,
+    ) -> None:
+        if not isinstance(arm, ArmDescription):
+            raise InputError("ArmFitter needs an ArmDescription")
+        if not isinstance(camera, CameraModel):
+            raise InputError("ArmFitter needs a CameraModel")
+        if loss not in ("linear", "soft_l1", "huber", "cauchy", "arctan"):
+            raise InputError(f"loss must be one of linear, soft_l1, huber, cauchy, arctan; got {loss!r}")
+        if not f_scale_px > 0:
+            raise InputError(f"f_scale_px must be positive, got {f_scale_px}")
+        self.arm = arm
+        self.camera = camera
+        self.T_cam_base_fixed = T_cam_base_fixed
+        self.loss = loss
+        self.f_scale_px = float(f_scale_px)
+        self.max_nfev = int(max_nfev)
+        self.reinit_rms_px = float(reinit_rms_px)
+        self._last: ArmFit | None = None
+
+    @property
+    def last(self) -> ArmFit | None:
+        """The previous frame's fit (the warm start), or None."""
+        return self._last
+
+    def reset(self) -> None:
+        """Forget the previous frame: the next fit starts from scratch."""
+        self._last = None
+
+    # ----- public --------------------------------------------------------------------------------
+    def fit(
+        self,
+        observations: Mapping[int, ArrayLike],
+        q0: ArrayLike | None = None,
+        T_cam_base0: Transform | None = None,
+    ) -> ArmFit:
+        """Fit joints (and the camera pose) to ``observations`` ``{marker_id: corners (4, 2) px}``.
+
+        Start: ``q0`` / ``T_cam_base0`` when given, else the previous frame's solution, else method (a)
+        on per-marker IPPE poses and the camera pose from the best-seen link (several starts, best kept).
+        Ids not on the arm are ignored. Raises :class:`ArmNotVisibleError` when no arm marker is observed
+        and :class:`InputError` on corners that are not (4, 2) finite pixels.
+        """
+        obs = self._clean(observations)
+        if not obs:
+            raise ArmNotVisibleError(f"no marker of arm '{self.arm.name}' is among the observations")
+        ids = np.array(sorted(obs), dtype=np.int64)
+        uv = np.concatenate([obs[int(i)] for i in ids])  # (4M, 2)
+        rows = np.array([self.arm._row(int(i)) for i in ids], dtype=np.intp)
+        n = self.arm.n_joints
+        fixed = self.T_cam_base_fixed
+        starts: list[tuple[NDArray[np.float64], Transform]] = []
+        warm = False
+        if q0 is not None or T_cam_base0 is not None or self._last is not None:
+            last = self._last
+            qs = np.asarray(q0, dtype=np.float64).reshape(-1) if q0 is not None else (
+                last.q if last is not None else None)
+            Ts = T_cam_base0 if T_cam_base0 is not None else (
+                fixed if fixed is not None else (last.T_cam_base if last is not None else None))
+            if qs is not None and qs.shape != (n,):
+                raise InputError(f"q0 must have {n} joint values, got shape {qs.shape}")
+            if qs is not None and Ts is not None:
+                starts.append((qs, Ts))
+                warm = last is not None and q0 is None and T_cam_base0 is None
+        best = None
+        if starts:
+            best = self._solve(starts[0][0], starts[0][1], ids, rows, uv)
+            best = _replace_warm(best, warm)
+        if best is None or best.rms_px > self.reinit_rms_px:
+            for qs, Ts in self._cold_starts(obs, q0, T_cam_base0):
+                cand = self._solve(qs, Ts, ids, rows, uv)
+                if best is None or cand.rms_px < best.rms_px:
+                    best = cand
+                if best.rms_px < 0.5 * self.reinit_rms_px:
+                    break
+        if best is None:
+            raise ArmNotVisibleError("could not find a start pose from the observed markers")
+        self._last = best
+        return best
+
+    # ----- internals -----------------------------------------------------------------------------
+    def _clean(self, observations: Mapping[int, ArrayLike]) -> dict[int, NDArray[np.float64]]:
+        if not isinstance(observations, Mapping):
+            raise InputError("observations must be a mapping {marker_id: corners (4, 2)}")
+        out = {}
+        for k, v in observations.items():
+            mid = int(k)
+            if not self.arm.has_marker(mid):
+                continue
+            c = np.asarray(v, dtype=np.float64).reshape(-1, 2)
+            if c.shape != (4, 2) or not np.all(np.isfinite(c)):
+                raise InputError(f"marker {mid}: corners must be 4 finite (u, v) points, got shape {np.shape(v)}")
+            out[mid] = c
+        return out
+
+    def _cold_starts(self, obs: dict[int, NDArray[np.float64]], q0: ArrayLike | None,
+                     T_cam_base0: Transform | None) -> list[tuple[NDArray[np.float64], Transform]]:
+        arm = self.arm
+        poses = []
+        for mid, c in obs.items():
+            try:
+                poses.append(solve_marker_pose(c, arm.marker_length_m(mid), self.camera, mid))
+            except InputError:
+                continue
+        links = link_poses_from_markers(arm, poses)
+        fixed = self.T_cam_base_fixed if self.T_cam_base_fixed is not None else T_cam_base0
+        est = joints_from_link_poses(arm, links, fixed)
+        if q0 is not None:
+            q_default = np.asarray(q0, dtype=np.float64).reshape(-1)
+        elif self._last is not None:
+            q_default = self._last.q
+        else:
+            q_default = arm.chain.clip(np.zeros(arm.n_joints))
+        q_init = np.where(est.valid, est.q, q_default)
+        q_init = arm.chain.clip(q_init)
+        if fixed is not None:
+            return [(q_init, fixed)]
+        T = arm.fk(q_init)
+        counts = {name: len([m for m in obs if arm.link_of(m) == name]) for name in links}
+        order = sorted(links, key=lambda nm: (-counts[nm], arm.link_names.index(nm)))
+        starts = []
+        for name in order[:3]:
+            li = arm.link_names.index(name)
+            m = links[name].matrix @ np.linalg.inv(T[li])
+            starts.append((q_init, Transform.from_rt(m[:3, :3], m[:3, 3], "cam", BASE_LINK)))
+        return starts
+
+    def _solve(self, q_start: NDArray[np.float64], T_start: Transform, ids: NDArray[np.int64],
+               rows: NDArray[np.intp], uv_obs: NDArray[np.float64]) -> ArmFit:
+        arm, cam = self.arm, self.camera
+        n = arm.n_joints
+        chain = arm.chain
+        link_idx = arm.marker_link_indices[rows]  # (M,)
+        corners = arm.marker_corners_link[rows]  # (M, 4, 3)
+        pt_link = np.repeat(link_idx, 4)  # (N,)
+        fix_pose = self.T_cam_base_fixed is not None
+        # Structural observability: a joint needs a visible marker on a link it moves and (free camera)
+        # one on a link it does not move.
+        joints = np.arange(1, n + 1)
+        after = np.array([np.any(link_idx >= j) for j in joints])
+        before = np.array([fix_pose or np.any(link_idx < j) for j in joints])
+        observable = after & before
+        q_hold = chain.clip(np.asarray(q_start, dtype=np.float64))
+        rvec0, t0 = T_start.as_rvec_tvec()
+        target = uv_obs.reshape(-1)
+
+        def unpack(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+            q = q_hold.copy()
+            q[free] = x[:k]
+            if fix_pose:
+                return q, rvec0, t0
+            return q, x[k:k + 3], x[k + 3:k + 6]
+
+        def model(x: NDArray[np.float64], want_jac: bool):
+            q, rvec, tvec = unpack(x)
+            T = arm.fk(q)
+            Tm = T[link_idx]
+            P = (np.einsum("mij,mkj->mki", Tm[:, :3, :3], corners) + Tm[:, None, :3, 3]).reshape(-1, 3)
+            uv, Jp = _project(cam, P, rvec, tvec, want_jac)
+            r = uv.reshape(-1) - target
+            if not want_jac:
+                return r, None
+            assert Jp is not None
+            o, z = chain._axes_from_fk(T)  # (n, 3) each
+            R = cv2.Rodrigues(rvec)[0]
+            Jt = Jp[:, 3:6].reshape(-1, 2, 3)  # d uv / d p_cam per point
+            zf, of = z[free], o[free]
+            dP = _cross(zf[None], P[:, None, :] - of[None])
+            if prismatic_free.any():
+                dP[:, prismatic_free] = zf[prismatic_free]
+            dP = dP * (pt_link[:, None] >= joints[free][None, :])[..., None]  # (N, k, 3)
+            Jq = np.einsum("nij,nkj->nik", Jt, dP @ R.T).reshape(-1, k)
+            J = Jq if fix_pose else np.hstack([Jq, Jp])
+            return r, J
+
+        # Numerical observability at the start: a joint whose pixel Jacobian vanishes is held.
+        cache: dict[bytes, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+        free = np.flatnonzero(observable)
+        prismatic_free = chain.prismatic[free]
+        k = len(free)
+        x0 = np.concatenate([q_hold[free]] + ([] if fix_pose else [rvec0, t0]))
+        if k:
+            r0, J0 = model(x0, True)
+            assert J0 is not None
+            weak = np.linalg.norm(J0[:, :k], axis=0) < MIN_JACOBIAN_PX
+            if weak.any():
+                observable[free[weak]] = False
+                free = np.flatnonzero(observable)
+                prismatic_free = chain.prismatic[free]
+                k = len(free)
+                x0 = np.concatenate([q_hold[free]] + ([] if fix_pose else [rvec0, t0]))
+            else:
+                cache[x0.tobytes()] = (r0, J0)
+
+        def both(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+            key = x.tobytes()
+            hit = cache.get(key)
+            if hit is None:
+                r, J = model(x, True)
+                assert J is not None
+                cache.clear()
+                cache[key] = hit = (r, J)
+            return hit
+
+        nfev = 0
+        if x0.size:
+            lb = np.concatenate([chain.q_min[free]] + ([] if fix_pose else [np.full(6, -np.inf)]))
+            ub = np.concatenate([chain.q_max[free]] + ([] if fix_pose else [np.full(6, np.inf)]))
+            x0 = np.clip(x0, lb, ub)
+            # Plain least squares first (Gauss-Newton converges in a few steps from a warm start); the
+            # robust loss only when some corner is off by more than OUTLIER_FACTOR * f_scale: it slows the
+            # first steps (all residuals look like outliers far from the solution) and changes nothing on
+            # clean data.
+            x, nfev, success = x0, 0, True
+            for loss in ("linear", self.loss):
+                res = least_squares(
+                    lambda x: both(x)[0], x, jac=lambda x: both(x)[1], bounds=(lb, ub), method="trf",
+                    loss=loss, f_scale=self.f_scale_px, max_nfev=self.max_nfev, x_scale=1.0,
+                    ftol=1e-5, xtol=1e-6, gtol=1e-8,
+                )
+                x, nfev, success = res.x, nfev + int(res.nfev), bool(res.status > 0)
+                if loss == self.loss or np.abs(both(x)[0]).max() <= OUTLIER_FACTOR * self.f_scale_px:
+                    break
+        else:
+            x, success = x0, True
+        r, J = both(x)
+        q, rvec, tvec = unpack(x)
+        m, p = r.size, x.size
+        ss = float(r @ r)
+        sigma2 = max(ss / max(m - p, 1), COVARIANCE_SIGMA_FLOOR_PX ** 2)
+        q_cov = np.full((n, n), np.nan)
+        if k:
+            try:
+                cov = sigma2 * np.linalg.inv(J.T @ J)
+                q_cov[np.ix_(free, free)] = cov[:k, :k]
+            except np.linalg.LinAlgError:
+                observable[:] = False
+        q_std = np.sqrt(np.where(np.isnan(np.diag(q_cov)), np.nan, np.abs(np.diag(q_cov))))
+        T_base_link = arm.fk(q)
+        T_cam_base = Transform.from_rvec_tvec(rvec, tvec, "cam", BASE_LINK)
+        T_end = T_cam_base.matrix @ arm.fk_end(q)
+        per = np.sqrt(np.mean(r.reshape(-1, 8) ** 2, axis=1))
+        return ArmFit(
+            q=q, q_cov=q_cov, q_std=q_std, observable=observable, T_cam_base=T_cam_base,
+            T_cam_end=Transform(T_end, "cam", "end", _validated=True), T_base_link=T_base_link,
+            rms_px=float(np.sqrt(ss / m)), per_marker_rms_px={int(i): float(e) for i, e in zip(ids, per)},
+            n_markers=len(ids), marker_ids=tuple(int(i) for i in ids), nfev=nfev, success=success,
+            warm_started=False, link_names=arm.link_names,
+        )
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``np.cross`` over the last axis (3), broadcasting, without its per-call overhead."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def _replace_warm(fit: ArmFit, warm: bool) -> ArmFit:
+    if fit.warm_started == warm:
+        return fit
+    import dataclasses
+
+    return dataclasses.replace(fit, warm_started=warm)
