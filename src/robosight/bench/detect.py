@@ -34,6 +34,12 @@ class Timing:
     infer_ms: list[float] = field(default_factory=list)
     post_ms: list[float] = field(default_factory=list)
 
+    def add(self, total_ms: float, pre_ms: float, infer_ms: float, post_ms: float) -> None:
+        self.total_ms.append(total_ms)
+        self.pre_ms.append(pre_ms)
+        self.infer_ms.append(infer_ms)
+        self.post_ms.append(post_ms)
+
     def median(self, key: str) -> float:
         values = getattr(self, key)
         return float(statistics.median(values)) if values else float("nan")
@@ -113,12 +119,10 @@ class _UltralyticsReference:
     def __init__(
         self, model_path: Path, threads: int, conf: float, iou: float, imgsz: tuple[int, int], matched: bool = True
     ) -> None:
-        os.environ.setdefault("YOLO_OFFLINE", "1")
-        os.environ.setdefault("YOLO_AUTOINSTALL", "false")
-        os.environ.setdefault("YOLO_VERBOSE", "False")
-        from robosight.detect.training import _default_config_dir
+        from robosight.detect.base import set_ultralytics_offline_env
 
-        os.environ.setdefault("YOLO_CONFIG_DIR", str(_default_config_dir()))
+        set_ultralytics_offline_env()
+        os.environ.setdefault("YOLO_VERBOSE", "False")
         import onnxruntime as ort
         import torch
         from ultralytics import YOLO
@@ -142,6 +146,17 @@ class _UltralyticsReference:
 
         result = self.model.predict(image, **self.kwargs)[0]
         return from_ultralytics(result), dict(result.speed)
+
+
+def _time_reference(reference: _UltralyticsReference, img: NDArray[np.uint8], timing: Timing, record: bool) -> None:
+    """One timed Ultralytics call; its own stage times are taken from ``result.speed``."""
+    t0 = time.perf_counter()
+    _, speed = reference(img)
+    t1 = time.perf_counter()
+    if record:
+        nan = float("nan")
+        timing.add((t1 - t0) * 1e3, speed.get("preprocess", nan), speed.get("inference", nan),
+                   speed.get("postprocess", nan))
 
 
 def _ultralytics_available() -> bool:
@@ -211,31 +226,15 @@ def run_detect_bench(
             ours(img)
             t1 = time.perf_counter()
             if k >= warmup:
-                t_ours.total_ms.append((t1 - t0) * 1e3)
-                t_ours.pre_ms.append(ours.last_times.pre_ms)
-                t_ours.infer_ms.append(ours.last_times.infer_ms)
-                t_ours.post_ms.append(ours.last_times.post_ms)
+                times = ours.last_times
+                t_ours.add((t1 - t0) * 1e3, times.pre_ms, times.infer_ms, times.post_ms)
             if reference is not None and t_ref is not None:
-                t0 = time.perf_counter()
-                _, speed = reference(img)
-                t1 = time.perf_counter()
-                if k >= warmup:
-                    t_ref.total_ms.append((t1 - t0) * 1e3)
-                    t_ref.pre_ms.append(speed.get("preprocess", float("nan")))
-                    t_ref.infer_ms.append(speed.get("inference", float("nan")))
-                    t_ref.post_ms.append(speed.get("postprocess", float("nan")))
+                _time_reference(reference, img, t_ref, record=k >= warmup)
         # Ultralytics as shipped runs in a block of its own: onnxruntime's default thread pool keeps its
         # threads spinning after each run, which would slow whatever ran next on a 2-core machine.
         if shipped is not None and t_shipped is not None:
             for k in range(warmup + runs):
-                t0 = time.perf_counter()
-                _, speed = shipped(img)
-                t1 = time.perf_counter()
-                if k >= warmup:
-                    t_shipped.total_ms.append((t1 - t0) * 1e3)
-                    t_shipped.pre_ms.append(speed.get("preprocess", float("nan")))
-                    t_shipped.infer_ms.append(speed.get("inference", float("nan")))
-                    t_shipped.post_ms.append(speed.get("postprocess", float("nan")))
+                _time_reference(shipped, img, t_shipped, record=k >= warmup)
     return DetectBenchResult(str(path), ours.input_hw, ours.layout, threads, runs, t_ours, t_ref, agreement, notes,
                              t_shipped)
 

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from robosight.detect.detections import Detections
+from robosight.errors import InputError
 
 
 @runtime_checkable
@@ -18,3 +22,33 @@ class Detector(Protocol):
     class_names: tuple[str, ...]
 
     def __call__(self, image: NDArray[np.uint8]) -> Detections: ...
+
+
+def as_bgr_image(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """An 8-bit grey (H, W), BGR (H, W, 3) or BGRA (H, W, 4) image as contiguous BGR; :class:`InputError`
+    for any other dtype or shape."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise InputError(f"detector input must be an 8-bit image, got dtype {img.dtype}")
+    if img.ndim == 2:
+        return np.asarray(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
+    if img.ndim == 3 and img.shape[2] == 3:
+        return np.ascontiguousarray(img)
+    if img.ndim == 3 and img.shape[2] == 4:
+        return np.asarray(cv2.cvtColor(img, cv2.COLOR_BGRA2BGR), dtype=np.uint8)
+    raise InputError(f"detector input must be (H, W) or (H, W, 3) BGR, got shape {img.shape}")
+
+
+def ultralytics_config_dir() -> Path:
+    """Where robosight points ultralytics' settings: ``$XDG_CACHE_HOME/robosight/ultralytics``."""
+    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(cache) / "robosight" / "ultralytics"
+
+
+def set_ultralytics_offline_env() -> None:
+    """Defaults (variables already set win) that keep ultralytics offline, to apply before importing it:
+    ``YOLO_OFFLINE=1`` (no connectivity checks, analytics or hub), ``YOLO_AUTOINSTALL=false`` (no pip
+    installs) and ``YOLO_CONFIG_DIR`` in the user cache (nothing written to ``~/.config``)."""
+    os.environ.setdefault("YOLO_OFFLINE", "1")
+    os.environ.setdefault("YOLO_AUTOINSTALL", "false")
+    os.environ.setdefault("YOLO_CONFIG_DIR", str(ultralytics_config_dir()))

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.detect.adapters.yolo import LAYOUTS, Layout, decode, infer_layout
+from robosight.detect.base import as_bgr_image
 from robosight.detect.detections import Detections
 from robosight.detect.letterbox import Letterbox, Placement, apply_letterbox, plan_letterbox
 from robosight.detect.names import COCO80, load_names_file, names_from_metadata
@@ -242,7 +243,7 @@ class OnnxDetector:
 
     def preprocess(self, image: NDArray[np.uint8]) -> tuple[NDArray[np.float32], Letterbox]:
         """8-bit BGR (or grey) image -> network input blob (1, 3, H, W) float32 and its letterbox."""
-        img = _as_bgr(image)
+        img = as_bgr_image(image)
         box = plan_letterbox(img.shape[:2], self.input_hw, self.spec.placement)
         padded = apply_letterbox(img, box)
         blob = cv2.dnn.blobFromImage(padded, self.spec.scale, swapRB=self.spec.rgb, crop=False)
@@ -296,19 +297,6 @@ class OnnxDetector:
             f"OnnxDetector({self.model_path.name}, layout={self.layout}, input={self.input_hw}, "
             f"classes={len(self.class_names)}, conf={self.conf}, iou={self.iou})"
         )
-
-
-def _as_bgr(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    img = np.asarray(image)
-    if img.dtype != np.uint8:
-        raise InputError(f"detector input must be an 8-bit image, got dtype {img.dtype}")
-    if img.ndim == 2:
-        return np.asarray(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
-    if img.ndim == 3 and img.shape[2] == 3:
-        return img
-    if img.ndim == 3 and img.shape[2] == 4:
-        return np.asarray(cv2.cvtColor(img, cv2.COLOR_BGRA2BGR), dtype=np.uint8)
-    raise InputError(f"detector input must be (H, W) or (H, W, 3) BGR, got shape {img.shape}")
 
 
 def masks_from_prototypes(

@@ -16,7 +16,6 @@ analytics or hub), ``YOLO_AUTOINSTALL=false`` (no pip installs) and ``YOLO_CONFI
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +27,7 @@ from robosight.detect.adapters.ultralytics import (
     class_names_from_mapping,
     from_ultralytics,
 )
+from robosight.detect.base import as_bgr_image, set_ultralytics_offline_env
 from robosight.detect.detections import Detections
 from robosight.detect.onnx import StageTimes
 from robosight.errors import (
@@ -41,17 +41,6 @@ __all__ = ["SUFFIXES", "UltralyticsDetector"]
 
 #: Model files this backend accepts (ultralytics also reads other exports; these are the ones robosight tests).
 SUFFIXES = (".pt", ".onnx")
-
-
-def _default_config_dir() -> Path:
-    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(cache) / "robosight" / "ultralytics"
-
-
-def _set_offline_env() -> None:
-    os.environ.setdefault("YOLO_OFFLINE", "1")
-    os.environ.setdefault("YOLO_AUTOINSTALL", "false")
-    os.environ.setdefault("YOLO_CONFIG_DIR", str(_default_config_dir()))
 
 
 def _check_model_path(model_path: str | Path) -> Path:
@@ -81,19 +70,6 @@ def _check_imgsz(imgsz: int | tuple[int, int] | None) -> tuple[int, int] | None:
     if min(hw) < 32 or hw[0] % 32 or hw[1] % 32:
         raise InputError(f"imgsz must be a multiple of 32 (>= 32), got {imgsz}")
     return hw
-
-
-def _as_bgr(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    img = np.asarray(image)
-    if img.dtype != np.uint8:
-        raise InputError(f"detector input must be an 8-bit image, got dtype {img.dtype}")
-    if img.ndim == 2:
-        return np.asarray(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
-    if img.ndim == 3 and img.shape[2] == 3:
-        return np.ascontiguousarray(img)
-    if img.ndim == 3 and img.shape[2] == 4:
-        return np.asarray(cv2.cvtColor(img, cv2.COLOR_BGRA2BGR), dtype=np.uint8)
-    raise InputError(f"detector input must be (H, W) or (H, W, 3) BGR, got shape {img.shape}")
 
 
 class UltralyticsDetector:
@@ -142,7 +118,7 @@ class UltralyticsDetector:
         self.threads = require_int("threads", threads, 1)
         self.max_det = require_int("max_det", max_det, 1)
 
-        _set_offline_env()
+        set_ultralytics_offline_env()
         cv2_threads = cv2.getNumThreads()
         try:
             import torch
@@ -229,7 +205,7 @@ class UltralyticsDetector:
 
     def __call__(self, image: NDArray[np.uint8]) -> Detections:
         """Detections in ``image``'s pixels (8-bit BGR (H, W, 3), BGRA or grey (H, W))."""
-        img = _as_bgr(image)
+        img = as_bgr_image(image)
         if self._torch.get_num_threads() != self.threads:  # another ultralytics predictor reset it
             self._torch.set_num_threads(self.threads)
         result = self._predict(img)
