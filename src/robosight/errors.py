@@ -65,3 +65,36 @@ def require_int(name: str, value: object, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < minimum:
         raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
+
+
+def require_float(
+    name: str,
+    value: object,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    *,
+    above: float | None = None,
+) -> float:
+    """``value`` as a float with ``minimum <= value <= maximum`` and ``value > above`` (each bound only
+    when given; bools and non-numbers refused, NaN fails any bound); :class:`InputError` naming ``name``
+    otherwise."""
+    import numbers
+
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if ok:
+        v = float(value)  # type: ignore[arg-type]
+        ok = (above is None or v > above) and (minimum is None or v >= minimum) and (maximum is None or v <= maximum)
+    if not ok:
+        low = f"({above:g}" if above is not None else (f"[{minimum:g}" if minimum is not None else None)
+        if low is not None and maximum is not None:
+            need = f"in {low}, {maximum:g}]"
+        elif above is not None:
+            need = f"> {above:g}"
+        elif minimum is not None:
+            need = f">= {minimum:g}"
+        elif maximum is not None:
+            need = f"<= {maximum:g}"
+        else:
+            need = "a real number"
+        raise InputError(f"{name} must be {need}, got {value!r}")
+    return v

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from robot_scenes import look_at
 from scipy.spatial.transform import Rotation
 
 from robosight.errors import InputError
@@ -19,15 +20,6 @@ TRUE_OFFSETS_DEG = np.array([3.0, -2.5, 2.0, -3.0])
 # Base markers define the base frame; marker 13 (hand side) defines the hand's zero. Both are exact.
 REFERENCE = (0, 1, 2, 3, 13)
 Q_LO = np.radians([-40.0, -60.0, -90.0, -80.0])
-
-
-def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> Transform:
-    eye = np.asarray(eye, dtype=float)
-    z = np.asarray(target, dtype=float) - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, up)
-    x /= np.linalg.norm(x)
-    return Transform.from_rt(np.column_stack([x, np.cross(z, x), z]), eye, "base", "cam").inverse()
 
 
 T_CAM_BASE = look_at((0.25, -0.6, 0.45), (0.1, 0.0, 0.2))  # ~0.7 m away

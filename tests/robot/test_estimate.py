@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from robot_scenes import look_at
 
 from robosight.camera import CameraModel
 from robosight.geometry import Transform
@@ -28,16 +29,6 @@ from robosight.robot import (
 from robosight.synth.scenes import demo_camera
 
 NOISE_PX = 0.2
-
-
-def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> Transform:
-    """``T_cam_base`` of a camera at ``eye`` (base frame) looking at ``target``, image x to the right."""
-    eye = np.asarray(eye, dtype=float)
-    z = np.asarray(target, dtype=float) - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, up)
-    x /= np.linalg.norm(x)
-    return Transform.from_rt(np.column_stack([x, np.cross(z, x), z]), eye, "base", "cam").inverse()
 
 
 # About 1.1 m from the arm, on its right (-y) side and above: the side faces of the pitch links face it.

@@ -28,6 +28,19 @@ def _vector(value: ArrayLike, n: int, dtype: type, name: str) -> NDArray[Any]:
     return np.ascontiguousarray(arr, dtype=dtype)
 
 
+def as_xyxy(xyxy: ArrayLike, dtype: Any = np.float32, name: str = "xyxy") -> NDArray[Any]:
+    """``xyxy`` as an (N, 4) array of ``dtype`` (an empty input becomes (0, 4)); :class:`InputError`
+    naming ``name`` on another shape or a non-finite value."""
+    b = np.asarray(xyxy, dtype=dtype)
+    if b.size == 0:
+        b = b.reshape(0, 4)
+    if b.ndim != 2 or b.shape[1] != 4:
+        raise InputError(f"{name} must have shape (N, 4), got {np.shape(xyxy)}")
+    if not np.all(np.isfinite(b)):
+        raise InputError(f"{name} must be finite")
+    return b
+
+
 @dataclass(frozen=True, eq=False)
 class Detections:
     """N detections in one image.
@@ -52,13 +65,7 @@ class Detections:
     class_names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        xyxy = np.asarray(self.xyxy, dtype=np.float32)
-        if xyxy.size == 0:
-            xyxy = xyxy.reshape(0, 4)
-        if xyxy.ndim != 2 or xyxy.shape[1] != 4:
-            raise InputError(f"Detections.xyxy must have shape (N, 4), got {np.shape(self.xyxy)}")
-        if not np.all(np.isfinite(xyxy)):
-            raise InputError("Detections.xyxy must be finite")
+        xyxy = as_xyxy(self.xyxy, np.float32, "Detections.xyxy")
         if np.any(xyxy[:, 2] < xyxy[:, 0]) or np.any(xyxy[:, 3] < xyxy[:, 1]):
             raise InputError("Detections.xyxy must have x1 <= x2 and y1 <= y2")
         n = xyxy.shape[0]

@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from robosight.camera import CameraModel
 from robosight.detect.detections import Detections
-from robosight.errors import InputError
+from robosight.errors import InputError, require_float, require_int
 from robosight.geometry import Transform
 
 #: A histogram bin is "dense" when it holds at least this share of the samples (and at least 2).
@@ -208,11 +208,9 @@ def locate_in_depth(
         raise InputError(f"detections must be a robosight Detections, got {type(detections).__name__}")
     cam = _check_camera(camera)
     _check_transform(T_base_cam, "T_base_cam")
-    if not (isinstance(box_shrink, numbers.Real) and 0 < box_shrink <= 1):
-        raise InputError(f"box_shrink must be in (0, 1] (share of the box kept), got {box_shrink!r}")
-    for name, v in (("min_valid", min_valid), ("centre_samples", centre_samples)):
-        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1:
-            raise InputError(f"{name} must be an integer >= 1, got {v!r}")
+    require_float("box_shrink", box_shrink, above=0, maximum=1)
+    require_int("min_valid", min_valid, 1)
+    require_int("centre_samples", centre_samples, 1)
     d = _depth_metres(depth, cam, depth_scale)
     h, w = d.shape
     masks = detections.mask if use_mask else None
@@ -313,12 +311,9 @@ def grasp_axis(
     m = np.asarray(mask)
     if m.shape != d.shape:
         raise InputError(f"mask must have the depth image's shape {d.shape}, got {m.shape}")
-    if isinstance(min_points, bool) or not isinstance(min_points, numbers.Integral) or min_points < 3:
-        raise InputError(f"min_points must be an integer >= 3, got {min_points!r}")
-    if not (isinstance(outlier_factor, numbers.Real) and outlier_factor > 0):
-        raise InputError(f"outlier_factor must be > 0, got {outlier_factor!r}")
-    if not (isinstance(core_share, numbers.Real) and 0 < core_share <= 1):
-        raise InputError(f"core_share must be in (0, 1], got {core_share!r}")
+    require_int("min_points", min_points, 3)
+    require_float("outlier_factor", outlier_factor, above=0)
+    require_float("core_share", core_share, above=0, maximum=1)
     rows, cols = np.nonzero(m.astype(bool) & ~np.isnan(d))
     if len(rows) < min_points:
         raise InputError(

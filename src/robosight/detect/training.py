@@ -35,6 +35,8 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
+from robosight.detect.base import set_ultralytics_offline_env
+from robosight.detect.detections import as_xyxy
 from robosight.errors import (
     FileFormatError,
     InputError,
@@ -152,13 +154,7 @@ def xyxy_to_yolo(
     reached outside the image. Raises :class:`InputError` on a wrong shape, non-finite values or a
     non-positive image size.
     """
-    b = np.asarray(xyxy, dtype=np.float64)
-    if b.size == 0:
-        b = b.reshape(0, 4)
-    if b.ndim != 2 or b.shape[1] != 4:
-        raise InputError(f"xyxy must have shape (N, 4), got {np.shape(xyxy)}")
-    if not np.all(np.isfinite(b)):
-        raise InputError("xyxy must be finite")
+    b = as_xyxy(xyxy, np.float64)
     w, h = _size_arrays(width, height, b.shape[0])
     x1 = np.clip(b[:, 0], 0.0, w)
     y1 = np.clip(b[:, 1], 0.0, h)
@@ -751,9 +747,15 @@ def write_data_yaml(
 # --------------------------------------------------------------------------------------------------
 
 
-def _default_config_dir() -> Path:
-    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(cache) / "robosight" / "ultralytics"
+def _import_ultralytics(purpose: str) -> Any:
+    """``ultralytics``, imported with robosight's offline settings (:func:`set_ultralytics_offline_env`);
+    :class:`MissingDependencyError` naming ``purpose`` when it is not installed."""
+    set_ultralytics_offline_env()
+    try:
+        import ultralytics
+    except ImportError as exc:
+        raise MissingDependencyError(package="ultralytics", extra="ultralytics", purpose=purpose) from exc
+    return ultralytics
 
 
 def _local_font(font_path: str | Path | None) -> Path | None:
@@ -861,14 +863,8 @@ def train_yolo(
     if reserved:
         raise InputError(f"pass {sorted(reserved)} as train_yolo's own arguments, not as overrides")
 
-    os.environ.setdefault("YOLO_OFFLINE", "1")
-    os.environ.setdefault("YOLO_AUTOINSTALL", "false")
-    os.environ.setdefault("YOLO_CONFIG_DIR", str(_default_config_dir()))
-    try:
-        import ultralytics
-        from ultralytics.utils import USER_CONFIG_DIR
-    except ImportError as exc:
-        raise MissingDependencyError(package="ultralytics", extra="ultralytics", purpose="training a detector") from exc
+    ultralytics = _import_ultralytics("training a detector")
+    from ultralytics.utils import USER_CONFIG_DIR
 
     config_dir = Path(USER_CONFIG_DIR)
     config_dir.mkdir(parents=True, exist_ok=True)
@@ -911,13 +907,7 @@ def export_onnx(weights: str | Path, imgsz: int = 640, opset: int | None = None)
     if not path.is_file() or path.suffix.lower() != ".pt":
         raise InputError(f"weights not found or not a .pt file: {path}")
     imgsz = require_int("imgsz", imgsz, 32)
-    os.environ.setdefault("YOLO_OFFLINE", "1")
-    os.environ.setdefault("YOLO_AUTOINSTALL", "false")
-    os.environ.setdefault("YOLO_CONFIG_DIR", str(_default_config_dir()))
-    try:
-        import ultralytics
-    except ImportError as exc:
-        raise MissingDependencyError(package="ultralytics", extra="ultralytics", purpose="exporting to ONNX") from exc
+    ultralytics = _import_ultralytics("exporting to ONNX")
     kwargs: dict[str, Any] = {"format": "onnx", "imgsz": imgsz, "simplify": False, "dynamic": False}
     if opset is not None:
         kwargs["opset"] = int(opset)

@@ -38,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Union
@@ -46,7 +47,7 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
-from robosight.errors import FileFormatError, InputError
+from robosight.errors import FileFormatError, InputError, require_int
 from robosight.geometry import Transform
 from robosight.markers.body import MarkerBody, _body_from_fields, load_body
 from robosight.markers.dictionary import canonical_name, dictionary_size
@@ -68,9 +69,7 @@ class MarkerMount:
     T_link_marker: Transform
 
     def __post_init__(self) -> None:
-        if isinstance(self.marker_id, bool) or not isinstance(self.marker_id, (int, np.integer)) or self.marker_id < 0:
-            raise InputError(f"marker_id must be an integer >= 0, got {self.marker_id!r}")
-        object.__setattr__(self, "marker_id", int(self.marker_id))
+        object.__setattr__(self, "marker_id", require_int("marker_id", self.marker_id, 0))
         L = self.marker_length_m
         if isinstance(L, bool) or not isinstance(L, (int, float, np.floating)) or not (math.isfinite(L) and L > 0):
             raise InputError(f"marker {self.marker_id}: marker_length_m must be a positive length in metres, got {L!r}")
@@ -321,6 +320,21 @@ def _check_keys(path: Path, data: dict[str, Any], allowed: tuple[str, ...], wher
             raise FileFormatError(path, f"{where}{key}", f"unknown field (expected: {', '.join(allowed)})")
 
 
+def _mapping_entries(
+    path: Path, key: str, entries: Any, what: str, allowed: tuple[str, ...]
+) -> Iterator[tuple[str, dict[str, Any]]]:
+    """The items of the list field ``key`` (a list of ``what``) as (their field name, the mapping), each
+    checked to be a mapping with only ``allowed`` keys."""
+    if not isinstance(entries, list):
+        raise FileFormatError(path, key, f"must be a list of {what}, got {entries!r}")
+    for i, e in enumerate(entries):
+        w = f"{key}[{i}]"
+        if not isinstance(e, dict):
+            raise FileFormatError(path, w, f"must be a mapping with {', '.join(allowed)}, got {e!r}")
+        _check_keys(path, e, allowed, f"{w}.")
+        yield w, e
+
+
 def _num(path: Path, where: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise FileFormatError(path, where, f"must be a finite number, got {value!r}")
@@ -398,11 +412,7 @@ def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:
     if not isinstance(entries, list) or not entries:
         raise FileFormatError(path, "links", f"must be a non-empty list of DH rows, got {entries!r}")
     links: list[DHLink] = []
-    for i, e in enumerate(entries):
-        w = f"links[{i}]"
-        if not isinstance(e, dict):
-            raise FileFormatError(path, w, f"must be a mapping with {', '.join(_LINK)}, got {e!r}")
-        _check_keys(path, e, _LINK, f"{w}.")
+    for w, e in _mapping_entries(path, "links", entries, "DH rows", _LINK):
         lname = _need(path, e, "name", f"{w}.")
         if not isinstance(lname, str) or not lname.strip() or lname == BASE_LINK:
             raise FileFormatError(path, f"{w}.name", f"must be a non-empty string other than '{BASE_LINK}', got {lname!r}")
@@ -443,16 +453,8 @@ def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:
             raise FileFormatError(path, f"{w}.link", f"unknown link {lk!r} (links: {', '.join(names)})")
         return str(lk)
 
-    markers = data.get("markers", [])
-    if markers is None:
-        markers = []
-    if not isinstance(markers, list):
-        raise FileFormatError(path, "markers", f"must be a list of markers, got {markers!r}")
-    for i, e in enumerate(markers):
-        w = f"markers[{i}]"
-        if not isinstance(e, dict):
-            raise FileFormatError(path, w, f"must be a mapping with {', '.join(_MARKER)}, got {e!r}")
-        _check_keys(path, e, _MARKER, f"{w}.")
+    markers = data.get("markers")
+    for w, e in _mapping_entries(path, "markers", [] if markers is None else markers, "markers", _MARKER):
         mid = _need(path, e, "id", f"{w}.")
         if isinstance(mid, bool) or not isinstance(mid, int) or not 0 <= mid < size:
             raise FileFormatError(path, f"{w}.id", f"must be an id of dictionary {dictionary} (0..{size - 1}), got {mid!r}")
@@ -466,14 +468,7 @@ def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:
         T = _pose(path, f"{w}.T_link_marker", _need(path, e, "T_link_marker", f"{w}."))
         mounts.append(MarkerMount(lk, mid, length, Transform(T.matrix, lk, f"marker_{mid}")))
 
-    bodies = data.get("bodies", []) or []
-    if not isinstance(bodies, list):
-        raise FileFormatError(path, "bodies", f"must be a list of body mounts, got {bodies!r}")
-    for i, e in enumerate(bodies):
-        w = f"bodies[{i}]"
-        if not isinstance(e, dict):
-            raise FileFormatError(path, w, f"must be a mapping with {', '.join(_BODY)}, got {e!r}")
-        _check_keys(path, e, _BODY, f"{w}.")
+    for w, e in _mapping_entries(path, "bodies", data.get("bodies", []) or [], "body mounts", _BODY):
         if ("file" in e) == ("inline" in e):
             raise FileFormatError(path, f"{w}.file", "give exactly one of 'file' (a body file) or 'inline' (its fields)")
         if "file" in e:

@@ -14,25 +14,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from robosight.track.bytetrack import ByteTrack, ByteTrackConfig
-from robosight.track.core import OutputBox
 from robosight.track.kalman import Parametrization
 
 
 @dataclass(frozen=True)
 class BoTSORTConfig(ByteTrackConfig):
-    """:class:`ByteTrackConfig` with BoT-SORT's defaults (see the module docstring)."""
+    """:class:`ByteTrackConfig` with BoT-SORT's defaults (see the module docstring); the fields not
+    listed here keep ByteTrack's."""
 
-    max_age: int = 30
     min_hits: int = 3
-    output_box: OutputBox = "filtered"
     parametrization: Parametrization = "xywh"
     high_threshold: float = 0.6
-    low_threshold: float = 0.1
     new_track_threshold: float = 0.7
-    match_threshold: float = 0.2
-    second_match_threshold: float = 0.5
-    tentative_match_threshold: float = 0.3
-    fuse_score: bool = True
 
 
 class BoTSORT(ByteTrack):

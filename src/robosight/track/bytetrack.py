@@ -6,16 +6,16 @@ reference implementation's."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.track.association import iou_matrix, linear_assignment
-from robosight.track.core import OutputBox, TrackerConfig, _BaseTracker
+from robosight.track.core import OutputBox, _BaseTracker, _FrameDetections, _ScoreSplitConfig
 
 
 @dataclass(frozen=True)
-class ByteTrackConfig(TrackerConfig):
+class ByteTrackConfig(_ScoreSplitConfig):
     """:class:`TrackerConfig` plus:
 
     - ``high_threshold``: detections at or above it are matched first (ByteTrack's ``track_thresh``);
@@ -29,24 +29,19 @@ class ByteTrackConfig(TrackerConfig):
     A tentative track (fewer than ``min_hits`` matches) that misses a frame is deleted.
     """
 
-    max_age: int = 30
     min_hits: int = 2
     output_box: OutputBox = "filtered"
     high_threshold: float = 0.5
-    low_threshold: float = 0.1
     new_track_threshold: float = 0.6
     match_threshold: float = 0.2
     second_match_threshold: float = 0.5
     tentative_match_threshold: float = 0.3
     fuse_score: bool = True
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        for name in (
-            "high_threshold", "low_threshold", "new_track_threshold", "match_threshold",
-            "second_match_threshold", "tentative_match_threshold",
-        ):
-            self._check_unit(name, getattr(self, name))
+    _UNIT_FIELDS: ClassVar[tuple[str, ...]] = (
+        *_ScoreSplitConfig._UNIT_FIELDS,
+        "new_track_threshold", "match_threshold", "second_match_threshold", "tentative_match_threshold",
+    )
 
 
 class ByteTrack(_BaseTracker):
@@ -59,55 +54,35 @@ class ByteTrack(_BaseTracker):
     def __init__(self, config: ByteTrackConfig | None = None) -> None:
         super().__init__(config or ByteTrackConfig())
 
-    def _associate(
-        self, boxes: NDArray[np.float64], scores: NDArray[np.float32], classes: NDArray[np.int32]
-    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         cfg = self.config
         t = self._t
+        scores = dets.scores
         high = np.flatnonzero(scores >= cfg.high_threshold)
         low = np.flatnonzero((scores >= cfg.low_threshold) & (scores < cfg.high_threshold))
         pred = self._predicted_boxes()
         pool = np.flatnonzero(t.confirmed)
         tentative = np.flatnonzero(~t.confirmed)
-        det_parts: list[NDArray[np.intp]] = []
-        trk_parts: list[NDArray[np.intp]] = []
 
         # 1: confident detections against confirmed (tracked and lost) tracks.
-        sim = iou_matrix(boxes[high], pred[pool])
-        if cfg.fuse_score:
-            sim *= scores[high, None]
-        same = self._same_class(classes[high], pool)
-        if same is not None:
-            sim *= same
-        d, k, free_d, free_k = linear_assignment(sim, cfg.match_threshold)
-        det_parts.append(high[d])
-        trk_parts.append(pool[k])
-        high_left = high[free_d]
-        pool_left = pool[free_k]
+        d, k, high_left, pool_left = self._match_iou(dets, high, pred, pool, cfg.match_threshold, cfg.fuse_score)
+        det_parts = [d]
+        trk_parts = [k]
 
         # 2: weak detections against tracks that were tracked until the last frame (not lost ones).
         recent = pool_left[t.last_frame[pool_left] == self._frame - 1]
         if low.size and recent.size:
-            sim = iou_matrix(boxes[low], pred[recent])
-            same = self._same_class(classes[low], recent)
-            if same is not None:
-                sim *= same
-            d, k, _, _ = linear_assignment(sim, cfg.second_match_threshold)
-            det_parts.append(low[d])
-            trk_parts.append(recent[k])
+            d, k, _, _ = self._match_iou(dets, low, pred, recent, cfg.second_match_threshold)
+            det_parts.append(d)
+            trk_parts.append(k)
 
         # 3: tentative tracks get the confident detections left over.
         if tentative.size and high_left.size:
-            sim = iou_matrix(boxes[high_left], pred[tentative])
-            if cfg.fuse_score:
-                sim *= scores[high_left, None]
-            same = self._same_class(classes[high_left], tentative)
-            if same is not None:
-                sim *= same
-            d, k, free_d, _ = linear_assignment(sim, cfg.tentative_match_threshold)
-            det_parts.append(high_left[d])
-            trk_parts.append(tentative[k])
-            high_left = high_left[free_d]
+            d, k, high_left, _ = self._match_iou(
+                dets, high_left, pred, tentative, cfg.tentative_match_threshold, cfg.fuse_score
+            )
+            det_parts.append(d)
+            trk_parts.append(k)
 
         new = high_left[scores[high_left] >= cfg.new_track_threshold]
         return np.concatenate(det_parts), np.concatenate(trk_parts), new

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robosight.errors import InputError, require_int
+from robosight.errors import InputError, require_float, require_int
 
 CmcMethod = Literal["sparse_flow", "orb", "none"]
 CmcModel = Literal["similarity", "affine"]
@@ -98,12 +98,8 @@ class CameraMotionEstimator:
         self.downscale = require_int("downscale", downscale, 1)
         self.max_features = require_int("max_features", max_features, 8)
         self.min_matches = require_int("min_matches", min_matches, 3)
-        if not 0.0 <= refresh_ratio <= 1.0:
-            raise InputError(f"refresh_ratio must be in [0, 1], got {refresh_ratio}")
-        if not ransac_threshold_px > 0:
-            raise InputError(f"ransac_threshold_px must be > 0, got {ransac_threshold_px}")
-        self.refresh_ratio = float(refresh_ratio)
-        self.ransac_threshold_px = float(ransac_threshold_px)
+        self.refresh_ratio = require_float("refresh_ratio", refresh_ratio, 0.0, 1.0)
+        self.ransac_threshold_px = require_float("ransac_threshold_px", ransac_threshold_px, above=0.0)
         self.quality_level = float(quality_level)
         self.min_distance_px = float(min_distance_px)
         lk_window = require_int("lk_window_px", lk_window_px, 3)

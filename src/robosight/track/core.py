@@ -9,13 +9,14 @@ never reused.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from robosight.detect.detections import Detections
 from robosight.errors import InputError, ParameterError
+from robosight.track.association import Match, iou_matrix, linear_assignment
 from robosight.track.kalman import BoxKalman, Parametrization
 
 TENTATIVE = 0
@@ -26,6 +27,15 @@ matches), ``CONFIRMED`` (matched this frame), ``LOST`` (confirmed, but unmatched
 deleted after ``max_age`` frames unmatched)."""
 
 OutputBox = Literal["detection", "filtered"]
+
+
+class _FrameDetections(NamedTuple):
+    """One frame's detections as the trackers match them: ``boxes`` (N, 4) xyxy float64 pixels,
+    ``scores`` (N,) confidences, ``classes`` (N,) class ids."""
+
+    boxes: NDArray[np.float64]
+    scores: NDArray[np.float32]
+    classes: NDArray[np.int32]
 
 
 @dataclass(frozen=True)
@@ -42,7 +52,11 @@ class TrackerConfig:
     - ``cmc``: camera-motion compensation method for
       :class:`robosight.track.cmc.CameraMotionEstimator` (e.g. ``"sparse_flow"``), used when
       ``update`` is given the frame; ``None`` for none.
+
+    A subclass lists its fields that must lie in [0, 1] in ``_UNIT_FIELDS``.
     """
+
+    _UNIT_FIELDS: ClassVar[tuple[str, ...]] = ()
 
     max_age: int = 30
     min_hits: int = 3
@@ -62,11 +76,25 @@ class TrackerConfig:
             raise ParameterError("output_box", f"must be 'detection' or 'filtered', got {self.output_box!r}")
         if self.parametrization not in ("xyah", "xywh"):
             raise ParameterError("parametrization", f"must be 'xyah' or 'xywh', got {self.parametrization!r}")
+        for name in self._UNIT_FIELDS:
+            value = getattr(self, name)
+            if not 0.0 <= float(value) <= 1.0:
+                raise ParameterError(name, f"must be in [0, 1], got {value!r}")
 
-    @staticmethod
-    def _check_unit(name: str, value: float) -> None:
-        if not 0.0 <= float(value) <= 1.0:
-            raise ParameterError(name, f"must be in [0, 1], got {value!r}")
+
+@dataclass(frozen=True)
+class _ScoreSplitConfig(TrackerConfig):
+    """:class:`TrackerConfig` plus the confidence split of the trackers with BYTE's two stages:
+
+    - ``high_threshold``: detections at or above it are matched first;
+    - ``low_threshold``: detections between it and ``high_threshold`` are matched in the second (BYTE)
+      stage; below it they are ignored.
+    """
+
+    high_threshold: float = 0.6
+    low_threshold: float = 0.1
+
+    _UNIT_FIELDS: ClassVar[tuple[str, ...]] = ("high_threshold", "low_threshold")
 
 
 class _Table:
@@ -184,19 +212,15 @@ class _BaseTracker:
             t.mean, t.cov = mean, cov
         elif self.config.cmc is not None and frame is not None:
             self._compensate(t.mean, t.cov, frame, detections.xyxy)  # keeps the estimator's previous frame
-        boxes = detections.xyxy.astype(np.float64)
-        scores = detections.confidence
-        classes = detections.class_id
-        det_rows, trk_rows, new_rows = self._associate(boxes, scores, classes)
+        dets = _FrameDetections(detections.xyxy.astype(np.float64), detections.confidence, detections.class_id)
+        det_rows, trk_rows, new_rows = self._associate(dets)
         if det_rows.size:
-            self._apply_matches(trk_rows, det_rows, boxes, scores, classes)
+            self._apply_matches(trk_rows, det_rows, dets)
         if new_rows.size:
-            self._birth(new_rows, boxes, scores, classes)
+            self._birth(new_rows, dets)
         return self._output(detections, self._finish_frame())
 
-    def _associate(
-        self, boxes: NDArray[np.float64], scores: NDArray[np.float32], classes: NDArray[np.int32]
-    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         """(matched detection rows, their track rows, detection rows that start tracks)."""
         raise NotImplementedError
 
@@ -225,21 +249,35 @@ class _BaseTracker:
     def _predicted_boxes(self) -> NDArray[np.float64]:
         return self._kf.to_xyxy(self._t.mean)
 
-    def _same_class(self, classes: NDArray[np.int32], trk: NDArray[np.intp] | slice) -> NDArray[np.bool_] | None:
-        if not self.config.class_aware:
-            return None
-        return classes[:, None] == self._t.class_id[trk][None, :]
+    def _gate_class(self, sim: NDArray[np.float32], classes: NDArray[np.int32], trk: NDArray[np.intp] | slice) -> None:
+        """With ``class_aware``, zero ``sim`` (detections of ``classes`` × tracks ``trk``) in place where the
+        classes differ."""
+        if self.config.class_aware:
+            sim *= classes[:, None] == self._t.class_id[trk][None, :]
 
-    def _apply_matches(
+    def _match_iou(
         self,
-        trk: NDArray[np.intp],
+        dets: _FrameDetections,
         det: NDArray[np.intp],
-        boxes: NDArray[np.float64],
-        scores: NDArray[np.float32],
-        classes: NDArray[np.int32],
-    ) -> None:
+        track_boxes: NDArray[np.float64],
+        trk: NDArray[np.intp],
+        threshold: float,
+        fuse_score: bool = False,
+    ) -> Match:
+        """One IoU assignment stage: the detection rows ``det`` against ``track_boxes`` (one per table
+        row) of the track rows ``trk``, IoU weighed by confidence if ``fuse_score``, class-gated, least
+        score ``threshold``. Returns (matched detection rows, their track rows, unmatched detection rows,
+        unmatched track rows), all as rows of the full detection and track tables."""
+        sim = iou_matrix(dets.boxes[det], track_boxes[trk])
+        if fuse_score:
+            sim *= dets.scores[det, None]
+        self._gate_class(sim, dets.classes[det], trk)
+        d, k, free_d, free_k = linear_assignment(sim, threshold)
+        return det[d], trk[k], det[free_d], trk[free_k]
+
+    def _apply_matches(self, trk: NDArray[np.intp], det: NDArray[np.intp], dets: _FrameDetections) -> None:
         t = self._t
-        b = boxes[det]
+        b = dets.boxes[det]
         self._before_update(trk, b)
         m, c = self._kf.update(t.mean[trk], t.cov[trk], b)
         t.mean[trk] = m
@@ -249,12 +287,16 @@ class _BaseTracker:
         t.hits[trk] += 1
         t.last_frame[trk] = self._frame
         t.box[trk] = b
-        t.score[trk] = scores[det]
-        t.class_id[trk] = classes[det]
+        t.score[trk] = dets.scores[det]
+        t.class_id[trk] = dets.classes[det]
         t.det_row[trk] = det
+        self._after_update(trk, b)
 
     def _before_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
         """Hook run on the matched tracks before their Kalman update (OC-SORT's re-update, velocity)."""
+
+    def _after_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
+        """Hook run on the matched tracks after their update, with their new boxes (OC-SORT's history)."""
 
     def _birth_fields(
         self, boxes: NDArray[np.float64], mean: NDArray[np.float64], cov: NDArray[np.float64]
@@ -262,14 +304,8 @@ class _BaseTracker:
         """A subclass's own fields for new tracks."""
         return {}
 
-    def _birth(
-        self,
-        rows: NDArray[np.intp],
-        all_boxes: NDArray[np.float64],
-        scores: NDArray[np.float32],
-        classes: NDArray[np.int32],
-    ) -> None:
-        boxes = all_boxes[rows]
+    def _birth(self, rows: NDArray[np.intp], dets: _FrameDetections) -> None:
+        boxes = dets.boxes[rows]
         k = boxes.shape[0]
         mean, cov = self._kf.initiate(boxes)
         self._t.append(
@@ -280,8 +316,8 @@ class _BaseTracker:
             streak=np.ones(k, np.int64),
             last_frame=np.full(k, self._frame, np.int64),
             box=boxes,
-            score=scores[rows],
-            class_id=classes[rows],
+            score=dets.scores[rows],
+            class_id=dets.classes[rows],
             det_row=rows.astype(np.int64),
             **self._birth_fields(boxes, mean, cov),
         )

@@ -16,18 +16,18 @@ Defaults follow the OC-SORT paper (``use_byte`` off, last observation as output 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from robosight.errors import ParameterError
 from robosight.track.association import direction_consistency, iou_matrix, linear_assignment
-from robosight.track.core import OutputBox, TrackerConfig, _BaseTracker, _Table
+from robosight.track.core import _BaseTracker, _FrameDetections, _ScoreSplitConfig, _Table
 
 
 @dataclass(frozen=True)
-class OCSORTConfig(TrackerConfig):
+class OCSORTConfig(_ScoreSplitConfig):
     """:class:`TrackerConfig` plus:
 
     - ``high_threshold``: detections at or above it are matched first and can start tracks;
@@ -40,21 +40,16 @@ class OCSORTConfig(TrackerConfig):
     - ``fuse_score``: weigh first-stage IoUs by detection confidence (BoT-SORT's fused score).
     """
 
-    max_age: int = 30
-    min_hits: int = 3
-    output_box: OutputBox = "detection"
-    high_threshold: float = 0.6
-    low_threshold: float = 0.1
     iou_threshold: float = 0.3
     delta_t: int = 3
     inertia: float = 0.2
     use_byte: bool = False
     fuse_score: bool = False
 
+    _UNIT_FIELDS: ClassVar[tuple[str, ...]] = (*_ScoreSplitConfig._UNIT_FIELDS, "iou_threshold")
+
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("high_threshold", "low_threshold", "iou_threshold"):
-            self._check_unit(name, getattr(self, name))
         if isinstance(self.delta_t, bool) or not isinstance(self.delta_t, int) or self.delta_t < 1:
             raise ParameterError("delta_t", f"must be an integer >= 1, got {self.delta_t!r}")
         if self.inertia < 0:
@@ -109,11 +104,10 @@ class OCSORT(_BaseTracker):
             prev[none] = t.box[none]
         return prev
 
-    def _associate(
-        self, boxes: NDArray[np.float64], scores: NDArray[np.float32], classes: NDArray[np.int32]
-    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         cfg = self.config
         t = self._t
+        boxes, scores, classes = dets
         high = np.flatnonzero(scores >= cfg.high_threshold)
         n_trk = len(t)
         if n_trk == 0:
@@ -127,9 +121,7 @@ class OCSORT(_BaseTracker):
         # 1: confident detections, IoU with the prediction plus the direction term.
         hb = boxes[high]
         iou = iou_matrix(hb, pred)
-        same = self._same_class(classes[high], slice(None))
-        if same is not None:
-            iou *= same
+        self._gate_class(iou, classes[high], slice(None))
         score = iou * scores[high, None] if cfg.fuse_score else iou.copy()
         if cfg.inertia > 0 and high.size:
             score += (cfg.inertia * scores[high, None]) * direction_consistency(t.velocity, prev, hb).T
@@ -143,25 +135,15 @@ class OCSORT(_BaseTracker):
         if cfg.use_byte and trk_left.size:
             low = np.flatnonzero((scores >= cfg.low_threshold) & (scores < cfg.high_threshold))
             if low.size:
-                iou = iou_matrix(boxes[low], pred[trk_left])
-                same = self._same_class(classes[low], trk_left)
-                if same is not None:
-                    iou *= same
-                d, k, _, free_k = linear_assignment(iou, cfg.iou_threshold)
-                det_parts.append(low[d])
-                trk_parts.append(trk_left[k])
-                trk_left = trk_left[free_k]
+                d, k, _, trk_left = self._match_iou(dets, low, pred, trk_left, cfg.iou_threshold)
+                det_parts.append(d)
+                trk_parts.append(k)
 
         # 3 (OCR): confident detections left against the last observed boxes of the tracks left.
         if high_left.size and trk_left.size:
-            iou = iou_matrix(boxes[high_left], t.box[trk_left])
-            same = self._same_class(classes[high_left], trk_left)
-            if same is not None:
-                iou *= same
-            d, k, free_d, _ = linear_assignment(iou, cfg.iou_threshold)
-            det_parts.append(high_left[d])
-            trk_parts.append(trk_left[k])
-            high_left = high_left[free_d]
+            d, k, high_left, _ = self._match_iou(dets, high_left, t.box, trk_left, cfg.iou_threshold)
+            det_parts.append(d)
+            trk_parts.append(k)
         return np.concatenate(det_parts), np.concatenate(trk_parts), high_left
 
     def _before_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
@@ -195,20 +177,12 @@ class OCSORT(_BaseTracker):
         t.mean[rows] = mean
         t.cov[rows] = cov
 
-    def _apply_matches(
-        self,
-        trk: NDArray[np.intp],
-        det: NDArray[np.intp],
-        boxes: NDArray[np.float64],
-        scores: NDArray[np.float32],
-        classes: NDArray[np.int32],
-    ) -> None:
-        super()._apply_matches(trk, det, boxes, scores, classes)
+    def _after_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
         t = self._t
         t.fixed_mean[trk] = t.mean[trk]
         t.fixed_cov[trk] = t.cov[trk]
         slot = self._frame % self.config.delta_t
-        t.hist_box[trk, slot] = boxes[det]
+        t.hist_box[trk, slot] = boxes
         t.hist_frame[trk, slot] = self._frame
 
     def _birth_fields(

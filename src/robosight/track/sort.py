@@ -6,12 +6,12 @@ rather than the reference's hand-set one."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.track.association import iou_matrix, linear_assignment
-from robosight.track.core import OutputBox, TrackerConfig, _BaseTracker
+from robosight.track.core import OutputBox, TrackerConfig, _BaseTracker, _FrameDetections
 
 
 @dataclass(frozen=True)
@@ -25,10 +25,7 @@ class SORTConfig(TrackerConfig):
     iou_threshold: float = 0.3
     min_confidence: float = 0.0
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self._check_unit("iou_threshold", self.iou_threshold)
-        self._check_unit("min_confidence", self.min_confidence)
+    _UNIT_FIELDS: ClassVar[tuple[str, ...]] = ("iou_threshold", "min_confidence")
 
 
 class SORT(_BaseTracker):
@@ -45,17 +42,13 @@ class SORT(_BaseTracker):
     def __init__(self, config: SORTConfig | None = None) -> None:
         super().__init__(config or SORTConfig())
 
-    def _associate(
-        self, boxes: NDArray[np.float64], scores: NDArray[np.float32], classes: NDArray[np.int32]
-    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         cfg = self.config
+        scores = dets.scores
         cand = np.flatnonzero(scores >= cfg.min_confidence) if cfg.min_confidence > 0 else np.arange(len(scores))
-        iou = iou_matrix(boxes[cand], self._predicted_boxes())
-        same = self._same_class(classes[cand], slice(None))
-        if same is not None:
-            iou *= same
-        d, trk, free, _ = linear_assignment(iou, cfg.iou_threshold)
-        return cand[d], trk, cand[free]
+        every = np.arange(len(self._t))
+        d, trk, free, _ = self._match_iou(dets, cand, self._predicted_boxes(), every, cfg.iou_threshold)
+        return d, trk, free
 
     def _output_mask(self) -> NDArray[np.bool_]:
         # SORT's rule: after a missed frame a track needs min_hits consecutive matches again.
