@@ -471,6 +471,334 @@ def bench_detect(
         out.write_text(text, encoding="utf-8")
 
 
+track_app = typer.Typer(help="Multi-object tracking: detect + track a video, score trackers on MOTChallenge data.",
+                        no_args_is_help=True)
+app.add_typer(track_app, name="track")
+
+TRACKER_CHOICES = ("botsort", "bytetrack", "sort", "ocsort")
+
+
+def _make_tracker_factory(name: str, cmc: bool = False):
+    """A zero-argument factory of fresh trackers for a CLI tracker name (see TRACKER_CHOICES)."""
+    from robosight.errors import InputError
+    from robosight.track import (
+        OCSORT,
+        SORT,
+        BoTSORT,
+        BoTSORTConfig,
+        ByteTrack,
+        ByteTrackConfig,
+        OCSORTConfig,
+        SORTConfig,
+    )
+
+    kinds = {"botsort": (BoTSORT, BoTSORTConfig), "bytetrack": (ByteTrack, ByteTrackConfig),
+             "sort": (SORT, SORTConfig), "ocsort": (OCSORT, OCSORTConfig)}
+    key = name.strip().lower()
+    if key not in kinds:
+        raise InputError(f"--tracker must be one of {', '.join(TRACKER_CHOICES)}, got '{name}'")
+    cls, cfg_cls = kinds[key]
+    config = cfg_cls(cmc="sparse_flow" if cmc else None)
+    return lambda: cls(config)
+
+
+@track_app.command("run")
+def track_run(
+    source: Annotated[Path, typer.Argument(help="A video file, or a folder of images in sequence order.")],
+    model: Annotated[str, typer.Option("--model", help="An .onnx file (YOLO/YOLOX), an ultralytics .pt, 'hog', or 'color:red,green'.")],
+    tracker: Annotated[str, typer.Option("--tracker", help="botsort (default), bytetrack, sort or ocsort.")] = "botsort",
+    cmc: Annotated[bool, typer.Option("--cmc/--no-cmc", help="Camera-motion compensation (sparse optical flow, ~2 ms/frame): use it when the camera moves.")] = False,
+    classes: Annotated[Optional[str], typer.Option("--classes", help="Track only these classes, e.g. person,cup or 0,41.")] = None,
+    conf: Annotated[Optional[float], typer.Option("--conf", help="Minimum detection score (default 0.25 for YOLO models).")] = None,
+    imgsz: Annotated[Optional[int], typer.Option("--imgsz", help="Network input size for models with a dynamic input.")] = None,
+    out: Annotated[Path, typer.Option("--out", help="Output folder (annotated video or images, tracks.jsonl).")] = Path("robosight-track"),
+    trail: Annotated[int, typer.Option("--trail", help="Frames of trail drawn behind each track (0: none).")] = 30,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+) -> None:
+    """Detect and track objects: an annotated video (or images) with track ids and trails, and JSONL records."""
+    from collections import deque
+
+    from robosight.detect.factory import make_detector
+    from robosight.detect.stage import DetectStage
+    from robosight.errors import InputError
+    from robosight.io import JsonlSink, VideoSink, VideoSource, open_source
+    from robosight.io.sinks import ImageFolderSink, detection_record
+    from robosight.pipeline import run_pipeline
+    from robosight.track.stage import TrackStage
+    from robosight.viz.draw import draw_tracks
+
+    if not source.exists():
+        raise InputError(f"input not found: {source}")
+    if trail < 0:
+        raise InputError(f"--trail must be >= 0 frames, got {trail}")
+    make_tracker = _make_tracker_factory(tracker, cmc)
+    detector = make_detector(model, imgsz=imgsz, conf=conf, classes=_split_classes(classes))
+    src = open_source(source)
+    is_video = isinstance(src, VideoSource)
+    trails: dict[int, deque] = {}
+    last_seen: dict[int, int] = {}
+    ids_seen: set[int] = set()
+    step = [0]
+
+    def annotate(frame, result):
+        det = result.extras["detections"]
+        step[0] += 1
+        if det.tracker_id is not None and trail > 0:
+            centres = (det.xyxy[:, :2] + det.xyxy[:, 2:]) / 2
+            for tid, (x, y) in zip(det.tracker_id.tolist(), centres.tolist()):
+                trails.setdefault(tid, deque(maxlen=trail)).append((x, y))
+                last_seen[tid] = step[0]
+            for tid in [t for t, s in last_seen.items() if step[0] - s >= trail]:
+                del trails[tid], last_seen[tid]
+        return draw_tracks(frame.image.copy(), det, {k: list(v) for k, v in trails.items()})
+
+    class _Count:
+        def write(self, frame, result):
+            det = result.extras["detections"]
+            if det.tracker_id is not None:
+                ids_seen.update(det.tracker_id.tolist())
+
+        def close(self):
+            pass
+
+    image_sink = (VideoSink(out / f"{source.stem}_tracks.mp4", getattr(src, "fps", 0) or 30.0, annotate)
+                  if is_video else ImageFolderSink(out, annotate, suffix="_tracks.png"))
+    header = {"format": "robosight.detections", "units": {"t": "s", "xyxy_px": "px"}, "model": str(model),
+              "class_names": list(detector.class_names), "tracker": tracker.strip().lower(), "cmc": cmc}
+    stats = run_pipeline(src, [DetectStage(detector), TrackStage(make_tracker())],  # type: ignore[list-item]
+                         [JsonlSink(out / "tracks.jsonl", detection_record, header=header), image_sink, _Count()],  # type: ignore[list-item]
+                         progress=progress, description="track")
+    typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
+               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); tracks {len(ids_seen)}; "
+               f"tracker {stats.stage_time_s.get('track', 0.0) * 1e3 / max(stats.frames_processed, 1):.2f} ms/frame")
+    typer.echo(f"wrote {out / 'tracks.jsonl'} and annotated {'video' if is_video else 'images'} in {out}")
+    if stats.interrupted:
+        raise typer.Exit(EXIT_INTERRUPTED)
+
+
+@track_app.command("eval")
+def track_eval(
+    data: Annotated[Path, typer.Option("--data", help="MOTChallenge folder of sequences (seqinfo.ini, det/det.txt, gt/gt.txt).")],
+    tracker: Annotated[str, typer.Option("--tracker", help="botsort (default), bytetrack, sort or ocsort.")] = "botsort",
+    sequences: Annotated[Optional[str], typer.Option("--sequences", help="Comma-separated sequence names (default: all).")] = None,
+    benchmark: Annotated[str, typer.Option("--benchmark", help="TrackEval benchmark preprocessing: MOT15, MOT16, MOT17 or MOT20.")] = "MOT15",
+    min_conf: Annotated[Optional[float], typer.Option("--min-conf", help="Drop detections below this score first.")] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this file.")] = None,
+) -> None:
+    """Track the sequences' public detections and score them with TrackEval: HOTA, MOTA, IDF1, IDSW per sequence and combined."""
+    from robosight.errors import MissingDependencyError
+    from robosight.track.evaluate import evaluate_mot
+
+    make_tracker = _make_tracker_factory(tracker)
+    try:
+        import trackeval  # noqa: F401
+    except ImportError:
+        raise MissingDependencyError("trackeval", extra="eval", purpose="Scoring trackers with HOTA / MOTA / IDF1") from None
+    names = [s.strip() for s in sequences.split(",") if s.strip()] if sequences else None
+    scores = evaluate_mot(data, make_tracker, names, benchmark=benchmark, min_confidence=min_conf,
+                          name=tracker.strip().lower())
+    text = (scores.table(("HOTA", "MOTA", "IDF1", "IDSW", "DetA", "AssA"))
+            + f"\n\n{tracker.strip().lower()}: {scores.frames} frames, tracker-only {scores.fps:,.0f} fps")
+    typer.echo(text)
+    if out is not None:
+        out.write_text(text + "\n", encoding="utf-8")
+
+
+@bench_app.command("track")
+def bench_track(
+    scenes: Annotated[str, typer.Option("--scenes", help="Comma-separated: mot15, 10, 50, 200 (synthetic objects per frame), panning (CMC).")] = "mot15,10,50,200,panning",
+    frames: Annotated[int, typer.Option("--frames", help="Frames per synthetic scene (MOT15 is always complete; panning at most 150).")] = 300,
+    repeats: Annotated[int, typer.Option("--repeats", help="Timed passes per tracker and scene (round-robin).")] = 3,
+    only: Annotated[Optional[str], typer.Option("--only", help="Comma-separated tracker keys, e.g. 'botsort,bytetrack,trackers-bytetrack' (ours: sort, bytetrack, botsort, ocsort; peers: sv-bytetrack, trackers-bytetrack, trackers-sort, trackers-botsort, trackers-ocsort).")] = None,
+    mot_dir: Annotated[Optional[Path], typer.Option("--mot-dir", help="MOT15-train folder (default ../shared/data/mot/MOT15-train).")] = None,
+    accuracy: Annotated[bool, typer.Option("--accuracy/--no-accuracy", help="Score MOT15 with TrackEval (when installed).")] = True,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the synthetic scenes.")] = 0,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+) -> None:
+    """Tracker-only speed vs supervision / Roboflow trackers (same run), MOT15 accuracy, ID switches, and CMC on a panning camera."""
+    from robosight.bench.track import format_track_report, run_track_bench
+
+    scene_list = [s.strip().lower() for s in scenes.split(",") if s.strip()]
+    text = format_track_report(run_track_bench(scene_list, frames=frames, repeats=repeats,
+                                               only=[k.strip().lower() for k in only.split(",") if k.strip()] if only else None,
+                                               mot_dir=mot_dir, accuracy=accuracy, seed=seed))
+    typer.echo(text)
+    if out is not None:
+        out.write_text(text, encoding="utf-8")
+
+
+arm_app = typer.Typer(help="Robot arms: joint angles from markers on the links (track a video or camera, synthetic demo).",
+                      no_args_is_help=True)
+app.add_typer(arm_app, name="arm")
+
+
+def _print_arm_table(title: str, rows) -> None:
+    from rich import box
+    from rich.console import Console
+    from rich.table import Table
+
+    from robosight.apps.arm import TABLE_COLUMNS, table_rows
+
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=110)
+    table = Table(title=title, box=box.SIMPLE_HEAD)
+    for col in TABLE_COLUMNS:
+        table.add_column(col, justify="left" if col == "joint" else "right", no_wrap=True)
+    for row in table_rows(rows):
+        table.add_row(*row)
+    console.print(table)
+
+
+@arm_app.command("track")
+def arm_track(
+    source: Annotated[str, typer.Argument(help="A video file, a folder of images, or a camera index (0, 1, ...).")],
+    arm_file: Annotated[Path, typer.Option("--arm", help="Arm description YAML (DH table + marker mounts).")],
+    camera: Annotated[Path, typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON).")],
+    method: Annotated[str, typer.Option("--method", help="fit (joint fit, default), relative (per-link poses) or both.")] = "fit",
+    out: Annotated[Path, typer.Option("--out", help="Output folder (arm.jsonl, annotated video).")] = Path("robosight-arm"),
+    viewer: Annotated[bool, typer.Option("--viewer/--no-viewer", help="Serve the live 3-D viewer (rerun web viewer on 127.0.0.1).")] = False,
+    rrd: Annotated[Optional[Path], typer.Option("--rrd", help="Record the 3-D viewer's data to this .rrd file (image every 10th frame without --viewer).")] = None,
+    tcp: Annotated[Optional[int], typer.Option("--tcp", help="Stream joint angles as NDJSON on this TCP port (127.0.0.1).")] = None,
+    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")] = None,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+) -> None:
+    """Track an arm's joints from its markers: arm.jsonl (q, T_cam_base, end effector, quality) + annotated video."""
+    from robosight.apps.arm import METHODS, ArmTrackStage, ArmViewerSink, JointStreamSink, arm_record
+    from robosight.errors import InputError
+    from robosight.io import JsonlSink, VideoSink
+    from robosight.io.sinks import ImageFolderSink
+    from robosight.pipeline import run_pipeline
+    from robosight.robot import load_arm
+    from robosight.viz.draw import annotate_arm
+
+    if method not in METHODS:
+        raise InputError(f"--method must be one of {', '.join(METHODS)}, got '{method}'")
+    if tcp is not None and not 0 <= tcp <= 65535:
+        raise InputError(f"--tcp must be a port number 0..65535, got {tcp}")
+    if max_frames is not None and max_frames < 1:
+        raise InputError("--max-frames must be >= 1")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a folder")
+    arm = load_arm(arm_file)
+    if source.isdigit():
+        from robosight.camera import load_camera
+        from robosight.io import CameraSource
+
+        cam = load_camera(camera)
+        src = CameraSource(int(source), cam, width=cam.width, height=cam.height)
+        is_video, stem = True, f"camera{source}"
+    else:
+        src, cam, is_video = _open_input(Path(source), camera)
+        stem = Path(source).stem
+    sinks: list = []
+    try:
+        stage = ArmTrackStage(arm, cam, method=method, video=is_video)
+        header = {"format": "robosight.arm_track", "arm": arm.name, "arm_file": str(arm_file),
+                  "camera_file": str(camera), "method": method, "joint_names": list(stage.joint_names),
+                  "units": {"t": "s", "q_rad": "rad", "q_deg": "deg", "xyz_m": "m"}}
+        sinks.append(JsonlSink(out / "arm.jsonl", arm_record, header=header))
+        sinks.append(VideoSink(out / f"{stem}_arm.mp4", getattr(src, "fps", 0) or 30.0, annotate_arm) if is_video
+                     else ImageFolderSink(out, annotate_arm, suffix="_arm.png"))
+        if viewer or rrd is not None:
+            from robosight.viz.viewer import ArmViewer
+
+            v = ArmViewer(arm.link_names, recording_path=rrd, serve_web=viewer, web_port=0 if viewer else 9090,
+                          grpc_port=0 if viewer else None, camera_matrix=cam.K)
+            sinks.append(ArmViewerSink(v, image_every=1 if viewer else 10))
+            if v.web_url:
+                typer.echo(f"viewer: {v.web_url}")
+        if tcp is not None:
+            from robosight.io.joint_stream import JointStreamServer
+
+            server = JointStreamServer("127.0.0.1", tcp)
+            sinks.append(JointStreamSink(server))
+            typer.echo(f"joint stream: tcp://127.0.0.1:{server.port} (NDJSON)")
+    except BaseException:
+        for s in sinks:
+            s.close()
+        src.close()
+        raise
+    stats = run_pipeline(src, [stage], sinks, max_frames=max_frames, progress=progress, description="arm")
+    fitted = stats.frames_processed - stage.frames_without_markers - stage.frames_failed
+    typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
+               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "")
+               + f"); arm estimated in {fitted}, no arm markers in {stage.frames_without_markers}; "
+               f"{stats.pipeline_fps:.0f} frames/s")
+    typer.echo(f"wrote {out / 'arm.jsonl'} and annotated {'video' if is_video else 'images'} in {out}"
+               + (f"; recording {rrd}" if rrd is not None else ""))
+    if stats.interrupted:
+        raise typer.Exit(EXIT_INTERRUPTED)
+
+
+@arm_app.command("demo")
+def arm_demo(
+    out: Annotated[Path, typer.Option("--out", help="Output folder for arm.mp4, arm.jsonl, summary.md.")] = Path("robosight-arm-demo"),
+    duration: Annotated[float, typer.Option("--duration", help="Sequence length in seconds (0 < s <= 600).")] = 10.0,
+    fps: Annotated[float, typer.Option("--fps", help="Frames per second (0 < fps <= 120).")] = 30.0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the noise.")] = 0,
+    method: Annotated[str, typer.Option("--method", help="fit, relative or both.")] = "fit",
+    viewer: Annotated[bool, typer.Option("--viewer/--no-viewer", help="Serve the live 3-D viewer (rerun web viewer on 127.0.0.1).")] = False,
+    rrd: Annotated[Optional[Path], typer.Option("--rrd", help="Record the 3-D viewer's data to this .rrd file.")] = None,
+    video: Annotated[bool, typer.Option("--video/--no-video", help="Write the annotated MP4.")] = True,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+) -> None:
+    """Track a synthetic 4-DoF arm (5 cm markers, camera 1 m) and print joint-angle accuracy vs truth."""
+    from robosight.apps.arm import METHODS, run_arm_demo
+    from robosight.errors import InputError
+    from robosight.viz.draw import annotate_arm
+
+    if not 0 < duration <= 600:
+        raise InputError(f"--duration must be in (0, 600] seconds, got {duration}")
+    if not 0 < fps <= 120:
+        raise InputError(f"--fps must be in (0, 120], got {fps}")
+    if method not in METHODS:
+        raise InputError(f"--method must be one of {', '.join(METHODS)}, got '{method}'")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a folder")
+    summary, folder = run_arm_demo(
+        out, duration_s=duration, fps=fps, seed=seed, viewer=viewer, rrd_path=rrd, method=method,
+        annotate=annotate_arm, write_video=video, progress=progress,
+        on_viewer=lambda v: typer.echo(f"viewer: {v.web_url}") if v.web_url else None,
+    )
+    _print_arm_table(f"Joint angles vs ground truth (method {method}; degrees)", summary.rows)
+    if summary.relative_rows is not None:
+        _print_arm_table("Method relative (a) on the same frames", summary.relative_rows)
+    typer.echo(f"end effector: median {summary.ee_base_median_mm:.2f} mm, p95 {summary.ee_base_p95_mm:.2f} mm "
+               f"(from q); camera frame median {summary.ee_cam_median_mm:.2f} mm")
+    for link, jumps in summary.occlusion_jumps_deg.items():
+        typer.echo(f"{link} occluded 1 s: largest jump beyond the truth's: "
+                   + ", ".join(f"q{j + 1} {x:.2f}°" for j, x in enumerate(jumps)))
+    typer.echo(f"frames {summary.frames} (skipped {summary.frames_skipped}, no arm markers "
+               f"{summary.frames_without_markers}); arm stage {summary.pipeline_ms_per_frame:.1f} ms/frame "
+               f"({summary.pipeline_fps:.0f} fps), rendering {summary.render_ms_per_frame:.1f} ms/frame")
+    outputs = ["arm.jsonl", "summary.md"] + (["arm.mp4"] if video else [])
+    assert folder is not None
+    typer.echo(f"wrote {', '.join(str(folder / o) for o in outputs)}" + (f"; recording {rrd}" if rrd else ""))
+    if summary.interrupted:
+        raise typer.Exit(EXIT_INTERRUPTED)
+
+
+@bench_app.command("arm")
+def bench_arm(
+    duration: Annotated[float, typer.Option("--duration", help="Sequence length in seconds.")] = 8.0,
+    fps: Annotated[float, typer.Option("--fps", help="Frames per second of the sequence.")] = 30.0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the noise.")] = 0,
+    threads: Annotated[int, typer.Option("--threads", help="OpenCV threads while timing.")] = 1,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+) -> None:
+    """Joint-angle error per joint (median, p95, max; degrees) vs truth and fps: joint fit vs per-link poses."""
+    from robosight.bench.arm import format_arm_report, run_arm_bench
+    from robosight.errors import InputError
+
+    if not 0 < duration <= 600 or not 0 < fps <= 120 or threads < 1:
+        raise InputError("--duration must be in (0, 600], --fps in (0, 120] and --threads >= 1")
+    text = format_arm_report(run_arm_bench(duration_s=duration, fps=fps, seed=seed, threads=threads))
+    typer.echo(text)
+    if out is not None:
+        out.write_text(text, encoding="utf-8")
+
+
 @app.command()
 def calibrate(
     inputs: Annotated[list[str], typer.Argument(help="Images, folders of images, videos, or camera:N (live).")],

@@ -1,6 +1,9 @@
-"""Overlays on BGR images: marker outlines and IDs, pose axes, distances, frame info."""
+"""Overlays on BGR images: marker outlines and IDs, pose axes, distances, detections, tracks and trails,
+the projected arm skeleton and joint angles, frame info."""
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -10,6 +13,9 @@ from robosight.camera import CameraModel
 from robosight.errors import InputError
 from robosight.frames import Frame, Result
 from robosight.geometry import Transform
+
+if TYPE_CHECKING:
+    from robosight.detect.detections import Detections
 
 _GREEN = (60, 220, 60)
 _RED = (40, 40, 230)
@@ -115,4 +121,73 @@ def annotate_detections(frame: Frame, result: Result) -> NDArray[np.uint8]:
             x, y, z = (float(v) for v in pos[i])
             label += f" ({x:+.2f},{y:+.2f},{z:.2f}) m"
         _text(img, label, (x1 + 2, max(y1 - 4, 12)), colour)
+    return img
+
+
+def draw_tracks(
+    img: NDArray[np.uint8],
+    detections: Detections,
+    trails: dict[int, list[tuple[float, float]]],
+) -> NDArray[np.uint8]:
+    """Draw tracked boxes with their ``#id`` and each track's trail into ``img`` (in place; also returned).
+
+    ``detections`` needs ``tracker_id`` (rows without one, or with an id < 0, are drawn without a trail);
+    ``trails`` maps a track id to its recent box centres ``(x, y)`` in image pixels, oldest first (the
+    caller keeps it, e.g. a bounded deque per id). Colours are stable per track id."""
+    for tid, pts in trails.items():
+        if len(pts) < 2:
+            continue
+        colour = _class_colour(int(tid))
+        poly = np.round(np.asarray(pts, np.float64) * 16).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(img, [poly], False, colour, 2, cv2.LINE_AA, shift=4)
+    ids = detections.tracker_id
+    names = detections.names
+    for i in range(len(detections)):
+        tid = int(ids[i]) if ids is not None else -1
+        colour = _class_colour(tid) if tid >= 0 else _WHITE
+        x1, y1, x2, y2 = (int(round(float(v))) for v in detections.xyxy[i])
+        cv2.rectangle(img, (x1, y1), (max(x2 - 1, x1), max(y2 - 1, y1)), colour, 2, cv2.LINE_AA)
+        label = (f"#{tid} " if tid >= 0 else "") + f"{names[i]} {float(detections.confidence[i]):.2f}"
+        _text(img, label, (x1 + 2, max(y1 - 4, 12)), colour)
+    return img
+
+
+def annotate_arm(frame: Frame, result: Result, axis_length_m: float = 0.05) -> NDArray[np.uint8]:
+    """A copy of the frame with the arm's markers, its skeleton (joint origins projected through the
+    camera at the estimated ``T_cam_base``), the base and end-effector axes and each joint angle (degrees;
+    ``?`` for a joint this frame's markers do not constrain), from ``result.extras["arm"]`` (an
+    :class:`~robosight.apps.arm.ArmFrameResult`, read by attribute; ``None`` = no arm markers seen)."""
+    if frame.image is None:
+        raise InputError("cannot annotate a frame without an image")
+    img = frame.image.copy()
+    if result.markers is not None and len(result.markers):
+        draw_marker_outlines(img, result.markers.corners, result.markers.ids)
+    arm = result.extras.get("arm")
+    camera = frame.camera
+    if arm is None:
+        _text(img, f"t {frame.t:6.2f} s  frame {frame.index}  no arm markers", (8, 18), _RED)
+        return img
+    if camera is not None and arm.T_cam_base is not None and arm.T_base_links is not None:
+        T = arm.T_cam_base.matrix @ np.asarray(arm.T_base_links)
+        pts = T[:, :3, 3]
+        if np.all(pts[:, 2] > 1e-3):
+            if arm.T_cam_end is not None:
+                pts = np.vstack([pts, arm.T_cam_end.translation[None]])
+            uv = camera.project(pts)
+            if np.all(np.isfinite(uv)) and np.abs(uv).max() < 1e5:
+                p16 = np.round(uv * 16).astype(np.int32)
+                cv2.polylines(img, [p16.reshape(-1, 1, 2)], False, _YELLOW, 2, cv2.LINE_AA, shift=4)
+                for k, p in enumerate(p16):
+                    cv2.circle(img, (int(p[0]), int(p[1])), 4 * 16, _WHITE, 1, cv2.LINE_AA, shift=4)
+                    if 1 <= k <= len(arm.q):
+                        j = k - 1
+                        val = "?" if not bool(arm.observable[j]) else f"{np.degrees(arm.q[j]):+.1f}"
+                        _text(img, f"q{k} {val}", (int(uv[k - 1, 0]) + 8, int(uv[k - 1, 1]) + 4), _YELLOW, 0.4)
+        draw_axes(img, camera, arm.T_cam_base, 2 * axis_length_m)
+        if arm.T_cam_end is not None:
+            draw_axes(img, camera, arm.T_cam_end, axis_length_m)
+    rms = f"{arm.rms_px:.2f} px" if np.isfinite(arm.rms_px) else "–"
+    q_txt = "  ".join("?" if not np.isfinite(x) else f"{np.degrees(x):+.1f}" for x in arm.q)
+    _text(img, f"t {frame.t:6.2f} s  frame {frame.index}  {arm.method}: {arm.n_markers} markers, rms {rms}", (8, 18))
+    _text(img, f"q (deg): {q_txt}", (8, 38), _YELLOW)
     return img

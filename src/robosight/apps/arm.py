@@ -1,0 +1,593 @@
+"""The arm tracker: markers on a robot arm -> joint angles, camera pose and end-effector pose, per frame.
+
+:class:`ArmTrackStage` detects the arm's markers (video mode: :class:`~robosight.markers.MarkerTracker`)
+and estimates joints by (b) :class:`~robosight.robot.ArmFitter` (all corners at once, warm-started), by (a)
+:func:`~robosight.robot.joints_from_link_poses` (per-marker IPPE poses, relative link poses), or both.
+Sinks: :func:`arm_record` for :class:`~robosight.io.JsonlSink`, :class:`ArmViewerSink` (rerun),
+:class:`JointStreamSink` (TCP NDJSON). :func:`run_arm_demo` runs the synthetic sequence
+(:class:`~robosight.synth.arm.ArmScene`) and scores it against the truth (:class:`ArmScorer`).
+
+Frames as in :mod:`robosight.robot`: ``T_cam_base`` maps base coordinates into the camera frame; angles
+are radians inside, degrees only in records and reports (named ``*_deg``).
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight import __version__
+from robosight.camera import CameraModel
+from robosight.errors import FrameError, InputError
+from robosight.frames import Frame, Result
+from robosight.geometry import Transform
+from robosight.markers.detect import MarkerDetector
+from robosight.markers.pose import solve_marker_pose
+from robosight.markers.tracking import MarkerTracker
+from robosight.pipeline import RunStats, run_pipeline
+from robosight.robot import (
+    ArmDescription,
+    ArmFitter,
+    ArmNotVisibleError,
+    joints_from_link_poses,
+    link_poses_from_markers,
+    observations_from_detections,
+)
+from robosight.robot.dh import BASE_LINK
+
+Method = Literal["fit", "relative", "both"]
+METHODS: tuple[str, ...] = ("fit", "relative", "both")
+
+#: Result key the stage writes (``result.extras[ARM_KEY]``).
+ARM_KEY = "arm"
+
+
+@dataclass(frozen=True, eq=False)
+class ArmFrameResult:
+    """The arm in one frame.
+
+    ``q`` (n,) joint readings (radians; from the fit, or from method (a) with ``method="relative"``; NaN
+    where unknown); ``q_std`` (n,) 1-sigma (radians; NaN where not estimated); ``observable`` (n,) which
+    joints this frame's markers constrain; ``T_cam_base`` / ``T_cam_end`` (None when unknown);
+    ``T_base_links`` (n+1, 4, 4) at ``q`` (None if some joint is unknown); ``n_markers`` / ``marker_ids``
+    the arm markers used; ``rms_px`` the fit's corner RMS (NaN for method (a)); ``q_relative`` /
+    ``relative_valid`` method (a)'s answer when it ran; ``warm_started`` whether the fit began from the last
+    frame.
+    """
+
+    q: NDArray[np.float64]
+    q_std: NDArray[np.float64]
+    observable: NDArray[np.bool_]
+    T_cam_base: Transform | None
+    T_cam_end: Transform | None
+    T_base_links: NDArray[np.float64] | None
+    method: str
+    n_markers: int
+    marker_ids: tuple[int, ...]
+    rms_px: float
+    q_relative: NDArray[np.float64] | None = None
+    relative_valid: NDArray[np.bool_] | None = None
+    warm_started: bool = False
+    joint_names: tuple[str, ...] = ()
+    link_names: tuple[str, ...] = ()
+
+    @property
+    def T_base_end(self) -> NDArray[np.float64] | None:
+        """End-effector pose in the base frame (4, 4), or None."""
+        if self.T_cam_end is None or self.T_cam_base is None:
+            return None
+        return np.linalg.inv(self.T_cam_base.matrix) @ self.T_cam_end.matrix
+
+
+class ArmTrackStage:
+    """Pipeline stage ``"arm"``: fills ``result.markers`` (the arm's dictionary) and
+    ``result.extras["arm"]`` (an :class:`ArmFrameResult`, or ``None`` when no marker of the arm is seen:
+    counted in :attr:`frames_without_markers`, never fatal).
+
+    ``method``: ``"fit"`` (b, default), ``"relative"`` (a) or ``"both"`` (``q`` from the fit, ``q_relative``
+    from (a)). ``video``: frames are one stream in order (ROI tracking, warm starts); off for unrelated
+    images (each frame is fitted from scratch). ``camera``: wins over the frame's. ``detector``: default
+    ``MarkerDetector(arm.dictionary, "edges")``. ``T_cam_base_fixed``: a known, fixed camera pose.
+    """
+
+    name = "arm"
+
+    def __init__(
+        self,
+        arm: ArmDescription,
+        camera: CameraModel | None = None,
+        method: str = "fit",
+        video: bool = True,
+        detector: MarkerDetector | None = None,
+        T_cam_base_fixed: Transform | None = None,
+    ) -> None:
+        if not isinstance(arm, ArmDescription):
+            raise InputError("ArmTrackStage needs an ArmDescription (see robosight.robot.load_arm)")
+        if method not in METHODS:
+            raise InputError(f"method must be one of {', '.join(METHODS)}, got '{method}'")
+        self.arm = arm
+        self.camera = camera
+        self.method = method
+        self.video = bool(video)
+        self.detector = detector or MarkerDetector(arm.dictionary, "edges")
+        self._tracker = MarkerTracker(self.detector) if video else None
+        self.T_cam_base_fixed = T_cam_base_fixed
+        self._fitters: dict[int, ArmFitter] = {}
+        self.joint_names = tuple(f"q{i + 1}" for i in range(arm.n_joints))
+        self.frames = 0
+        self.frames_without_markers = 0
+        self.frames_failed = 0
+
+    def _fitter(self, camera: CameraModel) -> ArmFitter:
+        key = id(camera)
+        f = self._fitters.get(key)
+        if f is None or f.camera is not camera:
+            f = ArmFitter(self.arm, camera, T_cam_base_fixed=self.T_cam_base_fixed)
+            self._fitters = {key: f}
+        return f
+
+    def __call__(self, frame: Frame, result: Result) -> None:
+        camera = self.camera or frame.camera
+        if camera is None:
+            raise InputError("the arm tracker needs a camera model: pass --camera cam.yaml")
+        if frame.image is None:
+            raise FrameError("no image")
+        if frame.image.shape[:2] != (camera.height, camera.width):
+            raise FrameError(
+                f"image is {frame.image.shape[1]}x{frame.image.shape[0]}, camera is {camera.width}x{camera.height}"
+            )
+        self.frames += 1
+        find = self._tracker if self._tracker is not None else self.detector
+        det = find(frame.image, camera)
+        result.markers = det
+        obs = {k: v for k, v in observations_from_detections(det).items() if self.arm.has_marker(k)}
+        if not obs:
+            self.frames_without_markers += 1
+            result.extras[ARM_KEY] = None
+            return
+        try:
+            result.extras[ARM_KEY] = self.estimate(obs, camera)
+        except ArmNotVisibleError:
+            self.frames_failed += 1
+            result.extras[ARM_KEY] = None
+
+    def estimate(self, obs: dict[int, NDArray[np.float64]], camera: CameraModel) -> ArmFrameResult:
+        """Joints from ``obs`` ``{marker_id: corners (4, 2) px}`` (arm markers only) with this stage's method."""
+        arm = self.arm
+        q_rel = valid = None
+        T_cam_base_rel: Transform | None = None
+        if self.method in ("relative", "both"):
+            poses = []
+            for mid, c in obs.items():
+                try:
+                    poses.append(solve_marker_pose(c, arm.marker_length_m(mid), camera, mid))
+                except InputError:
+                    continue
+            links = link_poses_from_markers(arm, poses)
+            est = joints_from_link_poses(arm, links, self.T_cam_base_fixed)
+            q_rel, valid = est.q, est.valid
+            T_cam_base_rel = links.get(BASE_LINK, self.T_cam_base_fixed)
+        ids = tuple(sorted(obs))
+        if self.method == "relative":
+            assert q_rel is not None and valid is not None
+            T_bl = arm.fk(q_rel) if bool(valid.all()) else None
+            T_end = None
+            if T_bl is not None and T_cam_base_rel is not None:
+                T_end = Transform(T_cam_base_rel.matrix @ arm.fk_end(q_rel), "cam", "end", _validated=True)
+            return ArmFrameResult(
+                q=q_rel, q_std=np.full(arm.n_joints, np.nan), observable=valid.copy(), T_cam_base=T_cam_base_rel,
+                T_cam_end=T_end, T_base_links=T_bl, method="relative", n_markers=len(ids), marker_ids=ids,
+                rms_px=float("nan"), q_relative=q_rel, relative_valid=valid, joint_names=self.joint_names,
+                link_names=arm.link_names,
+            )
+        fitter = self._fitter(camera)
+        if not self.video:
+            fitter.reset()
+        fit = fitter.fit(obs)
+        return ArmFrameResult(
+            q=fit.q.copy(), q_std=fit.q_std.copy(), observable=fit.observable.copy(), T_cam_base=fit.T_cam_base,
+            T_cam_end=fit.T_cam_end, T_base_links=fit.T_base_link, method=self.method, n_markers=fit.n_markers,
+            marker_ids=fit.marker_ids, rms_px=fit.rms_px, q_relative=q_rel, relative_valid=valid,
+            warm_started=fit.warm_started, joint_names=self.joint_names, link_names=arm.link_names,
+        )
+
+
+# ----- records and sinks ---------------------------------------------------------------------------
+def _pose_fields(T: NDArray[np.float64] | None, prefix: str) -> dict[str, Any]:
+    if T is None:
+        return {prefix: None}
+    t = Transform(T, _validated=True)
+    return {prefix: np.round(T, 9).tolist(), f"{prefix}_xyz_m": np.round(t.translation, 9).tolist(),
+            f"{prefix}_quat_xyzw": np.round(t.as_quaternion(), 9).tolist()}
+
+
+def _nan_list(a: NDArray[np.float64] | None, digits: int) -> list[float | None] | None:
+    if a is None:
+        return None
+    return [round(float(x), digits) if math.isfinite(float(x)) else None for x in a]
+
+
+def arm_record(frame: Frame, result: Result) -> dict[str, Any]:
+    """The JSONL record of one frame: ``t``, ``index`` and ``arm`` (``None`` when no arm marker was seen),
+    else ``q_rad``, ``q_deg``, ``q_std_deg`` (1-sigma, null where not estimated), ``observable``,
+    ``T_cam_base`` (4x4, + ``_xyz_m`` / ``_quat_xyzw``), ``T_cam_end``, ``T_base_end`` (end-effector pose in
+    the base frame), ``method``, ``n_markers``, ``marker_ids``, ``rms_px``, and ``q_relative_deg`` when
+    method (a) ran. Unknown numbers are ``null``."""
+    arm: ArmFrameResult | None = result.extras.get(ARM_KEY)
+    rec: dict[str, Any] = {"t": round(float(frame.t), 6), "index": int(frame.index), "arm": None}
+    if arm is None:
+        return rec
+    entry: dict[str, Any] = {
+        "method": arm.method,
+        "q_rad": _nan_list(arm.q, 9),
+        "q_deg": _nan_list(np.degrees(arm.q), 6),
+        "q_std_deg": _nan_list(np.degrees(arm.q_std), 6),
+        "observable": [bool(x) for x in arm.observable],
+        "joint_names": list(arm.joint_names),
+        "n_markers": arm.n_markers,
+        "marker_ids": list(arm.marker_ids),
+        "rms_px": round(arm.rms_px, 6) if math.isfinite(arm.rms_px) else None,
+        "warm_started": arm.warm_started,
+    }
+    entry.update(_pose_fields(None if arm.T_cam_base is None else arm.T_cam_base.matrix, "T_cam_base"))
+    entry.update(_pose_fields(None if arm.T_cam_end is None else arm.T_cam_end.matrix, "T_cam_end"))
+    entry.update(_pose_fields(arm.T_base_end, "T_base_end"))
+    if arm.q_relative is not None:
+        entry["q_relative_deg"] = _nan_list(np.degrees(arm.q_relative), 6)
+    rec["arm"] = entry
+    return rec
+
+
+def _quality(arm: ArmFrameResult) -> dict[str, Any]:
+    return {"rms_px": arm.rms_px, "n_markers": float(arm.n_markers), "q_std_deg": np.degrees(arm.q_std)}
+
+
+class ArmViewerSink:
+    """Logs every frame with an arm estimate to an :class:`~robosight.viz.viewer.ArmViewer` (3-D arm,
+    camera, image, joint series, quality); frames without one are left out. The camera image goes with every
+    ``image_every``-th frame (0: never; raw images make recordings ~0.5 MB a frame). Closes the viewer."""
+
+    def __init__(self, viewer: Any, image_every: int = 1) -> None:
+        if image_every < 0:
+            raise InputError("image_every must be >= 0")
+        self.viewer = viewer
+        self.image_every = int(image_every)
+        self.logged = 0
+
+    def write(self, frame: Frame, result: Result) -> None:
+        arm: ArmFrameResult | None = result.extras.get(ARM_KEY)
+        if arm is None or arm.T_base_links is None:
+            return
+        self.viewer.log_frame(
+            frame.index, frame.t, arm.T_base_links, arm.q,
+            image_bgr=frame.image if self.image_every and frame.index % self.image_every == 0 else None,
+            T_cam_base=None if arm.T_cam_base is None else arm.T_cam_base.matrix,
+            quality=_quality(arm),
+        )
+        self.logged += 1
+
+    def close(self) -> None:
+        self.viewer.close()
+
+
+class JointStreamSink:
+    """Sends each frame's joints as one NDJSON message (:func:`~robosight.io.joint_stream.joint_message`)
+    through a :class:`~robosight.io.joint_stream.JointStreamServer`; frames without a full estimate are
+    not sent (a reader keeps its last good state). Closes the server on close when ``owns_server``."""
+
+    def __init__(self, server: Any, owns_server: bool = True) -> None:
+        self.server = server
+        self.owns_server = owns_server
+        self.sent = 0
+
+    def write(self, frame: Frame, result: Result) -> None:
+        from robosight.io.joint_stream import joint_message
+
+        arm: ArmFrameResult | None = result.extras.get(ARM_KEY)
+        if arm is None or not np.all(np.isfinite(arm.q)):
+            return
+        T_be = arm.T_base_end
+        quality = {"rms_px": arm.rms_px if math.isfinite(arm.rms_px) else None, "n_markers": arm.n_markers,
+                   "observable": [bool(x) for x in arm.observable],
+                   "q_std_deg": _nan_list(np.degrees(arm.q_std), 6)}
+        self.server.send(joint_message(
+            frame.t, frame.index, arm.q, arm.joint_names,
+            T_cam_base=None if arm.T_cam_base is None else arm.T_cam_base.matrix,
+            end_effector_xyz_m=None if T_be is None else T_be[:3, 3], quality=quality,
+        ))
+        self.sent += 1
+
+    def close(self) -> None:
+        if self.owns_server:
+            self.server.close()
+
+
+# ----- scoring against the synthetic truth ------------------------------------------------------------
+def scored_joints(arm: ArmDescription, visible_ids: Sequence[int]) -> NDArray[np.bool_]:
+    """Joints whose markers are visible in a frame: joint j (1-based) is scored when a fully visible marker
+    lies on a link it moves (link >= j) and another on a link it does not move (link < j)."""
+    li = np.array([arm.link_names.index(arm.link_of(int(m))) for m in visible_ids], dtype=np.intp)
+    j = np.arange(1, arm.n_joints + 1)
+    if li.size == 0:
+        return np.zeros(arm.n_joints, dtype=bool)
+    return np.asarray((li[None, :] >= j[:, None]).any(axis=1) & (li[None, :] < j[:, None]).any(axis=1), dtype=bool)
+
+
+@dataclass
+class ArmScorer:
+    """A sink that compares each frame's estimate (``q``, and ``q_relative`` when present) with
+    ``frame.truth`` (an :class:`~robosight.synth.arm.ArmTruth`)."""
+
+    arm: ArmDescription
+    index: list[int] = field(default_factory=list)
+    t: list[float] = field(default_factory=list)
+    q_true: list[NDArray[np.float64]] = field(default_factory=list)
+    q_est: list[NDArray[np.float64]] = field(default_factory=list)
+    q_rel: list[NDArray[np.float64]] = field(default_factory=list)
+    scored: list[NDArray[np.bool_]] = field(default_factory=list)
+    ee_base_err_mm: list[float] = field(default_factory=list)
+    ee_cam_err_mm: list[float] = field(default_factory=list)
+    occluded: list[tuple[str, ...]] = field(default_factory=list)
+    frames_without_estimate: int = 0
+
+    def write(self, frame: Frame, result: Result) -> None:
+        truth = frame.truth
+        arm_res: ArmFrameResult | None = result.extras.get(ARM_KEY)
+        n = self.arm.n_joints
+        self.index.append(frame.index)
+        self.t.append(frame.t)
+        self.q_true.append(np.asarray(truth.q_true, dtype=np.float64))
+        self.scored.append(scored_joints(self.arm, truth.visible_ids))
+        self.occluded.append(tuple(truth.occluded_links))
+        if arm_res is None:
+            self.frames_without_estimate += 1
+            self.q_est.append(np.full(n, np.nan))
+            self.q_rel.append(np.full(n, np.nan))
+            self.ee_base_err_mm.append(float("nan"))
+            self.ee_cam_err_mm.append(float("nan"))
+            return
+        self.q_est.append(arm_res.q.copy())
+        self.q_rel.append(arm_res.q_relative.copy() if arm_res.q_relative is not None else np.full(n, np.nan))
+        if np.all(np.isfinite(arm_res.q)):
+            p = self.arm.fk_end(arm_res.q)[:3, 3]
+            self.ee_base_err_mm.append(1000.0 * float(np.linalg.norm(p - truth.end_effector_base_m)))
+        else:
+            self.ee_base_err_mm.append(float("nan"))
+        if arm_res.T_cam_end is not None:
+            pc = arm_res.T_cam_end.translation
+            self.ee_cam_err_mm.append(1000.0 * float(np.linalg.norm(pc - truth.T_cam_end[:3, 3])))
+        else:
+            self.ee_cam_err_mm.append(float("nan"))
+
+    def close(self) -> None:
+        pass
+
+    def errors_deg(self, relative: bool = False) -> NDArray[np.float64]:
+        """(frames, n) absolute joint errors in degrees (wrapped to +-180); NaN where not estimated."""
+        est = np.array(self.q_rel if relative else self.q_est).reshape(-1, self.arm.n_joints)
+        tru = np.array(self.q_true).reshape(-1, self.arm.n_joints)
+        d = np.degrees(np.abs(np.remainder(est - tru + np.pi, 2 * np.pi) - np.pi))
+        return d
+
+    def occlusion_jumps_deg(self, relative: bool = False) -> dict[str, NDArray[np.float64]]:
+        """Per occluded link: the largest |frame-to-frame change of the estimate - change of the truth| per
+        joint (degrees, (n,)) over the frames inside its occlusion window and the first frame after it."""
+        est = np.array(self.q_rel if relative else self.q_est).reshape(-1, self.arm.n_joints)
+        tru = np.array(self.q_true).reshape(-1, self.arm.n_joints)
+        jump = np.degrees(np.abs(np.diff(est, axis=0) - np.diff(tru, axis=0)))  # (F-1, n): frame k -> k+1
+        out: dict[str, NDArray[np.float64]] = {}
+        links = sorted({x for occ in self.occluded for x in occ})
+        for link in links:
+            inside = np.array([link in occ for occ in self.occluded])
+            # change into frame k+1 counts if frame k+1 or frame k is inside the window (entry and exit)
+            sel = inside[1:] | inside[:-1]
+            with warnings.catch_warnings():  # a joint never estimated in the window gives NaN, not a warning
+                warnings.simplefilter("ignore", RuntimeWarning)
+                out[link] = np.nanmax(np.where(sel[:, None], jump, np.nan), axis=0) if sel.any() else np.full(
+                    self.arm.n_joints, np.nan)
+        return out
+
+
+@dataclass
+class JointRow:
+    joint: str
+    frames: int
+    estimated: int
+    median_deg: float
+    p95_deg: float
+    max_deg: float
+
+
+@dataclass
+class ArmSummary:
+    """Accuracy and speed of one run: per joint (frames scored, median / p95 / max error in degrees),
+    end-effector errors (mm, base frame from ``q`` and camera frame), fps of the stage alone."""
+
+    method: str
+    frames: int
+    rows: list[JointRow]
+    relative_rows: list[JointRow] | None
+    ee_base_median_mm: float
+    ee_base_p95_mm: float
+    ee_cam_median_mm: float
+    ee_cam_p95_mm: float
+    frames_without_markers: int
+    frames_without_estimate: int
+    occlusion_jumps_deg: dict[str, list[float]]
+    pipeline_fps: float
+    pipeline_ms_per_frame: float
+    render_ms_per_frame: float
+    wall_time_s: float
+    frames_skipped: int
+    interrupted: bool
+    environment: dict[str, str] = field(default_factory=dict)
+
+
+def _q(a: NDArray[np.float64], p: float) -> float:
+    a = a[np.isfinite(a)]
+    return float(np.percentile(a, p)) if a.size else float("nan")
+
+
+def _joint_rows(scorer: ArmScorer, relative: bool) -> list[JointRow]:
+    err = scorer.errors_deg(relative)
+    scored = np.array(scorer.scored).reshape(-1, scorer.arm.n_joints)
+    rows = []
+    for j in range(scorer.arm.n_joints):
+        e = err[scored[:, j], j]
+        fin = e[np.isfinite(e)]
+        rows.append(JointRow(f"q{j + 1} ({scorer.arm.link_names[j + 1]})", int(scored[:, j].sum()), int(fin.size),
+                             _q(fin, 50), _q(fin, 95), float(fin.max()) if fin.size else float("nan")))
+    return rows
+
+
+def environment() -> dict[str, str]:
+    import os
+
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return {"robosight": __version__, "opencv": cv2.__version__, "numpy": np.__version__,
+            "python": platform.python_version(), "machine": f"{platform.machine()}, {cpus} CPUs",
+            "opencv threads": str(cv2.getNumThreads())}
+
+
+def summarize_arm(scorer: ArmScorer, stats: RunStats, stage: ArmTrackStage, render_time_s: float) -> ArmSummary:
+    n = max(stats.frames_processed, 1)
+    ee_b = np.array(scorer.ee_base_err_mm)
+    ee_c = np.array(scorer.ee_cam_err_mm)
+    jumps = {k: [round(float(x), 4) for x in v] for k, v in scorer.occlusion_jumps_deg().items()}
+    return ArmSummary(
+        method=stage.method,
+        frames=stats.frames_processed,
+        rows=_joint_rows(scorer, relative=stage.method == "relative"),
+        relative_rows=_joint_rows(scorer, relative=True) if stage.method == "both" else None,
+        ee_base_median_mm=_q(ee_b, 50), ee_base_p95_mm=_q(ee_b, 95),
+        ee_cam_median_mm=_q(ee_c, 50), ee_cam_p95_mm=_q(ee_c, 95),
+        frames_without_markers=stage.frames_without_markers,
+        frames_without_estimate=scorer.frames_without_estimate,
+        occlusion_jumps_deg=jumps,
+        pipeline_fps=stats.pipeline_fps,
+        pipeline_ms_per_frame=1000.0 * stats.processing_time_s / n,
+        render_ms_per_frame=1000.0 * render_time_s / max(stats.frames_read, 1),
+        wall_time_s=stats.wall_time_s,
+        frames_skipped=stats.frames_skipped,
+        interrupted=stats.interrupted,
+        environment=environment(),
+    )
+
+
+def _fmt(x: float, digits: int = 2) -> str:
+    return "–" if not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+TABLE_COLUMNS = ("joint", "frames", "estimated", "median °", "p95 °", "max °")
+
+
+def table_rows(rows: list[JointRow]) -> list[tuple[str, ...]]:
+    return [(r.joint, str(r.frames), str(r.estimated), _fmt(r.median_deg), _fmt(r.p95_deg), _fmt(r.max_deg))
+            for r in rows]
+
+
+def summary_markdown(summary: ArmSummary, scene_text: str) -> str:
+    lines = ["# robosight arm demo — joint angles against ground truth", "", scene_text, ""]
+    blocks = [(f"method {summary.method}" + (" (b: joint fit)" if summary.method != "relative" else " (a)"),
+               summary.rows)]
+    if summary.relative_rows is not None:
+        blocks.append(("method relative (a: per-link poses)", summary.relative_rows))
+    for title, rows in blocks:
+        lines += [f"## {title}", "", "| " + " | ".join(TABLE_COLUMNS) + " |", "|" + "---|" * len(TABLE_COLUMNS)]
+        lines += ["| " + " | ".join(r) + " |" for r in table_rows(rows)]
+        lines.append("")
+    lines += [
+        f"- end effector (from q, base frame): median {_fmt(summary.ee_base_median_mm)} mm, p95 "
+        f"{_fmt(summary.ee_base_p95_mm)} mm; in the camera frame (with T_cam_base): median "
+        f"{_fmt(summary.ee_cam_median_mm)} mm, p95 {_fmt(summary.ee_cam_p95_mm)} mm",
+        "- a joint is scored in frames where a fully visible marker lies on a link it moves and another on a"
+        " link it does not; 'estimated' counts the frames with a finite estimate",
+        f"- frames: {summary.frames} (skipped {summary.frames_skipped}), without arm markers "
+        f"{summary.frames_without_markers}, without an estimate {summary.frames_without_estimate}"
+        + (" — interrupted" if summary.interrupted else ""),
+    ]
+    for link, jumps in summary.occlusion_jumps_deg.items():
+        lines.append(f"- occlusion of {link}: largest frame-to-frame jump beyond the truth's, per joint: "
+                     + ", ".join(f"q{j + 1} {_fmt(x)}°" for j, x in enumerate(jumps)))
+    lines += [
+        f"- arm stage (detection + estimate): {summary.pipeline_ms_per_frame:.1f} ms/frame = "
+        f"{summary.pipeline_fps:.0f} frames/s; rendering {summary.render_ms_per_frame:.1f} ms/frame; wall "
+        f"{summary.wall_time_s:.1f} s",
+        "- " + ", ".join(f"{k} {v}" for k, v in summary.environment.items()),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def run_arm_demo(
+    out_dir: str | Path | None = "robosight-arm-demo",
+    duration_s: float = 10.0,
+    fps: float = 30.0,
+    seed: int = 0,
+    viewer: bool = False,
+    rrd_path: str | Path | None = None,
+    method: str = "fit",
+    occlusions: Sequence[tuple[str, float, float]] | None = None,
+    annotate: Callable[[Frame, Result], NDArray[np.uint8]] | None = None,
+    write_video: bool = True,
+    progress: bool = False,
+    camera_distance_m: float = 1.0,
+    extra_sinks: Sequence[Any] = (),
+    on_viewer: Callable[[Any], None] | None = None,
+) -> tuple[ArmSummary, Path | None]:
+    """Render the synthetic arm sequence (:class:`~robosight.synth.arm.ArmScene`, desktop 4-DoF arm, camera
+    ``camera_distance_m`` away), track it with :class:`ArmTrackStage` and score it against the truth.
+
+    ``occlusions``: default hides the forearm's markers for 1 s from t = 40 % of the duration (pass ``[]``
+    for none). Writes ``arm.jsonl``, ``summary.md`` and (``write_video``) ``arm.mp4`` in ``out_dir``
+    (``None``: write nothing). ``viewer``: serve rerun's web viewer (``on_viewer(viewer)`` gets it, to print
+    its URL); ``rrd_path``: record to that ``.rrd`` file (camera image on every 10th frame unless the live
+    viewer runs). Returns the summary and the output folder.
+    """
+    from robosight.io import JsonlSink, SyntheticSource, VideoSink
+    from robosight.robot import desktop_4dof
+    from robosight.synth.arm import ArmScene
+
+    arm = desktop_4dof()
+    if occlusions is None:
+        t0 = round(0.4 * duration_s, 3)
+        occlusions = [("forearm", t0, t0 + 1.0)] if duration_s >= 2.0 else []
+    scene = ArmScene(arm, duration_s=duration_s, fps=fps, seed=seed, occlusions=occlusions,
+                     camera_distance_m=camera_distance_m)
+    assert scene.camera is not None
+    source = SyntheticSource(scene)
+    stage = ArmTrackStage(arm, scene.camera, method=method, video=True)
+    scorer = ArmScorer(arm)
+    sinks: list[Any] = [scorer, *extra_sinks]
+    out = None if out_dir is None else Path(out_dir)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        cam = scene.camera
+        sinks.append(JsonlSink(out / "arm.jsonl", arm_record, header={
+            "format": "robosight.arm_track", "arm": arm.name, "method": method,
+            "joint_names": list(stage.joint_names), "units": {"q_rad": "rad", "q_deg": "deg", "xyz_m": "m"},
+            "camera": {"K": cam.K.tolist(), "dist": cam.dist.tolist(), "size": list(cam.size)}}))
+        if write_video:
+            sinks.append(VideoSink(out / "arm.mp4", fps, annotate))
+    if viewer or rrd_path is not None:
+        from robosight.viz.viewer import ArmViewer
+
+        v = ArmViewer(arm.link_names, recording_path=rrd_path, serve_web=viewer, web_port=0 if viewer else 9090,
+                      grpc_port=0 if viewer else None, camera_matrix=scene.camera.K)
+        if on_viewer is not None:
+            on_viewer(v)
+        sinks.append(ArmViewerSink(v, image_every=1 if viewer else 10))
+    stats = run_pipeline(source, [stage], sinks, progress=progress, description="arm demo")
+    summary = summarize_arm(scorer, stats, stage, source.render_time_s)
+    if out is not None:
+        (out / "summary.md").write_text(summary_markdown(summary, scene.describe()), encoding="utf-8")
+    return summary, out

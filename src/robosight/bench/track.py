@@ -1,0 +1,608 @@
+"""``robosight bench track``: tracker-only speed of robosight's trackers against supervision's ByteTrack and
+Roboflow ``trackers`` (SORT, ByteTrack, BoT-SORT, OC-SORT) on the same pre-loaded detections, in the same
+run; MOT15-train accuracy (HOTA / MOTA / IDF1 / IDSW, TrackEval) for all of them; ID switches against the
+ground truth on synthetic scenes; and camera-motion compensation on a panning camera.
+
+Timing: every scene's detections are read or generated first and converted to each library's input type
+(``sv.Detections`` for the peers) outside the timed loop; only ``update`` is timed, frame by frame, with
+``time.perf_counter``. Each tracker first runs untimed over a warm-up prefix; then the trackers take turns,
+``repeats`` passes each, round-robin, so machine load falls on all of them alike. Reported: the median over
+passes of frames / total update time ("fps"), and the 50th / 99th percentile frame time over all passes.
+ID switches and MOT scores come from one more (untimed) pass whose inputs carry the ground-truth ids (the
+trackers are deterministic, so the tracks are those of the timed passes).
+
+The peers are optional (``pip install supervision trackers``): those not installed are skipped with a note.
+supervision 0.31 removed its own ``sv.ByteTrack`` (moved to ``trackers``); with such a version only
+``trackers`` is compared.
+"""
+
+from __future__ import annotations
+
+import gc
+import platform
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from robosight.detect.detections import Detections
+from robosight.errors import InputError
+
+MOT15_DIR = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mot" / "MOT15-train"
+"""``../shared/data/mot/MOT15-train`` beside the repository (the default MOT15 data)."""
+
+SCENES = ("mot15", "10", "50", "200", "panning")
+"""Scene names for ``scenes=``: MOT15-train, synthetic scenes with that many objects per frame, and the
+panning-camera CMC scene."""
+
+OURS = ("sort", "bytetrack", "botsort", "ocsort")
+PEERS = ("sv-bytetrack", "trackers-bytetrack", "trackers-sort", "trackers-botsort", "trackers-ocsort")
+TRACKER_KEYS = OURS + PEERS
+"""Tracker keys for ``only=``."""
+
+_LABELS = {
+    "sort": "robosight SORT",
+    "bytetrack": "robosight ByteTrack",
+    "botsort": "robosight BoT-SORT (default)",
+    "ocsort": "robosight OC-SORT",
+    "sv-bytetrack": "supervision ByteTrack",
+    "trackers-bytetrack": "trackers ByteTrack",
+    "trackers-sort": "trackers SORT",
+    "trackers-botsort": "trackers BoT-SORT (no CMC)",
+    "trackers-ocsort": "trackers OC-SORT",
+}
+_BYTETRACK_PEERS = ("sv-bytetrack", "trackers-bytetrack")
+
+
+# --- adapters ---------------------------------------------------------------------------------------------
+
+
+class _Runner:
+    """One tracker family behind one interface: ``prepare`` converts a scene's frames (outside the timed
+    loop), ``make`` builds a fresh tracker, ``step`` is the timed call, ``ids`` reads (truth id, track id)
+    pairs and ``to_detections`` our container back from an output."""
+
+    key: str
+
+    def prepare(self, frames: Sequence[Detections], with_truth: bool) -> list[Any]:
+        return list(frames) if with_truth else [_strip(d) for d in frames]
+
+    def make(self) -> Any:
+        raise NotImplementedError
+
+    def step(self, tracker: Any, frame: Any) -> Any:
+        return tracker.update(frame)
+
+    def pairs(self, out: Any) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """(truth ids, tracker ids) of the tracked rows of an output (the input carried ``truth_id``)."""
+        return np.asarray(out.data["truth_id"], np.int64), np.asarray(out.tracker_id, np.int64)
+
+    def to_detections(self, out: Any) -> Detections:
+        return out  # type: ignore[no-any-return]
+
+
+def _strip(d: Detections) -> Detections:
+    return Detections(xyxy=d.xyxy, confidence=d.confidence, class_id=d.class_id)
+
+
+class _Ours(_Runner):
+    def __init__(self, key: str) -> None:
+        from robosight.track import OCSORT, SORT, BoTSORT, ByteTrack
+
+        self.key = key
+        self._cls = {"sort": SORT, "bytetrack": ByteTrack, "botsort": BoTSORT, "ocsort": OCSORT}[key]
+
+    def make(self) -> Any:
+        return self._cls()
+
+
+class _Peer(_Runner):
+    """supervision / trackers: ``sv.Detections`` in and out; rows with ``tracker_id`` -1 are untracked."""
+
+    def __init__(self, key: str, sv: Any, factory: Callable[[], Any], method: str = "update") -> None:
+        self.key = key
+        self._sv = sv
+        self._factory = factory
+        self._method = method
+
+    def prepare(self, frames: Sequence[Detections], with_truth: bool) -> list[Any]:
+        out = []
+        for d in frames:
+            data = {"truth_id": np.asarray(d.data["truth_id"])} if with_truth and "truth_id" in d.data else {}
+            out.append(self._sv.Detections(xyxy=d.xyxy.astype(np.float32), confidence=d.confidence,
+                                           class_id=d.class_id.astype(int), data=data))
+        return out
+
+    def make(self) -> Any:
+        return self._factory()
+
+    def step(self, tracker: Any, frame: Any) -> Any:
+        return getattr(tracker, self._method)(frame)
+
+    def _tracked(self, out: Any) -> NDArray[np.bool_]:
+        tid = out.tracker_id
+        if tid is None:
+            return np.zeros(len(out), bool)
+        return np.asarray(tid) >= 0
+
+    def pairs(self, out: Any) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        keep = self._tracked(out)
+        if not keep.any():
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return (np.asarray(out.data["truth_id"], np.int64)[keep], np.asarray(out.tracker_id, np.int64)[keep])
+
+    def to_detections(self, out: Any) -> Detections:
+        keep = self._tracked(out)
+        n = int(keep.sum())
+        if n == 0:
+            return Detections(xyxy=np.zeros((0, 4), np.float32), confidence=np.zeros(0, np.float32),
+                              class_id=np.zeros(0, np.int32), tracker_id=np.zeros(0, np.int64))
+        conf = out.confidence if out.confidence is not None else np.ones(len(out), np.float32)
+        return Detections(
+            xyxy=np.asarray(out.xyxy, np.float32)[keep],
+            confidence=np.asarray(conf, np.float32)[keep],
+            class_id=np.zeros(n, np.int32),
+            tracker_id=np.asarray(out.tracker_id, np.int64)[keep] + 1,  # MOT ids from 1
+        )
+
+
+def _peer_runners(keys: Sequence[str], notes: list[str]) -> list[_Runner]:
+    wanted = [k for k in keys if k in PEERS]
+    if not wanted:
+        return []
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import supervision as sv
+    except ImportError:
+        notes.append("supervision and trackers not compared: supervision is not installed "
+                     "(pip install supervision trackers)")
+        return []
+    runners: list[_Runner] = []
+    if "sv-bytetrack" in wanted:
+        if hasattr(sv, "ByteTrack"):
+            def make_sv() -> Any:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # deprecated since supervision 0.28
+                    return sv.ByteTrack()
+
+            runners.append(_Peer("sv-bytetrack", sv, make_sv, "update_with_detections"))
+        else:
+            notes.append(f"supervision {sv.__version__} has no ByteTrack (removed in 0.31; it lives in "
+                         "'trackers' now): not compared")
+    tkeys = [k for k in wanted if k.startswith("trackers-")]
+    if tkeys:
+        try:
+            import trackers
+        except ImportError:
+            notes.append("Roboflow trackers not compared: not installed (pip install trackers)")
+            return runners
+        factories: dict[str, Callable[[], Any]] = {
+            "trackers-bytetrack": lambda: trackers.ByteTrackTracker(),
+            "trackers-sort": lambda: trackers.SORTTracker(),
+            "trackers-botsort": lambda: trackers.BoTSORTTracker(enable_cmc=False),
+            "trackers-ocsort": lambda: trackers.OCSORTTracker(),
+        }
+        for k in tkeys:
+            runners.append(_Peer(k, sv, factories[k]))
+    return runners
+
+
+def make_runners(only: Sequence[str] | None, notes: list[str]) -> list[_Runner]:
+    """Runners for the tracker keys in ``only`` (default all, see :data:`TRACKER_KEYS`); peers that are not
+    installed are left out with a note. :class:`InputError` for an unknown key."""
+    keys = list(only) if only else list(TRACKER_KEYS)
+    bad = [k for k in keys if k not in TRACKER_KEYS]
+    if bad:
+        raise InputError(f"unknown tracker(s) {', '.join(bad)}; choose from: {', '.join(TRACKER_KEYS)}")
+    ours: list[_Runner] = [_Ours(k) for k in keys if k in OURS]
+    return ours + _peer_runners(keys, notes)
+
+
+# --- results ----------------------------------------------------------------------------------------------
+
+
+@dataclass
+class TrackerTiming:
+    """One tracker on one scene: per-pass fps and all frame times (ms)."""
+
+    key: str
+    pass_fps: list[float] = field(default_factory=list)
+    frame_ms: list[float] = field(default_factory=list)
+    idsw: int | None = None
+    scores: dict[str, float] | None = None
+
+    @property
+    def label(self) -> str:
+        return _LABELS[self.key]
+
+    @property
+    def fps(self) -> float:
+        return float(np.median(self.pass_fps)) if self.pass_fps else float("nan")
+
+    def percentile_ms(self, q: float) -> float:
+        return float(np.percentile(self.frame_ms, q)) if self.frame_ms else float("nan")
+
+    def best_of_passes_ms(self, q: float) -> float:
+        """Percentile ``q`` of each frame's fastest time over the passes: random preemption by other
+        processes falls out, systematically slow frames (births, large assignments) stay in."""
+        n = len(self.pass_fps)
+        if not self.frame_ms or n == 0 or len(self.frame_ms) % n:
+            return float("nan")
+        per = np.asarray(self.frame_ms).reshape(n, -1).min(axis=0)
+        return float(np.percentile(per, q))
+
+
+@dataclass
+class SceneResult:
+    name: str
+    description: str
+    frames: int
+    detections_per_frame: float
+    timings: list[TrackerTiming]
+    repeats: int
+
+    def fastest_peer_bytetrack(self) -> TrackerTiming | None:
+        peers = [t for t in self.timings if t.key in _BYTETRACK_PEERS and t.pass_fps]
+        return max(peers, key=lambda t: t.fps) if peers else None
+
+
+@dataclass
+class PanningResult:
+    """BoT-SORT with and without CMC on a rendered panning-camera scene."""
+
+    description: str
+    frames: int
+    detections_per_frame: float
+    idsw_without: int
+    idsw_with: int
+    cmc_ms_median: float
+    cmc_ms_p99: float
+    tracker_ms_without: float
+    tracker_ms_with: float
+
+
+@dataclass
+class TrackBenchResult:
+    scenes: list[SceneResult]
+    panning: PanningResult | None
+    environment: dict[str, str]
+    notes: list[str]
+
+
+# --- scenes -----------------------------------------------------------------------------------------------
+
+
+_SYNTH_LAYOUT = {10: (640, 480), 50: (1280, 720), 200: (1920, 1080)}
+
+
+def synthetic_frames(n_objects: int, n_frames: int = 300, seed: int = 0) -> tuple[list[Detections], str]:
+    """A seeded :class:`~robosight.synth.boxes.BoxScene` with ``n_objects`` in view throughout
+    (``boundary="bounce"``), as a noisy detector's output per frame (5 % misses, one false positive a frame
+    on average, 1.5 px box noise; ``data["truth_id"]``), and a description."""
+    from robosight.synth.boxes import BoxScene
+
+    size = _SYNTH_LAYOUT.get(n_objects)
+    if size is None:
+        area = 1920 * 1080 * n_objects / 200
+        size = (int(np.sqrt(area * 16 / 9)), int(np.sqrt(area * 9 / 16)))
+    scene = BoxScene(n_objects, n_frames, image_size=size, seed=seed, boundary="bounce",
+                     width_px=(20.0, 50.0), height_px=(40.0, 110.0), speed_px=(1.0, 4.0), turn_prob=0.01)
+    rng = np.random.default_rng([seed, n_objects])
+    frames = [scene.detections(i, rng, miss_rate=0.05, fp_rate=1.0, box_noise_px=1.5) for i in range(n_frames)]
+    return frames, f"synthetic, {n_objects} objects in view, {size[0]}x{size[1]}, {n_frames} frames (seed {seed})"
+
+
+def panning_scene(n_frames: int = 150, seed: int = 0) -> tuple[list[NDArray[np.uint8]], list[Detections], str]:
+    """The panning-camera scene of the CMC proof: 640x480 rendered frames, 60 small (12-24 x 16-36 px)
+    objects entering and leaving, camera panning (20, 5) px/frame, rolling 0.2 deg/frame and shaking
+    5 px; detections from the truth (10 % misses, 0.1 false positives a frame, 1 px box noise)."""
+    from robosight.synth.boxes import BoxScene
+
+    scene = BoxScene(60, n_frames, seed=seed, camera_velocity_px=(20.0, 5.0), camera_shake_px=5.0,
+                     camera_rotation_deg=0.2, width_px=(12.0, 24.0), height_px=(16.0, 36.0),
+                     speed_px=(1.0, 4.0), initial_fraction=0.6)
+    images = [scene.render_frame(i).image for i in range(n_frames)]
+    rng = np.random.default_rng(seed)
+    dets = [scene.detections(i, rng, miss_rate=0.1, fp_rate=0.1, box_noise_px=1.0) for i in range(n_frames)]
+    desc = (f"rendered 640x480, 60 small objects, camera pan (20, 5) px/frame + 0.2 deg/frame roll + 5 px shake, "
+            f"{n_frames} frames (seed {seed})")
+    return images, dets, desc
+
+
+def id_switches(pairs: Sequence[tuple[ArrayLike, ArrayLike | None]]) -> int:
+    """ID switches against ground truth: over frames in order, each (truth ids, tracker ids) pair of
+    arrays; a switch is counted when a true object is tracked under a different id than the last time it
+    was tracked (CLEAR-MOT's rule on matched pairs; false positives, truth id < 0, are ignored)."""
+    last: dict[int, int] = {}
+    switches = 0
+    for truth, tid in pairs:
+        if tid is None:
+            continue
+        for t, k in zip(np.asarray(truth).tolist(), np.asarray(tid).tolist()):
+            if t < 0:
+                continue
+            prev = last.get(t)
+            if prev is not None and prev != k:
+                switches += 1
+            last[t] = k
+    return switches
+
+
+# --- running ----------------------------------------------------------------------------------------------
+
+
+def _timed_pass(runner: _Runner, sequences: Sequence[Sequence[Any]], record: list[float]) -> float:
+    """One pass over all sequences (a fresh tracker each); appends frame times (ms); returns fps."""
+    clock = time.perf_counter
+    total = 0.0
+    frames = 0
+    gc.collect()
+    for seq in sequences:
+        tracker = runner.make()
+        step = runner.step
+        for f in seq:
+            t0 = clock()
+            step(tracker, f)
+            dt = clock() - t0
+            total += dt
+            record.append(dt * 1e3)
+        frames += len(seq)
+    return frames / total if total > 0 else float("nan")
+
+
+def _run_scene(
+    runners: Sequence[_Runner],
+    sequences: Sequence[Sequence[Detections]],
+    repeats: int,
+    warmup: int,
+) -> list[TrackerTiming]:
+    inputs = {r.key: [r.prepare(s, with_truth=False) for s in sequences] for r in runners}
+    timings = {r.key: TrackerTiming(r.key) for r in runners}
+    for r in runners:
+        tracker = r.make()
+        for f in inputs[r.key][0][:warmup]:
+            r.step(tracker, f)
+    for _ in range(repeats):
+        for r in runners:
+            t = timings[r.key]
+            t.pass_fps.append(_timed_pass(r, inputs[r.key], t.frame_ms))
+    return [timings[r.key] for r in runners]
+
+
+def _truth_pass(runner: _Runner, sequences: Sequence[Sequence[Detections]]) -> list[list[Any]]:
+    outs = []
+    for seq in sequences:
+        tracker = runner.make()
+        outs.append([runner.step(tracker, f) for f in runner.prepare(seq, with_truth=True)])
+    return outs
+
+
+def bench_synthetic(runners: Sequence[_Runner], n_objects: int, n_frames: int, repeats: int,
+                    warmup: int = 30, seed: int = 0) -> SceneResult:
+    frames, desc = synthetic_frames(n_objects, n_frames, seed)
+    timings = _run_scene(runners, [frames], repeats, warmup)
+    for r, t in zip(runners, timings):
+        outs = _truth_pass(r, [frames])[0]
+        t.idsw = id_switches([r.pairs(o) for o in outs])
+    dpf = float(np.mean([len(d) for d in frames]))
+    return SceneResult(str(n_objects), desc, len(frames), dpf, timings, repeats)
+
+
+def bench_mot15(runners: Sequence[_Runner], data_dir: Path, repeats: int, warmup: int = 100,
+                accuracy: bool = True, notes: list[str] | None = None) -> SceneResult:
+    from robosight.track.mot import list_sequences
+
+    seqs = list_sequences(data_dir)
+    frames = [s.detections() for s in seqs]
+    timings = _run_scene(runners, frames, repeats, warmup)
+    if accuracy:
+        try:
+            from robosight.track.evaluate import score_mot
+
+            for r, t in zip(runners, timings):
+                outs = {s.name: [r.to_detections(o) for o in seq_out]
+                        for s, seq_out in zip(seqs, _truth_pass(r, frames))}
+                t.scores = score_mot(seqs, outs, name=r.key).combined
+        except ImportError as exc:  # MissingDependencyError is an ImportError too
+            if notes is not None:
+                notes.append(f"MOT15 accuracy not scored: {exc}")
+    n = sum(len(f) for f in frames)
+    dpf = float(np.mean([len(d) for f in frames for d in f]))
+    return SceneResult("mot15", f"MOT15-train, {len(seqs)} sequences, public detections", n, dpf, timings, repeats)
+
+
+def bench_panning(n_frames: int = 150, seed: int = 0) -> PanningResult:
+    """Default tracker with ``cmc=None`` and ``cmc="sparse_flow"`` on :func:`panning_scene`; CMC time is
+    :class:`~robosight.track.cmc.CameraMotionEstimator` alone (this frame's detections masked out)."""
+    from robosight.track import BoTSORT, BoTSORTConfig
+    from robosight.track.cmc import CameraMotionEstimator
+
+    images, dets, desc = panning_scene(n_frames, seed)
+    result: dict[Any, tuple[int, float]] = {}
+    for cmc in (None, "sparse_flow"):
+        tracker = BoTSORT(BoTSORTConfig(cmc=cmc))
+        pairs = []
+        total = 0.0
+        for d, img in zip(dets, images):
+            t0 = time.perf_counter()
+            out = tracker.update(d, frame=img)
+            total += time.perf_counter() - t0
+            pairs.append((out.data["truth_id"], out.tracker_id))
+        result[cmc] = (id_switches(pairs), 1e3 * total / len(dets))
+    est = CameraMotionEstimator("sparse_flow")
+    ms = []
+    for d, img in zip(dets, images):
+        t0 = time.perf_counter()
+        est(img, exclude_xyxy=d.xyxy)
+        ms.append((time.perf_counter() - t0) * 1e3)
+    return PanningResult(
+        desc, n_frames, float(np.mean([len(d) for d in dets])),
+        result[None][0], result["sparse_flow"][0],
+        float(np.median(ms[1:])), float(np.percentile(ms[1:], 99)),
+        result[None][1], result["sparse_flow"][1],
+    )
+
+
+def _load_average() -> str:
+    import os
+
+    try:
+        return f"{os.getloadavg()[0]:.2f}"
+    except (OSError, AttributeError):
+        return "?"
+
+
+def _environment() -> dict[str, str]:
+    import os
+
+    import cv2
+    import scipy
+
+    from robosight import __version__
+
+    env = {
+        "robosight": __version__,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "opencv": cv2.__version__,
+        "python": platform.python_version(),
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip() + f", {os.cpu_count()} CPUs",
+    }
+    from importlib.metadata import PackageNotFoundError, version
+
+    for pkg in ("supervision", "trackers", "trackeval"):
+        try:
+            env[pkg] = version(pkg)
+        except PackageNotFoundError:
+            pass
+    return env
+
+
+def run_track_bench(
+    scenes: Sequence[str] = SCENES,
+    *,
+    frames: int = 300,
+    repeats: int = 3,
+    only: Sequence[str] | None = None,
+    mot_dir: str | Path | None = None,
+    accuracy: bool = True,
+    seed: int = 0,
+) -> TrackBenchResult:
+    """Run the named ``scenes`` (see :data:`SCENES`) for the trackers in ``only`` (see
+    :data:`TRACKER_KEYS`; default all). ``frames`` is the length of each synthetic scene (MOT15 is always
+    complete); ``repeats`` timed passes per tracker. :class:`InputError` for unknown names or bad counts."""
+    bad = [s for s in scenes if s not in SCENES]
+    if bad:
+        raise InputError(f"unknown scene(s) {', '.join(bad)}; choose from: {', '.join(SCENES)}")
+    if frames < 2 or repeats < 1:
+        raise InputError("frames must be >= 2 and repeats >= 1")
+    notes: list[str] = []
+    load_start = _load_average()
+    runners = make_runners(only, notes)
+    results: list[SceneResult] = []
+    panning = None
+    for name in scenes:
+        if name == "mot15":
+            folder = Path(mot_dir) if mot_dir is not None else MOT15_DIR
+            if not folder.is_dir():
+                notes.append(f"MOT15 skipped: {folder} does not exist")
+                continue
+            if runners:
+                results.append(bench_mot15(runners, folder, repeats, accuracy=accuracy, notes=notes))
+        elif name == "panning":
+            panning = bench_panning(min(frames, 150), seed)
+        elif runners:
+            results.append(bench_synthetic(runners, int(name), frames, repeats, seed=seed))
+    env = _environment()
+    env["load average (1 min), start → end"] = f"{load_start} → {_load_average()}"
+    return TrackBenchResult(results, panning, env, notes)
+
+
+# --- report -----------------------------------------------------------------------------------------------
+
+
+def _fmt(v: float, digits: int = 0) -> str:
+    return "-" if v is None or not np.isfinite(v) else f"{v:,.{digits}f}"
+
+
+def format_track_report(res: TrackBenchResult) -> str:
+    """Markdown: one speed table per scene (with accuracy or ID switches), the CMC table, the goals,
+    the environment and notes."""
+    lines: list[str] = ["# Tracking benchmark (tracker-only: detections pre-loaded, `update()` timed)", ""]
+    goal_lines: list[str] = []
+    for s in res.scenes:
+        ref = s.fastest_peer_bytetrack()
+        lines += [f"## {s.description}", "",
+                  f"{s.frames} frames, {s.detections_per_frame:.1f} detections/frame, {s.repeats} timed "
+                  "pass(es) per tracker, round-robin.", ""]
+        acc = s.name == "mot15" and any(t.scores for t in s.timings)
+        head = "| tracker | fps | p50 ms | p99 ms | p99 ms, best of passes | × fastest peer ByteTrack |"
+        rule = "|---|---|---|---|---|---|"
+        if acc:
+            head += " HOTA | MOTA | IDF1 | IDSW |"
+            rule += "---|---|---|---|"
+        elif s.name != "mot15":
+            head += " ID switches |"
+            rule += "---|"
+        lines += [head, rule]
+        for t in s.timings:
+            ratio = t.fps / ref.fps if ref is not None else float("nan")
+            row = (f"| {t.label} | {_fmt(t.fps)} | {_fmt(t.percentile_ms(50), 3)} | {_fmt(t.percentile_ms(99), 3)} "
+                   f"| {_fmt(t.best_of_passes_ms(99), 3)} | {_fmt(ratio, 2)} |")
+            if acc:
+                sc = t.scores or {}
+                row += (f" {_fmt(sc.get('HOTA', float('nan')), 2)} | {_fmt(sc.get('MOTA', float('nan')), 2)} "
+                        f"| {_fmt(sc.get('IDF1', float('nan')), 2)} | {_fmt(sc.get('IDSW', float('nan')))} |")
+            elif s.name != "mot15":
+                row += f" {t.idsw if t.idsw is not None else '-'} |"
+            lines.append(row)
+        lines.append("")
+        if ref is not None:
+            lines.append(f"Ratios are fps over {ref.label}'s fps ({_fmt(ref.fps)}), the fastest peer ByteTrack "
+                         "in this run. \"p99 ms\" pools every frame of every pass; \"best of passes\" takes each "
+                         "frame's fastest pass first (what the work costs without other processes' preemption).")
+            lines.append("")
+        ours = [t for t in s.timings if t.key in OURS]
+        if ref is not None:
+            floor = " and ≥ 4,000 fps" if s.name == "mot15" else ""
+            for t in ours:
+                if t.key not in ("bytetrack", "botsort"):
+                    continue
+                ratio = t.fps / ref.fps
+                ok = ratio >= 2 and (s.name != "mot15" or t.fps >= 4000)
+                goal_lines.append(f"- {s.name}: ≥ 2× the fastest peer ByteTrack{floor}: {t.label} {_fmt(t.fps)} "
+                                  f"fps = {ratio:.2f}× {ref.label} → {'met' if ok else 'NOT met'}")
+        if s.name == "200":
+            for t in ours:
+                ok = t.fps >= 1000 and t.percentile_ms(99) <= 5
+                goal_lines.append(f"- 200 objects: ≥ 1,000 fps and p99 ≤ 5 ms: {t.label} {_fmt(t.fps)} fps, p99 "
+                                  f"{t.percentile_ms(99):.2f} ms (best of passes {t.best_of_passes_ms(99):.2f} ms) "
+                                  f"→ {'met' if ok else 'NOT met'}")
+    p = res.panning
+    if p is not None:
+        lines += [f"## Camera-motion compensation: {p.description}", "",
+                  f"{p.frames} frames, {p.detections_per_frame:.1f} detections/frame; robosight BoT-SORT (default "
+                  "config) on the same frames and detections; ID switches against ground truth.", "",
+                  "| | ID switches | tracker ms/frame (incl. CMC) |", "|---|---|---|",
+                  f"| without CMC (cmc=None) | {p.idsw_without} | {p.tracker_ms_without:.3f} |",
+                  f"| with CMC (cmc=\"sparse_flow\") | {p.idsw_with} | {p.tracker_ms_with:.3f} |", "",
+                  f"CMC alone (CameraMotionEstimator, sparse_flow, 640x480): median {p.cmc_ms_median:.2f} ms, "
+                  f"p99 {p.cmc_ms_p99:.2f} ms per frame.", ""]
+        cut = p.idsw_with <= 0.5 * p.idsw_without and p.idsw_without > 0
+        goal_lines.append(f"- CMC ≤ 3 ms per 640x480 frame: median {p.cmc_ms_median:.2f} ms → "
+                          f"{'met' if p.cmc_ms_median <= 3 else 'NOT met'}; ID switches at least halved: "
+                          f"{p.idsw_without} → {p.idsw_with} → {'met' if cut else 'NOT met'}")
+    if goal_lines:
+        lines += ["## Goals", "", *goal_lines, ""]
+    lines += ["## Environment", "", "| | |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in res.environment.items()]
+    lines.append("")
+    lines += [f"Note: {n}" for n in res.notes]
+    lines.append("Note: timings are wall-clock on a possibly shared machine; compare ratios within one run.")
+    return "\n".join(lines) + "\n"

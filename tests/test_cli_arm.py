@@ -1,0 +1,103 @@
+"""``robosight arm track|demo`` and ``robosight bench arm`` end to end."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from robosight.camera import save_camera
+from robosight.cli import main
+from robosight.robot import data_path, desktop_4dof
+from robosight.synth.arm import ArmScene
+
+
+@pytest.fixture(scope="module")
+def arm_video(tmp_path_factory):
+    """A short rendered MP4 of the desktop arm, its camera file and the true joints per frame."""
+    d = tmp_path_factory.mktemp("armvid")
+    scene = ArmScene(desktop_4dof(), duration_s=1.2, fps=10.0, seed=2)
+    save_camera(scene.camera, d / "cam.yaml")
+    writer = cv2.VideoWriter(str(d / "arm.mp4"), cv2.VideoWriter.fourcc(*"mp4v"), 10.0, scene.camera.size)
+    q = []
+    for i in range(scene.n_frames):
+        image, truth = scene.render(i)
+        writer.write(image)
+        q.append(truth.q_true)
+    writer.release()
+    return d, np.array(q)
+
+
+def test_arm_track_writes_joint_angles_per_frame(arm_video, tmp_path, capsys):
+    d, q_true = arm_video
+    out = tmp_path / "out"
+    code = main(["arm", "track", str(d / "arm.mp4"), "--arm", str(data_path("desktop_4dof")), "--camera",
+                 str(d / "cam.yaml"), "--method", "both", "--out", str(out), "--no-progress"])
+    assert code == 0, capsys.readouterr().err
+    lines = (out / "arm.jsonl").read_text().splitlines()
+    header = json.loads(lines[0])["header"]
+    assert header["format"] == "robosight.arm_track" and header["joint_names"] == ["q1", "q2", "q3", "q4"]
+    records = [json.loads(line) for line in lines[1:]]
+    assert [r["index"] for r in records] == list(range(len(q_true)))
+    est = np.array([r["arm"]["q_rad"] for r in records], dtype=float)
+    err = np.degrees(np.abs(est - q_true))
+    assert np.median(err) < 0.5 and err.max() < 3.0, err  # through mp4v compression
+    r = records[3]["arm"]
+    assert np.array(r["T_cam_base"]).shape == (4, 4) and len(r["T_base_end_xyz_m"]) == 3
+    assert len(r["q_std_deg"]) == 4 and len(r["q_relative_deg"]) == 4 and r["observable"] == [True] * 4
+    assert (out / "arm_arm.mp4").is_file() and (out / "arm_arm.mp4").stat().st_size > 0
+    assert "arm estimated in 12" in capsys.readouterr().out
+
+
+def test_arm_demo_prints_the_accuracy_table(tmp_path, capsys):
+    out = tmp_path / "demo"
+    code = main(["arm", "demo", "--out", str(out), "--duration", "1.5", "--fps", "10", "--no-progress",
+                 "--no-video"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    for needle in ("q1 (turret)", "q4 (hand)", "median °", "p95 °", "end effector", "fps"):
+        assert needle in captured.out
+    assert (out / "summary.md").is_file() and (out / "arm.jsonl").is_file()
+
+
+def _bad_arm(tmp_path, edit):
+    text = data_path("desktop_4dof").read_text()
+    p = tmp_path / "bad_arm.yaml"
+    p.write_text(edit(text))
+    return p
+
+
+@pytest.mark.parametrize(
+    "edit,needle",
+    [
+        (lambda s: s.replace("  alpha: 1.5707963267948966\n", "", 1), "links[0].alpha"),
+        (lambda s: s.replace("- id: 15\n", "- id: 999\n", 1), "999"),
+        (lambda s: s.replace("format: robosight.arm", "format: something.else", 1), "format"),
+    ],
+)
+def test_bad_arm_file_is_a_one_line_error_with_exit_2(arm_video, tmp_path, capsys, edit, needle):
+    d, _ = arm_video
+    bad = _bad_arm(tmp_path, edit)
+    code = main(["arm", "track", str(d / "arm.mp4"), "--arm", str(bad), "--camera", str(d / "cam.yaml"),
+                 "--out", str(tmp_path / "o"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and err.startswith("robosight: error:") and needle in err, err
+
+
+@pytest.mark.parametrize("args,needle", [(["--method", "magic"], "--method"), (["--tcp", "70000"], "--tcp")])
+def test_bad_track_options_are_one_line_errors(arm_video, tmp_path, capsys, args, needle):
+    d, _ = arm_video
+    code = main(["arm", "track", str(d / "arm.mp4"), "--arm", str(data_path("desktop_4dof")), "--camera",
+                 str(d / "cam.yaml"), "--out", str(tmp_path / "o"), "--no-progress", *args])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err
+
+
+def test_bench_arm_prints_both_methods(capsys):
+    code = main(["bench", "arm", "--duration", "0.6", "--fps", "10"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "(b) joint fit" in out and "(a) per-link IPPE poses" in out and "frames/s" in out

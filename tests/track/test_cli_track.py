@@ -1,0 +1,151 @@
+"""`robosight track run`, `robosight track eval` and `robosight bench track` end to end through `main()`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from robosight.cli import main
+from robosight.synth.boxes import BoxScene
+
+MOT15 = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mot" / "MOT15-train"
+
+
+def red_box_video(path: Path, n_frames: int = 30) -> list[np.ndarray]:
+    """A BoxScene render (textured background, slow camera pan) with its 3 objects painted pure red, as an
+    MP4 (seed 0: the objects stay apart, so no two red blobs merge); returns the truth boxes per frame."""
+    scene = BoxScene(3, n_frames, seed=0, boundary="bounce", speed_px=(2.0, 4.0), width_px=(40.0, 60.0),
+                     height_px=(60.0, 90.0), camera_velocity_px=(1.0, 0.0))
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), 15.0, (640, 480))
+    assert writer.isOpened()
+    truth = []
+    for i in range(n_frames):
+        f = scene.render_frame(i)
+        img = f.image.copy()
+        hsv = np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2HSV), np.uint8)
+        hsv[..., 1] = hsv[..., 1] // 4  # desaturate the background so only the objects are red
+        img = np.asarray(cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR), np.uint8)
+        boxes = np.round(f.xyxy).astype(int)
+        for x1, y1, x2, y2 in boxes:
+            img[y1:y2, x1:x2] = (0, 0, 230)
+        truth.append(boxes.astype(float))
+        writer.write(img)
+    writer.release()
+    return truth
+
+
+def records(path: Path) -> tuple[dict, list[dict]]:
+    lines = path.read_text().splitlines()
+    return json.loads(lines[0])["header"], [json.loads(x) for x in lines[1:]]
+
+
+def _iou(a, b):
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+
+
+@pytest.mark.parametrize("tracker", ["botsort", "bytetrack", "sort", "ocsort"])
+def test_track_run_gives_each_object_one_stable_id(tmp_path, capsys, tracker):
+    video = tmp_path / "boxes.mp4"
+    truth = red_box_video(video)
+    out = tmp_path / "out"
+    code = main(["track", "run", str(video), "--model", "color:red", "--tracker", tracker, "--out", str(out),
+                 "--trail", "10", "--no-progress"])
+    assert code == 0
+    header, recs = records(out / "tracks.jsonl")
+    assert header["format"] == "robosight.detections" and header["tracker"] == tracker and header["cmc"] is False
+    assert len(recs) == 30
+    ids_per_object: dict[int, set[int]] = {}
+    tracked = 0
+    for rec, boxes in zip(recs, truth):
+        for obj in rec["objects"]:
+            assert "tracker_id" in obj and obj["tracker_id"] >= 1
+            ious = [_iou(obj["xyxy_px"], b) for b in boxes]
+            k = int(np.argmax(ious))
+            if ious[k] > 0.5:
+                ids_per_object.setdefault(k, set()).add(obj["tracker_id"])
+                tracked += 1
+    assert len(ids_per_object) == 3
+    assert all(len(v) == 1 for v in ids_per_object.values()), ids_per_object
+    assert tracked >= 3 * 25  # tracked in (nearly) every frame
+    assert (out / "boxes_tracks.mp4").stat().st_size > 0
+    cap = cv2.VideoCapture(str(out / "boxes_tracks.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 30
+    cap.release()
+    assert "tracks 3" in capsys.readouterr().out
+
+
+def test_track_run_on_images_with_cmc_writes_annotated_images(tmp_path):
+    video = tmp_path / "boxes.mp4"
+    red_box_video(video, 8)
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    cap = cv2.VideoCapture(str(video))
+    for i in range(8):
+        ok, img = cap.read()
+        assert ok
+        cv2.imwrite(str(folder / f"f{i:03d}.png"), img)
+    cap.release()
+    out = tmp_path / "out"
+    assert main(["track", "run", str(folder), "--model", "color:red", "--cmc", "--out", str(out),
+                 "--no-progress"]) == 0
+    header, recs = records(out / "tracks.jsonl")
+    assert header["cmc"] is True and len(recs) == 8
+    assert sorted(p.name for p in out.glob("*_tracks.png")) == [f"f{i:03d}_tracks.png" for i in range(8)]
+    ids = {o["tracker_id"] for r in recs for o in r["objects"]}
+    assert len(ids) == 3
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["track", "run", "missing.mp4", "--model", "color:red"], "input not found"),
+        (["track", "run", "{video}", "--model", "color:red", "--tracker", "deepsort"], "--tracker must be one of"),
+        (["track", "run", "{video}", "--model", "color:red", "--trail", "-1"], "--trail must be >= 0"),
+        (["track", "run", "{video}", "--model", "weights.bin"], "is not an .onnx file"),
+        (["track", "eval", "--data", "{tmp}/nowhere"], "does not exist"),
+        (["track", "eval", "--data", "{tmp}", "--tracker", "kcf"], "--tracker must be one of"),
+        (["bench", "track", "--scenes", "mars"], "unknown scene"),
+        (["bench", "track", "--scenes", "10", "--only", "deepsort"], "unknown tracker"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, message):
+    video = tmp_path / "v.mp4"
+    video.write_bytes(b"")
+    argv = [a.format(video=video, tmp=tmp_path) for a in args]
+    if argv[:2] == ["track", "eval"]:
+        pytest.importorskip("trackeval")
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("robosight: error:")
+    assert message in err
+
+
+def test_track_eval_on_tud_campus_prints_hota(capsys, tmp_path):
+    pytest.importorskip("trackeval")
+    if not (MOT15 / "TUD-Campus").is_dir():
+        pytest.skip("MOT15-train not in ../shared/data/mot")
+    out = tmp_path / "scores.txt"
+    assert main(["track", "eval", "--data", str(MOT15), "--sequences", "TUD-Campus", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "HOTA" in text and "IDF1" in text and "TUD-Campus" in text and "COMBINED" in text
+    row = next(line for line in text.splitlines() if line.startswith("TUD-Campus"))
+    hota = float(row.split()[1])
+    assert 30.0 < hota < 80.0
+    assert out.read_text().strip() == text.strip()
+
+
+def test_bench_track_cli_writes_markdown(tmp_path, capsys):
+    out = tmp_path / "bench.md"
+    code = main(["bench", "track", "--scenes", "10", "--frames", "40", "--repeats", "1", "--only",
+                 "botsort,sort", "--out", str(out)])
+    assert code == 0
+    text = out.read_text()
+    assert "| robosight BoT-SORT (default) |" in text and "| robosight SORT |" in text
+    assert text.strip() == capsys.readouterr().out.strip()
