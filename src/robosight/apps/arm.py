@@ -554,15 +554,9 @@ def run_arm_demo(
     viewer runs). Returns the summary and the output folder.
     """
     from robosight.io import JsonlSink, SyntheticSource, VideoSink
-    from robosight.robot import desktop_4dof
-    from robosight.synth.arm import ArmScene
+    from robosight.synth.arm import demo_arm_scene
 
-    arm = desktop_4dof()
-    if occlusions is None:
-        t0 = round(0.4 * duration_s, 3)
-        occlusions = [("forearm", t0, t0 + 1.0)] if duration_s >= 2.0 else []
-    scene = ArmScene(arm, duration_s=duration_s, fps=fps, seed=seed, occlusions=occlusions,
-                     camera_distance_m=camera_distance_m)
+    arm, scene = demo_arm_scene(duration_s, fps, seed, occlusions, camera_distance_m)
     assert scene.camera is not None
     source = SyntheticSource(scene)
     stage = ArmTrackStage(arm, scene.camera, method=method, video=True)

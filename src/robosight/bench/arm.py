@@ -50,15 +50,9 @@ def run_arm_bench(duration_s: float = 8.0, fps: float = 30.0, seed: int = 0,
     threads. ``occlusions`` default: the forearm hidden for 1 s from 40 % of the duration."""
     from robosight.markers.detect import MarkerDetector
     from robosight.markers.tracking import MarkerTracker
-    from robosight.robot import desktop_4dof
-    from robosight.synth.arm import ArmScene
+    from robosight.synth.arm import demo_arm_scene
 
-    arm = desktop_4dof()
-    if occlusions is None:
-        t0 = round(0.4 * duration_s, 3)
-        occlusions = [("forearm", t0, t0 + 1.0)] if duration_s >= 2.0 else []
-    scene = ArmScene(arm, duration_s=duration_s, fps=fps, seed=seed, occlusions=occlusions,
-                     camera_distance_m=camera_distance_m)
+    arm, scene = demo_arm_scene(duration_s, fps, seed, occlusions, camera_distance_m)
     cam = scene.camera
     assert cam is not None
     previous = cv2.getNumThreads()

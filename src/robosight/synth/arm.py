@@ -580,3 +580,24 @@ __all__ = [
     "look_at_T_cam_base",
     "marker_bounding_boxes",
 ]
+
+
+def demo_arm_scene(
+    duration_s: float,
+    fps: float,
+    seed: int = 0,
+    occlusions: Sequence[tuple[str, float, float]] | None = None,
+    camera_distance_m: float = 1.0,
+) -> tuple[ArmDescription, ArmScene]:
+    """The scene of ``robosight arm demo`` and ``bench arm``: the desktop 4-DoF arm on its default
+    trajectory; ``occlusions`` default: the forearm hidden for 1 s from 40 % of the duration (none for
+    scenes shorter than 2 s). Returns the arm and the scene."""
+    from robosight.robot import desktop_4dof
+
+    arm = desktop_4dof()
+    if occlusions is None:
+        t0 = round(0.4 * duration_s, 3)
+        occlusions = [("forearm", t0, t0 + 1.0)] if duration_s >= 2.0 else []
+    scene = ArmScene(arm, duration_s=duration_s, fps=fps, seed=seed, occlusions=list(occlusions),
+                     camera_distance_m=camera_distance_m)
+    return arm, scene
