@@ -108,3 +108,30 @@ def test_direction_consistency_signs():
     np.testing.assert_allclose(d[0], [0.5, 0.0], atol=1e-3)
     np.testing.assert_allclose(d[1], [-0.5, 0.0], atol=1e-3)
     np.testing.assert_allclose(d[2], [0.0, 0.0])
+
+
+def _iou_planar_reference(a, b):
+    """The planar float32 IoU (the large-matrix path), written out for comparison."""
+    at = np.array(np.asarray(a).reshape(-1, 4).T, dtype=np.float32)
+    bt = np.array(np.asarray(b).reshape(-1, 4).T, dtype=np.float32)
+    ax1, ay1, ax2, ay2 = at[0][:, None], at[1][:, None], at[2][:, None], at[3][:, None]
+    bx1, by1, bx2, by2 = bt
+    iw = np.maximum(np.minimum(ax2, bx2) - np.maximum(ax1, bx1), 0.0)
+    ih = np.maximum(np.minimum(ay2, by2) - np.maximum(ay1, by1), 0.0)
+    inter = iw * ih
+    union = (ax2 - ax1) * (ay2 - ay1) + (bx2 - bx1) * (by2 - by1) - inter
+    return inter / np.maximum(union, np.float32(1e-12))
+
+
+@pytest.mark.parametrize("n, m", [(1, 1), (7, 9), (30, 30), (0, 5), (40, 60)])
+def test_iou_small_and_planar_paths_give_the_same_bits(n, m):
+    rng = np.random.default_rng(n * 100 + m)
+    def boxes(k):
+        xy = rng.uniform(0, 600, (k, 2))
+        wh = rng.uniform(0, 80, (k, 2))
+        wh[::5] = 0.0  # degenerate boxes: union 0 -> IoU 0
+        return np.concatenate([xy, xy + wh], axis=1)
+    a, b = boxes(n), boxes(m)
+    got = iou_matrix(a, b)
+    assert got.dtype == np.float32 and got.shape == (n, m)
+    np.testing.assert_array_equal(got, _iou_planar_reference(a, b))

@@ -138,3 +138,46 @@ def test_empty_batches_and_bad_input():
     m, c = kf.initiate(moving_boxes(0))
     with pytest.raises(InputError):
         kf.update(m, c, moving_boxes(0)[:1])
+
+
+@pytest.mark.parametrize("param", ["xyah", "xywh"])
+def test_trackers_fast_update_and_box_paths_equal_the_public_ones_bit_for_bit(param):
+    rng = np.random.default_rng(3)
+    kf = BoxKalman(param)
+    xy = rng.uniform(0, 500, (6, 2))
+    boxes = np.concatenate([xy, xy + rng.uniform(5, 60, (6, 2))], axis=1)
+    mean, cov = kf.predict(*kf.initiate(boxes))
+    measured = boxes + rng.normal(0, 2, boxes.shape)
+    want_m, want_p = kf.update(mean, cov, measured)
+    m, p = mean.copy(), cov.copy()
+    got_m, got_p = kf._update_rows(m, p, measured)
+    np.testing.assert_array_equal(got_m, want_m)
+    np.testing.assert_array_equal(got_p, want_p)
+    np.testing.assert_array_equal(kf._xyxy_into(want_m, np.empty((6, 4), np.float32)),
+                                  kf.to_xyxy(want_m).astype(np.float32))
+
+
+@pytest.mark.parametrize("param", ["xyah", "xywh"])
+def test_block_update_equals_the_full_update_bit_for_bit_and_keeps_the_zeros(param):
+    """The trackers update only the covariance's 2×2 position/velocity blocks (COV_BLOCKS); over a history
+    of predictions and updates it gives exactly the full update's states, and the rest stays zero."""
+    from robosight.track.kalman import COV_BLOCKS
+
+    rng = np.random.default_rng(11)
+    kf = BoxKalman(param)
+    xy = rng.uniform(0, 500, (5, 2))
+    boxes = np.concatenate([xy, xy + rng.uniform(5, 60, (5, 2))], axis=1)
+    mean, cov = kf.initiate(boxes)
+    fast_m, fast_p = mean.copy(), cov.copy()
+    outside = np.ones(64, bool)
+    outside[COV_BLOCKS] = False
+    for _ in range(12):
+        mean, cov = kf.predict(mean, cov)
+        fast_m, fast_p = kf.predict(fast_m, fast_p)
+        boxes = boxes + rng.normal(0, 3, boxes.shape)
+        mean, cov = kf.update(mean, cov, boxes)
+        flat = fast_p.reshape(-1, 64)
+        fast_m, flat[:, COV_BLOCKS] = kf._update_blocks(fast_m.copy(), flat[:, COV_BLOCKS], kf.to_measurement(boxes))
+        np.testing.assert_array_equal(fast_m, mean)
+        np.testing.assert_array_equal(fast_p, cov)
+        assert not fast_p.reshape(-1, 64)[:, outside].any()

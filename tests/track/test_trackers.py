@@ -225,3 +225,24 @@ def test_camera_motion_compensation_follows_a_panning_camera():
     # Without compensation the 60 px jumps break the track: its later detections only start new
     # (tentative, never confirmed) tracks.
     assert sum(len(o) for o in outs_plain) < 6
+
+
+@pytest.mark.parametrize("name", TRACKERS)
+@pytest.mark.parametrize("output_box", ["detection", "filtered"])
+def test_unvalidated_output_is_what_the_validating_constructor_would_build(name, output_box):
+    """The trackers build their output with the trusted (unchecked) constructor; it must hold exactly what
+    the public, validating one makes of the same arrays: dtypes, shapes, contiguity and values."""
+    tracker = TRACKERS[name](output_box=output_box)
+    for t in range(8):
+        det = frame_of([[100 + 5 * t, 200], [400, 300 - 2 * t], [250, 250]], present=[True, t != 4, True])
+        out = tracker.update(det)
+        ref = Detections(
+            xyxy=out.xyxy, confidence=out.confidence, class_id=out.class_id, tracker_id=out.tracker_id,
+            mask=out.mask, data=out.data, class_names=out.class_names,
+        )
+        for field in ("xyxy", "confidence", "class_id", "tracker_id"):
+            a, b = getattr(out, field), getattr(ref, field)
+            assert a.dtype == b.dtype and a.shape == b.shape and a.flags.c_contiguous
+            np.testing.assert_array_equal(a, b)
+        assert set(out.data) == {"truth", "input_index"} and isinstance(out.class_names, tuple)
+        assert len(out.data["input_index"]) == len(out)

@@ -95,6 +95,33 @@ class Detections:
     # --- construction -------------------------------------------------------------------------------
 
     @classmethod
+    def _trusted(
+        cls,
+        xyxy: NDArray[np.float32],
+        confidence: NDArray[np.float32],
+        class_id: NDArray[np.int32],
+        tracker_id: NDArray[np.int64] | None,
+        mask: NDArray[np.bool_] | None,
+        data: dict[str, NDArray[Any]],
+        class_names: tuple[str, ...],
+    ) -> Detections:
+        """Library-internal constructor without validation, for arrays robosight built itself from an
+        already validated :class:`Detections` (e.g. a tracker's output rows): contiguous (N, 4) float32
+        ``xyxy``, (N,) float32 / int32 / int64 vectors, bool ``mask``, a fresh ``data`` dict of length-N
+        arrays with ``str`` keys and a tuple of ``str`` ``class_names``. The caller guarantees all of that;
+        nothing is checked or copied. The public constructor still validates everything."""
+        obj = object.__new__(cls)
+        set_ = object.__setattr__
+        set_(obj, "xyxy", xyxy)
+        set_(obj, "confidence", confidence)
+        set_(obj, "class_id", class_id)
+        set_(obj, "tracker_id", tracker_id)
+        set_(obj, "mask", mask)
+        set_(obj, "data", data)
+        set_(obj, "class_names", class_names)
+        return obj
+
+    @classmethod
     def empty(cls, class_names: Sequence[str] = ()) -> Detections:
         """No detections (every array of length 0)."""
         return cls(

@@ -20,6 +20,9 @@ Match = tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.i
 _EMPTY = np.zeros(0, dtype=np.intp)
 # Below this many entries the solver is called directly: splitting off forced pairs costs more than it saves.
 _DIRECT_SIZE = 400
+# Up to this many pairs :func:`iou_matrix` takes the few-calls path; above it the planar one (cache-friendly).
+_SMALL_IOU = 1024
+_TINY = np.float32(1e-12)
 
 
 def iou_matrix(a: ArrayLike, b: ArrayLike) -> NDArray[np.float32]:
@@ -27,8 +30,12 @@ def iou_matrix(a: ArrayLike, b: ArrayLike) -> NDArray[np.float32]:
 
     Computed in float32 (1e-3 px resolution at 10,000 px): at 200 × 200 boxes the float64 temporaries
     no longer fit in cache and the matrix takes three times as long."""
-    at = np.array(np.asarray(a).reshape(-1, 4).T, dtype=np.float32)
-    bt = np.array(np.asarray(b).reshape(-1, 4).T, dtype=np.float32)
+    a32 = np.asarray(a, dtype=np.float32).reshape(-1, 4)
+    b32 = np.asarray(b, dtype=np.float32).reshape(-1, 4)
+    if a32.shape[0] * b32.shape[0] <= _SMALL_IOU:
+        return _iou_small(a32, b32)
+    at = np.array(a32.T)
+    bt = np.array(b32.T)
     ax1, ay1, ax2, ay2 = at[0][:, None], at[1][:, None], at[2][:, None], at[3][:, None]
     bx1, by1, bx2, by2 = bt
     iw = np.minimum(ax2, bx2)
@@ -40,9 +47,25 @@ def iou_matrix(a: ArrayLike, b: ArrayLike) -> NDArray[np.float32]:
     iw *= ih
     union = (ax2 - ax1) * (ay2 - ay1) + (bx2 - bx1) * (by2 - by1)
     union -= iw
-    np.maximum(union, np.float32(1e-12), out=union)
+    np.maximum(union, _TINY, out=union)
     iw /= union
     return iw
+
+
+def _iou_small(a32: NDArray[np.float32], b32: NDArray[np.float32]) -> NDArray[np.float32]:
+    """:func:`iou_matrix` of float32 (N, 4), (M, 4) boxes with x and y handled together: fewer NumPy calls
+    (what small matrices cost), the same float32 operations in the same order, so the same bits."""
+    wh = np.minimum(a32[:, None, 2:], b32[None, :, 2:])
+    wh -= np.maximum(a32[:, None, :2], b32[None, :, :2])
+    np.maximum(wh, 0.0, out=wh)
+    inter = wh[..., 0] * wh[..., 1]
+    sa = a32[:, 2:] - a32[:, :2]
+    sb = b32[:, 2:] - b32[:, :2]
+    union = (sa[:, 0] * sa[:, 1])[:, None] + sb[:, 0] * sb[:, 1]
+    union -= inter
+    np.maximum(union, _TINY, out=union)
+    inter /= union
+    return inter
 
 
 def direction_consistency(
@@ -88,25 +111,32 @@ def linear_assignment(score: ArrayLike, threshold: float, gate: ArrayLike | None
     if n == 0 or m == 0:
         return _EMPTY, _EMPTY, np.arange(n), np.arange(m)  # type: ignore[return-value]
     valid = (s if gate is None else np.asarray(gate)) >= threshold
-    rows, cols = _solve(s, valid)
+    row_count = np.add.reduce(valid, axis=1, dtype=np.intp)
+    row_max = np.maximum.reduce(row_count)
+    if row_max == 0:
+        return _EMPTY, _EMPTY, np.arange(n), np.arange(m)  # type: ignore[return-value]
+    col_count = np.add.reduce(valid, axis=0, dtype=np.intp)
+    if row_max == 1 and np.maximum.reduce(col_count) == 1:
+        # No row or column has two allowed partners: every allowed pair is matched.
+        rows, cols = valid.nonzero()
+        return rows, cols, (row_count == 0).nonzero()[0], (col_count == 0).nonzero()[0]
+    rows, cols = _solve(s, valid, row_count, col_count)
     if rows.size == 0:
         return _EMPTY, _EMPTY, np.arange(n), np.arange(m)  # type: ignore[return-value]
-    row_free = np.ones(n, dtype=bool)
+    row_free = np.empty(n, dtype=bool)  # empty + fill: half the cost of np.ones at these sizes
+    row_free.fill(True)
     row_free[rows] = False
-    col_free = np.ones(m, dtype=bool)
+    col_free = np.empty(m, dtype=bool)
+    col_free.fill(True)
     col_free[cols] = False
-    return rows, cols, np.flatnonzero(row_free), np.flatnonzero(col_free)  # type: ignore[return-value]
+    return rows, cols, row_free.nonzero()[0], col_free.nonzero()[0]  # type: ignore[return-value]
 
 
-def _solve(s: NDArray[Any], valid: NDArray[np.bool_]) -> tuple[NDArray[Any], NDArray[Any]]:
+def _solve(
+    s: NDArray[Any], valid: NDArray[np.bool_], row_count: NDArray[np.intp], col_count: NDArray[np.intp]
+) -> tuple[NDArray[Any], NDArray[Any]]:
+    """The matching when some row or column has two allowed partners."""
     n, m = s.shape
-    row_count = valid.sum(axis=1)
-    if row_count.max() == 0:
-        return _EMPTY, _EMPTY
-    col_count = valid.sum(axis=0)
-    if row_count.max() == 1 and col_count.max() == 1:
-        r, c = np.nonzero(valid)
-        return r, c
     if n * m <= _DIRECT_SIZE:
         return _hungarian(s, valid)
     single = np.flatnonzero(row_count == 1)

@@ -11,7 +11,8 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.track.core import OutputBox, _BaseTracker, _FrameDetections, _ScoreSplitConfig
+from robosight.track.association import iou_matrix
+from robosight.track.core import _EMPTY, OutputBox, _BaseTracker, _FrameDetections, _ScoreSplitConfig
 
 
 @dataclass(frozen=True)
@@ -58,36 +59,44 @@ class ByteTrack(_BaseTracker):
         cfg = self.config
         t = self._t
         scores = dets.scores
-        high = np.flatnonzero(scores >= cfg.high_threshold)
-        low = np.flatnonzero((scores >= cfg.low_threshold) & (scores < cfg.high_threshold))
-        pred = self._predicted_boxes()
-        pool = np.flatnonzero(t.confirmed)
-        tentative = np.flatnonzero(~t.confirmed)
+        is_high = scores >= cfg.high_threshold
+        high = is_high.nonzero()[0]
+        n_trk = t.track_id.shape[0]
+        if n_trk == 0:
+            return _EMPTY, _EMPTY, high[scores[high] >= cfg.new_track_threshold]
+        # (scores < high) as ~is_high: the same for every score, NaN included (it fails the first test).
+        low = ((scores >= cfg.low_threshold) & ~is_high).nonzero()[0]
+        # One IoU matrix for the frame (every detection × every track); each stage takes its rows and columns.
+        # In float32 from the start (the detections' own boxes, the predictions cast once): the same
+        # values iou_matrix would cast them to.
+        pred = self._kf._xyxy_into(t.mean, np.empty((n_trk, 4), np.float32))
+        iou = iou_matrix(self._det_xyxy32, pred)
+        confirmed = t.confirmed
+        pool = confirmed.nonzero()[0]
 
         # 1: confident detections against confirmed (tracked and lost) tracks.
-        d, k, high_left, pool_left = self._match_iou(dets, high, pred, pool, cfg.match_threshold, cfg.fuse_score)
-        det_parts = [d]
-        trk_parts = [k]
+        d1, k1, high_left, pool_left = self._match_sim(dets, iou, high, pool, cfg.match_threshold, cfg.fuse_score)
 
         # 2: weak detections against tracks that were tracked until the last frame (not lost ones).
-        recent = pool_left[t.last_frame[pool_left] == self._frame - 1]
-        if low.size and recent.size:
-            d, k, _, _ = self._match_iou(dets, low, pred, recent, cfg.second_match_threshold)
-            det_parts.append(d)
-            trk_parts.append(k)
+        d2 = k2 = _EMPTY
+        if low.size and pool_left.size:
+            recent = pool_left[t.last_frame[pool_left] == self._frame - 1]
+            d2, k2, _, _ = self._match_sim(dets, iou, low, recent, cfg.second_match_threshold)
 
         # 3: tentative tracks get the confident detections left over.
-        if tentative.size and high_left.size:
-            d, k, high_left, _ = self._match_iou(
-                dets, high_left, pred, tentative, cfg.tentative_match_threshold, cfg.fuse_score
+        d3 = k3 = _EMPTY
+        if high_left.size and pool.size < n_trk:
+            tentative = (~confirmed).nonzero()[0]
+            d3, k3, high_left, _ = self._match_sim(
+                dets, iou, high_left, tentative, cfg.tentative_match_threshold, cfg.fuse_score
             )
-            det_parts.append(d)
-            trk_parts.append(k)
 
         new = high_left[scores[high_left] >= cfg.new_track_threshold]
-        return np.concatenate(det_parts), np.concatenate(trk_parts), new
+        if d2.size == 0 and d3.size == 0:
+            return d1, k1, new
+        return np.concatenate((d1, d2, d3)), np.concatenate((k1, k2, k3)), new
 
-    def _dead_mask(self) -> NDArray[np.bool_]:
+    def _dead_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
         t = self._t
-        missed = self._frame - t.last_frame
-        return (missed > self.config.max_age) | (~t.confirmed & (missed > 0))
+        # Unmatched for over max_age frames, or tentative and unmatched in this frame.
+        return (t.last_frame < self._frame - self.config.max_age) | ~(t.confirmed | matched)

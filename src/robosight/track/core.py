@@ -17,7 +17,9 @@ from numpy.typing import NDArray
 from robosight.detect.detections import Detections
 from robosight.errors import InputError, ParameterError
 from robosight.track.association import Match, iou_matrix, linear_assignment
-from robosight.track.kalman import BoxKalman, Parametrization
+
+_EMPTY = np.zeros(0, dtype=np.intp)
+from robosight.track.kalman import COV_BLOCKS, BoxKalman, Parametrization
 
 TENTATIVE = 0
 CONFIRMED = 1
@@ -146,14 +148,24 @@ class _Table:
             setattr(self, name, np.concatenate([old, new]))
 
     def keep(self, mask: NDArray[np.bool_]) -> None:
+        rows = mask.nonzero()[0]  # one boolean scan, then plain row takes
         for name in self.names:
-            setattr(self, name, getattr(self, name)[mask])
+            setattr(self, name, getattr(self, name)[rows])
+
+
+def _filled(k: int, value: int) -> NDArray[np.int64]:
+    """``np.full(k, value, np.int64)`` at half the cost for the few rows of one frame's births."""
+    a = np.empty(k, np.int64)
+    a.fill(value)
+    return a
 
 
 class _BaseTracker:
     """Shared machinery; see :class:`robosight.track.SORT` for the public contract."""
 
     _table_type: type[_Table] = _Table
+    _uses_streak: ClassVar[bool] = False
+    """Whether the tracker reads ``streak`` (consecutive matches); it is only kept up to date if so."""
 
     def __init__(self, config: TrackerConfig) -> None:
         self.config = config
@@ -164,6 +176,7 @@ class _BaseTracker:
     def reset(self) -> None:
         """Forget all tracks and restart frame and ID counting (a new video)."""
         self._t = self._table_type()
+        self._det_xyxy32: NDArray[np.float32] = np.zeros((0, 4), np.float32)  # this frame's boxes, float32
         self._frame = 0
         self._next_id = 1
         self._cmc = None
@@ -205,7 +218,8 @@ class _BaseTracker:
             raise InputError(f"update() takes a Detections, got {type(detections).__name__}")
         self._frame += 1
         t = self._t
-        if len(t):
+        self._det_xyxy32 = detections.xyxy  # float32; dets.boxes below is the same in float64
+        if t.track_id.shape[0]:
             mean, cov = self._kf.predict(t.mean, t.cov)
             if self.config.cmc is not None and frame is not None:
                 mean, cov = self._compensate(mean, cov, frame, detections.xyxy)
@@ -268,10 +282,35 @@ class _BaseTracker:
         row) of the track rows ``trk``, IoU weighed by confidence if ``fuse_score``, class-gated, least
         score ``threshold``. Returns (matched detection rows, their track rows, unmatched detection rows,
         unmatched track rows), all as rows of the full detection and track tables."""
+        if det.size == 0 or trk.size == 0:
+            return _EMPTY, _EMPTY, det, trk
         sim = iou_matrix(dets.boxes[det], track_boxes[trk])
         if fuse_score:
             sim *= dets.scores[det, None]
-        self._gate_class(sim, dets.classes[det], trk)
+        if self.config.class_aware:
+            self._gate_class(sim, dets.classes[det], trk)
+        d, k, free_d, free_k = linear_assignment(sim, threshold)
+        return det[d], trk[k], det[free_d], trk[free_k]
+
+    def _match_sim(
+        self,
+        dets: _FrameDetections,
+        iou: NDArray[np.float32],
+        det: NDArray[np.intp],
+        trk: NDArray[np.intp],
+        threshold: float,
+        fuse_score: bool = False,
+    ) -> Match:
+        """:meth:`_match_iou` given the frame's IoU matrix ``iou`` (every detection × every track row,
+        :func:`iou_matrix` of the detections and the predicted boxes, computed once per frame): IoU is
+        elementwise, so its rows ``det`` and columns ``trk`` are the stage's matrix, bit for bit."""
+        if det.size == 0 or trk.size == 0:
+            return _EMPTY, _EMPTY, det, trk
+        sim = iou[det[:, None], trk]
+        if fuse_score:
+            sim *= dets.scores[det, None]
+        if self.config.class_aware:
+            self._gate_class(sim, dets.classes[det], trk)
         d, k, free_d, free_k = linear_assignment(sim, threshold)
         return det[d], trk[k], det[free_d], trk[free_k]
 
@@ -279,11 +318,21 @@ class _BaseTracker:
         t = self._t
         b = dets.boxes[det]
         self._before_update(trk, b)
-        m, c = self._kf.update(t.mean[trk], t.cov[trk], b)
+        cov = t.cov
+        if self.config.cmc is None and cov.flags.c_contiguous:
+            # Without camera-motion warps every covariance is zero outside its 2×2 blocks: update those
+            # entries only (the same bits as the full update, a third of the NumPy calls).
+            flat = cov.reshape(-1, 64)  # a view (contiguous)
+            at = (trk[:, None], COV_BLOCKS)
+            m, blocks = self._kf._update_blocks(t.mean[trk], flat[at], self._kf._measure(b))
+            flat[at] = blocks
+        else:
+            m, c = self._kf._update_rows(t.mean[trk], cov[trk], b)  # the gathered rows are copies
+            cov[trk] = c
         t.mean[trk] = m
-        t.cov[trk] = c
-        consecutive = t.last_frame[trk] == self._frame - 1
-        t.streak[trk] = np.where(consecutive, t.streak[trk] + 1, 1)
+        if self._uses_streak:
+            consecutive = t.last_frame[trk] == self._frame - 1
+            t.streak[trk] = np.where(consecutive, t.streak[trk] + 1, 1)
         t.hits[trk] += 1
         t.last_frame[trk] = self._frame
         t.box[trk] = b
@@ -307,14 +356,14 @@ class _BaseTracker:
     def _birth(self, rows: NDArray[np.intp], dets: _FrameDetections) -> None:
         boxes = dets.boxes[rows]
         k = boxes.shape[0]
-        mean, cov = self._kf.initiate(boxes)
+        mean, cov = self._kf._initiate_z(self._kf._measure(boxes))
         self._t.append(
             mean=mean,
             cov=cov,
-            track_id=np.full(k, -1, np.int64),
-            hits=np.ones(k, np.int64),
-            streak=np.ones(k, np.int64),
-            last_frame=np.full(k, self._frame, np.int64),
+            track_id=_filled(k, -1),
+            hits=_filled(k, 1),
+            streak=_filled(k, 1),
+            last_frame=_filled(k, self._frame),
             box=boxes,
             score=dets.scores[rows],
             class_id=dets.classes[rows],
@@ -327,48 +376,52 @@ class _BaseTracker:
         t = self._t
         if len(t) == 0:
             return np.zeros(0, np.intp)
-        out = self._output_mask()
-        ready = out & ~t.confirmed
-        if ready.any():
-            idx = np.flatnonzero(ready)
+        matched = t.last_frame == self._frame
+        out = self._output_mask(matched)
+        # nonzero()[0].size rather than .any(): a fifth of the cost on arrays this small.
+        idx = (out & ~t.confirmed).nonzero()[0]
+        if idx.size:
             t.confirmed[idx] = True
             t.track_id[idx] = np.arange(self._next_id, self._next_id + idx.size)
             self._next_id += idx.size
-        out_rows = np.flatnonzero(out)
-        dead = self._dead_mask()
-        if dead.any():
+        out_rows = out.nonzero()[0]
+        dead = self._dead_mask(matched)
+        if dead.nonzero()[0].size:
             alive = ~dead
-            out_rows = (np.cumsum(alive) - 1)[out_rows]
+            # Output rows were matched this frame, so none of them is deleted: they are out's rows among
+            # the survivors.
+            out_rows = out[alive].nonzero()[0]
             t.keep(alive)
         return out_rows
 
-    def _output_mask(self) -> NDArray[np.bool_]:
-        """Tracks matched this frame that are (or now become) confirmed."""
+    def _output_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """Tracks matched this frame (``matched``) that are (or now become) confirmed."""
         t = self._t
-        matched = t.last_frame == self._frame
         if self._frame <= self.config.min_hits:
             return matched
         return matched & (t.confirmed | (t.hits >= self.config.min_hits))
 
-    def _dead_mask(self) -> NDArray[np.bool_]:
-        t = self._t
-        return self._frame - t.last_frame > self.config.max_age
+    def _dead_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """Tracks to delete (``matched``: those matched this frame); run after confirmation."""
+        return self._t.last_frame < self._frame - self.config.max_age  # unmatched for over max_age frames
 
     def _output(self, detections: Detections, rows: NDArray[np.intp]) -> Detections:
         t = self._t
         idx = t.det_row[rows]
         if self.config.output_box == "filtered":
-            xyxy = self._kf.to_xyxy(t.mean[rows]).astype(np.float32)
+            xyxy = self._kf._xyxy_into(t.mean[rows], np.empty((rows.shape[0], 4), np.float32))
         else:
             xyxy = detections.xyxy[idx]
         data = {k: v[idx] for k, v in detections.data.items()}
         data["input_index"] = idx
-        return Detections(
-            xyxy=xyxy,
-            confidence=detections.confidence[idx],
-            class_id=detections.class_id[idx],
-            tracker_id=t.track_id[rows],
-            mask=None if detections.mask is None else detections.mask[idx],
-            data=data,
-            class_names=detections.class_names,
+        # Every array is a row selection of the validated input (or the clipped, always valid Kalman
+        # boxes), so the output skips validation.
+        return Detections._trusted(
+            xyxy,
+            detections.confidence[idx],
+            detections.class_id[idx],
+            t.track_id[rows],
+            None if detections.mask is None else detections.mask[idx],
+            data,
+            detections.class_names,
         )

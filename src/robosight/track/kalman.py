@@ -25,6 +25,12 @@ Parametrization = Literal["xyah", "xywh"]
 _F = np.eye(8)
 _F[:4, 4:] = np.eye(4)
 _FT = np.ascontiguousarray(_F.T)
+COV_BLOCKS = np.array([9 * i + k for k in (0, 4, 32, 36) for i in range(4)])
+"""Flat indices, into a row of ``cov.reshape(-1, 64)``, of the four 2×2 blocks that couple each measured
+entry ``i`` (0..3) with its velocity ``i + 4``, as 4 × 4 entries: ``(i, i)``, ``(i, i + 4)``,
+``(i + 4, i)``, ``(i + 4, i + 4)`` for ``i`` = 0..3. A covariance that is zero outside these blocks stays so
+under :meth:`BoxKalman.initiate`, ``predict`` and ``update`` (the model moves every entry only with its own
+velocity, and every noise is diagonal); camera-motion warps mix x and y and break it."""
 
 
 def _boxes(boxes_xyxy: ArrayLike) -> NDArray[np.float64]:
@@ -60,6 +66,7 @@ class BoxKalman:
         self._xyah = parametrization == "xyah"
         # Which state entry scales each noise entry, and the per-entry weights (position, velocity).
         self._size_index = np.array([3, 3, 3, 3] * 2 if self._xyah else [2, 3, 2, 3] * 2)
+        self._size_index4 = self._size_index[:4].copy()
         wp, wv = self.std_weight_position, self.std_weight_velocity
         self._w_predict = np.array([wp] * 4 + [wv] * 4)
         self._w_initiate = np.array([2 * wp] * 4 + [10 * wv] * 4)
@@ -77,40 +84,65 @@ class BoxKalman:
     def to_measurement(self, boxes_xyxy: ArrayLike) -> NDArray[np.float64]:
         """xyxy boxes (K, 4) as measurements (K, 4): ``[cx, cy, a|w, h]``."""
         b = _boxes(boxes_xyxy)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self._measure(b)
+
+    def _measure(self, b: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`to_measurement` of boxes already (K, 4) float64 (no checks). Raises no floating-point
+        warnings for finite boxes within float32's range (the trackers' boxes): the aspect ratio divides
+        by at least 1e-12."""
         z = np.empty_like(b)
-        w = b[:, 2] - b[:, 0]
-        h = b[:, 3] - b[:, 1]
-        z[:, 0] = b[:, 0] + 0.5 * w
-        z[:, 1] = b[:, 1] + 0.5 * h
+        wh = b[:, 2:] - b[:, :2]
+        wh_half = 0.5 * wh
+        np.add(b[:, :2], wh_half, out=z[:, :2])
         if self._xyah:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                z[:, 2] = np.where(h > 0, w / np.maximum(h, 1e-12), 0.0)
+            w = wh[:, 0]
+            h = wh[:, 1]
+            z[:, 2] = np.where(h > 0, w / np.maximum(h, 1e-12), 0.0)
+            z[:, 3] = h
         else:
-            z[:, 2] = w
-        z[:, 3] = h
+            z[:, 2:] = wh
         return z
+
+    def _update_rows(
+        self, m: NDArray[np.float64], p: NDArray[np.float64], boxes_xyxy: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`update` for the trackers: ``m``, ``p`` are their own copies (written into), ``boxes_xyxy``
+        (T, 4) float64 with T >= 1 (no checks)."""
+        return self._update_inplace(m, p, self._measure(boxes_xyxy))
 
     def to_xyxy(self, mean: ArrayLike) -> NDArray[np.float64]:
         """Boxes (T, 4) xyxy of states (T, 8) (or measurements (T, 4)); widths and heights below 0 are
         clipped to 0 so the boxes are always valid."""
         m = np.asarray(mean, dtype=np.float64)
-        half = np.maximum(m[:, 2:4], 0.0) * 0.5
+        out: NDArray[np.float64] = np.empty((m.shape[0], 4))
+        self._xyxy_into(m, out)
+        return out
+
+    def _xyxy_into(self, m: NDArray[np.float64], out: NDArray[np.floating]) -> NDArray[np.floating]:
+        """:meth:`to_xyxy` of float64 ``m`` written into ``out`` (T, 4) (computed in float64, then cast to
+        ``out``'s dtype, as ``to_xyxy(m).astype(out.dtype)``)."""
+        half = np.maximum(m[:, 2:4], 0.0)
+        half *= 0.5
         if self._xyah:
             half[:, 0] *= np.maximum(m[:, 3], 0.0)
         centre = m[:, :2]
-        return np.concatenate([centre - half, centre + half], axis=1)
+        np.subtract(centre, half, out=out[:, :2])
+        np.add(centre, half, out=out[:, 2:])
+        return out
 
     # --- noise ----------------------------------------------------------------------------------------
 
     def _variances(self, m: NDArray[np.float64], weights: NDArray[np.float64]) -> NDArray[np.float64]:
         """Noise variances (T, len(weights)): ``(weight * size)²`` with size the height for every entry
         (xyah; the aspect entries get fixed values) or width for x/w and height for y/h (xywh)."""
-        size = m[:, self._size_index[: weights.shape[0]]]
+        full = weights.shape[0] == 8
+        size = m[:, self._size_index if full else self._size_index4]
         var = size * weights
         var *= var
         if self._xyah:
             var[:, 2] = self._aspect_var[0]
-            if weights.shape[0] == 8:
+            if full:
                 var[:, 6] = self._aspect_var[1]
         return var
 
@@ -119,7 +151,10 @@ class BoxKalman:
     def initiate(self, boxes_xyxy: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """New tracks from boxes (K, 4) xyxy: ``mean`` (K, 8) with zero velocity and ``cov`` (K, 8, 8)
         diagonal (twice the position noise, ten times the velocity noise)."""
-        z = self.to_measurement(boxes_xyxy)
+        return self._initiate_z(self.to_measurement(boxes_xyxy))
+
+    def _initiate_z(self, z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`initiate` from measurements ``z`` (K, 4)."""
         k = z.shape[0]
         mean = np.zeros((k, 8))
         mean[:, :4] = z
@@ -137,7 +172,7 @@ class BoxKalman:
         if m.shape[0] == 0:
             return m.reshape(0, 8), p.reshape(0, 8, 8).copy()
         shrink = m[:, 2:4] + m[:, 6:8] <= 0
-        if shrink.any():
+        if shrink.nonzero()[0].size:
             m[:, 6:8][shrink] = 0.0
         var = self._variances(m, self._w_predict)
         m[:, :4] += m[:, 4:]
@@ -179,16 +214,52 @@ class BoxKalman:
     def _update_z(
         self, m: NDArray[np.float64], p: NDArray[np.float64], z: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return self._update_inplace(m.copy(), p.copy(), z)
+
+    def _update_blocks(
+        self, m: NDArray[np.float64], blocks: NDArray[np.float64], z: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`update` of states whose covariance is zero outside the :data:`COV_BLOCKS` (as every
+        tracker's is without camera-motion compensation): ``m`` (T, 8) (the caller's copy, written into),
+        ``blocks`` (T, 16) the covariance entries at ``COV_BLOCKS``, ``z`` (T, 4) measurements. Returns
+        ``m`` and the updated block entries (T, 16); the entries outside the blocks stay zero.
+
+        The same floating-point operations as :meth:`_update_inplace`, so the same bits: there the scalar
+        update of entry ``i`` adds exact zeros (gain 0) to everything outside block ``i``, so the four
+        updates are independent and are done here at once, on (T, 4) arrays instead of (T, 8, 8) ones."""
+        var = self._variances(m, self._w_measure)
+        if self._xyah:
+            var[:, 2] = 1e-1**2
+        k = m.shape[0]
+        b = blocks.reshape(k, 4, 4)  # [:, 0] = P_ii, [:, 1] = P_i,i+4, [:, 2] = P_i+4,i, [:, 3] = P_i+4,i+4
+        col = b[:, 0::2]  # column i of P within its block: (P_ii, P_i+4,i)
+        gain = col / (b[:, 0] + var)[:, None]  # (T, 2, 4): gain of entry i and of its velocity
+        innovation = z - m[:, :4]
+        m += (gain * innovation[:, None, :]).reshape(k, 8)
+        # P -= gain col^T within each block: (g_i P_ii, g_i P_i+4,i, g_v P_ii, g_v P_i+4,i), in b's order.
+        new = b - (gain[:, :, None, :] * col[:, None, :, :]).reshape(k, 4, 4)
+        # Symmetrize as 0.5 (P + P^T): the diagonal entries are unchanged by it (0.5 (x + x) = x).
+        off = new[:, 1] + new[:, 2]
+        off *= 0.5
+        new[:, 1] = off
+        new[:, 2] = off
+        return m, new.reshape(k, 16)
+
+    def _update_inplace(
+        self, m: NDArray[np.float64], p: NDArray[np.float64], z: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`update` of measurements ``z`` (T, 4), writing into ``m`` (T, 8) and ``p`` (T, 8, 8),
+        which must be the caller's own copies (the trackers pass rows they gathered from their table).
+        Returns ``m`` and the symmetrized covariance (a new array)."""
         # The measurement noise is diagonal, so the update equals four scalar updates, one per measured
         # entry (exact, not an approximation). That needs no 4x4 inverse: numpy's batched inverse costs
         # about 1 µs per track, twice this whole update at 200 tracks.
         var = self._variances(m, self._w_measure)
         if self._xyah:
             var[:, 2] = 1e-1**2
-        m = m.copy()
-        p = p.copy()
         for i in range(4):
-            col = p[:, :, i].copy()  # P H_i^T (T, 8); by symmetry also H_i P
+            col = p[:, :, i]  # P H_i^T (T, 8); by symmetry also H_i P. A view: the outer product below
+            # is evaluated in full before p is written.
             gain = col / (col[:, i] + var[:, i])[:, None]
             m += gain * (z[:, i] - m[:, i])[:, None]
             p -= gain[:, :, None] * col[:, None, :]

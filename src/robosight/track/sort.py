@@ -11,7 +11,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.track.core import OutputBox, TrackerConfig, _BaseTracker, _FrameDetections
+from robosight.track.core import _EMPTY, OutputBox, TrackerConfig, _BaseTracker, _FrameDetections
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,7 @@ class SORT(_BaseTracker):
     """
 
     config: SORTConfig
+    _uses_streak = True
 
     def __init__(self, config: SORTConfig | None = None) -> None:
         super().__init__(config or SORTConfig())
@@ -45,15 +46,16 @@ class SORT(_BaseTracker):
     def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         cfg = self.config
         scores = dets.scores
-        cand = np.flatnonzero(scores >= cfg.min_confidence) if cfg.min_confidence > 0 else np.arange(len(scores))
+        cand = (scores >= cfg.min_confidence).nonzero()[0] if cfg.min_confidence > 0 else np.arange(len(scores))
+        if len(self._t) == 0:
+            return _EMPTY, _EMPTY, cand
         every = np.arange(len(self._t))
         d, trk, free, _ = self._match_iou(dets, cand, self._predicted_boxes(), every, cfg.iou_threshold)
         return d, trk, free
 
-    def _output_mask(self) -> NDArray[np.bool_]:
+    def _output_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
         # SORT's rule: after a missed frame a track needs min_hits consecutive matches again.
         t = self._t
-        matched = t.last_frame == self._frame
         if self._frame <= self.config.min_hits:
             return matched
         return matched & (t.streak >= self.config.min_hits)
