@@ -284,13 +284,7 @@ class _BaseTracker:
         unmatched track rows), all as rows of the full detection and track tables."""
         if det.size == 0 or trk.size == 0:
             return _EMPTY, _EMPTY, det, trk
-        sim = iou_matrix(dets.boxes[det], track_boxes[trk])
-        if fuse_score:
-            sim *= dets.scores[det, None]
-        if self.config.class_aware:
-            self._gate_class(sim, dets.classes[det], trk)
-        d, k, free_d, free_k = linear_assignment(sim, threshold)
-        return det[d], trk[k], det[free_d], trk[free_k]
+        return self._assign(dets, iou_matrix(dets.boxes[det], track_boxes[trk]), det, trk, threshold, fuse_score)
 
     def _match_sim(
         self,
@@ -306,7 +300,19 @@ class _BaseTracker:
         elementwise, so its rows ``det`` and columns ``trk`` are the stage's matrix, bit for bit."""
         if det.size == 0 or trk.size == 0:
             return _EMPTY, _EMPTY, det, trk
-        sim = iou[det[:, None], trk]
+        return self._assign(dets, iou[det[:, None], trk], det, trk, threshold, fuse_score)
+
+    def _assign(
+        self,
+        dets: _FrameDetections,
+        sim: NDArray[np.float32],
+        det: NDArray[np.intp],
+        trk: NDArray[np.intp],
+        threshold: float,
+        fuse_score: bool,
+    ) -> Match:
+        """The shared tail of both matching stages: ``sim`` (a fresh array, changed in place) weighed by
+        confidence if ``fuse_score``, class-gated, assigned at least ``threshold``; rows mapped back."""
         if fuse_score:
             sim *= dets.scores[det, None]
         if self.config.class_aware:
