@@ -22,6 +22,7 @@ import gc
 import platform
 import time
 import warnings
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,7 +63,7 @@ _BYTETRACK_PEERS = ("sv-bytetrack", "trackers-bytetrack")
 # --- adapters ---------------------------------------------------------------------------------------------
 
 
-class _Runner:
+class _Runner(ABC):
     """One tracker family behind one interface: ``prepare`` converts a scene's frames (outside the timed
     loop), ``make`` builds a fresh tracker, ``step`` is the timed call, ``ids`` reads (truth id, track id)
     pairs and ``to_detections`` our container back from an output."""
@@ -72,8 +73,9 @@ class _Runner:
     def prepare(self, frames: Sequence[Detections], with_truth: bool) -> list[Any]:
         return list(frames) if with_truth else [_strip(d) for d in frames]
 
+    @abstractmethod
     def make(self) -> Any:
-        raise NotImplementedError
+        """A fresh tracker."""
 
     def step(self, tracker: Any, frame: Any) -> Any:
         return tracker.update(frame)

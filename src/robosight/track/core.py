@@ -8,6 +8,7 @@ never reused.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, NamedTuple
 
@@ -160,7 +161,7 @@ def _filled(k: int, value: int) -> NDArray[np.int64]:
     return a
 
 
-class _BaseTracker:
+class _BaseTracker(ABC):
     """Shared machinery; see :class:`robosight.track.SORT` for the public contract."""
 
     _table_type: type[_Table] = _Table
@@ -234,9 +235,9 @@ class _BaseTracker:
             self._birth(new_rows, dets)
         return self._output(detections, self._finish_frame())
 
+    @abstractmethod
     def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         """(matched detection rows, their track rows, detection rows that start tracks)."""
-        raise NotImplementedError
 
     def _compensate(
         self,
