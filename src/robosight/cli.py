@@ -408,6 +408,10 @@ def train_prepare(
     if not images.is_dir():
         raise InputError(f"--images must be a folder of images, got {images}")
     labels = out / "all_labels"
+    if labels.exists():
+        import shutil
+
+        shutil.rmtree(labels)  # labels of a previous run must not outlive their annotations
     if voc is not None:
         report = voc_to_yolo(voc, labels, class_names=_split_classes(classes))
     else:
@@ -437,6 +441,13 @@ def train_run(
     """Train an Ultralytics YOLO detector fully offline; prints the path of best.pt (and best.onnx)."""
     from robosight.detect.training import train_yolo
 
+    if export_onnx:
+        try:
+            import onnx  # noqa: F401  (checked before training: the export needs it)
+        except ImportError:
+            from robosight.errors import MissingDependencyError
+
+            raise MissingDependencyError("onnx", "ultralytics", "exporting the trained model (--onnx)") from None
     best = train_yolo(data, model, epochs=epochs, imgsz=imgsz, batch=batch, device=device, project=project,
                       name=name, font_path=font)
     typer.echo(f"best weights: {best}")
@@ -464,6 +475,9 @@ def bench_detect(
 
     if runs < 1 or warmup < 0 or threads < 1:
         raise InputError("--runs and --threads must be >= 1 and --warmup >= 0")
+    if not image:
+        shared = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real" / "images"
+        image = sorted(shared.glob("*.jpg")) if shared.is_dir() else None
     text = format_detect_report(run_detect_bench(model, image, runs=runs, warmup=warmup, threads=threads,
                                                  conf=conf, iou=iou, compare=compare))
     typer.echo(text)

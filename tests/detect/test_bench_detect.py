@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robosight.bench.detect import default_images, format_detect_report, match_detections, run_detect_bench
+from robosight.bench.detect import format_detect_report, match_detections, run_detect_bench
 from robosight.detect import Detections
 
 
@@ -14,9 +14,9 @@ def test_bench_runs_on_a_tiny_model_and_reports(constant_model):
     head[0, 4, 7] = 0.9
     model = constant_model({"output0": head})  # no metadata: not an Ultralytics export, so no comparison
     res = run_detect_bench(model, runs=3, warmup=1)
-    assert len(res.ours.total_ms) == 3 * max(len(default_images()), 1)  # runs x images
+    assert len(res.ours.total_ms) == 3  # runs x one synthetic image
     text = format_detect_report(res)
-    assert "| robosight |" in text and "not an Ultralytics export" in text
+    assert "| robosight |" in text and "not an Ultralytics export" in text and "| onnxruntime |" in text
     assert res.ours.median("total_ms") > 0
 
 

@@ -289,3 +289,12 @@ def test_grey_image_is_a_clear_error(shape) -> None:
 def test_wrong_dtype_or_shape_is_an_input_error(image) -> None:
     with pytest.raises(InputError):
         ColorBlobDetector()(image)
+
+
+def test_make_detector_parses_colour_names_and_hsv_ranges():
+    from robosight.detect.factory import make_detector
+
+    assert make_detector("color:red,green").class_names == ("red", "green")
+    assert len(make_detector("color:35,100,70:85,255,255").class_names) == 1
+    names = make_detector("color:red;mine=35,100,70:85,255,255").class_names
+    assert names[0] == "red" and names[1] == "mine" and len(names) == 2

@@ -189,3 +189,11 @@ def test_letterbox_box_round_trip(h, w, placement):
     inp = boxes * [box.scale_x, box.scale_y, box.scale_x, box.scale_y] + [box.pad_x, box.pad_y] * 2
     back = box.boxes_to_image(inp)
     np.testing.assert_allclose(back, np.clip(boxes, 0, [w, h, w, h]), rtol=1e-5, atol=1e-3)
+
+
+def test_class_ids_out_of_range_are_refused():
+    d = sample()
+    with pytest.raises(InputError, match="class id 99 is out of range .*0..2"):
+        d.filter(classes=[99])
+    with pytest.raises(InputError, match="class id -1"):
+        d.filter(classes=["-1"])

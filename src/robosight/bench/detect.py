@@ -83,6 +83,7 @@ class DetectBenchResult:
     agreement: list[Agreement]
     notes: list[str]
     reference_default: Timing | None = None
+    environment: dict[str, str] = field(default_factory=dict)
 
 
 def match_detections(ours: Detections, ref: Detections, image: str = "") -> Agreement:
@@ -125,14 +126,17 @@ class _UltralyticsReference:
         os.environ.setdefault("YOLO_VERBOSE", "False")
         import onnxruntime as ort
         import torch
-        from ultralytics import YOLO
 
-        torch.set_num_threads(threads)
+        cv_threads = cv2.getNumThreads()
+        from ultralytics import YOLO  # sets OpenCV's threads to 0 for the process: restored below
+
         self.model = YOLO(str(model_path))
         self.kwargs = {"conf": conf, "iou": iou, "imgsz": list(imgsz), "verbose": False, "max_det": 300,
                        "retina_masks": True}
         blank = np.zeros((imgsz[0], imgsz[1], 3), np.uint8)
         self.model.predict(blank, **self.kwargs)  # builds the predictor and its onnxruntime session
+        cv2.setNumThreads(cv_threads)
+        torch.set_num_threads(threads)  # after the predictor's set-up, which resets torch's threads
         if not matched:
             return  # as shipped: Ultralytics' own session (onnxruntime's default thread count)
         options = ort.SessionOptions()
@@ -167,12 +171,6 @@ def _ultralytics_available() -> bool:
     return True
 
 
-def default_images() -> list[Path]:
-    """The real photos in ``../shared/data/real/images`` when present (relative to the repository)."""
-    shared = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "real" / "images"
-    return sorted(shared.glob("*.jpg")) if shared.is_dir() else []
-
-
 def run_detect_bench(
     model: str | Path,
     images: list[Path] | None = None,
@@ -188,7 +186,7 @@ def run_detect_bench(
     """Time ``OnnxDetector(model)`` (and Ultralytics predict on the same file, when installed and the
     model is an Ultralytics export) over ``images``, ``runs`` times each after ``warmup`` calls."""
     path = Path(model)
-    files = list(images) if images else default_images()
+    files = list(images) if images else []
     notes: list[str] = []
     if files:
         loaded = [(p.name, cv2.imread(str(p))) for p in files]
@@ -199,7 +197,7 @@ def run_detect_bench(
     else:
         rng = np.random.default_rng(0)
         frames = [("synthetic 640x480", rng.integers(0, 255, (480, 640, 3), dtype=np.uint8))]
-        notes.append("no images given and ../shared absent: timed on a synthetic 640x480 noise image")
+        notes.append("no images given: timed on a synthetic 640x480 noise image")
     ours = OnnxDetector(path, imgsz=imgsz, conf=conf, iou=iou, threads=threads)
     reference = shipped = None
     if compare:
@@ -236,7 +234,7 @@ def run_detect_bench(
             for k in range(warmup + runs):
                 _time_reference(shipped, img, t_shipped, record=k >= warmup)
     return DetectBenchResult(str(path), ours.input_hw, ours.layout, threads, runs, t_ours, t_ref, agreement, notes,
-                             t_shipped)
+                             t_shipped, _environment())
 
 
 def format_detect_report(res: DetectBenchResult) -> str:
@@ -278,7 +276,31 @@ def format_detect_report(res: DetectBenchResult) -> str:
             )
     for note in res.notes:
         lines.append(f"\nNote: {note}")
+    lines += ["", "| environment | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in res.environment.items()]
     return "\n".join(lines) + "\n"
+
+
+def _environment() -> dict[str, str]:
+    import platform
+
+    import onnxruntime
+
+    env = {
+        "numpy": np.__version__,
+        "opencv": cv2.__version__,
+        "onnxruntime": onnxruntime.__version__,
+        "python": platform.python_version(),
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
+    }
+    try:
+        import ultralytics
+
+        env["ultralytics"] = ultralytics.__version__
+    except ImportError:
+        pass
+    if hasattr(os, "getloadavg"):
+        env["load average (1 min) at the end"] = f"{os.getloadavg()[0]:.2f}"
+    return env
 
 
 def summary(res: DetectBenchResult) -> dict[str, Any]:

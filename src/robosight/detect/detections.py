@@ -222,11 +222,11 @@ class Detections:
         lookup = {name: i for i, name in enumerate(self.class_names)}
         for c in classes:
             if isinstance(c, (int, np.integer)) and not isinstance(c, bool):
-                ids.append(int(c))
+                ids.append(self._known_id(int(c)))
                 continue
             text = str(c).strip()
             if text.lstrip("-").isdigit():
-                ids.append(int(text))
+                ids.append(self._known_id(int(text)))
             elif text in lookup:
                 ids.append(lookup[text])
             else:
@@ -236,6 +236,12 @@ class Detections:
                     + (f"; this model's classes are: {known}" if known else "; the model has no class names")
                 )
         return np.asarray(ids, dtype=np.int32)
+
+    def _known_id(self, class_id: int) -> int:
+        if class_id < 0 or (self.class_names and class_id >= len(self.class_names)):
+            top = f"0..{len(self.class_names) - 1}" if self.class_names else ">= 0"
+            raise InputError(f"class id {class_id} is out of range (this model's ids are {top})")
+        return class_id
 
     def filter(
         self,

@@ -13,7 +13,10 @@ from robosight.detect.base import Detector
 from robosight.detect.detections import Detections
 from robosight.errors import InputError
 
-MODEL_HELP = "an .onnx file (YOLO/YOLOX), an ultralytics .pt file, 'hog' (people), or 'color:red,green,...'"
+MODEL_HELP = (
+    "an .onnx file (YOLO/YOLOX), an ultralytics .pt file, 'hog' (people), or 'color:red,green,...' "
+    "(HSV ranges as 'color:h,s,v:h,s,v' or 'color:red;mine=h,s,v:h,s,v')"
+)
 
 
 class _Filtered:
@@ -50,7 +53,11 @@ def make_detector(
     if low.startswith("color:") or low.startswith("colour:"):
         from robosight.detect.color import ColorBlobDetector
 
-        colors = tuple(c.strip() for c in text.split(":", 1)[1].split(";" if "=" in text else ",") if c.strip())
+        spec = text.split(":", 1)[1]
+        # Names are comma-separated ("color:red,green"); a spec holding an HSV range ("h,s,v:h,s,v",
+        # optionally "name=h,s,v:h,s,v") has commas of its own, so such lists are ';'-separated.
+        sep = ";" if ":" in spec or ";" in spec else ","
+        colors = tuple(c.strip() for c in spec.split(sep) if c.strip())
         if not colors:
             raise InputError("--model color: needs at least one colour, e.g. color:red,green")
         return _Filtered(ColorBlobDetector(colors=colors), conf, classes)

@@ -2,7 +2,7 @@
 
 A model-free baseline: no weights to download, runs on a CPU, finds upright, mostly whole people of at
 least ~128 px tall (at the working resolution). It does not find seated, occluded or close-up, cropped
-people; use a learned detector (``detect.yolo``) for those.
+people; use a learned detector (:class:`robosight.detect.onnx.OnnxDetector`) for those.
 """
 
 from __future__ import annotations

@@ -121,7 +121,8 @@ class OnnxDetector:
             raise FileFormatError(path, None, f"not a loadable ONNX model: {str(exc).splitlines()[0]}") from None
         self.model_path = path
         inputs = self._session.get_inputs()
-        if len(inputs) != 1 or len(inputs[0].shape) != 4:
+        channels = inputs[0].shape[1] if len(inputs) == 1 and len(inputs[0].shape) == 4 else None
+        if channels is None or (isinstance(channels, int) and channels != 3):
             raise FileFormatError(path, "inputs", "expected one image input of shape (1, 3, H, W)")
         self._input_name = inputs[0].name
         meta = dict(self._session.get_modelmeta().custom_metadata_map)

@@ -1,5 +1,5 @@
 """Depth images from files: 16-bit PNG/TIFF in millimetres (RealSense, Azure Kinect, TUM RGB-D use a
-scale), float TIFF/EXR or ``.npy`` in metres. Returned as (H, W) float32 metres, 0 = no reading."""
+scale), float TIFF or ``.npy`` in metres. Returned as (H, W) float32 metres, 0 = no reading."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from robosight.errors import FileFormatError, InputError
 from robosight.frames import Frame
 
-DEPTH_SUFFIXES = (".png", ".tif", ".tiff", ".npy", ".exr", ".pgm")
+DEPTH_SUFFIXES = (".png", ".tif", ".tiff", ".npy", ".pgm")  # OpenCV wheels read no EXR by default
 
 
 def read_depth(path: str | Path, depth_scale: float | None = None) -> NDArray[np.float32]:
@@ -27,11 +27,13 @@ def read_depth(path: str | Path, depth_scale: float | None = None) -> NDArray[np
         except (OSError, ValueError) as exc:
             raise FileFormatError(p, None, f"not a NumPy array file: {exc}") from None
     else:
-        raw = cv2.imread(str(p), cv2.IMREAD_ANYDEPTH | cv2.IMREAD_GRAYSCALE)
+        raw = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)  # not GRAYSCALE: a colour image must be refused
         if raw is None:
             raise FileFormatError(p, None, "cannot be read as a depth image (16-bit PNG/TIFF, float TIFF, .npy)")
     if raw.ndim != 2:
         raise FileFormatError(p, None, f"a depth image must have one channel, got shape {raw.shape}")
+    if raw.dtype == bool or not (np.issubdtype(raw.dtype, np.integer) or np.issubdtype(raw.dtype, np.floating)):
+        raise FileFormatError(p, None, f"depth must be integers or floats, got {raw.dtype}")
     if np.issubdtype(raw.dtype, np.integer):
         if raw.dtype == np.uint8:
             raise FileFormatError(p, None, "8-bit image: depth needs 16-bit integers or floats")
@@ -40,7 +42,7 @@ def read_depth(path: str | Path, depth_scale: float | None = None) -> NDArray[np
     depth = raw.astype(np.float32)
     if depth_scale is not None:
         depth = depth * np.float32(depth_scale)
-    depth[~np.isfinite(depth)] = 0.0
+    depth[~(np.isfinite(depth) & (depth > 0))] = 0.0  # NaN, inf and negative values are "no reading"
     return depth
 
 
