@@ -246,3 +246,17 @@ def test_unvalidated_output_is_what_the_validating_constructor_would_build(name,
             np.testing.assert_array_equal(a, b)
         assert set(out.data) == {"truth", "input_index"} and isinstance(out.class_names, tuple)
         assert len(out.data["input_index"]) == len(out)
+
+
+def test_config_errors_name_the_field():
+    import pytest
+
+    from robosight.errors import ParameterError
+    from robosight.track import OCSORT, BoTSORTConfig, ByteTrackConfig, OCSORTConfig
+
+    with pytest.raises(ParameterError, match="cmc"):
+        BoTSORTConfig(cmc="bogus")
+    with pytest.raises(ParameterError, match="high_threshold"):
+        ByteTrackConfig(high_threshold="x")  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="cmc.*OC-SORT"):
+        OCSORT(OCSORTConfig(cmc="sparse_flow"))

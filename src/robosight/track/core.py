@@ -81,8 +81,10 @@ class TrackerConfig:
             raise ParameterError("parametrization", f"must be 'xyah' or 'xywh', got {self.parametrization!r}")
         for name in self._UNIT_FIELDS:
             value = getattr(self, name)
-            if not 0.0 <= float(value) <= 1.0:
-                raise ParameterError(name, f"must be in [0, 1], got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) <= 1.0:
+                raise ParameterError(name, f"must be a number in [0, 1], got {value!r}")
+        if self.cmc is not None and self.cmc not in ("sparse_flow", "orb"):
+            raise ParameterError("cmc", f"must be None, 'sparse_flow' or 'orb', got {self.cmc!r}")
 
 
 @dataclass(frozen=True)

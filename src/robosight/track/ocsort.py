@@ -81,6 +81,9 @@ class OCSORT(_BaseTracker):
 
     def __init__(self, config: OCSORTConfig | None = None) -> None:
         cfg = config or OCSORTConfig()
+        if cfg.cmc is not None:
+            # Its observation history (last boxes, re-update snapshots) would stay in old-frame pixels.
+            raise ParameterError("cmc", "OC-SORT does not support camera-motion compensation; use BoTSORT")
         d = cfg.delta_t
 
         class Table(_OCTable):
