@@ -273,3 +273,25 @@ def test_body_mount_markers_are_used_by_the_fit(camera):
     assert {40, 41} & set(obs)
     fit = ArmFitter(arm, camera).fit(noisy(obs, np.random.default_rng(11)))
     assert fit.observable[3] and np.degrees(np.abs(fit.q - q)).max() < 1.0
+
+
+def test_a_singular_arm_pose_holds_and_flags_a_joint():
+    """UR5e with q5 = 0 lines up the wrist axes with the three parallel shoulder/elbow/wrist axes: from the
+    base and the last link's markers only the combination is seen. The fit must say so (hold and flag a
+    joint) instead of reporting every joint observable; away from the singularity all six are observable."""
+    from robosight.robot import ArmFitter, project_arm_markers, ur5e
+    from robosight.synth.arm import look_at_T_cam_base
+    from robosight.synth.scenes import demo_camera
+
+    arm, cam = ur5e(), demo_camera()
+    T = look_at_T_cam_base((0, 0, 0.4), 2.0, -60, 30)
+    keep = set(arm.markers_on("base")) | set(arm.markers_on("wrist_3"))
+    rng = np.random.default_rng(0)
+    for q5, expect_all in ((0.0, False), (0.8, True)):
+        q = np.array([0.3, -1.2, 1.0, -0.5, q5, 0.4])
+        obs = {k: v + rng.normal(0, 0.3, (4, 2)) for k, v in project_arm_markers(arm, cam, q, T).items()
+               if k in keep}
+        fit = ArmFitter(arm, cam).fit(obs, q0=q + 0.05, T_cam_base0=T)
+        assert bool(fit.observable.all()) == expect_all, (q5, fit.observable)
+        if not expect_all:
+            assert np.isnan(fit.q_std[~fit.observable]).all()

@@ -42,6 +42,10 @@ MIN_JACOBIAN_PX = 1e-3
 
 #: A corner residual above this many ``f_scale_px`` switches the fit to the robust loss.
 OUTLIER_FACTOR = 4.0
+# A joint whose 1-sigma uncertainty at the solution exceeds this is unobservable in practice (two joint
+# axes lined up at a singularity, a joint only the camera pose could explain): the most uncertain one is
+# held at its start value and flagged, and the rest solved again.
+MAX_JOINT_STD_RAD = 0.1
 
 
 class ArmNotVisibleError(InputError):
@@ -418,7 +422,8 @@ class ArmFitter:
         return starts
 
     def _solve(self, q_start: NDArray[np.float64], T_start: Transform, ids: NDArray[np.int64],
-               rows: NDArray[np.intp], uv_obs: NDArray[np.float64]) -> ArmFit:
+               rows: NDArray[np.intp], uv_obs: NDArray[np.float64],
+               hold: NDArray[np.bool_] | None = None) -> ArmFit:
         arm, cam = self.arm, self.camera
         n = arm.n_joints
         chain = arm.chain
@@ -432,6 +437,8 @@ class ArmFitter:
         after = np.array([np.any(link_idx >= j) for j in joints])
         before = np.array([fix_pose or np.any(link_idx < j) for j in joints])
         observable = after & before
+        if hold is not None:
+            observable &= ~hold
         q_hold = chain.clip(np.asarray(q_start, dtype=np.float64))
         rvec0, t0 = T_start.as_rvec_tvec()
         target = uv_obs.reshape(-1)
@@ -522,11 +529,13 @@ class ArmFitter:
         sigma2 = max(ss / max(m - p, 1), COVARIANCE_SIGMA_FLOOR_PX ** 2)
         q_cov = np.full((n, n), np.nan)
         if k:
-            try:
-                cov = sigma2 * np.linalg.inv(J.T @ J)
-                q_cov[np.ix_(free, free)] = cov[:k, :k]
-            except np.linalg.LinAlgError:
-                observable[:] = False
+            cov = sigma2 * np.linalg.pinv(J.T @ J)
+            std = np.sqrt(np.abs(np.diag(cov)[:k]))
+            if std.max() > MAX_JOINT_STD_RAD:  # each pass holds one more joint, so this ends
+                held = ~observable
+                held[free[int(np.argmax(std))]] = True
+                return self._solve(q_start, T_start, ids, rows, uv_obs, hold=held)
+            q_cov[np.ix_(free, free)] = cov[:k, :k]
         q_std = np.sqrt(np.where(np.isnan(np.diag(q_cov)), np.nan, np.abs(np.diag(q_cov))))
         T_base_link = arm.fk(q)
         T_cam_base = Transform.from_rvec_tvec(rvec, tvec, "cam", BASE_LINK)
