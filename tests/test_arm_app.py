@@ -93,7 +93,10 @@ def test_rrd_recording_holds_every_frames_transforms(tmp_path):
         def close(self):
             pass
 
-    summary, _ = run_arm_demo(None, duration_s=1.0, fps=10.0, rrd_path=rrd, occlusions=[], extra_sinks=[Truth()])
+    from robosight.viz.viewer import ArmViewer
+
+    summary, _ = run_arm_demo(None, duration_s=1.0, fps=10.0, occlusions=[], extra_sinks=[Truth()],
+                              viewer_factory=lambda names, K: ArmViewer(names, recording_path=rrd, camera_matrix=K))
     assert rrd.is_file() and summary.frames == 10
     rec = read_recording(rrd)
     paths = ["world/" + "/".join(arm.link_names[: i + 1]) for i in range(len(arm.link_names))]

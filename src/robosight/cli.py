@@ -706,6 +706,7 @@ def arm_track(
         src, cam, is_video = _open_input(Path(source), camera)
         stem = Path(source).stem
     sinks: list = []
+    viewers: list = []
     try:
         stage = ArmTrackStage(arm, cam, method=method, video=is_video)
         header = {"format": "robosight.arm_track", "arm": arm.name, "arm_file": str(arm_file),
@@ -718,8 +719,9 @@ def arm_track(
             from robosight.viz.viewer import ArmViewer
 
             v = ArmViewer(arm.link_names, recording_path=rrd, serve_web=viewer, web_port=0 if viewer else 9090,
-                          grpc_port=0 if viewer else None, camera_matrix=cam.K)
+                          grpc_port=0 if viewer else None, camera_matrix=cam.K, keep_serving=viewer)
             sinks.append(ArmViewerSink(v, image_every=1 if viewer else 10))
+            viewers.append(v)
             if v.web_url:
                 typer.echo(f"viewer: {v.web_url}")
         if tcp is not None:
@@ -742,7 +744,10 @@ def arm_track(
     typer.echo(f"wrote {out / 'arm.jsonl'} and annotated {'video' if is_video else 'images'} in {out}"
                + (f"; recording {rrd}" if rrd is not None else ""))
     if stats.interrupted:
+        for v in viewers:
+            v.shutdown()
         raise typer.Exit(EXIT_INTERRUPTED)
+    _serve_until_interrupted(viewers)
 
 
 @arm_app.command("demo")
@@ -770,10 +775,22 @@ def arm_demo(
         raise InputError(f"--method must be one of {', '.join(METHODS)}, got '{method}'")
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
+    made: list = []
+
+    def make_viewer(link_names, K):
+        from robosight.viz.viewer import ArmViewer
+
+        v = ArmViewer(link_names, recording_path=rrd, serve_web=viewer, web_port=0 if viewer else 9090,
+                      grpc_port=0 if viewer else None, camera_matrix=K, keep_serving=viewer)
+        if v.web_url:
+            typer.echo(f"viewer: {v.web_url}")
+        made.append(v)
+        return v
+
     summary, folder = run_arm_demo(
-        out, duration_s=duration, fps=fps, seed=seed, viewer=viewer, rrd_path=rrd, method=method,
-        annotate=annotate_arm, write_video=video, progress=progress,
-        on_viewer=lambda v: typer.echo(f"viewer: {v.web_url}") if v.web_url else None,
+        out, duration_s=duration, fps=fps, seed=seed, method=method, annotate=annotate_arm, write_video=video,
+        progress=progress, viewer_factory=make_viewer if (viewer or rrd is not None) else None,
+        image_every=1 if viewer else 10,
     )
     _print_arm_table(f"Joint angles vs ground truth (method {method}; degrees)", summary.rows)
     if summary.relative_rows is not None:
@@ -790,7 +807,10 @@ def arm_demo(
     assert folder is not None
     typer.echo(f"wrote {', '.join(str(folder / o) for o in outputs)}" + (f"; recording {rrd}" if rrd else ""))
     if summary.interrupted:
+        for v in made:
+            v.shutdown()
         raise typer.Exit(EXIT_INTERRUPTED)
+    _serve_until_interrupted(made if viewer else [])
 
 
 @bench_app.command("arm")
@@ -811,6 +831,22 @@ def bench_arm(
     typer.echo(text)
     if out is not None:
         out.write_text(text, encoding="utf-8")
+
+
+def _serve_until_interrupted(viewers: list) -> None:
+    """Keep a live viewer's web server up after the run (its data is complete) until Ctrl-C."""
+    import time
+
+    for v in viewers:
+        if getattr(v, "web_url", None):
+            typer.echo(f"the viewer keeps serving {v.web_url}; press Ctrl-C to stop it")
+            try:
+                while True:
+                    time.sleep(0.5)
+            except KeyboardInterrupt:
+                pass
+            finally:
+                v.shutdown()
 
 
 @app.command()

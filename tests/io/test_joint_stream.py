@@ -244,3 +244,19 @@ def test_receiver_without_reconnect_stops_after_the_server_goes() -> None:
         srv.close()
         rx._thread.join(WAIT_S)
         assert not rx._thread.is_alive() and rx.connections == 1
+
+
+def test_a_failing_callback_is_counted_and_the_receiver_keeps_reading(server: JointStreamServer) -> None:
+    def boom(state: object) -> None:
+        raise ValueError("user code failed")
+
+    with JointStreamReceiver("127.0.0.1", server.port, on_message=boom) as rx:
+        assert rx.wait_connected(WAIT_S)
+        deadline = time.monotonic() + WAIT_S
+        while server.clients < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        for i in range(5):
+            server.send(_msg(i))
+        assert rx.wait_for(5, WAIT_S)
+        assert rx.callback_errors == 5 and "user code failed" in rx.last_callback_error
+        assert rx.latest is not None and rx.latest.index == 4

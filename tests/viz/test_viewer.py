@@ -209,3 +209,11 @@ def test_viewer_module_imports_without_rerun(monkeypatch: pytest.MonkeyPatch) ->
 
     importlib.reload(viewer)  # no import-time dependency on rerun
     assert viewer.relative_transforms(np.tile(np.eye(4), (2, 1, 1))).shape == (2, 4, 4)
+
+
+@needs_rerun
+def test_a_folder_as_recording_path_is_a_clear_error(tmp_path: Path) -> None:
+    from robosight.viz.viewer import ArmViewer
+
+    with pytest.raises(InputError, match="must name a file"):
+        ArmViewer(["base", "l1"], recording_path=tmp_path)

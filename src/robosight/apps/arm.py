@@ -114,6 +114,9 @@ class ArmTrackStage:
             raise InputError("ArmTrackStage needs an ArmDescription (see robosight.robot.load_arm)")
         if method not in METHODS:
             raise InputError(f"method must be one of {', '.join(METHODS)}, got '{method}'")
+        if arm.chain.prismatic.any():
+            # Records, plots, the viewer and the TCP stream give joint angles in degrees.
+            raise InputError(f"arm '{arm.chain.name}' has prismatic joints; arm tracking handles revolute joints only")
         self.arm = arm
         self.camera = camera
         self.method = method
@@ -533,8 +536,8 @@ def run_arm_demo(
     duration_s: float = 10.0,
     fps: float = 30.0,
     seed: int = 0,
-    viewer: bool = False,
-    rrd_path: str | Path | None = None,
+    viewer_factory: Callable[[tuple[str, ...], NDArray[np.float64]], Any] | None = None,
+    image_every: int = 10,
     method: str = "fit",
     occlusions: Sequence[tuple[str, float, float]] | None = None,
     annotate: Callable[[Frame, Result], NDArray[np.uint8]] | None = None,
@@ -542,16 +545,15 @@ def run_arm_demo(
     progress: bool = False,
     camera_distance_m: float = 1.0,
     extra_sinks: Sequence[Any] = (),
-    on_viewer: Callable[[Any], None] | None = None,
 ) -> tuple[ArmSummary, Path | None]:
     """Render the synthetic arm sequence (:class:`~robosight.synth.arm.ArmScene`, desktop 4-DoF arm, camera
     ``camera_distance_m`` away), track it with :class:`ArmTrackStage` and score it against the truth.
 
     ``occlusions``: default hides the forearm's markers for 1 s from t = 40 % of the duration (pass ``[]``
     for none). Writes ``arm.jsonl``, ``summary.md`` and (``write_video``) ``arm.mp4`` in ``out_dir``
-    (``None``: write nothing). ``viewer``: serve rerun's web viewer (``on_viewer(viewer)`` gets it, to print
-    its URL); ``rrd_path``: record to that ``.rrd`` file (camera image on every 10th frame unless the live
-    viewer runs). Returns the summary and the output folder.
+    (``None``: write nothing). ``viewer_factory(link_names, K)``: makes a 3-D viewer (e.g.
+    :class:`robosight.viz.viewer.ArmViewer`; apps do not import viz) logged through :class:`ArmViewerSink`
+    with the camera image on every ``image_every``-th frame. Returns the summary and the output folder.
     """
     from robosight.io import JsonlSink, SyntheticSource, VideoSink
     from robosight.synth.arm import demo_arm_scene
@@ -572,14 +574,15 @@ def run_arm_demo(
             "camera": {"K": cam.K.tolist(), "dist": cam.dist.tolist(), "size": list(cam.size)}}))
         if write_video:
             sinks.append(VideoSink(out / "arm.mp4", fps, annotate))
-    if viewer or rrd_path is not None:
-        from robosight.viz.viewer import ArmViewer
-
-        v = ArmViewer(arm.link_names, recording_path=rrd_path, serve_web=viewer, web_port=0 if viewer else 9090,
-                      grpc_port=0 if viewer else None, camera_matrix=scene.camera.K)
-        if on_viewer is not None:
-            on_viewer(v)
-        sinks.append(ArmViewerSink(v, image_every=1 if viewer else 10))
+    if viewer_factory is not None:
+        try:
+            v = viewer_factory(tuple(arm.link_names), scene.camera.K)
+        except BaseException:
+            for sink in sinks:  # the JSONL and video files opened above
+                if hasattr(sink, "close"):
+                    sink.close()
+            raise
+        sinks.append(ArmViewerSink(v, image_every=image_every))
     stats = run_pipeline(source, [stage], sinks, progress=progress, description="arm demo")
     summary = summarize_arm(scorer, stats, stage, source.render_time_s)
     if out is not None:

@@ -424,6 +424,8 @@ class JointStreamReceiver:
         self.latest: JointState | None = None
         self.received = 0
         self.rejected = 0
+        self.callback_errors = 0
+        self.last_callback_error = ""
         self.rejections: collections.Counter[str] = collections.Counter()
         self.last_rejection: str | None = None
         self.connections = 0  # successful connects so far
@@ -471,7 +473,11 @@ class JointStreamReceiver:
             self.received += 1
             self._cond.notify_all()
         if self.on_message is not None:
-            self.on_message(state)
+            try:
+                self.on_message(state)
+            except Exception as exc:  # a user's callback must not end the receiver: count it, keep reading
+                self.callback_errors += 1
+                self.last_callback_error = f"{type(exc).__name__}: {exc}"
 
     def _run(self) -> None:
         delay = self.backoff_s

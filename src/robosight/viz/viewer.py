@@ -170,7 +170,9 @@ class ArmViewer:
         box_half_size_m: float = 0.015,
         server_memory_limit: str = "512MiB",
         startup_timeout_s: float = 15.0,
+        keep_serving: bool = False,
     ) -> None:
+        self.keep_serving = bool(keep_serving)
         names = [str(n) for n in link_names]
         if len(names) < 1 or any(not n for n in names) or len(set(names)) != len(names):
             raise InputError(f"link_names must be unique non-empty names, base first, got {names!r}")
@@ -228,6 +230,7 @@ class ArmViewer:
                         server_memory_limit,
                     ],
                     stdin=subprocess.DEVNULL,
+                    start_new_session=True,  # Ctrl-C reaches us, and we stop it after a last flush
                     stdout=subprocess.DEVNULL,
                     stderr=subprocess.DEVNULL,
                 )
@@ -242,8 +245,13 @@ class ArmViewer:
                 self.grpc_url = f"rerun+http://{bind}:{grpc}/proxy"
                 sinks.append(sink)
             if self.recording_path is not None:
-                self.recording_path.parent.mkdir(parents=True, exist_ok=True)
-                sinks.append(rr.FileSink(str(self.recording_path)))
+                if self.recording_path.is_dir():
+                    raise InputError(f"--rrd must name a file, not a folder: {self.recording_path}")
+                try:
+                    self.recording_path.parent.mkdir(parents=True, exist_ok=True)
+                    sinks.append(rr.FileSink(str(self.recording_path)))
+                except (OSError, RuntimeError) as exc:
+                    raise InputError(f"cannot record to {self.recording_path}: {exc}") from None
             self._rec.set_sinks(*sinks, default_blueprint=self._blueprint())
             self._log_static(axis_length_m, box_half_size_m)
         except BaseException:
@@ -398,17 +406,28 @@ class ArmViewer:
             self._rec.flush(timeout_sec=timeout_s)
 
     def close(self) -> None:
-        """Flush the recording, close the file and stop the servers. Safe to call twice."""
+        """Flush the recording, close the file and stop the servers. Safe to call twice. With
+        ``keep_serving`` the web viewer stays up (its data is all there) until :meth:`shutdown`."""
         if self._closed:
             return
         self._closed = True
         try:
             self._rec.flush(timeout_sec=5.0)
         finally:
+            if self.keep_serving and self._proc is not None:
+                return
             try:
                 self._rec.disconnect()
             finally:
                 self._stop_process()
+
+    def shutdown(self) -> None:
+        """Stop the servers even with ``keep_serving`` (after :meth:`close`)."""
+        self.close()
+        try:
+            self._rec.disconnect()
+        finally:
+            self._stop_process()
 
     def _stop_process(self) -> None:
         proc, self._proc = self._proc, None
