@@ -72,6 +72,15 @@ def _raw_server() -> tuple[socket.socket, int]:
     return srv, srv.getsockname()[1]
 
 
+def _wait_until_served(rx: JointStreamReceiver, server: JointStreamServer) -> None:
+    """The receiver is connected and the server has registered it (bounded by WAIT_S)."""
+    assert rx.wait_connected(WAIT_S)
+    deadline = time.monotonic() + WAIT_S
+    while server.clients < 1 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert server.clients >= 1
+
+
 def test_server_binds_to_loopback_by_default(server: JointStreamServer) -> None:
     assert server.host == "127.0.0.1"
     assert server._sock.getsockname()[0] == "127.0.0.1"
@@ -81,10 +90,7 @@ def test_server_binds_to_loopback_by_default(server: JointStreamServer) -> None:
 def test_normal_stream_delivers_every_message_in_order(server: JointStreamServer) -> None:
     got: list[int] = []
     with JointStreamReceiver("127.0.0.1", server.port, on_message=lambda s: got.append(s.index)) as rx:
-        assert rx.wait_connected(WAIT_S)
-        deadline = time.monotonic() + WAIT_S
-        while server.clients < 1 and time.monotonic() < deadline:
-            time.sleep(0.01)
+        _wait_until_served(rx, server)
         for i in range(50):
             server.send(_msg(i))
         assert rx.wait_for(50, WAIT_S)
@@ -251,10 +257,7 @@ def test_a_failing_callback_is_counted_and_the_receiver_keeps_reading(server: Jo
         raise ValueError("user code failed")
 
     with JointStreamReceiver("127.0.0.1", server.port, on_message=boom) as rx:
-        assert rx.wait_connected(WAIT_S)
-        deadline = time.monotonic() + WAIT_S
-        while server.clients < 1 and time.monotonic() < deadline:
-            time.sleep(0.01)
+        _wait_until_served(rx, server)
         for i in range(5):
             server.send(_msg(i))
         assert rx.wait_for(5, WAIT_S)

@@ -14,19 +14,17 @@ are radians inside, degrees only in records and reports (named ``*_deg``).
 from __future__ import annotations
 
 import math
-import platform
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight import __version__
 from robosight.camera import CameraModel
+from robosight.environment import environment
 from robosight.errors import FrameError, InputError
 from robosight.frames import Frame, Result
 from robosight.geometry import Transform
@@ -450,15 +448,6 @@ def _joint_rows(scorer: ArmScorer, relative: bool) -> list[JointRow]:
         rows.append(JointRow(f"q{j + 1} ({scorer.arm.link_names[j + 1]})", int(scored[:, j].sum()), int(fin.size),
                              _q(fin, 50), _q(fin, 95), float(fin.max()) if fin.size else float("nan")))
     return rows
-
-
-def environment() -> dict[str, str]:
-    import os
-
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return {"robosight": __version__, "opencv": cv2.__version__, "numpy": np.__version__,
-            "python": platform.python_version(), "machine": f"{platform.machine()}, {cpus} CPUs",
-            "opencv threads": str(cv2.getNumThreads())}
 
 
 def summarize_arm(scorer: ArmScorer, stats: RunStats, stage: ArmTrackStage, render_time_s: float) -> ArmSummary:

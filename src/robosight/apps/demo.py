@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import platform
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight import __version__
+from robosight.environment import environment
 from robosight.frames import Frame, Result
 from robosight.io import JsonlSink, SyntheticSource, VideoSink
 from robosight.markers import MarkerDetector
@@ -141,20 +139,8 @@ def summarize(scorer: GroundTruthScorer, stats: RunStats, render_time_s: float) 
         wall_time_s=stats.wall_time_s,
         frames_skipped=stats.frames_skipped,
         interrupted=stats.interrupted,
-        environment={
-            "robosight": __version__,
-            "opencv": cv2.__version__,
-            "numpy": np.__version__,
-            "python": platform.python_version(),
-            "machine": f"{platform.machine()}, {_cpu_count()} CPUs",
-        },
+        environment=environment(),
     )
-
-
-def _cpu_count() -> int:
-    import os
-
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def _fmt(x: float, digits: int = 1) -> str:

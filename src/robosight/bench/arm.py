@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from robosight.apps.arm import ArmScorer, ArmTrackStage, JointRow, _fmt, _joint_rows, _q, environment
+from robosight.apps.arm import ArmScorer, ArmTrackStage, JointRow, _fmt, _joint_rows, _q
+from robosight.environment import environment
 from robosight.frames import Frame, Result
 
 

@@ -23,6 +23,7 @@ from scipy.optimize import linear_sum_assignment
 
 from robosight.detect.detections import Detections, box_iou
 from robosight.detect.onnx import OnnxDetector
+from robosight.environment import environment
 from robosight.errors import InputError
 
 
@@ -128,7 +129,9 @@ class _UltralyticsReference:
         import torch
 
         cv_threads = cv2.getNumThreads()
-        from ultralytics import YOLO  # sets OpenCV's threads to 0 for the process: restored below
+        from ultralytics import (
+            YOLO,  # sets OpenCV's threads to 0 for the process: restored below
+        )
 
         self.model = YOLO(str(model_path))
         self.kwargs = {"conf": conf, "iou": iou, "imgsz": list(imgsz), "verbose": False, "max_det": 300,
@@ -234,7 +237,7 @@ def run_detect_bench(
             for k in range(warmup + runs):
                 _time_reference(shipped, img, t_shipped, record=k >= warmup)
     return DetectBenchResult(str(path), ours.input_hw, ours.layout, threads, runs, t_ours, t_ref, agreement, notes,
-                             t_shipped, _environment())
+                             t_shipped, environment(("onnxruntime", "ultralytics", "torch")))
 
 
 def format_detect_report(res: DetectBenchResult) -> str:
@@ -278,29 +281,6 @@ def format_detect_report(res: DetectBenchResult) -> str:
         lines.append(f"\nNote: {note}")
     lines += ["", "| environment | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in res.environment.items()]
     return "\n".join(lines) + "\n"
-
-
-def _environment() -> dict[str, str]:
-    import platform
-
-    import onnxruntime
-
-    env = {
-        "numpy": np.__version__,
-        "opencv": cv2.__version__,
-        "onnxruntime": onnxruntime.__version__,
-        "python": platform.python_version(),
-        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
-    }
-    try:
-        import ultralytics
-
-        env["ultralytics"] = ultralytics.__version__
-    except ImportError:
-        pass
-    if hasattr(os, "getloadavg"):
-        env["load average (1 min) at the end"] = f"{os.getloadavg()[0]:.2f}"
-    return env
 
 
 def summary(res: DetectBenchResult) -> dict[str, Any]:

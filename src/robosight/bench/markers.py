@@ -7,7 +7,6 @@ compares detectors, not solvers. Times are per 640x480 frame, detection (and ref
 
 from __future__ import annotations
 
-import platform
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -17,9 +16,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight import __version__
 from robosight.bench.scenes import bench_camera, marker_views
 from robosight.camera import CameraModel
+from robosight.environment import environment
 from robosight.errors import InputError
 from robosight.markers import MarkerDetector, get_dictionary, solve_marker_pose
 
@@ -174,19 +173,8 @@ def run_marker_bench(
         if progress:
             progress(k + 1, n_views)
     notes = _run_child_methods(child, grays, truths, records, camera)
-    env = {
-        "robosight": __version__,
-        "opencv": cv2.__version__,
-        "numpy": np.__version__,
-        "python": platform.python_version(),
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
-    }
-    try:
-        from importlib.metadata import version
-
-        env["pupil-apriltags"] = version("pupil-apriltags")
-    except Exception:
-        env["pupil-apriltags"] = "not installed (pip install 'robosight[apriltag]')"
+    env = environment(("pupil-apriltags",))
+    env.setdefault("pupil-apriltags", "not installed (pip install 'robosight[apriltag]')")
     if notes:
         env["note"] = "; ".join(notes)
     return MarkerBenchReport(records, n_views, 3, dictionary, camera, seed, env)
@@ -346,7 +334,7 @@ def run_tracking_bench(n_frames: int = 150, seed: int = 0, full_frame_every: int
         missed += len(set(a.ids.tolist()) - set(b.ids.tolist()))
         if progress:
             progress(i + 1, n_frames)
-    env = {"opencv": cv2.__version__, "numpy": np.__version__, "machine": platform.machine()}
+    env = environment()
     return TrackingBenchReport(n_frames, full_ms, trk_ms, nf, nt, missed, tracker.full_frames, tracker.roi_frames, env)
 
 

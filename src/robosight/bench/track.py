@@ -19,7 +19,6 @@ supervision 0.31 removed its own ``sv.ByteTrack`` (moved to ``trackers``); with 
 from __future__ import annotations
 
 import gc
-import platform
 import time
 import warnings
 from abc import ABC, abstractmethod
@@ -32,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robosight.detect.detections import Detections
+from robosight.environment import environment
 from robosight.errors import InputError
 
 MOT15_DIR = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mot" / "MOT15-train"
@@ -460,32 +460,6 @@ def _load_average() -> str:
         return "?"
 
 
-def _environment() -> dict[str, str]:
-    import os
-
-    import cv2
-    import scipy
-
-    from robosight import __version__
-
-    env = {
-        "robosight": __version__,
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "opencv": cv2.__version__,
-        "python": platform.python_version(),
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip() + f", {os.cpu_count()} CPUs",
-    }
-    from importlib.metadata import PackageNotFoundError, version
-
-    for pkg in ("supervision", "trackers", "trackeval"):
-        try:
-            env[pkg] = version(pkg)
-        except PackageNotFoundError:
-            pass
-    return env
-
-
 def run_track_bench(
     scenes: Sequence[str] = SCENES,
     *,
@@ -521,7 +495,8 @@ def run_track_bench(
             panning = bench_panning(min(frames, 150), seed)
         elif runners:
             results.append(bench_synthetic(runners, int(name), frames, repeats, seed=seed))
-    env = _environment()
+    env = environment(("supervision", "trackers", "trackeval"))
+    env.pop("load average (1 min)", None)
     env["load average (1 min), start → end"] = f"{load_start} → {_load_average()}"
     return TrackBenchResult(results, panning, env, notes)
 
