@@ -306,15 +306,49 @@ def box_area(xyxy: ArrayLike) -> NDArray[np.float32]:
     return ((b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])).astype(np.float32)
 
 
+# Up to this many pairs :func:`box_iou` takes the few-calls path; above it the planar one (cache-friendly).
+_SMALL_IOU = 1024
+_TINY = np.float32(1e-12)
+
+
 def box_iou(a: ArrayLike, b: ArrayLike) -> NDArray[np.float32]:
-    """IoU matrix (N, M) between xyxy boxes ``a`` (N, 4) and ``b`` (M, 4); 0 where both areas are 0."""
-    a = np.asarray(a, dtype=np.float32).reshape(-1, 4)
-    b = np.asarray(b, dtype=np.float32).reshape(-1, 4)
-    lt = np.maximum(a[:, None, :2], b[None, :, :2])
-    rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
-    wh = np.clip(rb - lt, 0.0, None)
+    """IoU matrix (N, M) between xyxy boxes ``a`` (N, 4) and ``b`` (M, 4); 0 where the union is 0.
+
+    Computed in float32 (1e-3 px resolution at 10,000 px): at 200 × 200 boxes the float64 temporaries
+    no longer fit in cache and the matrix takes three times as long."""
+    a32 = np.asarray(a, dtype=np.float32).reshape(-1, 4)
+    b32 = np.asarray(b, dtype=np.float32).reshape(-1, 4)
+    if a32.shape[0] * b32.shape[0] <= _SMALL_IOU:
+        return _iou_small(a32, b32)
+    at = np.array(a32.T)
+    bt = np.array(b32.T)
+    ax1, ay1, ax2, ay2 = at[0][:, None], at[1][:, None], at[2][:, None], at[3][:, None]
+    bx1, by1, bx2, by2 = bt
+    iw = np.minimum(ax2, bx2)
+    iw -= np.maximum(ax1, bx1)
+    np.maximum(iw, 0.0, out=iw)
+    ih = np.minimum(ay2, by2)
+    ih -= np.maximum(ay1, by1)
+    np.maximum(ih, 0.0, out=ih)
+    iw *= ih
+    union = (ax2 - ax1) * (ay2 - ay1) + (bx2 - bx1) * (by2 - by1)
+    union -= iw
+    np.maximum(union, _TINY, out=union)
+    iw /= union
+    return iw
+
+
+def _iou_small(a32: NDArray[np.float32], b32: NDArray[np.float32]) -> NDArray[np.float32]:
+    """:func:`box_iou` of float32 (N, 4), (M, 4) boxes with x and y handled together: fewer NumPy calls
+    (what small matrices cost), the same float32 operations in the same order, so the same bits."""
+    wh = np.minimum(a32[:, None, 2:], b32[None, :, 2:])
+    wh -= np.maximum(a32[:, None, :2], b32[None, :, :2])
+    np.maximum(wh, 0.0, out=wh)
     inter = wh[..., 0] * wh[..., 1]
-    union = box_area(a)[:, None] + box_area(b)[None, :] - inter
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.where(union > 0, inter / union, 0.0)
-    return out.astype(np.float32)
+    sa = a32[:, 2:] - a32[:, :2]
+    sb = b32[:, 2:] - b32[:, :2]
+    union = (sa[:, 0] * sa[:, 1])[:, None] + sb[:, 0] * sb[:, 1]
+    union -= inter
+    np.maximum(union, _TINY, out=union)
+    inter /= union
+    return inter

@@ -14,58 +14,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linear_sum_assignment
 
+# The one IoU implementation lives with the box container; the trackers know it by this name.
+from robosight.detect.detections import box_iou as iou_matrix
+
+__all__ = ["Match", "direction_consistency", "iou_matrix", "linear_assignment"]
+
 Match = tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]
 """(rows, cols, unmatched rows, unmatched cols)."""
 
 _EMPTY = np.zeros(0, dtype=np.intp)
 # Below this many entries the solver is called directly: splitting off forced pairs costs more than it saves.
 _DIRECT_SIZE = 400
-# Up to this many pairs :func:`iou_matrix` takes the few-calls path; above it the planar one (cache-friendly).
-_SMALL_IOU = 1024
-_TINY = np.float32(1e-12)
-
-
-def iou_matrix(a: ArrayLike, b: ArrayLike) -> NDArray[np.float32]:
-    """IoU (N, M) between xyxy boxes ``a`` (N, 4) and ``b`` (M, 4); 0 where the union is 0.
-
-    Computed in float32 (1e-3 px resolution at 10,000 px): at 200 × 200 boxes the float64 temporaries
-    no longer fit in cache and the matrix takes three times as long."""
-    a32 = np.asarray(a, dtype=np.float32).reshape(-1, 4)
-    b32 = np.asarray(b, dtype=np.float32).reshape(-1, 4)
-    if a32.shape[0] * b32.shape[0] <= _SMALL_IOU:
-        return _iou_small(a32, b32)
-    at = np.array(a32.T)
-    bt = np.array(b32.T)
-    ax1, ay1, ax2, ay2 = at[0][:, None], at[1][:, None], at[2][:, None], at[3][:, None]
-    bx1, by1, bx2, by2 = bt
-    iw = np.minimum(ax2, bx2)
-    iw -= np.maximum(ax1, bx1)
-    np.maximum(iw, 0.0, out=iw)
-    ih = np.minimum(ay2, by2)
-    ih -= np.maximum(ay1, by1)
-    np.maximum(ih, 0.0, out=ih)
-    iw *= ih
-    union = (ax2 - ax1) * (ay2 - ay1) + (bx2 - bx1) * (by2 - by1)
-    union -= iw
-    np.maximum(union, _TINY, out=union)
-    iw /= union
-    return iw
-
-
-def _iou_small(a32: NDArray[np.float32], b32: NDArray[np.float32]) -> NDArray[np.float32]:
-    """:func:`iou_matrix` of float32 (N, 4), (M, 4) boxes with x and y handled together: fewer NumPy calls
-    (what small matrices cost), the same float32 operations in the same order, so the same bits."""
-    wh = np.minimum(a32[:, None, 2:], b32[None, :, 2:])
-    wh -= np.maximum(a32[:, None, :2], b32[None, :, :2])
-    np.maximum(wh, 0.0, out=wh)
-    inter = wh[..., 0] * wh[..., 1]
-    sa = a32[:, 2:] - a32[:, :2]
-    sb = b32[:, 2:] - b32[:, :2]
-    union = (sa[:, 0] * sa[:, 1])[:, None] + sb[:, 0] * sb[:, 1]
-    union -= inter
-    np.maximum(union, _TINY, out=union)
-    inter /= union
-    return inter
 
 
 def direction_consistency(
