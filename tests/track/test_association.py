@@ -21,13 +21,26 @@ def test_iou_matrix_hand_values():
     assert iou_matrix(np.zeros((0, 4)), b).shape == (0, 4)
 
 
-def test_iou_matrix_matches_detections_box_iou():
-    rng = np.random.default_rng(0)
-    a = rng.uniform(0, 100, (30, 4))
+def _reference_iou(a, b):
+    """Pair by pair, in float64, written for clarity."""
+    out = np.zeros((len(a), len(b)))
+    for i, (ax1, ay1, ax2, ay2) in enumerate(a):
+        for j, (bx1, by1, bx2, by2) in enumerate(b):
+            inter = max(0.0, min(ax2, bx2) - max(ax1, bx1)) * max(0.0, min(ay2, by2) - max(ay1, by1))
+            union = (ax2 - ax1) * (ay2 - ay1) + (bx2 - bx1) * (by2 - by1) - inter
+            out[i, j] = inter / union if union > 0 else 0.0
+    return out
+
+
+@pytest.mark.parametrize("n", [30, 40])  # 30 x 30 takes the few-calls path, 40 x 40 the planar one
+def test_iou_matrix_matches_a_pairwise_reference(n):
+    rng = np.random.default_rng(n)
+    a = rng.uniform(0, 100, (n, 4))
     a[:, 2:] += a[:, :2]
-    b = a[rng.permutation(30)] + rng.normal(0, 5, (30, 4))
+    b = a[rng.permutation(n)] + rng.normal(0, 5, (n, 4))
     b[:, 2:] = np.maximum(b[:, 2:], b[:, :2] + 1)
-    np.testing.assert_allclose(iou_matrix(a, b), box_iou(a, b), atol=1e-5)
+    np.testing.assert_allclose(iou_matrix(a, b), _reference_iou(a, b), atol=1e-5)
+    assert iou_matrix is box_iou  # one implementation, used by trackers and detections alike
 
 
 def test_optimal_not_greedy():
