@@ -61,12 +61,13 @@ def test_demo_end_to_end_at_a_small_size_writes_the_three_outputs(tmp_path, caps
     assert "t med mm" in printed and "< 1 m" in printed and "false positives 0" in printed
     lines = (out / "poses.jsonl").read_text().splitlines()
     header = json.loads(lines[0])["header"]
-    assert header["marker_length_m"] == 0.05 and header["format_version"] == 1
+    assert header["marker_length_m"] == 0.05 and header["format_version"] == 2
     records = [json.loads(line) for line in lines[1:]]
     assert [r["index"] for r in records] == list(range(8))
+    assert {r["source"] for r in records} == {"synthetic"}
     assert records[0]["markers"], "the first frame has visible markers"
-    m = next(iter(records[0]["markers"].values()))
-    assert {"T_cam_marker", "xyz_m", "quat_xyzw", "rpy_deg", "reprojection_error_px"} <= set(m)
+    m = records[0]["markers"][0]
+    assert {"id", "corners_px", "T_cam_marker", "xyz_m", "quat_xyzw", "rpy_deg", "reprojection_error_px"} <= set(m)
     cap = cv2.VideoCapture(str(out / "demo.mp4"))
     n = 0
     while cap.read()[0]:

@@ -118,16 +118,18 @@ app.add_typer(bench_app, name="bench")
 @markers_app.command("detect")
 def markers_detect(
     source: Annotated[Path, typer.Argument(help="An image, a folder of images, or a video file.")],
-    camera: Annotated[Path, typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON).")],
-    length_mm: Annotated[float, typer.Option("--length-mm", help="Marker side (black square), millimetres.")],
+    camera: Annotated[Optional[Path], typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON). With --length-mm: poses; without both: ids and corners only.")] = None,
+    length_mm: Annotated[Optional[float], typer.Option("--length-mm", help="Marker side (black square), millimetres; needs --camera.")] = None,
     dictionary: Annotated[str, typer.Option("--dict", help="Dictionary name, e.g. 6x6_250, apriltag_36h11, or a .yml file.")] = "6x6_250",
     out: Annotated[Path, typer.Option("--out", help="Output folder (annotated images or video, poses.jsonl).")] = Path("robosight-markers"),
     video_mode: Annotated[bool, typer.Option("--video-mode/--no-video-mode", help="For videos: ROI tracking and temporal disambiguation.")] = True,
     smooth: Annotated[bool, typer.Option("--smooth/--no-smooth", help="For videos: SE(3) smoothing of each marker's pose.")] = False,
-    body: Annotated[Optional[list[Path]], typer.Option("--body", help="Rigid marker body YAML (repeatable): adds T_cam_body.")] = None,
+    body: Annotated[Optional[list[Path]], typer.Option("--body", help="Rigid marker body YAML (repeatable): adds T_cam_body; needs --camera.")] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
-    """Detect markers and their 6-DoF poses (T_cam_marker) in images or a video."""
+    """Detect markers (ids and corners) in images or a video; with --camera and --length-mm also their
+    6-DoF poses (T_cam_marker). Every printed marker is reported, also several copies of one id."""
+    import math
     from collections import Counter
 
     from robosight.errors import InputError
@@ -135,28 +137,57 @@ def markers_detect(
     from robosight.io.sinks import ImageFolderSink
     from robosight.markers import MarkerDetector
     from robosight.markers import load_body
-    from robosight.markers.stage import BodyPoseStage, MarkerPoseStage
+    from robosight.markers.stage import BodyPoseStage, MarkerDetectStage, MarkerPoseStage
     from robosight.pipeline import run_pipeline
     from robosight.viz import annotate_markers
 
-    if not length_mm > 0:
-        raise InputError(f"--length-mm must be a positive length in millimetres, got {length_mm}")
-    length_m = length_mm / 1000.0
+    def warn(message: str) -> None:
+        typer.echo(f"warning: {message}", err=True)
+
+    # Validate every input before anything is written.
+    if camera is not None and length_mm is None:
+        raise InputError("--camera needs --length-mm (the marker's black square side in mm) to solve poses; "
+                         "leave both out to detect ids and corners only")
+    if length_mm is not None and camera is None:
+        raise InputError("--length-mm needs --camera (a camera model file) to solve poses; "
+                         "leave both out to detect ids and corners only")
+    if body and camera is None:
+        raise InputError("--body needs --camera and --length-mm (a body pose needs a camera model)")
+    length_m: float | None = None
+    if length_mm is not None:
+        if not (length_mm > 0 and math.isfinite(length_mm)):
+            raise InputError(f"--length-mm must be a positive length in millimetres, got {length_mm}")
+        if length_mm < 5:
+            warn(f"--length-mm {length_mm:g} is a {length_mm:g} mm marker: did you mean metres? "
+                 f"({length_mm:g} m = {length_mm * 1000:g} mm)")
+        elif length_mm > 2000:
+            warn(f"--length-mm {length_mm:g} is a {length_mm / 1000:g} m marker: the unit is millimetres "
+                 "(a 50 mm marker is --length-mm 50); going on")
+        length_m = length_mm / 1000.0
+    if smooth and length_m is None:
+        warn("--smooth smooths poses: it has no effect without --camera and --length-mm")
+    detector = MarkerDetector(dictionary)
+    bodies = [load_body(b) for b in body or []]
     src, cam, is_video = _open_input(source, camera)
-    stages: list = [MarkerPoseStage(MarkerDetector(dictionary), length_m, cam, video=is_video and video_mode,
-                                    smooth=is_video and smooth)]
-    if body:
-        stages.append(BodyPoseStage([load_body(b) for b in body], cam))
+    video = is_video and video_mode
+    stages: list = ([MarkerPoseStage(detector, length_m, cam, video=video, smooth=is_video and smooth)]
+                    if length_m is not None else [MarkerDetectStage(detector, cam, video=video)])
+    if bodies:
+        stages.append(BodyPoseStage(bodies, cam))
 
     def annotate(f, r):
         return annotate_markers(f, r, length_m)
 
     counts: Counter = Counter()
     body_counts: Counter = Counter()
+    undecoded = 0
 
     class _Count:
         def write(self, frame, result):
-            counts.update(p.marker_id for p in result.marker_poses)
+            nonlocal undecoded
+            if result.markers is not None:
+                counts.update(result.markers.ids.tolist())  # every row: copies of one id count twice
+                undecoded += result.markers.undecoded
             body_counts.update(b.body_name for b in result.body_poses)
 
         def close(self):
@@ -164,58 +195,83 @@ def markers_detect(
 
     image_sink = (VideoSink(out / f"{source.stem}_markers.mp4", getattr(src, "fps", 0) or 30.0, annotate)
                   if is_video else ImageFolderSink(out, annotate, suffix="_markers.png"))
-    header = {"dictionary": dictionary, "marker_length_m": length_m, "camera_file": str(camera)}
+    header = {"dictionary": dictionary, "poses": length_m is not None, "marker_length_m": length_m,
+              "camera_file": str(camera) if camera is not None else None}
     stats = run_pipeline(src, stages, [JsonlSink(out / "poses.jsonl", header=header), image_sink, _Count()],  # type: ignore[arg-type]
                          progress=progress, description="markers")
     ids = ", ".join(f"{k}×{v}" for k, v in sorted(counts.items())) or "none"
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
                + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); markers {ids}"
-               + (f"; bodies {', '.join(f'{k}×{v}' for k, v in sorted(body_counts.items())) or 'none'}" if body else ""))
+               + (f"; bodies {', '.join(f'{k}×{v}' for k, v in sorted(body_counts.items())) or 'none'}" if body else "")
+               + ("" if length_m is not None else " (ids and corners only: no --camera/--length-mm)"))
+    if stats.frames_processed and not counts and undecoded:
+        warn(f"no {dictionary} marker found, but {undecoded} square candidate(s) with a marker-like border did "
+             f"not decode: is --dict {dictionary} the dictionary of your markers?")
     typer.echo(f"wrote {out / 'poses.jsonl'} and annotated {'video' if is_video else 'images'} in {out}")
     if stats.interrupted:
         raise typer.Exit(EXIT_INTERRUPTED)
+    if stats.frames_processed == 0:
+        typer.echo(f"robosight: error: no frame of {source} could be processed "
+                   f"({stats.frames_skipped} skipped)", err=True)
+        raise typer.Exit(1)
 
 
-def _open_input(source: Path, camera: Path):
-    """(source, camera model, is_video) for an image, folder or video and a camera file."""
+def _open_input(source: Path, camera: Path | None):
+    """(source, camera model or None, is_video) for an image, folder or video and an optional camera
+    file (checked against the input's image size, see :func:`_load_camera_for`)."""
     from robosight.errors import InputError
     from robosight.io import VideoSource, open_source
 
     if not source.exists():
         raise InputError(f"input not found: {source}")
-    cam = _load_camera_for(camera, source)
+    cam = _load_camera_for(camera, source) if camera is not None else None
     src = open_source(source, cam)
     return src, cam, isinstance(src, VideoSource)
 
 
-def _load_camera_for(camera: Path, source: Path):
-    """Load the camera file; if it records no image size (OpenCV's sample files don't), take the size
-    of the input's first frame."""
+def _first_image(source: Path):
+    """(path, image) of the input's first frame: the image, the first image of a folder, or the first
+    frame of a video; image None if it cannot be read."""
     import cv2
 
-    from robosight.camera import load_camera
-    from robosight.errors import CameraFileError
-
-    try:
-        return load_camera(camera)
-    except CameraFileError as exc:
-        if exc.field not in ("image_width", "image_height"):
-            raise
     first = source
     if source.is_dir():
         from robosight.io.sources import IMAGE_SUFFIXES
 
         files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         first = files[0] if files else source
-    img = cv2.imread(str(first))
-    if img is None:  # not an image: try it as a video
+    img = cv2.imread(str(first)) if first.is_file() else None
+    if img is None and first.is_file():  # not an image: try it as a video
         cap = cv2.VideoCapture(str(first))
         ok, frame = cap.read()
         cap.release()
         img = frame if ok else None
+    return first, img
+
+
+def _load_camera_for(camera: Path, source: Path):
+    """Load the camera file; if it records no image size (OpenCV's sample files don't), take the size
+    of the input's first frame. A camera made for another image size than the input's first frame is an
+    :class:`InputError` naming both sizes (rather than every frame being skipped)."""
+    from robosight.camera import load_camera
+    from robosight.errors import CameraFileError, InputError
+
+    try:
+        cam = load_camera(camera)
+    except CameraFileError as exc:
+        if exc.field not in ("image_width", "image_height"):
+            raise
+        cam = None
+    first, img = _first_image(source)
     if img is None:
-        return load_camera(camera)  # re-raise the original, clear error
-    return load_camera(camera, image_size=(img.shape[1], img.shape[0]))
+        return cam if cam is not None else load_camera(camera)  # no size to check / the original error
+    size = (img.shape[1], img.shape[0])
+    if cam is None:
+        return load_camera(camera, image_size=size)
+    if cam.size != size:
+        raise InputError(f"{camera} is for {cam.width}x{cam.height} images but {first} is {size[0]}x{size[1]}: "
+                         "use the camera file calibrated at this resolution")
+    return cam
 
 
 @markers_app.command("generate")
@@ -255,35 +311,84 @@ def bench_markers(
     views: Annotated[int, typer.Option("--views", help="Renders (3 markers each).")] = 120,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the renders.")] = 0,
     dictionary: Annotated[str, typer.Option("--dict", help="Dictionary of the rendered markers.")] = "apriltag_36h11",
+    motion_blur_share: Annotated[float, typer.Option("--motion-blur-share", show_default="1/3", help="Share (0-1) of the renders with a 3-9 px motion-blur streak.")] = 1 / 3,
     tracking: Annotated[bool, typer.Option("--tracking/--no-tracking", help="Also run the tracking-mode video bench.")] = True,
     tracking_frames: Annotated[int, typer.Option("--tracking-frames", help="Frames of the tracking bench.")] = 150,
     only: Annotated[Optional[str], typer.Option("--only", help="Comma-separated method names to run, e.g. 'robosight,opencv default'.")] = None,
     ambiguity: Annotated[bool, typer.Option("--ambiguity/--no-ambiguity", help="Also run the frontal-view ambiguity bench.")] = True,
     ambiguity_frames: Annotated[int, typer.Option("--ambiguity-frames", help="Frames per frontal-view sequence.")] = 120,
+    crowd: Annotated[bool, typer.Option("--crowd/--no-crowd", help="Also run the crowd bench (30+ small markers, repeated ids) vs OpenCV.")] = True,
+    crowd_views: Annotated[int, typer.Option("--crowd-views", help="Renders of the crowd bench.")] = 20,
+    video_speed: Annotated[bool, typer.Option("--video-speed/--no-video-speed", help="Also run the one-core video-mode speed bench (640x480, 1-5 markers).")] = True,
+    video_frames: Annotated[int, typer.Option("--video-frames", help="Frames of the video-speed bench (>= 5).")] = 200,
+    real_photos: Annotated[bool, typer.Option("--real-photos/--no-real-photos", help="Also compare ids found in real photos with OpenCV.")] = True,
+    real: Annotated[Optional[Path], typer.Option("--real", help="Folder of the real photos (OpenCV's ArUco tutorial images); default ../shared/data/real/charuco if present.")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --out file.")] = False,
 ) -> None:
     """Marker corner/pose accuracy, detection rate and speed vs OpenCV (and AprilTag 3 if installed)."""
     from robosight.bench.markers import (
         format_ambiguity_report,
+        format_crowd_report,
+        format_real_photo_report,
         format_report,
         format_tracking_report,
+        format_video_speed_report,
         run_ambiguity_bench,
+        run_crowd_bench,
         run_marker_bench,
+        run_real_photo_bench,
         run_tracking_bench,
+        run_video_speed_bench,
+        write_report,
     )
     from robosight.errors import InputError
 
-    if views < 1 or tracking_frames < 1 or ambiguity_frames < 1:
-        raise InputError("--views, --tracking-frames and --ambiguity-frames must be >= 1")
+    if views < 1 or tracking_frames < 1 or ambiguity_frames < 1 or crowd_views < 1:
+        raise InputError("--views, --tracking-frames, --ambiguity-frames and --crowd-views must be >= 1")
+    if video_frames < 5:
+        raise InputError("--video-frames must be >= 5 (one sequence each of 1-5 markers)")
+    if not 0.0 <= motion_blur_share <= 1.0:
+        raise InputError(f"--motion-blur-share must be within 0-1, got {motion_blur_share:g}")
+    # Every input is checked before the (minutes-long) run, so a bad --out or --real fails at once.
+    if out is not None:
+        if out.is_dir():
+            raise InputError(f"--out {out} is a folder; give a file name")
+        if not out.parent.is_dir():
+            raise InputError(f"--out {out}: folder {out.parent} does not exist")
+        if out.exists() and not force:
+            raise InputError(f"--out {out} exists; pass --force to replace it")
+    real_folder: Optional[Path] = None
+    note = ""
+    if real_photos:
+        if real is not None:
+            if not real.is_dir():
+                raise InputError(f"--real {real} is not a folder")
+            real_folder = real
+        elif (Path.cwd().parent / "shared" / "data" / "real" / "charuco").is_dir():
+            real_folder = Path("..") / "shared" / "data" / "real" / "charuco"
+        else:
+            note = ("Real photos: skipped, ../shared/data/real/charuco is not there (give the folder of "
+                    "OpenCV's ArUco tutorial photos with --real DIR).\n")
     text = format_report(run_marker_bench(n_views=views, seed=seed, dictionary=dictionary,
-                                          only=only.split(",") if only else None))
+                                          only=only.split(",") if only else None,
+                                          motion_blur_share=motion_blur_share))
+    if crowd:
+        text += "\n" + format_crowd_report(run_crowd_bench(n_views=crowd_views, seed=seed, dictionary=dictionary))
+    if video_speed:
+        text += "\n" + format_video_speed_report(run_video_speed_bench(n_frames=video_frames, seed=seed,
+                                                                        dictionary=dictionary))
+    if real_folder is not None:
+        text += "\n" + format_real_photo_report(run_real_photo_bench(real_folder))
+    elif note:
+        text += "\n" + note
     if tracking:
         text += "\n" + format_tracking_report(run_tracking_bench(n_frames=tracking_frames, seed=seed))
     if ambiguity:
         text += "\n" + format_ambiguity_report(run_ambiguity_bench(n_frames=ambiguity_frames))
     typer.echo(text)
     if out is not None:
-        out.write_text(text, encoding="utf-8")
+        write_report(out, text, overwrite=force)
 
 
 def _split_classes(classes: Optional[str]) -> Optional[list[str]]:

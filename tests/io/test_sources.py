@@ -103,9 +103,10 @@ def test_pose_record_is_json_with_units_named_in_the_keys():
         markers=MarkerDetections(np.array([5]), np.zeros((1, 4, 2))),
         marker_poses=[MarkerPose(5, T, 0.12, False)],
     )
-    rec = pose_record(Frame(None, 1.5, 45), result)
-    m = rec["markers"]["5"]
-    assert rec["t"] == 1.5 and rec["index"] == 45
+    rec = pose_record(Frame(None, 1.5, 45, source="img.png"), result)
+    (m,) = rec["markers"]  # the hand-built pose (no detection_index) is matched to the only row of its id
+    assert m["id"] == 5 and m["corners_px"] == np.zeros((4, 2)).tolist()
+    assert rec["t"] == 1.5 and rec["index"] == 45 and rec["source"] == "img.png"
     assert np.allclose(m["T_cam_marker"], T.matrix)
     assert np.allclose(m["xyz_m"], [0.1, 0.2, 0.9])
     assert np.allclose(m["rpy_deg"], [10, -20, 30])

@@ -172,3 +172,109 @@ def test_demo_scene_spans_the_promised_distances_and_tilts():
     assert min(dist) < 0.33 and max(dist) > 1.95
     assert min(tilt) < 3 and 60 < max(tilt) <= 65.01
     assert len(scene.markers) >= 4
+
+
+# ---- linear motion blur -------------------------------------------------------------------------------
+
+
+def _frontal_square(half_m: float, t) -> tuple[PlanarTarget, Transform]:
+    h = half_m
+    square = PlanarTarget("sq", np.full((4, 4), 255, np.uint8), 2 * h, 2 * h,
+                          keypoints_m=np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]]))
+    return square, _pose((0.0, 0.0, 0.0), t)
+
+
+def _half_crossing(profile: np.ndarray, rising: bool) -> float:
+    """Sub-pixel index where a monotonic edge profile crosses 0.5 (linear interpolation)."""
+    p = profile if rising else profile[::-1]
+    i = int(np.argmax(p >= 0.5))
+    x = i - 1 + (0.5 - p[i - 1]) / (p[i] - p[i - 1])
+    return x if rising else len(profile) - 1 - x
+
+
+@pytest.mark.parametrize("angle", [0.6, 1.0, 2.3, -0.8])
+def test_motion_blur_keeps_every_edge_half_crossing_at_the_analytic_truth(angle):
+    """A 7 px streak at an oblique angle spreads every edge of a frontal square over 4-6 px but, being
+    symmetric about 0, moves no edge's 50 % crossing away from the analytic projection (the pose at
+    mid-exposure). Oblique only: a sharp, area-sampled edge has no linear profile to interpolate."""
+    square, T = _frontal_square(0.08, (0.0113, -0.0071, 0.6))  # ~160 px, edges at fractional pixels
+    res = _renderer(PINHOLE).render([Placement(square, T)], background=0.0,
+                                    imaging=Imaging(motion_blur_px=7.0, motion_blur_angle_rad=angle))
+    img = res.image[:, :, 0] / 255.0
+    k = res.truth[0].keypoints_px  # TL, TR, BR, BL; frontal with the image axes
+    left, right = k[[0, 3], 0].mean(), k[[1, 2], 0].mean()
+    top, bottom = k[[0, 1], 1].mean(), k[[2, 3], 1].mean()
+    rows = np.arange(int(top) + 20, int(bottom) - 20)
+    cols = np.arange(int(left) + 20, int(right) - 20)
+    mid_u, mid_v = int((left + right) / 2), int((top + bottom) / 2)
+    found = {
+        "left": np.mean([_half_crossing(img[r, :mid_u], True) for r in rows]),
+        "right": np.mean([mid_u + _half_crossing(img[r, mid_u:], False) for r in rows]),
+        "top": np.mean([_half_crossing(img[:mid_v, c], True) for c in cols]),
+        "bottom": np.mean([mid_v + _half_crossing(img[mid_v:, c], False) for c in cols]),
+    }
+    for name, truth in (("left", left), ("right", right), ("top", top), ("bottom", bottom)):
+        assert abs(found[name] - truth) <= 0.05, (name, found[name], truth)
+
+
+@pytest.mark.parametrize("angle", [0.0, 0.6, np.pi / 2, 2.3])
+@pytest.mark.parametrize("rpy,t", [((0.0, 0.0, 0.0), (0.0113, -0.0071, 0.6)), POSES[3]])
+def test_motion_blur_keeps_the_intensity_centroid_at_the_analytic_truth(angle, rpy, t):
+    """Frontal and ~60 deg tilted squares under a 7 px streak: the light is conserved and its centroid
+    is the centroid of the analytically projected outline, to <= 0.05 px."""
+    square, _ = _frontal_square(0.05, t)
+    T = _pose(rpy, t)
+    img = _renderer(PINHOLE).render([Placement(square, T)], background=0.0,
+                                    imaging=Imaging(motion_blur_px=7.0, motion_blur_angle_rad=angle)).image
+    img = img[:, :, 0] / 255.0
+    area, cu, cv = _polygon_area_centroid(PINHOLE.project(T.apply(square.outline_m(1000))))
+    v, u = np.mgrid[0 : img.shape[0], 0 : img.shape[1]]
+    mass = img.sum()
+    assert mass == pytest.approx(area, rel=2e-3)
+    assert abs((img * u).sum() / mass - cu) <= 0.05
+    assert abs((img * v).sum() / mass - cv) <= 0.05
+
+
+def _width_10_90(profile: np.ndarray) -> float:
+    """10-90 % rise distance (px) of a rising edge profile going from 0 to 1."""
+    def cross(level):
+        i = int(np.argmax(profile >= level))
+        return i - 1 + (level - profile[i - 1]) / (profile[i] - profile[i - 1])
+
+    return cross(0.9) - cross(0.1)
+
+
+@pytest.mark.parametrize("length", [3.0, 5.0, 7.0, 9.0])
+def test_motion_blur_of_length_L_spreads_an_edge_across_the_streak_over_L_pixels(length):
+    """A box streak of length L turns a step across it into a linear ramp L px long (10-90 % rise =
+    0.8 L), while an edge along the streak stays sharp."""
+    square, T = _frontal_square(0.08, (0.0113, -0.0071, 0.6))
+    img = _renderer(PINHOLE).render([Placement(square, T)], background=0.0,
+                                    imaging=Imaging(motion_blur_px=length)).image[:, :, 0] / 255.0
+    sharp = _renderer(PINHOLE).render([Placement(square, T)], background=0.0).image[:, :, 0] / 255.0
+    r, c = 240, 330  # inside the square, away from its corners
+    across = np.mean([_width_10_90(img[rr, : c]) for rr in range(r - 10, r + 10)])
+    along = np.mean([_width_10_90(img[: r, cc]) for cc in range(c - 10, c + 10)])
+    along_sharp = np.mean([_width_10_90(sharp[: r, cc]) for cc in range(c - 10, c + 10)])
+    # An ideal box ramp L long rises 10-90 % over 0.8 L; the pixel footprint and the kernel's linear
+    # interpolation add a fixed ~1/4-1/2 px, which matters only for short streaks.
+    assert 0.8 * length - 0.05 <= across <= 0.8 * length + (0.6 if length < 4 else 0.25)
+    assert along == pytest.approx(along_sharp, abs=0.05)  # untouched: the streak runs along it
+
+
+def test_motion_blur_kernel_is_normalised_centred_and_symmetric():
+    from robosight.synth.render import motion_blur_kernel
+
+    for length, angle in ((0.0, 0.0), (0.4, 1.0), (3.0, 0.3), (7.0, 2.0), (8.5, -0.7)):
+        k = motion_blur_kernel(length, angle).astype(np.float64)
+        assert k.shape[0] == k.shape[1] and k.shape[0] % 2 == 1
+        assert k.sum() == pytest.approx(1.0, abs=1e-6)
+        assert np.array_equal(k, k[::-1, ::-1])
+        c = k.shape[0] // 2
+        v, u = np.mgrid[0 : k.shape[0], 0 : k.shape[1]] - c
+        # Second moment along the streak = L^2 / 12 (box) + 1/6 (linear interpolation), none across it.
+        d = np.array([np.cos(angle), np.sin(angle)])
+        along = ((u * d[0] + v * d[1]) ** 2 * k).sum()
+        assert along == pytest.approx(length**2 / 12, abs=0.2)
+    with pytest.raises(InputError):
+        Imaging(motion_blur_px=-1.0)

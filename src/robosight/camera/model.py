@@ -271,6 +271,36 @@ class CameraModel:
         return out
 
 
+    def ideal_pixels_fast(self, uv: ArrayLike) -> NDArray[np.float64]:
+        """Distorted pixels (M, 2) to the pixels of the ideal (distortion-free) pinhole camera with the
+        same ``K``, by one OpenCV lookup of the smooth correction field ``ideal - distorted``.
+
+        For speed where many points are moved at once (marker edge fitting). OpenCV's bilinear
+        lookup places samples to 1/32 px, so the error is at most |gradient of the field| / 64 px:
+        below 0.002 px for the distortion of ordinary lenses, more only near the edge of a strong
+        fisheye. Points outside the image fall back to the exact :meth:`normalize`."""
+        q = _points2(uv)
+        if not self.has_distortion:
+            return q.copy()
+        field = self._maps.get("ideal_correction")
+        if field is None:
+            xy = self.normalized_grid().astype(np.float64)
+            u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+            k = self.K
+            field = np.stack([k[0, 0] * xy[..., 0] + k[0, 1] * xy[..., 1] + k[0, 2] - u,
+                              k[1, 1] * xy[..., 1] + k[1, 2] - v], axis=-1).astype(np.float32)
+            self._maps["ideal_correction"] = field
+        mx = q[:, 0].astype(np.float32).reshape(-1, 1)
+        my = q[:, 1].astype(np.float32).reshape(-1, 1)
+        out = q + cv2.remap(field, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)
+        inside = (q[:, 0] >= 0) & (q[:, 0] <= self.width - 1) & (q[:, 1] >= 0) & (q[:, 1] <= self.height - 1)
+        if not inside.all():
+            xy = self.normalize(q[~inside])
+            k = self.K
+            out[~inside] = np.column_stack([k[0, 0] * xy[:, 0] + k[0, 1] * xy[:, 1] + k[0, 2], k[1, 1] * xy[:, 1] + k[1, 2]])
+        return out
+
+
 def _points(points: ArrayLike, dim: int, what: str) -> NDArray[np.float64]:
     """``points`` as an (N, dim) float64 array; a single (dim,) point becomes (1, dim)."""
     p = np.asarray(points, dtype=np.float64)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -14,37 +14,60 @@ from numpy.typing import NDArray
 
 from robosight.errors import InputError
 from robosight.frames import Frame, Result
+from robosight.io.records import FORMATS, POSES
+from robosight.markers.stage import poses_by_row
 
-JSONL_FORMAT_VERSION = 1
+if TYPE_CHECKING:
+    from robosight.markers.pose import MarkerPose
+
+#: The version of ``robosight.poses`` files this code writes (see :mod:`robosight.io.records`).
+JSONL_FORMAT_VERSION = POSES.version
+
+
+def _pose_fields(p: MarkerPose) -> dict[str, Any]:
+    T = p.T_cam_marker
+    return {
+        "T_cam_marker": np.round(T.matrix, 9).tolist(),
+        "xyz_m": np.round(T.translation, 9).tolist(),
+        "quat_xyzw": np.round(T.as_quaternion(), 9).tolist(),
+        "rpy_deg": np.round(np.degrees(T.as_rpy()), 6).tolist(),
+        "distance_m": round(p.distance_m, 9),
+        "reprojection_error_px": round(p.reprojection_error_px, 6),
+        "side_px": round(p.side_px, 3) if np.isfinite(p.side_px) else None,
+        "view_angle_deg": round(float(np.degrees(p.view_angle_rad)), 3),
+        "ambiguous": p.ambiguous,
+    }
 
 
 def pose_record(frame: Frame, result: Result) -> dict[str, Any]:
-    """The JSONL record of one frame: ``t`` (s), ``index``, and per marker id its ``T_cam_marker`` as a
-    4x4 and as ``xyz_m`` + ``quat_xyzw``, ``rpy_deg`` (intrinsic Z-Y-X), ``distance_m``,
-    ``reprojection_error_px``, ``side_px``, ``view_angle_deg``, ``ambiguous``, ``corners_px``; and, when
-    bodies were solved, per body name ``T_cam_body`` the same way plus its 1-sigma ``sigma_xyz_mm`` and
-    ``sigma_rot_deg``, ``inlier_ids`` and ``outlier_ids``."""
-    markers: dict[str, Any] = {}
-    corners = {}
-    if result.markers is not None:
-        corners = {int(i): c for i, c in zip(result.markers.ids, result.markers.corners)}
+    """The ``robosight.poses`` record (version 2, :data:`robosight.io.records.POSES`) of one frame.
+
+    ``t`` (s), ``index``, ``source`` (the image file, video or stream the frame came from; ``None`` if
+    unknown) and ``markers``: a list with one entry per row of ``result.markers`` (so two printed copies
+    of one id are two entries), in detection order, each with ``id``, ``corners_px`` (TL, TR, BR, BL,
+    distorted pixels), ``track_id`` in video mode, and, when a pose was solved from that row, its
+    ``T_cam_marker`` as a 4x4 and as ``xyz_m`` + ``quat_xyzw``, ``rpy_deg`` (intrinsic Z-Y-X),
+    ``distance_m``, ``reprojection_error_px``, ``side_px``, ``view_angle_deg``, ``ambiguous``. When
+    bodies were solved, ``bodies``: per body name ``T_cam_body`` the same way plus its 1-sigma
+    ``sigma_xyz_mm`` and ``sigma_rot_deg``, ``inlier_ids`` and ``outlier_ids``."""
+    markers: list[dict[str, Any]] = []
+    rows = result.markers
+    by_row = poses_by_row(rows, result.marker_poses)
+    if rows is not None:
+        for k in range(len(rows)):
+            entry: dict[str, Any] = {"id": int(rows.ids[k])}
+            if rows.track_ids is not None:
+                entry["track_id"] = int(rows.track_ids[k])
+            entry["corners_px"] = np.round(rows.corners[k], 4).tolist()
+            if k in by_row:
+                entry.update(_pose_fields(by_row[k]))
+            markers.append(entry)
+    placed = {id(p) for p in by_row.values()}
     for p in result.marker_poses:
-        T = p.T_cam_marker
-        entry = {
-            "T_cam_marker": np.round(T.matrix, 9).tolist(),
-            "xyz_m": np.round(T.translation, 9).tolist(),
-            "quat_xyzw": np.round(T.as_quaternion(), 9).tolist(),
-            "rpy_deg": np.round(np.degrees(T.as_rpy()), 6).tolist(),
-            "distance_m": round(p.distance_m, 9),
-            "reprojection_error_px": round(p.reprojection_error_px, 6),
-            "side_px": round(p.side_px, 3) if np.isfinite(p.side_px) else None,
-            "view_angle_deg": round(float(np.degrees(p.view_angle_rad)), 3),
-            "ambiguous": p.ambiguous,
-        }
-        if p.marker_id in corners:
-            entry["corners_px"] = np.round(corners[p.marker_id], 4).tolist()
-        markers[str(p.marker_id)] = entry
-    record: dict[str, Any] = {"t": round(float(frame.t), 6), "index": int(frame.index), "markers": markers}
+        if id(p) not in placed:  # a pose with no detection row: still reported, without corners
+            markers.append({"id": int(p.marker_id), **_pose_fields(p)})
+    record: dict[str, Any] = {"t": round(float(frame.t), 6), "index": int(frame.index),
+                              "source": frame.source or None, "markers": markers}
     if result.body_poses:
         bodies = {}
         for b in result.body_poses:
@@ -66,7 +89,11 @@ def pose_record(frame: Frame, result: Result) -> dict[str, Any]:
 
 
 class JsonlSink:
-    """One JSON object per line per frame (default :func:`pose_record`); flushed line by line."""
+    """One JSON object per line per frame (default :func:`pose_record`); flushed line by line.
+
+    ``header`` (when given) is written first as ``{"header": {...}}``: ``format`` (default
+    ``robosight.poses``), and, for a format declared in :mod:`robosight.io.records`, its
+    ``format_version`` and ``units``; the given fields are added (and win)."""
 
     def __init__(
         self,
@@ -80,8 +107,11 @@ class JsonlSink:
         self._file = self.path.open("w", encoding="utf-8")
         self.count = 0
         if header is not None:
-            meta = {"format": "robosight.poses", "format_version": JSONL_FORMAT_VERSION,
-                    "units": {"t": "s", "xyz_m": "m", "rpy_deg": "deg", "corners_px": "px"}}
+            # A declared format (io/records.py) gets its version and units; the default is poses.
+            name = header.get("format", POSES.name)
+            fmt = FORMATS.get(name)
+            meta = {"format": name, "format_version": fmt.version if fmt else 1,
+                    "units": dict(fmt.units) if fmt else {}}
             meta.update(header)
             self._file.write(json.dumps({"header": meta}) + "\n")
             self._file.flush()

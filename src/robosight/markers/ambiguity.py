@@ -10,6 +10,7 @@ log-likelihood under Gaussian corner noise with a forgetting factor, and reports
 
 from __future__ import annotations
 
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -33,6 +34,8 @@ def _angle(a: Transform, b: Transform) -> float:
 class AmbiguityResolver:
     """Chooses between the two IPPE solutions of each marker using the history of one video stream.
 
+    History is kept per key (one physical marker; the marker id by default, see :meth:`update`).
+
     ``corner_noise_px``: the assumed RMS corner noise (robosight's refined corners: ~0.1-0.15 px).
     ``forgetting``: per-frame decay of old evidence (0.95 keeps ~20 frames). ``decisive``: the
     log-likelihood margin above which a pose is no longer reported ``ambiguous``. A marker unseen for more
@@ -47,24 +50,43 @@ class AmbiguityResolver:
         self.forgetting = float(forgetting)
         self.decisive = float(decisive)
         self.max_gap = int(max_gap)
-        self._chains: dict[int, _Chains] = {}
+        self._chains: dict[Hashable, _Chains] = {}
 
     def _loglik(self, rms_px: float) -> float:
         # RMS over 4 corners: 8 residual components.
         return -8.0 * rms_px**2 / (2.0 * self.sigma**2)
 
-    def update(self, poses: list[MarkerPose], frame_index: int) -> list[MarkerPose]:
+    def update(self, poses: list[MarkerPose], frame_index: int,
+               keys: Sequence[Hashable | None] | None = None) -> list[MarkerPose]:
         """Return ``poses`` (same order) with ``T_cam_marker`` set to the better chain's pose and
-        ``ambiguous`` recomputed from the accumulated evidence."""
+        ``ambiguous`` recomputed from the accumulated evidence.
+
+        ``keys``: one per pose, naming the physical marker whose history it continues (default: the
+        marker ids, right while each id is printed once; an id seen more than once in the frame then gets
+        no history; with several copies of one id pass e.g. ``(marker_id, track_id)``, see
+        :func:`robosight.markers.stage.physical_keys`). A key of ``None`` keeps no history: that pose is
+        returned as it is. Raises :class:`InputError` if ``keys`` and ``poses`` differ in length or a
+        given key repeats within the frame."""
+        if keys is None:
+            ids = [p.marker_id for p in poses]
+            keys = [i if ids.count(i) == 1 else None for i in ids]
+        elif len(keys) != len(poses):
+            raise InputError(f"{len(poses)} poses but {len(keys)} keys")
+        given = [k for k in keys if k is not None]
+        if len(set(given)) != len(given):
+            raise InputError("keys must name each physical marker once per frame (a key repeats)")
         out = []
-        for p in poses:
+        for p, key in zip(poses, keys):
+            if key is None:
+                out.append(p)
+                continue
             if p.alternative is None or not np.isfinite(p.alternative_error_px):
-                self._chains.pop(p.marker_id, None)
+                self._chains.pop(key, None)
                 out.append(p)
                 continue
             sols = [p.T_cam_marker, p.alternative]
             errs = [p.reprojection_error_px, p.alternative_error_px]
-            ch = self._chains.get(p.marker_id)
+            ch = self._chains.get(key)
             if ch is None or frame_index - ch.frame > self.max_gap:
                 ch = _Chains(list(sols), [0.0, 0.0], frame_index)
                 order = [0, 1]
@@ -77,7 +99,7 @@ class AmbiguityResolver:
                 ch.scores[k] = decay * ch.scores[k] + self._loglik(errs[order[k]])
                 ch.poses[k] = sols[order[k]]
             ch.frame = frame_index
-            self._chains[p.marker_id] = ch
+            self._chains[key] = ch
             best = 0 if ch.scores[0] >= ch.scores[1] else 1
             other = 1 - best
             margin = ch.scores[best] - ch.scores[other]
@@ -90,4 +112,8 @@ class AmbiguityResolver:
                 alternative_error_px=errs[rival],
                 ambiguous=bool(margin < self.decisive),
             ))
+        # Forget markers unseen for longer than max_gap (they would start over anyway): bounded memory
+        # when track ids keep coming.
+        for k in [k for k, ch in self._chains.items() if frame_index - ch.frame > self.max_gap]:
+            del self._chains[k]
         return out

@@ -61,12 +61,52 @@ def _screen(levels: NDArray[np.float32], min_contrast: float, max_border_errors_
     return ok, thr, inner
 
 
-def screen_candidates(gray: NDArray[Any], quads: NDArray[np.float64], cells: int) -> NDArray[np.bool_]:
-    """Which (M, 4, 2) unrefined candidates show a dark border inside a bright ring (lenient)."""
+def screen_candidates(
+    gray: NDArray[Any], quads: NDArray[np.float64], cells: int, white_range: tuple[float, float] = (0.0, 1.0)
+) -> NDArray[np.bool_]:
+    """Which (M, 4, 2) unrefined candidates show a dark border inside a bright ring (lenient) and a share
+    of white bits inside that some code of the dictionary could have: ``white_range`` (see
+    :func:`white_bit_range`) widened by half its distance to 0 and 1, so a few misread bits still pass.
+    Plain dark squares (a chessboard's, a ChArUco board's) fail that test and are not refined."""
     if len(quads) == 0:
         return np.zeros(0, bool)
-    ok, _, _ = _screen(_cell_levels(gray, quads, cells), 10.0, 0.5)
-    return ok
+    levels = _cell_levels(gray, quads, cells)
+    ok, thr, inner = _screen(levels, 10.0, 0.5)
+    lo, hi = white_range
+    white = (inner[:, 1:-1, 1:-1] > thr[:, None, None]).mean(axis=(1, 2))
+    return ok & (white >= 0.5 * lo) & (white <= 1.0 - 0.5 * (1.0 - hi))
+
+
+def count_marker_like(gray: NDArray[Any], quads: NDArray[np.float64]) -> int:
+    """How many (M, 4, 2) candidates look like a square marker of *any* dictionary: a dark band just
+    inside the edge, a bright ring just outside, and some white inside, sampled on a 12-cell grid (whose
+    outer cell lies inside the border and whose ring inside the quiet zone of every dictionary). OpenCV
+    often keeps the quiet zone's outline rather than the black square's, so each quad is also tried
+    shrunk to 80 % (a 10-cell quiet-zone outline around an 8-cell marker) and to 67 % (a looser outline)."""
+    if len(quads) == 0:
+        return 0
+    hit = np.zeros(len(quads), bool)
+    centre = quads.mean(axis=1, keepdims=True)
+    for scale in (1.0, 0.8, 0.67):
+        ok, thr, inner = _screen(_cell_levels(gray, centre + scale * (quads - centre), 12), 10.0, 0.5)
+        white = (inner[:, 1:-1, 1:-1] > thr[:, None, None]).mean(axis=(1, 2))
+        hit |= ok & (white >= 0.05) & (white <= 0.95)
+    return int(hit.sum())
+
+
+@lru_cache(maxsize=32)
+def _white_bit_range(dictionary_bytes: bytes, shape: tuple[int, ...], marker_size: int) -> tuple[float, float]:
+    d = cv2.aruco.Dictionary(np.frombuffer(dictionary_bytes, np.uint8).reshape(shape), marker_size)
+    white = [(cv2.aruco.generateImageMarker(d, i, marker_size + 2)[1:-1, 1:-1] > 127).mean()
+             for i in range(shape[0])]
+    return float(min(white)), float(max(white))
+
+
+def white_bit_range(dictionary: cv2.aruco.Dictionary) -> tuple[float, float]:
+    """The least and largest share of white data bits over every code of ``dictionary`` (every
+    predefined dictionary lies within 0.125-0.875)."""
+    b = np.ascontiguousarray(dictionary.bytesList)
+    return _white_bit_range(b.tobytes(), b.shape, int(dictionary.markerSize))
 
 
 def decode_candidates(
@@ -91,7 +131,7 @@ def decode_candidates(
         return np.zeros(0, np.int32), np.zeros((0, 4, 2))
     cells = dictionary.markerSize + 2
     if refine:
-        quads = quads[screen_candidates(gray, quads, cells)]
+        quads = quads[screen_candidates(gray, quads, cells, white_bit_range(dictionary))]
         if len(quads) == 0:
             return np.zeros(0, np.int32), np.zeros((0, 4, 2))
         quads = refine_corners_edges(gray, quads, cells, camera)

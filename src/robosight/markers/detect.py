@@ -13,10 +13,22 @@ from numpy.typing import NDArray
 from robosight.camera import CameraModel
 from robosight.errors import InputError
 from robosight.markers.dictionary import get_dictionary
-from robosight.markers.decode import decode_candidates, screen_candidates
-from robosight.markers.refine import _offset_sides, refine_corners_edges
+from robosight.markers.decode import count_marker_like, decode_candidates, screen_candidates, white_bit_range
+from robosight.markers.align import align_markers
+from robosight.markers.refine import _offset_sides, edge_width_px, refine_corners_edges
 
 CornerRefinement = Literal["edges", "none", "subpix", "contour", "apriltag"]
+
+#: OpenCV's CORNER_REFINE_APRILTAG returns corners in AprilTag's convention, (0, 0) at the top-left
+#: pixel's outer corner, i.e. +0.5 px in u and v against ours (pixel centres). Measured on exact renders
+#: at 0.25-1.0 m (OpenCV 5.1), its corners sit +0.45 px off in both axes (the rest is the bias of its
+#: line fit); this is subtracted. ``tests/markers/test_markers.py`` checks every mode on other renders.
+APRILTAG_OFFSET_PX = 0.45
+
+#: Markers whose widest edge (:func:`robosight.markers.refine.edge_width_px`) is wider than this are
+#: fitted as a whole pattern with their blur (:mod:`robosight.markers.align`). Sharp edges measure
+#: 1.7-2.9 px (5-95 %) on the benchmark renders, edges under a 3 px motion streak 2.3-3.2 px.
+BLUR_WIDTH_PX = 2.6
 
 _REFINE = {
     "edges": cv2.aruco.CORNER_REFINE_NONE,  # then robosight's edge-line fit (markers.refine)
@@ -30,10 +42,20 @@ _REFINE = {
 @dataclass(frozen=True)
 class MarkerDetections:
     """N detected markers: ``ids`` (N,) int32 and ``corners`` (N, 4, 2) float64 distorted pixels,
-    ordered top-left, top-right, bottom-right, bottom-left of the printed marker."""
+    ordered top-left, top-right, bottom-right, bottom-left of the printed marker.
+
+    One row per physical marker: two printed copies of the same id are two rows with the same id.
+    ``undecoded``: in a frame where no marker decoded, how many square candidates looked like a marker of
+    some dictionary (dark border, bright ring, white bits inside) but did not decode in this one: a hint
+    that the dictionary may be wrong (0 wherever a marker was found: not counted there).
+    ``track_ids`` (N,) int64, set in video mode by :class:`~robosight.markers.MarkerTracker`: a key per
+    physical marker that stays the same from frame to frame (``None`` outside video mode).
+    """
 
     ids: NDArray[Any]  # (N,) int32 after construction
     corners: NDArray[Any]  # (N, 4, 2) float64 after construction
+    undecoded: int = 0
+    track_ids: NDArray[Any] | None = None
 
     def __post_init__(self) -> None:
         ids = np.asarray(self.ids, dtype=np.int32).reshape(-1)
@@ -42,6 +64,12 @@ class MarkerDetections:
             raise InputError(f"{len(ids)} ids but {len(corners)} corner quads")
         object.__setattr__(self, "ids", ids)
         object.__setattr__(self, "corners", corners)
+        object.__setattr__(self, "undecoded", int(self.undecoded))
+        if self.track_ids is not None:
+            tids = np.asarray(self.track_ids, dtype=np.int64).reshape(-1)
+            if len(tids) != len(ids):
+                raise InputError(f"{len(ids)} ids but {len(tids)} track ids")
+            object.__setattr__(self, "track_ids", tids)
 
     @classmethod
     def empty(cls) -> MarkerDetections:
@@ -52,7 +80,8 @@ class MarkerDetections:
 
     def __getitem__(self, index: int | slice | NDArray) -> MarkerDetections:
         idx = np.atleast_1d(np.arange(len(self))[index])
-        return MarkerDetections(self.ids[idx], self.corners[idx])
+        tids = None if self.track_ids is None else self.track_ids[idx]
+        return MarkerDetections(self.ids[idx], self.corners[idx], self.undecoded, tids)
 
     @property
     def side_px(self) -> NDArray[np.float64]:
@@ -97,8 +126,10 @@ class MarkerDetector:
             params.adaptiveThreshWinSizeStep = 10
         self._dictionary = get_dictionary(dictionary)
         self._cells = self._dictionary.markerSize + 2
+        self._white = white_bit_range(self._dictionary)
         self.second_chance = True
         self.pyramid = True
+        self.deblur = True
         self._params = params
         self._detector = cv2.aruco.ArucoDetector(self._dictionary, params)
         self._roi_params = _copy_params(params)
@@ -138,24 +169,48 @@ class MarkerDetector:
             ids, quads, rejected = self._candidates(mosaic, (0, 0), min_perimeter)
             ids, quads = _from_mosaic(ids, quads, tiles)
             _, rejected = _from_mosaic(np.zeros(len(rejected), np.int32), rejected, tiles)
-            ids, quads = _dedupe(ids, quads)
+            keep = _distinct(quads)
+            ids, quads = ids[keep], quads[keep]
+        # Rejected candidates where a marker was already accepted are the same marker (an inner contour, a
+        # second pyramid level): never decode them again.
+        rejected = rejected[_distinct(rejected, quads)] if len(rejected) and len(quads) else rejected
+        # Counted only where nothing decoded (a hint that the dictionary is wrong; free on the fast path).
+        undecoded = count_marker_like(gray, rejected) if len(quads) == 0 and len(rejected) else 0
         if self.corner_refinement != "edges":
-            return MarkerDetections(ids, quads)
+            if self.corner_refinement == "apriltag" and len(quads):
+                quads = quads - APRILTAG_OFFSET_PX
+            return MarkerDetections(ids, quads, undecoded)
         n = len(ids)
         if not (self.second_chance if second_chance is None else second_chance):
             rejected = rejected[:0]
         elif len(rejected):
-            rejected = rejected[screen_candidates(gray, rejected, self._cells)]
+            rejected = rejected[screen_candidates(gray, rejected, self._cells, self._white)]
+            rejected = rejected[_distinct(rejected, same_size=True)]
         allq = np.concatenate([quads, rejected])
         if len(allq) == 0:
-            return MarkerDetections.empty()
+            return MarkerDetections(ids, quads, undecoded)
         refined = refine_corners_edges(gray, allq, self._cells, camera)  # one vectorised pass for all
         if len(rejected):
             extra_ids, extra = decode_candidates(gray, refined[n:], self._dictionary, camera, refine=False)
-            keep = ~np.isin(extra_ids, ids)
+            undecoded = max(undecoded - len(extra_ids), 0)
+            keep = _distinct(extra, refined[:n]) if n and len(extra) else np.ones(len(extra), bool)
             ids = np.concatenate([ids, extra_ids[keep]])
             refined = np.concatenate([refined[:n], extra[keep]])
-        return MarkerDetections(ids, refined[: len(ids)])
+        refined = refined[: len(ids)]
+        if self.deblur and len(ids):
+            refined = self._deblur(gray, ids, refined)
+        return MarkerDetections(ids, refined, undecoded)
+
+    def _deblur(self, gray, ids, corners):
+        """Corners of blurred markers (edges wider than :data:`BLUR_WIDTH_PX`) from a fit of the whole
+        decoded pattern with its blur (:func:`robosight.markers.align.align_markers`)."""
+        blurred = edge_width_px(gray, corners, self._cells) > BLUR_WIDTH_PX
+        if not blurred.any():
+            return corners
+        fit = align_markers(gray, corners[blurred], ids[blurred], self._dictionary)
+        out = corners.copy()
+        out[np.flatnonzero(blurred)[fit.ok]] = fit.corners[fit.ok]
+        return out
 
     def _add_half_resolution(self, gray, ids, quads, rejected):
         """Search a half-resolution copy too: the small adaptive-threshold window (fast) misses large,
@@ -171,18 +226,11 @@ class MarkerDetector:
         # inside; move them out by another 0.5 full pixel so refinement starts centred on the edge.
         to_full = lambda q: _offset_sides(2.0 * q + 0.5, 0.5) if len(q) else q  # noqa: E731
         quads2, rej2 = to_full(quads2), to_full(rej2)
-        new = ~np.isin(ids2, ids)
+        new = _distinct(quads2, quads, same_size=True) if len(quads) and len(quads2) else np.ones(len(quads2), bool)
         ids = np.concatenate([ids, ids2[new]])
         quads = np.concatenate([quads, quads2[new]])
-        if len(rej2) and len(quads):
-            # Drop coarse rejects that coincide with an accepted marker.
-            c_rej = rej2.mean(axis=1)
-            c_acc = quads.mean(axis=1)
-            d1, d2 = quads[:, 2] - quads[:, 0], quads[:, 3] - quads[:, 1]
-            area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
-            near = (np.linalg.norm(c_rej[:, None] - c_acc[None], axis=2) < 0.35 * np.sqrt(area)[None]).any(axis=1)
-            rej2 = rej2[~near]
-        return ids, quads, np.concatenate([rejected, rej2])
+        rejected = np.concatenate([rejected, rej2])
+        return ids, quads, rejected[_distinct(rejected, same_size=True)] if len(rejected) > 1 else rejected
 
     def _candidates(
         self,
@@ -288,10 +336,34 @@ def _from_mosaic(ids: NDArray[np.int32], quads: NDArray[np.float64], tiles: NDAr
     return ids[ok], (quads + shift)[ok]
 
 
-def _dedupe(ids: NDArray[np.int32], quads: NDArray[np.float64]) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
-    """Drop repeats of the same marker found in overlapping search regions (same id, same place)."""
-    keep: list[int] = []
-    for k in range(len(ids)):
-        if not any(ids[j] == ids[k] and np.abs(quads[j] - quads[k]).max() < 2.0 for j in keep):
-            keep.append(k)
-    return ids[keep], quads[keep]
+def _distinct(
+    quads: NDArray[np.float64], others: NDArray[np.float64] | None = None, same_size: bool = False
+) -> NDArray[np.bool_]:
+    """Which of (M, 4, 2) ``quads`` are distinct places: not at the place of any of ``others`` (K, 4, 2)
+    and, when ``others`` is None, not at the place of an earlier quad of the list itself.
+
+    Two quads are at one place when their centres are closer than a third of the larger one's side
+    (and, with ``same_size``, their sides differ by less than 20 %: the same contour, not a marker and
+    the quiet zone around it). Distinct physical markers can't be that close (their black squares would
+    overlap), so this merges one marker found twice (two search levels, an overlapping search box, an
+    inner contour) and never two markers that share an id."""
+    m = len(quads)
+    if m == 0:
+        return np.zeros(0, bool)
+    ref = quads if others is None else others
+    if len(ref) == 0:
+        return np.ones(m, bool)
+    ca, cb = quads.mean(axis=1), ref.mean(axis=1)
+    sa, sb = np.sqrt(_quad_area(quads)), np.sqrt(_quad_area(ref))
+    big = np.maximum(sa[:, None], sb[None])
+    near = np.linalg.norm(ca[:, None] - cb[None], axis=2) < big / 3.0
+    if same_size:
+        near &= np.minimum(sa[:, None], sb[None]) > 0.8 * big
+    if others is None:
+        near &= np.tri(m, m, -1, dtype=bool)  # only earlier entries count
+    return ~near.any(axis=1)
+
+
+def _quad_area(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    d1, d2 = q[:, 2] - q[:, 0], q[:, 3] - q[:, 1]
+    return 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])

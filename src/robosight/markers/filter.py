@@ -95,15 +95,26 @@ class PoseFilter:
 
 
 class PoseFilterBank:
-    """One :class:`PoseFilter` per key (marker id, body name), created on first sight with the same
-    settings."""
+    """One :class:`PoseFilter` per key (one physical marker, e.g. ``(marker_id, track_id)``, or a body
+    name), created on first sight with the same settings."""
 
     def __init__(self, **settings: float) -> None:
         self._settings = settings
         self._filters: dict[object, PoseFilter] = {}
+
+    def __len__(self) -> int:
+        return len(self._filters)
 
     def update(self, key: object, T_meas: Transform, stamp: float) -> Transform:
         f = self._filters.get(key)
         if f is None:
             f = self._filters[key] = PoseFilter(**self._settings)  # type: ignore[arg-type]
         return f.update(T_meas, stamp)
+
+    def forget_before(self, stamp: float) -> None:
+        """Drop the filters last updated more than their ``max_gap_s`` before ``stamp`` (they would
+        restart anyway), so that memory stays bounded when keys keep changing (new track ids)."""
+        stale = [k for k, f in self._filters.items()
+                 if f._s is None or stamp - f._s.stamp > f.max_gap_s]
+        for k in stale:
+            del self._filters[k]

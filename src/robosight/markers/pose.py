@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -44,6 +44,7 @@ class MarkerPose:
     alternative: Transform | None = None
     alternative_error_px: float = float("inf")
     side_px: float = float("nan")  # mean side of the detected quad, pixels
+    detection_index: int = -1  # row of the MarkerDetections this pose was solved from (-1: not from one)
 
     @property
     def distance_m(self) -> float:
@@ -128,12 +129,13 @@ def _ippe(obj, img, K, dist, flag):
 def solve_marker_poses(
     detections: MarkerDetections, marker_length_m: float, camera: CameraModel
 ) -> list[MarkerPose]:
-    """:func:`solve_marker_pose` for every detection, in detection order; a degenerate quad (no finite
-    pose) is left out rather than failing the frame."""
+    """:func:`solve_marker_pose` for every detection, in detection order, each with its
+    ``detection_index``; a degenerate quad (no finite pose) is left out rather than failing the frame."""
     poses = []
-    for i, c in zip(detections.ids, detections.corners):
+    for k, (i, c) in enumerate(zip(detections.ids, detections.corners)):
         try:
-            poses.append(solve_marker_pose(c, marker_length_m, camera, int(i)))
+            pose = solve_marker_pose(c, marker_length_m, camera, int(i))
         except InputError:
             continue
+        poses.append(replace(pose, detection_index=k))
     return poses

@@ -21,6 +21,7 @@ from robosight.markers.detect import MarkerDetections, MarkerDetector
 
 @dataclass
 class _Track:
+    marker_id: int
     corners: NDArray[np.float64]  # (4, 2) at the last sighting
     velocity: NDArray[np.float64]  # (4, 2) px per frame
     frame: int
@@ -28,6 +29,10 @@ class _Track:
 
 class MarkerTracker:
     """Stateful wrapper of a :class:`MarkerDetector` for one video stream (one instance per stream).
+
+    Each physical marker is a track with its own ``track_id`` (counted per tracker, from 0), so printed
+    copies of one id are followed separately; the returned detections carry ``track_ids``. A detection
+    continues the track of the same id whose predicted quad is nearest (within one side length).
 
     ``margin``: search-box padding as a fraction of the predicted quad's size, plus ``margin_px`` pixels.
     Counters ``full_frames`` and ``roi_frames`` tell how often each path ran.
@@ -47,6 +52,7 @@ class MarkerTracker:
         self.margin = float(margin)
         self.margin_px = float(margin_px)
         self._tracks: dict[int, _Track] = {}
+        self._next_id = 0
         self._frame = -1
         self._last_full = -(10**9)
         self.full_frames = 0
@@ -56,48 +62,81 @@ class MarkerTracker:
         self._tracks.clear()
         self._last_full = -(10**9)
 
-    def _predicted_rois(self) -> tuple[list[int], list[tuple[int, int, int, int]]]:
-        ids, rois = [], []
-        for mid, tr in self._tracks.items():
-            q = tr.corners + tr.velocity * (self._frame - tr.frame)
+    def _predicted(self) -> tuple[list[int], NDArray[np.float64]]:
+        """Track ids and their predicted (T, 4, 2) quads in the current frame."""
+        tids = list(self._tracks)
+        if not tids:
+            return tids, np.zeros((0, 4, 2))
+        return tids, np.stack([tr.corners + tr.velocity * (self._frame - tr.frame) for tr in self._tracks.values()])
+
+    def _rois(self, quads: NDArray[np.float64]) -> list[tuple[int, int, int, int]]:
+        rois = []
+        for q, tr in zip(quads, self._tracks.values()):
             lo, hi = q.min(axis=0), q.max(axis=0)
             pad = self.margin * (hi - lo).max() + self.margin_px + np.abs(tr.velocity).max()
             rois.append((int(np.floor(lo[0] - pad)), int(np.floor(lo[1] - pad)),
                          int(np.ceil(hi[0] + pad)) + 1, int(np.ceil(hi[1] + pad)) + 1))
-            ids.append(mid)
-        return ids, _merge_boxes(rois)
+        return _merge_boxes(rois)
 
     def __call__(self, image: NDArray[np.uint8], camera: CameraModel | None = None) -> MarkerDetections:
+        """Detect markers in the next frame of the stream; the result carries ``track_ids``."""
         self._frame += 1
         due = self._frame - self._last_full >= self.full_frame_every
-        det = None
+        det = assigned = None
         if self._tracks and not due:
-            expected, rois = self._predicted_rois()
+            tids, predicted = self._predicted()
+            rois = self._rois(predicted)
             # Known markers are normally found by OpenCV itself; decode rejected candidates only if not.
             det = self.detector(image, camera, rois=rois, second_chance=False)
-            if set(expected) - set(det.ids.tolist()):
+            assigned = self._assign(det, tids, predicted)
+            if len(set(tids) - set(assigned.tolist())):
                 det = self.detector(image, camera, rois=rois)
-            if set(expected) - set(det.ids.tolist()):
+                assigned = self._assign(det, tids, predicted)
+            if len(set(tids) - set(assigned.tolist())):
                 det = None  # a known marker went missing: look everywhere
             else:
                 self.roi_frames += 1
-        if det is None:
+        if det is None or assigned is None:
             det = self.detector(image, camera)
+            tids, predicted = self._predicted()
+            assigned = self._assign(det, tids, predicted)
             self._last_full = self._frame
             self.full_frames += 1
-        self._update(det)
-        return det
+        track_ids = self._update(det, assigned)
+        return MarkerDetections(det.ids, det.corners, det.undecoded, track_ids)
 
-    def _update(self, det: MarkerDetections) -> None:
-        seen = {}
-        for mid, c in zip(det.ids.tolist(), det.corners):
-            old = self._tracks.get(mid)
-            if old is not None and old.frame == self._frame - 1:
-                vel = c - old.corners
-            else:
-                vel = np.zeros((4, 2))
-            seen[mid] = _Track(c.copy(), vel, self._frame)
-        self._tracks = seen  # markers not found this frame (even full-frame) are forgotten
+    def _assign(self, det: MarkerDetections, tids: list[int], predicted: NDArray[np.float64]) -> NDArray[np.int64]:
+        """For each detection the track it continues (-1: none): same id, centres within one side of the
+        prediction, nearest first, each track at most once."""
+        out = np.full(len(det), -1, np.int64)
+        if not len(det) or not tids:
+            return out
+        track_ids = np.array([self._tracks[t].marker_id for t in tids])
+        cd, cp = det.corners.mean(axis=1), predicted.mean(axis=1)
+        dist = np.linalg.norm(cd[:, None] - cp[None], axis=2)
+        side = np.linalg.norm(predicted - np.roll(predicted, -1, axis=1), axis=2).mean(axis=1)
+        ok = (det.ids[:, None] == track_ids[None]) & (dist < np.maximum(side, 4.0)[None])
+        dist = np.where(ok, dist, np.inf)
+        for k in np.argsort(dist, axis=None):
+            i, j = divmod(int(k), len(tids))
+            if not np.isfinite(dist[i, j]):
+                break
+            if out[i] < 0 and tids[j] not in out:
+                out[i] = tids[j]
+        return out
+
+    def _update(self, det: MarkerDetections, assigned: NDArray[np.int64]) -> NDArray[np.int64]:
+        tracks: dict[int, _Track] = {}
+        out = assigned.copy()
+        for k, (mid, c) in enumerate(zip(det.ids.tolist(), det.corners)):
+            old = self._tracks.get(int(assigned[k])) if assigned[k] >= 0 else None
+            if old is None:
+                out[k] = self._next_id
+                self._next_id += 1
+            vel = c - old.corners if old is not None and old.frame == self._frame - 1 else np.zeros((4, 2))
+            tracks[int(out[k])] = _Track(int(mid), c.copy(), vel, self._frame)
+        self._tracks = tracks  # markers not found this frame (even full-frame) are forgotten
+        return out
 
 
 def _merge_boxes(boxes: list[tuple[int, int, int, int]]) -> list[tuple[int, int, int, int]]:

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from robosight.camera import CameraModel
 from robosight.errors import InputError
 from robosight.geometry import Transform
+from robosight.markers.align import motion_blur_kernel
 from robosight.synth.targets import PlanarTarget
 
 
@@ -32,11 +33,22 @@ class Placement:
 
 @dataclass(frozen=True)
 class Imaging:
-    """Sensor and lighting effects, applied after geometry.
+    """Sensor and lighting effects, applied after geometry, in this order: lighting, motion blur,
+    optical blur, noise.
 
     ``gain`` scales all light; ``gradient`` = (gx, gy) adds a linear illumination ramp (fraction of the
-    image width/height); ``blur_sigma_px`` is a Gaussian optical blur; ``noise_sigma`` is additive Gaussian
-    sensor noise in grey levels (0-255); ``shot_noise`` scales signal-dependent noise ``sqrt(level)``.
+    image width/height); ``vignette`` darkens the light by ``1 - vignette * r^2`` (floored at 0.05), ``r``
+    the distance from ``vignette_centre`` (fractions of the image width and height; off-centre it makes a
+    dark side or corner) in units of the image's half diagonal.
+
+    ``motion_blur_px`` is the length in pixels of a linear motion-blur streak (the camera moving during
+    the exposure) and ``motion_blur_angle_rad`` its direction in the image (0 = +u, pi/2 = +v). The
+    whole canvas is convolved with a box along the streak that is centred on the pixel, so the ground
+    truth (keypoints projected at the pose of mid-exposure) stays the analytic projection: edges widen
+    by the streak's length but a symmetric kernel moves no 50 % crossing and no intensity centroid.
+
+    ``blur_sigma_px`` is a Gaussian optical blur; ``noise_sigma`` is additive Gaussian sensor noise in
+    grey levels (0-255); ``shot_noise`` scales signal-dependent noise ``sqrt(level)``.
     """
 
     gain: float = 1.0
@@ -44,6 +56,18 @@ class Imaging:
     blur_sigma_px: float = 0.0
     noise_sigma: float = 0.0
     shot_noise: float = 0.0
+    motion_blur_px: float = 0.0
+    motion_blur_angle_rad: float = 0.0
+    vignette: float = 0.0
+    vignette_centre: tuple[float, float] = (0.5, 0.5)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.motion_blur_px) and self.motion_blur_px >= 0):
+            raise InputError(f"motion_blur_px must be a finite length >= 0 px, got {self.motion_blur_px!r}")
+        if not np.isfinite(self.motion_blur_angle_rad):
+            raise InputError("motion_blur_angle_rad must be finite (radians)")
+        if not (np.isfinite(self.vignette) and 0 <= self.vignette <= 1):
+            raise InputError(f"vignette must be within 0-1, got {self.vignette!r}")
 
 
 @dataclass(frozen=True)
@@ -262,10 +286,20 @@ def _apply_imaging(canvas: NDArray, imaging: Imaging, rng: np.random.Generator |
     h, w = canvas.shape
     img = canvas
     gx, gy = imaging.gradient
-    if imaging.gain != 1.0 or gx or gy:
+    if imaging.gain != 1.0 or gx or gy or imaging.vignette:
         ramp = 1.0 + gx * (np.arange(w, dtype=np.float32) / w - 0.5)[None, :]
         ramp = ramp + gy * (np.arange(h, dtype=np.float32) / h - 0.5)[:, None]
+        if imaging.vignette:
+            cu, cv = imaging.vignette_centre[0] * (w - 1), imaging.vignette_centre[1] * (h - 1)
+            r2 = ((np.arange(w, dtype=np.float32)[None, :] - cu) ** 2 +
+                  (np.arange(h, dtype=np.float32)[:, None] - cv) ** 2) / np.float32((w * w + h * h) / 4)
+            ramp = ramp * np.maximum(1.0 - imaging.vignette * r2, 0.05)
         img = img * (imaging.gain * ramp)
+    if imaging.motion_blur_px > 0:
+        # Camera motion during the exposure moves the whole image; the kernel is centred (odd size,
+        # anchor at its middle) and symmetric, so filter2D's correlation equals the convolution.
+        kernel = motion_blur_kernel(imaging.motion_blur_px, imaging.motion_blur_angle_rad)
+        img = cv2.filter2D(np.asarray(img, np.float32), cv2.CV_32F, kernel, borderType=cv2.BORDER_REFLECT)
     if imaging.blur_sigma_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), imaging.blur_sigma_px, borderType=cv2.BORDER_REFLECT)
     if imaging.noise_sigma > 0 or imaging.shot_noise > 0:

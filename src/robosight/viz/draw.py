@@ -13,6 +13,7 @@ from robosight.camera import CameraModel
 from robosight.errors import InputError
 from robosight.frames import Frame, Result
 from robosight.geometry import Transform
+from robosight.markers.stage import poses_by_row
 
 if TYPE_CHECKING:
     from robosight.detect.detections import Detections
@@ -34,13 +35,33 @@ def _text(img: NDArray, text: str, org: tuple[int, int], color=_WHITE, scale: fl
     cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
 
 
+def _label_origin(quad: NDArray, text: str, shape: tuple[int, ...], scale: float = 0.45) -> tuple[int, int]:
+    """Where a label of ``quad`` goes: centred above it, or below it when there is no room above."""
+    (w, h), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    top, bottom = float(quad[:, 1].min()), float(quad[:, 1].max())
+    u = int(round(float(quad[:, 0].mean()) - w / 2))
+    v = int(top) - 6 if top > 30 else int(bottom) + h + 8
+    return min(max(u, 2), max(shape[1] - w - 4, 2)), v
+
+
 def draw_marker_outlines(img: NDArray, corners: NDArray, ids: NDArray) -> None:
-    """Draw each (4, 2) quad with its first corner marked and its ID, in place."""
-    for quad, mid in zip(corners, ids):
+    """Draw each (4, 2) quad of ``corners`` (one per row, ``ids`` (N,) their marker ids) with its first
+    corner marked, in place. Labels: :func:`draw_marker_labels`."""
+    for quad in corners:
         pts = np.round(quad * 16).astype(np.int32).reshape(-1, 1, 2)
         cv2.polylines(img, [pts], True, _GREEN, 1, cv2.LINE_AA, shift=4)
         c0 = tuple(np.round(quad[0]).astype(int))
         cv2.circle(img, c0, 3, _RED, -1, cv2.LINE_AA)
+
+
+def draw_marker_labels(img: NDArray, corners: NDArray, labels: list[str]) -> None:
+    """Draw ``labels[k]`` next to quad ``corners[k]`` (centred above it, below when there is no room),
+    in place: each row gets its own label, so two quads of one id get two."""
+    if len(labels) != len(corners):
+        raise InputError(f"{len(corners)} quads but {len(labels)} labels")
+    for quad, text in zip(corners, labels):
+        if text:
+            _text(img, text, _label_origin(np.asarray(quad), text, img.shape), _YELLOW)
 
 
 def draw_axes(img: NDArray, camera: CameraModel, T_cam_obj: Transform, length_m: float) -> None:
@@ -56,34 +77,47 @@ def draw_axes(img: NDArray, camera: CameraModel, T_cam_obj: Transform, length_m:
         cv2.line(img, tuple(o), tuple(np.round(uv[k] * 16).astype(int)), color, 2, cv2.LINE_AA, shift=4)
 
 
+def marker_labels(result: Result) -> list[str]:
+    """One label per row of ``result.markers``: ``id N``, then the distance (mm) when a pose was solved
+    from that row, and ``?`` when that pose is ambiguous."""
+    rows = result.markers
+    if rows is None:
+        return []
+    by_row = poses_by_row(rows, result.marker_poses)
+    labels = []
+    for k, mid in enumerate(rows.ids.tolist()):
+        p = by_row.get(k)
+        text = f"id {mid}"
+        if p is not None:
+            text += f"  {p.distance_m * 1000:.0f} mm" + (" ?" if p.ambiguous else "")
+        labels.append(text)
+    return labels
+
+
 def annotate_markers(frame: Frame, result: Result, marker_length_m: float | None = None) -> NDArray[np.uint8]:
-    """A copy of the frame with marker outlines, IDs, pose axes and distance (mm), plus frame time."""
+    """A copy of the frame with every detected marker's outline and label (id, distance in mm when its
+    pose was solved, ``?`` when that pose is ambiguous) at its own quad, pose axes (when the frame has a
+    camera), body poses, and the frame time and marker count."""
     if frame.image is None:
         raise InputError("cannot annotate a frame without an image")
     img = frame.image.copy()
     camera = frame.camera
-    if result.markers is not None and len(result.markers):
-        draw_marker_outlines(img, result.markers.corners, result.markers.ids)
-    corners = {}
-    if result.markers is not None:
-        corners = {int(i): c for i, c in zip(result.markers.ids, result.markers.corners)}
-    for p in result.marker_poses:
-        if camera is not None:
+    n = 0
+    rows = result.markers
+    if rows is not None and len(rows):
+        n = len(rows)
+        draw_marker_outlines(img, rows.corners, rows.ids)
+    if camera is not None:
+        for p in result.marker_poses:
             draw_axes(img, camera, p.T_cam_marker, 0.6 * (marker_length_m or 0.05))
-        quad = corners.get(p.marker_id)
-        if quad is None:
-            continue
-        top = quad[:, 1].min()
-        u = int(quad[:, 0].mean()) - 30
-        v = int(top) - 6 if top > 30 else int(quad[:, 1].max()) + 14
-        flag = " ?" if p.ambiguous else ""
-        _text(img, f"id {p.marker_id}  {p.distance_m * 1000:.0f} mm{flag}", (max(u, 2), v), _YELLOW)
+    if rows is not None and len(rows):
+        draw_marker_labels(img, rows.corners, marker_labels(result))
     for k, b in enumerate(result.body_poses):
         if camera is not None:
             draw_axes(img, camera, b.T_cam_body, 1.5 * (marker_length_m or 0.05))
         _text(img, f"{b.body_name}: {1000 * b.distance_m:.0f} mm, {b.reprojection_error_px:.2f} px, "
               f"{len(b.inlier_ids)} markers", (8, 38 + 18 * k), _YELLOW)
-    _text(img, f"t {frame.t:6.2f} s  frame {frame.index}  markers {len(result.marker_poses)}", (8, 18))
+    _text(img, f"t {frame.t:6.2f} s  frame {frame.index}  markers {n}", (8, 18))
     return img
 
 

@@ -1,0 +1,235 @@
+"""Corners of blurred markers by fitting the whole decoded marker, blur included.
+
+Edge-line refinement (:mod:`robosight.markers.refine`) finds each side at the peak of the dark-to-bright
+gradient. Under motion blur of a cell or more (3-9 px on a 30 px marker) the step across a side is
+wider than the search window and mixes with the neighbouring bits, and the fitted lines move. Once a
+marker is decoded its printed pattern is known, so the image can be explained as a whole:
+
+    image(p) ~ a + g . (p - p0) + b * (k_C * S)(p)
+
+``S`` is the pattern (black square, bits, one cell of white quiet zone) seen through the homography of
+the four corners and area-sampled on the pixel grid; ``k_C`` is a blur kernel in the image, a straight
+motion streak convolved with a Gaussian, parameterised by its 2x2 covariance ``C`` (so that "no
+streak" is a smooth point of the model, where a length and an angle would not be); ``a, g, b`` are the
+lighting. Gauss-Newton adjusts the eight corner coordinates, ``C`` and the lighting, using only pixels
+whose blurred value depends on the known pattern (not on the unknown background beyond the quiet zone).
+A symmetric kernel leaves the pose at mid-exposure where it is, so the corners are those of that pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+_SS = 3  # supersampling of the rendered pattern per pixel and axis
+_TEXELS = 8  # texels per cell of the high-resolution pattern
+
+
+def motion_blur_kernel(length_px: float, angle_rad: float, samples_per_px: int = 16) -> NDArray[np.float32]:
+    """The point-spread function of a straight motion streak ``length_px`` long at ``angle_rad``
+    (0 = +u, image pixels), as an odd-sized ``(k, k)`` float32 kernel that sums to 1 and is exactly
+    point-symmetric about its centre pixel (``kernel[::-1, ::-1] == kernel``).
+
+    The streak is sampled at ``samples_per_px`` points per pixel, placed symmetrically about 0, and each
+    point is splatted bilinearly onto the pixel grid: the box along the streak applied to the linearly
+    interpolated image, so sub-pixel lengths and any direction are antialiased. Length 0 gives the 1x1
+    identity kernel. Raises ``ValueError`` on a negative or non-finite length.
+    """
+    if not (np.isfinite(length_px) and length_px >= 0):
+        raise ValueError(f"motion blur length must be a finite number >= 0 px, got {length_px!r}")
+    if length_px == 0:
+        return np.ones((1, 1), np.float32)
+    half = int(np.ceil(length_px / 2)) + 1
+    size = 2 * half + 1
+    n = max(2, int(np.ceil(length_px * samples_per_px)))
+    s = ((np.arange(n) + 0.5) / n - 0.5) * length_px  # symmetric about 0: s[k] = -s[n-1-k]
+    u = half + s * np.cos(angle_rad)
+    v = half + s * np.sin(angle_rad)
+    u0, v0 = np.floor(u).astype(np.intp), np.floor(v).astype(np.intp)
+    fu, fv = u - u0, v - v0
+    idx = np.concatenate([v0 * size + u0, v0 * size + u0 + 1, (v0 + 1) * size + u0, (v0 + 1) * size + u0 + 1])
+    wgt = np.concatenate([(1 - fu) * (1 - fv), fu * (1 - fv), (1 - fu) * fv, fu * fv])
+    k = np.bincount(idx, wgt, size * size).reshape(size, size)
+    k = 0.5 * (k + k[::-1, ::-1])  # floor() rounding can break the mirror symmetry by ~1e-16
+    return (k / k.sum()).astype(np.float32)
+
+
+def blur_kernel_from_covariance(C: NDArray[np.float64]) -> NDArray[np.float32]:
+    """A motion streak plus Gaussian with covariance ``C`` (2x2, px^2): the streak lies along the major
+    axis with length ``sqrt(12 (l1 - l2))`` (a box of length L has variance L^2 / 12), the Gaussian has
+    variance ``l2`` (at least 0.05 px^2)."""
+    a, b, d = float(C[0, 0]), 0.5 * float(C[0, 1] + C[1, 0]), float(C[1, 1])
+    mean, diff = 0.5 * (a + d), float(np.hypot(0.5 * (a - d), b))
+    l1, l2 = max(mean + diff, 0.05), max(mean - diff, 0.05)
+    angle = 0.5 * float(np.arctan2(2.0 * b, a - d))  # direction of the major axis
+    k = motion_blur_kernel(float(np.sqrt(12.0 * max(l1 - l2, 0.0))), angle)
+    sigma = float(np.sqrt(l2))
+    r = int(np.ceil(3 * sigma))
+    pad = cv2.copyMakeBorder(k, r, r, r, r, cv2.BORDER_CONSTANT, value=0.0)
+    return cv2.GaussianBlur(pad, (2 * r + 1, 2 * r + 1), sigma, borderType=cv2.BORDER_CONSTANT)
+
+
+@lru_cache(maxsize=256)
+def _pattern(bits: bytes, cells: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """The pattern at ``_TEXELS`` per cell with one white quiet-zone cell and two more cells of
+    padding, and the matching known-area mask (1 inside the quiet zone's outline)."""
+    img = np.frombuffer(bits, np.uint8).reshape(cells, cells).astype(np.float32) / 255.0
+    pat = np.pad(img, 3, constant_values=1.0)  # quiet zone (1 cell) + 2 cells of padding
+    known = np.pad(np.ones((cells + 2, cells + 2), np.float32), 2)
+    up = np.ones((_TEXELS, _TEXELS), np.float32)
+    return np.kron(pat, up), np.kron(known, up)
+
+
+@dataclass(frozen=True)
+class AlignResult:
+    """Per marker: fitted corners (N, 4, 2), blur covariance (N, 2, 2) px^2, residual RMS (N,) grey
+    levels and whether the fit converged to a plausible answer (N,)."""
+
+    corners: NDArray[np.float64]
+    blur_cov: NDArray[np.float64]
+    rms: NDArray[np.float64]
+    ok: NDArray[np.bool_]
+
+
+def align_markers(
+    gray: NDArray[Any],
+    corners_px: NDArray[np.float64],
+    ids: NDArray[Any],
+    dictionary: cv2.aruco.Dictionary,
+    iterations: int = 8,
+    max_shift_px: float = 4.0,
+) -> AlignResult:
+    """Fit each decoded marker (corners (N, 4, 2) TL, TR, BR, BL in raw pixels, ``ids`` (N,)) to the
+    image as described in the module docstring. A marker whose fit fails, leaves the image, or moves a
+    corner more than ``max_shift_px`` keeps its input corners (``ok`` False).
+
+    The pattern is mapped through one homography of the raw pixels: lens distortion bends the sides of
+    a marker by far less than a pixel over its extent for ordinary lenses, the regime where this fit is
+    used (markers of up to ~100 px)."""
+    c = np.asarray(corners_px, np.float64).reshape(-1, 4, 2)
+    n = len(c)
+    out = c.copy()
+    cov = np.zeros((n, 2, 2))
+    rms = np.full(n, np.nan)
+    ok = np.zeros(n, bool)
+    img = np.ascontiguousarray(gray, dtype=np.float32)
+    cells = int(dictionary.markerSize) + 2
+    for k in range(n):
+        bits = cv2.aruco.generateImageMarker(dictionary, int(ids[k]), cells)
+        fit = _fit_one(img, c[k], _pattern(bits.tobytes(), cells), cells, iterations)
+        if fit is None:
+            continue
+        q, C, r = fit
+        if np.all(np.isfinite(q)) and np.linalg.norm(q - c[k], axis=1).max() <= max_shift_px:
+            out[k], cov[k], rms[k], ok[k] = q, C, r, True
+    return AlignResult(out, cov, rms, ok)
+
+
+def _fit_one(img, quad, pattern, cells, iterations, blur_iterations=3):
+    tex, known_tex = pattern
+    h, w = img.shape
+    src = np.array([[0, 0], [cells, 0], [cells, cells], [0, cells]], np.float64)
+    q = quad.copy()
+    C = np.eye(2)
+    side = float(np.linalg.norm(q - np.roll(q, -1, axis=0), axis=1).mean())
+    for it in range(iterations):
+        H = cv2.getPerspectiveTransform(src.astype(np.float32), q.astype(np.float32)).astype(np.float64)
+        kern = blur_kernel_from_covariance(C)
+        reach = kern.shape[0] // 2
+        outline = _apply(H, np.array([[-1.0, -1.0], [cells + 1, -1.0], [cells + 1, cells + 1], [-1.0, cells + 1]]))
+        u0 = int(np.floor(outline[:, 0].min())) - reach - 1
+        v0 = int(np.floor(outline[:, 1].min())) - reach - 1
+        u1 = int(np.ceil(outline[:, 0].max())) + reach + 2
+        v1 = int(np.ceil(outline[:, 1].max())) + reach + 2
+        if u0 < 0 or v0 < 0 or u1 > w or v1 > h or (u1 - u0) * (v1 - v0) > 250_000:
+            return None
+        pw, ph = u1 - u0, v1 - v0
+        S, known = _render(tex, known_tex, H, u0, v0, pw, ph)
+        B = cv2.filter2D(S, -1, kern, borderType=cv2.BORDER_REPLICATE)
+        fit_blur = it < blur_iterations
+        valid = cv2.filter2D(known, -1, kern, borderType=cv2.BORDER_CONSTANT) > 0.999
+        valid[:reach + 1], valid[-reach - 1:], valid[:, :reach + 1], valid[:, -reach - 1:] = False, False, False, False
+        m = valid.ravel()
+        if m.sum() < 8 * cells * cells:
+            return None
+        obs = img[v0:v1, u0:u1].ravel()[m].astype(np.float64)
+        b_flat = B.ravel()[m].astype(np.float64)
+        uu, vv = np.meshgrid(np.arange(u0, u1, dtype=np.float64), np.arange(v0, v1, dtype=np.float64))
+        pu, pv = uu.ravel()[m], vv.ravel()[m]
+        du, dv = (pu - pu.mean()) / side, (pv - pv.mean()) / side
+        # Lighting by linear least squares on the current geometry (a, gu, gv, b).
+        A = np.column_stack([np.ones_like(b_flat), du, dv, b_flat])
+        light, *_ = np.linalg.lstsq(A, obs, rcond=None)
+        resid = obs - A @ light
+        b = float(light[3])
+        if b < 5.0:  # no contrast between the pattern's black and white: not this marker
+            return None
+        r_now = float(np.sqrt(np.mean(resid**2)))
+        # d(model)/d(corner): the point at fixed pattern coordinates x moves by dp = dH(x)/dq.
+        gy_, gx_ = np.gradient(B)
+        gx, gy = gx_.ravel()[m].astype(np.float64), gy_.ravel()[m].astype(np.float64)
+        Hinv = np.linalg.inv(H)
+        X = Hinv @ np.vstack([pu, pv, np.ones_like(pu)])
+        X /= X[2]
+        p0 = np.vstack([pu, pv])
+        nb = 3 if fit_blur else 0
+        J = np.empty((len(obs), 8 + nb + 4))
+        eps = 0.05
+        for j in range(8):
+            qq = q.copy()
+            qq.flat[j] += eps
+            Hj = cv2.getPerspectiveTransform(src.astype(np.float32), qq.astype(np.float32)).astype(np.float64)
+            pj = Hj @ X
+            dp = (pj[:2] / pj[2] - p0) / eps
+            J[:, j] = -b * (gx * dp[0] + gy * dp[1])
+        # d(model)/d(C) by finite differences of the blurred pattern.
+        for j, (a_, b_) in enumerate(((0, 0), (0, 1), (1, 1))[:nb]):
+            dC = np.zeros((2, 2))
+            dC[a_, b_] = dC[b_, a_] = 0.5
+            # Odd-sized kernels are centred by filter2D whatever their size: no padding to match.
+            Bj = cv2.filter2D(S, -1, blur_kernel_from_covariance(C + dC), borderType=cv2.BORDER_REPLICATE)
+            J[:, 8 + j] = b * (Bj.ravel()[m] - b_flat) / 0.5
+        J[:, 8 + nb:] = A
+        lam = 1e-3
+        JtJ = J.T @ J
+        step = np.linalg.solve(JtJ + lam * np.diag(np.diag(JtJ) + 1e-9), J.T @ resid)
+        dq = step[:8].reshape(4, 2)
+        if not np.all(np.isfinite(step)):
+            return None
+        q = q + np.clip(dq, -1.5, 1.5)
+        if fit_blur:
+            C = C + np.array([[step[8], step[9]], [step[9], step[10]]])
+            # Keep C a valid covariance (eigenvalues 0.05 .. (length 15 px)^2 / 12).
+            l, e = np.linalg.eigh(0.5 * (C + C.T))
+            C = (e * np.clip(l, 0.05, 20.0)) @ e.T
+        elif np.abs(dq).max() < 0.005:
+            break
+    return q, C, r_now
+
+
+def _apply(H: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
+    p = H @ np.vstack([x.T, np.ones(len(x))])
+    return (p[:2] / p[2]).T
+
+
+def _render(tex, known_tex, H, u0, v0, pw, ph):
+    """The pattern and its known-area mask area-sampled on the patch of pixels (u0.., v0..) x (pw, ph).
+
+    Supersampled pixel (i, j) of the patch sits at image point u = u0 + (j + 0.5) / SS - 0.5; pattern
+    coordinate x (cells) is texel x * TEXELS + 3 * TEXELS - 0.5 of the padded high-resolution pattern."""
+    s = _SS
+    to_img = np.array([[1 / s, 0, u0 + 0.5 / s - 0.5], [0, 1 / s, v0 + 0.5 / s - 0.5], [0, 0, 1]])
+    to_tex = np.array([[_TEXELS, 0, 3 * _TEXELS - 0.5], [0, _TEXELS, 3 * _TEXELS - 0.5], [0, 0, 1]])
+    M = to_tex @ np.linalg.inv(H) @ to_img  # supersampled patch pixel -> texel
+    size = (pw * s, ph * s)
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    hi = cv2.warpPerspective(tex, M, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
+    khi = cv2.warpPerspective(known_tex, M, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    S = cv2.resize(hi, (pw, ph), interpolation=cv2.INTER_AREA)
+    known = cv2.resize(khi, (pw, ph), interpolation=cv2.INTER_AREA)
+    return S, known

@@ -1,0 +1,178 @@
+"""Detector behaviour found on real photos: repeated ids, every corner mode in our pixel convention, the
+undecoded-candidate hint, and the cheap checks that keep real scenes fast (all on renders with truth)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robosight.camera import CameraModel
+from robosight.geometry import Transform
+from robosight.markers import MarkerDetector, get_dictionary
+from robosight.markers.decode import screen_candidates, white_bit_range
+from robosight.synth import Imaging, Placement, Renderer, chessboard_target, marker_target
+from robosight.synth.scenes import cluttered_background, demo_camera, viewed_pose
+
+CAMERA = demo_camera()
+PINHOLE = CameraModel.from_intrinsics(600.0, 600.0, 319.5, 239.5, 640, 480)
+_RENDERERS: dict[int, Renderer] = {}
+
+
+def _render(camera, placements, imaging=Imaging(blur_sigma_px=0.6, noise_sigma=2.0), seed=0, background=None):
+    r = _RENDERERS.setdefault(id(camera), Renderer(camera, 4))
+    bg = cluttered_background(camera.size, seed) if background is None else background
+    return r.render(placements, bg, imaging, np.random.default_rng(seed))
+
+
+def _pose(direction, distance, tilt_deg=20.0, axis_deg=30.0, spin_deg=10.0):
+    T = viewed_pose(direction, distance, np.radians(tilt_deg), np.radians(axis_deg), np.radians(spin_deg))
+    return Transform(T.matrix, "cam", "marker")
+
+
+def _match(det, truth, tol_px=2.0):
+    """Indices of ``truth`` matched one-to-one (same id, every corner within ``tol_px``), and the number
+    of detections left unmatched."""
+    used: set[int] = set()
+    unmatched = 0
+    for i, c in zip(det.ids, det.corners):
+        hit = [k for k, t in enumerate(truth)
+               if k not in used and t.marker_id == int(i) and np.abs(c - t.keypoints_px).max() < tol_px]
+        if hit:
+            used.add(hit[0])
+        else:
+            unmatched += 1
+    return used, unmatched
+
+
+@pytest.mark.parametrize("refinement", ["edges", "none", "apriltag"])
+def test_every_copy_of_a_repeated_id_is_reported(refinement):
+    # Three prints of id 7 and one of id 3; sizes from ~25 px (half-resolution pass is not needed) to
+    # ~75 px (found at both pyramid levels), so every pass must de-duplicate by place, not by id.
+    t7, t3 = marker_target("6x6_250", 7, 0.05), marker_target("6x6_250", 3, 0.05)
+    placements = [Placement(t7, _pose((-0.35, -0.2), 0.4)), Placement(t7, _pose((0.3, -0.15), 1.1, 40, 100)),
+                  Placement(t7, _pose((-0.2, 0.25), 0.7, 10, 200)), Placement(t3, _pose((0.3, 0.2), 0.6, 30, 60))]
+    res = _render(CAMERA, placements, seed=3)
+    det = MarkerDetector("6x6_250", refinement)(res.image, CAMERA)
+    matched, unmatched = _match(det, res.truth, 2.0 if refinement != "none" else 3.0)
+    assert sorted(det.ids.tolist()) == [3, 7, 7, 7]
+    assert matched == {0, 1, 2, 3} and unmatched == 0
+
+
+def test_tracking_boxes_that_overlap_keep_two_neighbouring_same_id_markers():
+    t5 = marker_target("6x6_250", 5, 0.05)
+    placements = [Placement(t5, _pose((-0.06, 0.0), 0.6, 0, 0, 0)), Placement(t5, _pose((0.06, 0.0), 0.6, 0, 0, 0))]
+    res = _render(PINHOLE, placements, seed=1)
+    det = MarkerDetector("6x6_250")
+    full = det(res.image, PINHOLE)
+    assert sorted(full.ids.tolist()) == [5, 5]
+    # One search box around both (as MarkerTracker merges overlapping boxes) and one box each.
+    both = det(res.image, PINHOLE, rois=[(200, 160, 440, 320)])
+    each = det(res.image, PINHOLE, rois=[(200, 160, 330, 320), (310, 160, 440, 320)])
+    for found in (both, each):
+        matched, unmatched = _match(found, res.truth)
+        assert matched == {0, 1} and unmatched == 0
+
+
+# Renders for the pixel-convention check: other seeds and poses than those APRILTAG_OFFSET_PX was measured on.
+def _convention_views():
+    rng = np.random.default_rng(2024)
+    target = marker_target("6x6_250", 11, 0.05)
+    for k in range(16):
+        T = _pose(tuple(rng.uniform(-0.3, 0.3, 2)), rng.uniform(0.3, 0.9), rng.uniform(0, 50),
+                  rng.uniform(0, 360), rng.uniform(0, 360))
+        yield _render(CAMERA, [Placement(target, T)], Imaging(blur_sigma_px=0.6, noise_sigma=1.5), seed=100 + k)
+
+
+@pytest.mark.parametrize("refinement", ["edges", "none", "subpix", "contour", "apriltag"])
+def test_every_corner_mode_is_in_the_pixel_centre_convention(refinement):
+    """The mean corner offset (u, v) from the truth is a shift of the pixel convention: it must be under
+    0.05 px in every mode. (Radial, in/out, bias is a property of each mode and is checked elsewhere.)"""
+    det = MarkerDetector("6x6_250", refinement)
+    offsets = []
+    for res in _convention_views():
+        d = det(res.image, CAMERA)
+        truth = res.truth[0].keypoints_px
+        assert len(d) == 1 and d.ids[0] == 11
+        offsets.append((d.corners[0] - truth).mean(axis=0))
+    mean = np.mean(offsets, axis=0)
+    assert np.all(np.abs(mean) < 0.05), f"{refinement}: mean offset {mean} px"
+
+
+def test_wrong_dictionary_finds_nothing_but_counts_the_undecoded_squares():
+    placements = [Placement(marker_target("apriltag_36h11", i, 0.05), _pose((x, 0.0), 0.5, 15, 30 * i, 0))
+                  for i, x in enumerate((-0.3, 0.0, 0.3))]
+    res = _render(CAMERA, placements, seed=4)
+    right = MarkerDetector("apriltag_36h11")(res.image, CAMERA)
+    assert sorted(right.ids.tolist()) == [0, 1, 2] and right.undecoded == 0
+    for refinement in ("edges", "none"):
+        wrong = MarkerDetector("4x4_50", refinement)(res.image, CAMERA)
+        assert len(wrong) == 0
+        assert wrong.undecoded >= 3, refinement
+
+
+def test_plain_dark_squares_are_not_taken_for_marker_candidates():
+    # A chessboard's black squares have a dark border inside a bright ring, like a marker, but no white
+    # bits: screening drops them before the (costly) refinement and decoding.
+    board = chessboard_target(6, 5, 0.04)
+    res = _render(PINHOLE, [Placement(board, _pose((0.0, 0.0), 0.9, 10, 0, 0))], seed=2,
+                  background=np.full((480, 640), 150.0, np.float32))
+    det = MarkerDetector("6x6_250")
+    found = det(res.image, PINHOLE)
+    assert len(found) == 0
+    # The squares themselves, as quads, are screened out; a real marker at the same size is kept.
+    Tb = res.truth[0].T_cam_target
+    sq = 0.04
+    centres = [(-2.5 + i, 2.0 - j) for i in range(6) for j in range(5) if (i + j) % 2 == 0]
+    quads = np.stack([PINHOLE.project(Tb.apply(np.array([[(x - .5) * sq, (y + .5) * sq, 0], [(x + .5) * sq, (y + .5) * sq, 0],
+                                                         [(x + .5) * sq, (y - .5) * sq, 0], [(x - .5) * sq, (y - .5) * sq, 0]])))
+                      for x, y in centres])
+    gray = res.image[:, :, 0]
+    assert not screen_candidates(gray, quads, 8, white_bit_range(get_dictionary("6x6_250"))).any()
+    marker = _render(PINHOLE, [Placement(marker_target("6x6_250", 1, 0.04), _pose((0.0, 0.0), 0.9, 10, 0, 0))], seed=2)
+    q = marker.truth[0].keypoints_px[None]
+    assert screen_candidates(marker.image[:, :, 0], q, 8, white_bit_range(get_dictionary("6x6_250"))).all()
+
+
+def test_white_bit_range_covers_every_code_of_the_predefined_dictionaries():
+    lo, hi = white_bit_range(get_dictionary("4x4_1000"))
+    assert 0.1 <= lo <= 0.15 and 0.85 <= hi <= 0.9  # 2 of 16 bits at least, 14 at most
+    lo, hi = white_bit_range(get_dictionary("apriltag_36h11"))
+    assert 0.25 <= lo < hi <= 0.75
+
+
+def test_fast_ideal_pixels_match_the_exact_undistortion():
+    rng = np.random.default_rng(0)
+    uv = np.column_stack([rng.uniform(0, 639, 500), rng.uniform(0, 479, 500)])
+    uv = np.vstack([uv, [[-3.0, 10.0], [700.0, 500.0]]])  # outside: exact fallback
+    exact = CAMERA.undistort_points(uv)  # ideal pinhole pixels with the same K
+    fast = CAMERA.ideal_pixels_fast(uv)
+    assert np.abs(fast - exact).max() < 0.003
+    assert np.array_equal(PINHOLE.ideal_pixels_fast(uv), uv)
+
+
+def test_video_mode_follows_each_copy_of_an_id_with_its_own_track_id():
+    from robosight.markers import MarkerTracker
+    from robosight.synth.scenes import MarkerMotion, MarkerScene
+
+    def motion(direction, phase):
+        return MarkerMotion(direction=direction, distance_range_m=(0.5, 0.7), distance_period_s=3.0,
+                            distance_phase=phase, tilt_max_rad=np.radians(30), tilt_period_s=2.0, tilt_phase=phase,
+                            tilt_axis_rate=0.3, spin_rate=0.8, spin_phase=phase, wobble=0.08, wobble_period_s=1.5)
+
+    t4 = marker_target("6x6_250", 4, 0.05)
+    scene = MarkerScene(camera=CAMERA, dictionary="6x6_250", marker_length_m=0.05, fps=30.0, n_frames=24, seed=5,
+                        markers=[(t4, motion((-0.25, -0.1), 0.0)), (t4, motion((0.2, 0.12), 2.0)),
+                                 (marker_target("6x6_250", 9, 0.05), motion((0.0, 0.25), 4.0))])
+    tracker = MarkerTracker(MarkerDetector("6x6_250"), full_frame_every=8)
+    owner: dict[int, int] = {}  # track id -> index of the true marker it follows
+    for i in range(scene.n_frames):
+        _, res = scene.frame(i)
+        det = tracker(res.image, CAMERA)
+        assert det.track_ids is not None and len(set(det.track_ids.tolist())) == len(det)
+        for tid, mid, c in zip(det.track_ids.tolist(), det.ids, det.corners):
+            k = int(np.argmin([np.abs(c - t.keypoints_px).max() for t in res.truth]))
+            assert res.truth[k].marker_id == mid and np.abs(c - res.truth[k].keypoints_px).max() < 1.0
+            assert owner.setdefault(tid, k) == k  # a track never jumps to the other copy
+        assert sorted(det.ids.tolist()) == [4, 4, 9]
+    assert set(owner.values()) == {0, 1, 2} and len(owner) == 3  # one track per marker for the whole clip
+    assert tracker.roi_frames >= 15
