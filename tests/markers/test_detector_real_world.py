@@ -176,3 +176,70 @@ def test_video_mode_follows_each_copy_of_an_id_with_its_own_track_id():
         assert sorted(det.ids.tolist()) == [4, 4, 9]
     assert set(owner.values()) == {0, 1, 2} and len(owner) == 3  # one track per marker for the whole clip
     assert tracker.roi_frames >= 15
+
+
+def _blurred_views(length_px, n=8, seed=0):
+    """5 cm markers at 0.7-1.1 m (25-45 px) under a motion streak of ``length_px`` in a random direction."""
+    rng = np.random.default_rng([seed, int(10 * length_px)])
+    target = marker_target("apriltag_36h11", 21, 0.05)
+    for k in range(n):
+        T = _pose(tuple(rng.uniform(-0.25, 0.25, 2)), rng.uniform(0.7, 1.1), rng.uniform(0, 45),
+                  rng.uniform(0, 360), rng.uniform(0, 360))
+        imaging = Imaging(motion_blur_px=length_px, motion_blur_angle_rad=float(rng.uniform(0, np.pi)),
+                          blur_sigma_px=0.6, noise_sigma=2.0, shot_noise=0.1)
+        yield _render(CAMERA, [Placement(target, T)], imaging, seed=200 + k)
+
+
+@pytest.mark.parametrize("length_px", [4.0, 7.0])
+def test_motion_blurred_markers_get_unbiased_corners_from_the_whole_pattern_fit(length_px):
+    """The edge-line fit alone drifts under a streak longer than a cell; the whole-pattern fit with its
+    blur keeps corners within the issue's 0.25 px RMSE and without radial bias."""
+    det, plain = MarkerDetector("apriltag_36h11"), MarkerDetector("apriltag_36h11")
+    plain.deblur = False
+    err, err_plain, radial = [], [], []
+    for res in _blurred_views(length_px):
+        truth = res.truth[0].keypoints_px
+        a, b = det(res.image, CAMERA), plain(res.image, CAMERA)
+        if len(a) != 1 or len(b) != 1:
+            continue
+        err += list(np.linalg.norm(a.corners[0] - truth, axis=1))
+        err_plain += list(np.linalg.norm(b.corners[0] - truth, axis=1))
+        out = (truth - truth.mean(axis=0)) / np.linalg.norm(truth - truth.mean(axis=0), axis=1, keepdims=True)
+        radial += list(((a.corners[0] - truth) * out).sum(axis=1))
+    assert len(err) >= 4 * 4  # at least 4 of the 8 views decoded
+    rmse, rmse_plain = np.sqrt(np.mean(np.square(err))), np.sqrt(np.mean(np.square(err_plain)))
+    assert rmse < 0.25 and abs(np.mean(radial)) < 0.1, (rmse, np.mean(radial))
+    assert rmse < rmse_plain
+
+
+def test_whole_pattern_fit_recovers_the_streak_and_leaves_sharp_corners_where_they_are():
+    from robosight.markers.align import align_markers
+
+    target = marker_target("apriltag_36h11", 21, 0.05)
+    T = _pose((0.05, 0.0), 0.8, 25, 40, 15)
+    angle = np.radians(30.0)
+    res = _render(PINHOLE, [Placement(target, T)], Imaging(motion_blur_px=6.0, motion_blur_angle_rad=angle,
+                                                           blur_sigma_px=0.5, noise_sigma=1.0), seed=7)
+    truth = res.truth[0].keypoints_px
+    gray = res.image[:, :, 0]
+    start = truth + np.random.default_rng(0).normal(0, 0.6, truth.shape)  # a poor start, 0.6 px per axis
+    fit = align_markers(gray, start[None], np.array([21]), get_dictionary("apriltag_36h11"))
+    assert fit.ok[0] and np.abs(fit.corners[0] - truth).max() < 0.15
+    lam, vec = np.linalg.eigh(fit.blur_cov[0])
+    assert np.sqrt(12 * (lam[1] - lam[0])) == pytest.approx(6.0, abs=1.0)  # streak length, px
+    assert abs(np.cos(np.arctan2(vec[1, 1], vec[0, 1]) - angle)) > np.cos(np.radians(8))  # its direction
+    sharp = _render(PINHOLE, [Placement(target, T)], Imaging(blur_sigma_px=0.5, noise_sigma=1.0), seed=7)
+    fit = align_markers(sharp.image[:, :, 0], truth[None], np.array([21]), get_dictionary("apriltag_36h11"))
+    assert fit.ok[0] and np.abs(fit.corners[0] - truth).max() < 0.08
+    for other in (22, 5):  # another id's bits do not explain the image: the fit refuses, corners kept
+        wrong = align_markers(gray, start[None], np.array([other]), get_dictionary("apriltag_36h11"))
+        assert not wrong.ok[0] and np.array_equal(wrong.corners[0], start)
+
+
+@pytest.mark.parametrize("camera", [CAMERA, CameraModel.from_intrinsics(300.0, 300.0, 320.0, 240.0, 640, 480,
+                                                                   [0.05, -0.01, 0.002, 0.0], "fisheye")],
+                         ids=["pinhole-distorted", "fisheye"])
+def test_distorting_ideal_pixels_inverts_the_undistortion(camera):
+    rng = np.random.default_rng(1)
+    uv = np.column_stack([rng.uniform(20, 620, 200), rng.uniform(20, 460, 200)])
+    assert np.abs(camera.distort_ideal_pixels(camera.undistort_points(uv)) - uv).max() < 1e-6

@@ -674,6 +674,10 @@ def run_video_speed_bench(
         trackers = [MarkerTracker(MarkerDetector(dictionary)) for _ in scenes]
         full = MarkerDetector(dictionary)
         opencv = _opencv(dictionary, cv2.aruco.CORNER_REFINE_NONE)
+        # Warm-up, untimed: the camera's undistortion tables (built once per camera, ~0.1 s) and
+        # OpenCV's first-call allocations belong to start-up, not to the per-frame cost.
+        MarkerDetector(dictionary)(frames[0][1], camera)
+        opencv(frames[0][1])
         state = {"seq": 0}
 
         def video(gray):

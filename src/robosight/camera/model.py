@@ -127,7 +127,10 @@ class CameraModel:
 
     @property
     def has_distortion(self) -> bool:
-        return bool(np.any(self.dist != 0))
+        v = self._maps.get("has_distortion")  # cached: asked for on every marker fit of every frame
+        if v is None:
+            v = self._maps["has_distortion"] = bool(np.any(self.dist != 0))
+        return v
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, CameraModel):
@@ -271,9 +274,23 @@ class CameraModel:
         return out
 
 
+    def ideal_correction_field(self) -> NDArray[np.float32]:
+        """(H, W, 2) float32: at each pixel, ideal (distortion-free pinhole, same ``K``) minus distorted
+        pixel coordinates. Computed once per camera (exact at pixel centres) and cached; read-only."""
+        field = self._maps.get("ideal_correction")
+        if field is None:
+            xy = self.normalized_grid().astype(np.float64)
+            u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+            k = self.K
+            field = np.stack([k[0, 0] * xy[..., 0] + k[0, 1] * xy[..., 1] + k[0, 2] - u,
+                              k[1, 1] * xy[..., 1] + k[1, 2] - v], axis=-1).astype(np.float32)
+            field.setflags(write=False)
+            self._maps["ideal_correction"] = field
+        return field
+
     def ideal_pixels_fast(self, uv: ArrayLike) -> NDArray[np.float64]:
         """Distorted pixels (M, 2) to the pixels of the ideal (distortion-free) pinhole camera with the
-        same ``K``, by one OpenCV lookup of the smooth correction field ``ideal - distorted``.
+        same ``K``, by one OpenCV lookup of :meth:`ideal_correction_field`.
 
         For speed where many points are moved at once (marker edge fitting). OpenCV's bilinear
         lookup places samples to 1/32 px, so the error is at most |gradient of the field| / 64 px:
@@ -282,23 +299,31 @@ class CameraModel:
         q = _points2(uv)
         if not self.has_distortion:
             return q.copy()
-        field = self._maps.get("ideal_correction")
-        if field is None:
-            xy = self.normalized_grid().astype(np.float64)
-            u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
-            k = self.K
-            field = np.stack([k[0, 0] * xy[..., 0] + k[0, 1] * xy[..., 1] + k[0, 2] - u,
-                              k[1, 1] * xy[..., 1] + k[1, 2] - v], axis=-1).astype(np.float32)
-            self._maps["ideal_correction"] = field
         mx = q[:, 0].astype(np.float32).reshape(-1, 1)
         my = q[:, 1].astype(np.float32).reshape(-1, 1)
-        out = q + cv2.remap(field, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)
+        out = q + cv2.remap(self.ideal_correction_field(), mx, my, cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)
         inside = (q[:, 0] >= 0) & (q[:, 0] <= self.width - 1) & (q[:, 1] >= 0) & (q[:, 1] <= self.height - 1)
         if not inside.all():
             xy = self.normalize(q[~inside])
             k = self.K
             out[~inside] = np.column_stack([k[0, 0] * xy[:, 0] + k[0, 1] * xy[:, 1] + k[0, 2], k[1, 1] * xy[:, 1] + k[1, 2]])
         return out
+
+    def distort_ideal_pixels(self, uv_ideal: ArrayLike) -> NDArray[np.float64]:
+        """Inverse of :meth:`ideal_pixels_fast`, exact: pixels of the ideal pinhole camera with this
+        ``K`` (M, 2) to distorted pixels (M, 2)."""
+        q = _points2(uv_ideal)
+        k = self.K
+        yn = (q[:, 1] - k[1, 2]) / k[1, 1]
+        xn = (q[:, 0] - k[0, 2] - k[0, 1] * yn) / k[0, 0]
+        p = np.column_stack([xn, yn, np.ones(len(q))]).reshape(-1, 1, 3)
+        zero = np.zeros(3)
+        if self.model == "fisheye":
+            uv, _ = cv2.fisheye.projectPoints(p, zero, zero, self.K, self.dist)
+        else:
+            uv, _ = cv2.projectPoints(p, zero, zero, self.K, self._dist_for_cv())
+        return uv.reshape(-1, 2).astype(np.float64)
 
 
 def _points(points: ArrayLike, dim: int, what: str) -> NDArray[np.float64]:

@@ -26,7 +26,11 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-_SS = 3  # supersampling of the rendered pattern per pixel and axis
+from robosight.markers.refine import offset_sides
+
+#: Cells wider than this (pixels) are fitted in a shrunk image (see :func:`align_markers`).
+MAX_CELL_PX = 6.0
+_SS = 2  # supersampling of the rendered pattern per pixel and axis
 _TEXELS = 8  # texels per cell of the high-resolution pattern
 
 
@@ -75,20 +79,17 @@ def blur_kernel_from_covariance(C: NDArray[np.float64]) -> NDArray[np.float32]:
 
 
 @lru_cache(maxsize=256)
-def _pattern(bits: bytes, cells: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """The pattern at ``_TEXELS`` per cell with one white quiet-zone cell and two more cells of
-    padding, and the matching known-area mask (1 inside the quiet zone's outline)."""
+def _pattern(bits: bytes, cells: int) -> NDArray[np.float32]:
+    """The pattern at ``_TEXELS`` per cell with one white quiet-zone cell and two more cells of padding."""
     img = np.frombuffer(bits, np.uint8).reshape(cells, cells).astype(np.float32) / 255.0
     pat = np.pad(img, 3, constant_values=1.0)  # quiet zone (1 cell) + 2 cells of padding
-    known = np.pad(np.ones((cells + 2, cells + 2), np.float32), 2)
-    up = np.ones((_TEXELS, _TEXELS), np.float32)
-    return np.kron(pat, up), np.kron(known, up)
+    return np.kron(pat, np.ones((_TEXELS, _TEXELS), np.float32))
 
 
 @dataclass(frozen=True)
 class AlignResult:
-    """Per marker: fitted corners (N, 4, 2), blur covariance (N, 2, 2) px^2, residual RMS (N,) grey
-    levels and whether the fit converged to a plausible answer (N,)."""
+    """Per marker: fitted corners (N, 4, 2), blur covariance (N, 2, 2) px^2, residual RMS (N,) as a
+    fraction of the pattern's black-to-white contrast, and whether the fit was accepted (N,)."""
 
     corners: NDArray[np.float64]
     blur_cov: NDArray[np.float64]
@@ -103,63 +104,84 @@ def align_markers(
     dictionary: cv2.aruco.Dictionary,
     iterations: int = 8,
     max_shift_px: float = 4.0,
+    max_residual: float = 0.15,
 ) -> AlignResult:
     """Fit each decoded marker (corners (N, 4, 2) TL, TR, BR, BL in raw pixels, ``ids`` (N,)) to the
-    image as described in the module docstring. A marker whose fit fails, leaves the image, or moves a
-    corner more than ``max_shift_px`` keeps its input corners (``ok`` False).
+    image as described in the module docstring. A marker whose fit fails, leaves the image, moves a
+    corner more than ``max_shift_px`` or leaves a residual RMS above ``max_residual`` of its contrast
+    (the pattern does not explain the image: another id, an occlusion) keeps its input corners (``ok``
+    False). On renders, fits of the right pattern leave 0.02-0.035 of the contrast, sharp or blurred,
+    and the pattern of another id 0.5.
 
     The pattern is mapped through one homography of the raw pixels: lens distortion bends the sides of
     a marker by far less than a pixel over its extent for ordinary lenses, the regime where this fit is
-    used (markers of up to ~100 px)."""
+    used. A marker whose cells are wider than ``MAX_CELL_PX`` is fitted in an image shrunk by a power
+    of two (area averaging) until they are not: the cost grows with the marker's area, the precision
+    with the cell size does not, and the blur shrinks by the same factor."""
     c = np.asarray(corners_px, np.float64).reshape(-1, 4, 2)
     n = len(c)
     out = c.copy()
     cov = np.zeros((n, 2, 2))
     rms = np.full(n, np.nan)
     ok = np.zeros(n, bool)
-    img = np.ascontiguousarray(gray, dtype=np.float32)
+    levels = {1: np.ascontiguousarray(gray, dtype=np.float32)}
     cells = int(dictionary.markerSize) + 2
+    side = np.linalg.norm(c - np.roll(c, -1, axis=1), axis=2).mean(axis=1)
     for k in range(n):
+        s = 1
+        while side[k] / (cells * s) > MAX_CELL_PX and min(levels[s].shape) >= 128:
+            if 2 * s not in levels:
+                h, w = levels[s].shape
+                levels[2 * s] = cv2.resize(levels[s], (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+            s *= 2
         bits = cv2.aruco.generateImageMarker(dictionary, int(ids[k]), cells)
-        fit = _fit_one(img, c[k], _pattern(bits.tobytes(), cells), cells, iterations)
+        # Pixel centres: full = s * shrunk + (s - 1) / 2.
+        fit = _fit_one(levels[s], (c[k] - 0.5 * (s - 1)) / s, _pattern(bits.tobytes(), cells), cells, iterations)
         if fit is None:
             continue
         q, C, r = fit
-        if np.all(np.isfinite(q)) and np.linalg.norm(q - c[k], axis=1).max() <= max_shift_px:
+        q, C = s * q + 0.5 * (s - 1), C * s * s
+        if np.all(np.isfinite(q)) and np.linalg.norm(q - c[k], axis=1).max() <= max_shift_px * s and r <= max_residual:
             out[k], cov[k], rms[k], ok[k] = q, C, r, True
     return AlignResult(out, cov, rms, ok)
 
 
-def _fit_one(img, quad, pattern, cells, iterations, blur_iterations=3):
-    tex, known_tex = pattern
+def _fit_one(img, quad, pattern, cells, iterations, blur_iterations=2):
+    tex = pattern
     h, w = img.shape
-    src = np.array([[0, 0], [cells, 0], [cells, cells], [0, cells]], np.float64)
+    src = np.array([[0, 0], [cells, 0], [cells, cells], [0, cells]], np.float32)
     q = quad.copy()
     C = np.eye(2)
     side = float(np.linalg.norm(q - np.roll(q, -1, axis=0), axis=1).mean())
+    # One patch for every iteration: the quiet zone's outline plus room for the longest streak (15 px).
+    H = cv2.getPerspectiveTransform(src, q.astype(np.float32)).astype(np.float64)
+    outline = _apply(H, np.array([[-1.0, -1.0], [cells + 1, -1.0], [cells + 1, cells + 1], [-1.0, cells + 1]]))
+    u0, v0 = int(np.floor(outline[:, 0].min())) - 10, int(np.floor(outline[:, 1].min())) - 10
+    u1, v1 = int(np.ceil(outline[:, 0].max())) + 11, int(np.ceil(outline[:, 1].max())) + 11
+    if u0 < 0 or v0 < 0 or u1 > w or v1 > h or (u1 - u0) * (v1 - v0) > 250_000:
+        return None
+    pw, ph = u1 - u0, v1 - v0
+    patch = img[v0:v1, u0:u1]
+    uu, vv = np.meshgrid(np.arange(u0, u1, dtype=np.float64), np.arange(v0, v1, dtype=np.float64))
+    r_now = float("nan")
     for it in range(iterations):
-        H = cv2.getPerspectiveTransform(src.astype(np.float32), q.astype(np.float32)).astype(np.float64)
+        if it:
+            H = cv2.getPerspectiveTransform(src, q.astype(np.float32)).astype(np.float64)
         kern = blur_kernel_from_covariance(C)
-        reach = kern.shape[0] // 2
-        outline = _apply(H, np.array([[-1.0, -1.0], [cells + 1, -1.0], [cells + 1, cells + 1], [-1.0, cells + 1]]))
-        u0 = int(np.floor(outline[:, 0].min())) - reach - 1
-        v0 = int(np.floor(outline[:, 1].min())) - reach - 1
-        u1 = int(np.ceil(outline[:, 0].max())) + reach + 2
-        v1 = int(np.ceil(outline[:, 1].max())) + reach + 2
-        if u0 < 0 or v0 < 0 or u1 > w or v1 > h or (u1 - u0) * (v1 - v0) > 250_000:
-            return None
-        pw, ph = u1 - u0, v1 - v0
-        S, known = _render(tex, known_tex, H, u0, v0, pw, ph)
+        S = _render(tex, H, u0, v0, pw, ph)
         B = cv2.filter2D(S, -1, kern, borderType=cv2.BORDER_REPLICATE)
         fit_blur = it < blur_iterations
-        valid = cv2.filter2D(known, -1, kern, borderType=cv2.BORDER_CONSTANT) > 0.999
-        valid[:reach + 1], valid[-reach - 1:], valid[:, :reach + 1], valid[:, -reach - 1:] = False, False, False, False
-        m = valid.ravel()
+        # Pixels whose blurred value depends only on the pattern: the kernel, centred there, lies inside
+        # the quiet zone's outline (shrunk by half a pixel for the pixel's own footprint).
+        outline = offset_sides(_apply(H, _QUIET_OUTLINE * (cells + 2) - 1.0)[None], -0.5)[0]
+        known = np.zeros((ph, pw), np.uint8)
+        cv2.fillConvexPoly(known, np.round((outline - [u0, v0]) * 16).astype(np.int32), 1, cv2.LINE_8, 4)
+        support = (kern > 1e-3 * kern.max()).astype(np.uint8)  # erosion by the kernel's footprint
+        m = cv2.erode(known, support, borderType=cv2.BORDER_CONSTANT, borderValue=0).ravel().astype(bool)
         if m.sum() < 8 * cells * cells:
             return None
-        obs = img[v0:v1, u0:u1].ravel()[m].astype(np.float64)
+        obs = patch.ravel()[m].astype(np.float64)
         b_flat = B.ravel()[m].astype(np.float64)
-        uu, vv = np.meshgrid(np.arange(u0, u1, dtype=np.float64), np.arange(v0, v1, dtype=np.float64))
         pu, pv = uu.ravel()[m], vv.ravel()[m]
         du, dv = (pu - pu.mean()) / side, (pv - pv.mean()) / side
         # Lighting by linear least squares on the current geometry (a, gu, gv, b).
@@ -173,21 +195,18 @@ def _fit_one(img, quad, pattern, cells, iterations, blur_iterations=3):
         # d(model)/d(corner): the point at fixed pattern coordinates x moves by dp = dH(x)/dq.
         gy_, gx_ = np.gradient(B)
         gx, gy = gx_.ravel()[m].astype(np.float64), gy_.ravel()[m].astype(np.float64)
-        Hinv = np.linalg.inv(H)
-        X = Hinv @ np.vstack([pu, pv, np.ones_like(pu)])
+        X = np.linalg.inv(H) @ np.vstack([pu, pv, np.ones_like(pu)])
         X /= X[2]
-        p0 = np.vstack([pu, pv])
         nb = 3 if fit_blur else 0
         J = np.empty((len(obs), 8 + nb + 4))
         eps = 0.05
-        for j in range(8):
-            qq = q.copy()
-            qq.flat[j] += eps
-            Hj = cv2.getPerspectiveTransform(src.astype(np.float32), qq.astype(np.float32)).astype(np.float64)
-            pj = Hj @ X
-            dp = (pj[:2] / pj[2] - p0) / eps
-            J[:, j] = -b * (gx * dp[0] + gy * dp[1])
-        # d(model)/d(C) by finite differences of the blurred pattern.
+        Hs = np.stack([cv2.getPerspectiveTransform(src, (q + eps * e).astype(np.float32)) for e in _UNIT_MOVES])
+        P = Hs @ X  # (8, 3, M)
+        dpu = (P[:, 0] / P[:, 2] - pu) / eps
+        dpv = (P[:, 1] / P[:, 2] - pv) / eps
+        J[:, :8] = (-b * (gx * dpu + gy * dpv)).T
+        # d(model)/d(C) by finite differences of the blurred pattern (the first iterations only: the
+        # blur settles fast, the corners then need a few cheaper steps).
         for j, (a_, b_) in enumerate(((0, 0), (0, 1), (1, 1))[:nb]):
             dC = np.zeros((2, 2))
             dC[a_, b_] = dC[b_, a_] = 0.5
@@ -195,21 +214,24 @@ def _fit_one(img, quad, pattern, cells, iterations, blur_iterations=3):
             Bj = cv2.filter2D(S, -1, blur_kernel_from_covariance(C + dC), borderType=cv2.BORDER_REPLICATE)
             J[:, 8 + j] = b * (Bj.ravel()[m] - b_flat) / 0.5
         J[:, 8 + nb:] = A
-        lam = 1e-3
         JtJ = J.T @ J
-        step = np.linalg.solve(JtJ + lam * np.diag(np.diag(JtJ) + 1e-9), J.T @ resid)
-        dq = step[:8].reshape(4, 2)
+        step = np.linalg.solve(JtJ + 1e-3 * np.diag(np.diag(JtJ) + 1e-9), J.T @ resid)
         if not np.all(np.isfinite(step)):
             return None
+        dq = step[:8].reshape(4, 2)
         q = q + np.clip(dq, -1.5, 1.5)
         if fit_blur:
             C = C + np.array([[step[8], step[9]], [step[9], step[10]]])
             # Keep C a valid covariance (eigenvalues 0.05 .. (length 15 px)^2 / 12).
-            l, e = np.linalg.eigh(0.5 * (C + C.T))
-            C = (e * np.clip(l, 0.05, 20.0)) @ e.T
+            lam, e = np.linalg.eigh(0.5 * (C + C.T))
+            C = (e * np.clip(lam, 0.05, 18.0)) @ e.T
         elif np.abs(dq).max() < 0.005:
             break
-    return q, C, r_now
+    return q, C, r_now / max(b, 1e-9)
+
+
+_UNIT_MOVES = np.eye(8).reshape(8, 4, 2)  # each corner coordinate moved alone
+_QUIET_OUTLINE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 
 
 def _apply(H: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -217,8 +239,8 @@ def _apply(H: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64
     return (p[:2] / p[2]).T
 
 
-def _render(tex, known_tex, H, u0, v0, pw, ph):
-    """The pattern and its known-area mask area-sampled on the patch of pixels (u0.., v0..) x (pw, ph).
+def _render(tex, H, u0, v0, pw, ph):
+    """The pattern area-sampled on the patch of pixels (u0.., v0..) x (pw, ph).
 
     Supersampled pixel (i, j) of the patch sits at image point u = u0 + (j + 0.5) / SS - 0.5; pattern
     coordinate x (cells) is texel x * TEXELS + 3 * TEXELS - 0.5 of the padded high-resolution pattern."""
@@ -226,10 +248,6 @@ def _render(tex, known_tex, H, u0, v0, pw, ph):
     to_img = np.array([[1 / s, 0, u0 + 0.5 / s - 0.5], [0, 1 / s, v0 + 0.5 / s - 0.5], [0, 0, 1]])
     to_tex = np.array([[_TEXELS, 0, 3 * _TEXELS - 0.5], [0, _TEXELS, 3 * _TEXELS - 0.5], [0, 0, 1]])
     M = to_tex @ np.linalg.inv(H) @ to_img  # supersampled patch pixel -> texel
-    size = (pw * s, ph * s)
-    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-    hi = cv2.warpPerspective(tex, M, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
-    khi = cv2.warpPerspective(known_tex, M, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-    S = cv2.resize(hi, (pw, ph), interpolation=cv2.INTER_AREA)
-    known = cv2.resize(khi, (pw, ph), interpolation=cv2.INTER_AREA)
-    return S, known
+    hi = cv2.warpPerspective(tex, M, (pw * s, ph * s), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                             borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
+    return cv2.resize(hi, (pw, ph), interpolation=cv2.INTER_AREA)

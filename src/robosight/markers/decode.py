@@ -34,11 +34,30 @@ def _cell_grid(cells: int) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
     return unit, square
 
 
+def square_to_quads(quads: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Homographies (M, 3, 3) taking the unit square's corners (0, 0), (1, 0), (1, 1), (0, 1) to each
+    of the (M, 4, 2) quads' four corners (Heckbert's closed form; one vectorised step for all quads,
+    where ``cv2.getPerspectiveTransform`` solves an 8x8 system per quad)."""
+    q = np.asarray(quads, np.float64).reshape(-1, 4, 2)
+    x, y = q[..., 0], q[..., 1]
+    sx, sy = x[:, 0] - x[:, 1] + x[:, 2] - x[:, 3], y[:, 0] - y[:, 1] + y[:, 2] - y[:, 3]
+    dx1, dx2, dy1, dy2 = x[:, 1] - x[:, 2], x[:, 3] - x[:, 2], y[:, 1] - y[:, 2], y[:, 3] - y[:, 2]
+    den = dx1 * dy2 - dx2 * dy1
+    den = np.where(np.abs(den) > 1e-12, den, 1e-12)  # a degenerate quad: a finite, useless answer
+    g = (sx * dy2 - dx2 * sy) / den
+    h = (dx1 * sy - sx * dy1) / den
+    H = np.empty((len(q), 3, 3))
+    H[:, 0, 0], H[:, 0, 1], H[:, 0, 2] = x[:, 1] - x[:, 0] + g * x[:, 1], x[:, 3] - x[:, 0] + h * x[:, 3], x[:, 0]
+    H[:, 1, 0], H[:, 1, 1], H[:, 1, 2] = y[:, 1] - y[:, 0] + g * y[:, 1], y[:, 3] - y[:, 0] + h * y[:, 3], y[:, 0]
+    H[:, 2, 0], H[:, 2, 1], H[:, 2, 2] = g, h, 1.0
+    return H
+
+
 def _cell_levels(gray: NDArray[Any], quads: NDArray[np.float64], cells: int) -> NDArray[np.float32]:
     """Mean grey level of every cell from -1 to ``cells`` (a ring of quiet zone around the marker) for
     each (M, 4, 2) quad, sampled through the quad's homography: (M, cells + 2, cells + 2)."""
-    unit, square = _cell_grid(cells)
-    H = np.stack([cv2.getPerspectiveTransform(square, q.astype(np.float32)) for q in quads])
+    unit, _ = _cell_grid(cells)
+    H = square_to_quads(quads) @ np.diag([1.0 / cells, 1.0 / cells, 1.0])  # cell units -> pixels
     p = H @ unit  # (M, 3, P)
     with np.errstate(divide="ignore", invalid="ignore"):
         u = (p[:, 0] / p[:, 2]).astype(np.float32)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from collections.abc import Sequence
 from typing import Any, Literal
@@ -15,7 +16,7 @@ from robosight.errors import InputError
 from robosight.markers.dictionary import get_dictionary
 from robosight.markers.decode import count_marker_like, decode_candidates, screen_candidates, white_bit_range
 from robosight.markers.align import align_markers
-from robosight.markers.refine import _offset_sides, edge_width_px, refine_corners_edges
+from robosight.markers.refine import edge_width_px, offset_sides, refine_corners_edges
 
 CornerRefinement = Literal["edges", "none", "subpix", "contour", "apriltag"]
 
@@ -26,9 +27,14 @@ CornerRefinement = Literal["edges", "none", "subpix", "contour", "apriltag"]
 APRILTAG_OFFSET_PX = 0.45
 
 #: Markers whose widest edge (:func:`robosight.markers.refine.edge_width_px`) is wider than this are
-#: fitted as a whole pattern with their blur (:mod:`robosight.markers.align`). Sharp edges measure
-#: 1.7-2.9 px (5-95 %) on the benchmark renders, edges under a 3 px motion streak 2.3-3.2 px.
-BLUR_WIDTH_PX = 2.6
+#: fitted as a whole pattern with their blur (:mod:`robosight.markers.align`, ~5 ms a marker). Measured
+#: on renders: sharp edges 1.7-3.0 px (5-95 %, benchmark views), at most 2.9 px in the video-speed
+#: scenes; medians under a motion streak of 3 px 2.7 px (where the edge fit alone stays within 0.16 px
+#: RMSE), of 5 px 3.3 px, of 7 px 4.3 px.
+BLUR_WIDTH_PX = 3.0
+#: ... and wider than this share of a cell: the edge fit's window (0.4 cell either side, up to 3 px)
+#: takes in such an edge whole on large markers, where the whole-pattern fit would only cost time.
+BLUR_WIDTH_CELLS = 0.5
 
 _REFINE = {
     "edges": cv2.aruco.CORNER_REFINE_NONE,  # then robosight's edge-line fit (markers.refine)
@@ -96,10 +102,17 @@ class MarkerDetector:
     ``corner_refinement``: ``"edges"`` (default: OpenCV's candidates, then each side fitted as a sub-pixel
     line, see :mod:`robosight.markers.refine`), or one of OpenCV's own: ``"apriltag"`` (accurate, ~15x
     slower), ``"subpix"``, ``"contour"``, ``"none"`` (corners biased ~0.5 px inwards).
-    Markers whose ID appears more than once in a frame are all kept.
+    Every physical marker is one row: copies of one id are all kept, and candidates are merged by place
+    (never by id) across pyramid levels, search boxes and second-chance decoding.
 
     With ``"edges"``, candidates OpenCV rejected are refined and decoded a second time
-    (:mod:`robosight.markers.decode`), which recovers small, blurred markers whose bits OpenCV misread.
+    (:mod:`robosight.markers.decode`), which recovers small, blurred markers whose bits OpenCV misread;
+    and markers whose edges are blurred wider than :data:`BLUR_WIDTH_PX` (motion blur) get their corners
+    from a fit of the whole decoded pattern with its blur (:mod:`robosight.markers.align`).
+
+    Attributes that switch parts off (all on by default): ``second_chance``, ``pyramid`` (the
+    half-resolution pass), ``deblur`` (the whole-pattern fit of blurred markers, :mod:`.align`),
+    ``concurrent`` (run the two pyramid levels at once where ``cv2.getNumThreads() > 1``).
 
     Detector parameters differ from OpenCV's defaults, chosen on the demo and benchmark renders (small,
     blurred markers): 8 pixels per cell when reading bits and an error-correction rate of 0.8; with
@@ -130,6 +143,8 @@ class MarkerDetector:
         self.second_chance = True
         self.pyramid = True
         self.deblur = True
+        self.concurrent = True
+        self._pool: ThreadPoolExecutor | None = None  # created on first use (two pyramid levels at once)
         self._params = params
         self._detector = cv2.aruco.ArucoDetector(self._dictionary, params)
         self._roi_params = _copy_params(params)
@@ -156,9 +171,10 @@ class MarkerDetector:
         """
         gray = to_gray(image)
         if rois is None:
-            ids, quads, rejected = self._candidates(gray)
-            if self.corner_refinement == "edges" and self.pyramid:
-                ids, quads, rejected = self._add_half_resolution(gray, ids, quads, rejected)
+            if self.corner_refinement == "edges":
+                ids, quads, rejected = self._full_and_half_resolution(gray)
+            else:
+                ids, quads, rejected = self._candidates(gray)
         else:
             boxes = _clip_rois(rois, gray.shape)
             if not boxes:
@@ -204,7 +220,8 @@ class MarkerDetector:
     def _deblur(self, gray, ids, corners):
         """Corners of blurred markers (edges wider than :data:`BLUR_WIDTH_PX`) from a fit of the whole
         decoded pattern with its blur (:func:`robosight.markers.align.align_markers`)."""
-        blurred = edge_width_px(gray, corners, self._cells) > BLUR_WIDTH_PX
+        cell = np.linalg.norm(corners - np.roll(corners, -1, axis=1), axis=2).mean(axis=1) / self._cells
+        blurred = edge_width_px(gray, corners, self._cells) > np.maximum(BLUR_WIDTH_PX, BLUR_WIDTH_CELLS * cell)
         if not blurred.any():
             return corners
         fit = align_markers(gray, corners[blurred], ids[blurred], self._dictionary)
@@ -212,19 +229,31 @@ class MarkerDetector:
         out[np.flatnonzero(blurred)[fit.ok]] = fit.corners[fit.ok]
         return out
 
-    def _add_half_resolution(self, gray, ids, quads, rejected):
-        """Search a half-resolution copy too: the small adaptive-threshold window (fast) misses large,
-        low-contrast markers whose cells are wider than it; at half resolution they are found for a
-        quarter of the cost. Their corners (scaled to full resolution, then refined there) join the
-        full-resolution ones; a marker found at both levels keeps its full-resolution corners."""
+    def _full_and_half_resolution(self, gray):
+        """OpenCV's candidates at full resolution and, for large markers, at half resolution.
+
+        The small adaptive-threshold window (fast) misses large, low-contrast markers whose cells are
+        wider than it; at half resolution they are found for a quarter of the cost. Their corners
+        (scaled to full resolution, then refined there) join the full-resolution ones; a marker found at
+        both levels (same place, whatever its id) keeps its full-resolution corners. Where OpenCV may
+        use more than one thread (``cv2.getNumThreads() > 1``, as for its own default detector, which
+        runs its three windows in parallel), the two levels run at the same time."""
         h, w = gray.shape
-        if min(h, w) < 64:
-            return ids, quads, rejected
+        if not self.pyramid or min(h, w) < 64:
+            return self._candidates(gray)
         small = cv2.resize(gray, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
-        ids2, quads2, rej2 = self._candidates(small, detector=self._half_detector)
+        if cv2.getNumThreads() > 1 and self.concurrent:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="robosight-markers")
+            half = self._pool.submit(self._candidates, small, detector=self._half_detector)
+            ids, quads, rejected = self._candidates(gray)  # OpenCV releases the GIL while it works
+            ids2, quads2, rej2 = half.result()
+        else:
+            ids, quads, rejected = self._candidates(gray)
+            ids2, quads2, rej2 = self._candidates(small, detector=self._half_detector)
         # Pixel centres: full = 2 * half + 0.5. OpenCV's half-resolution corners sit ~0.5 half-pixel
         # inside; move them out by another 0.5 full pixel so refinement starts centred on the edge.
-        to_full = lambda q: _offset_sides(2.0 * q + 0.5, 0.5) if len(q) else q  # noqa: E731
+        to_full = lambda q: offset_sides(2.0 * q + 0.5, 0.5) if len(q) else q  # noqa: E731
         quads2, rej2 = to_full(quads2), to_full(rej2)
         new = _distinct(quads2, quads, same_size=True) if len(quads) and len(quads2) else np.ones(len(quads2), bool)
         ids = np.concatenate([ids, ids2[new]])

@@ -16,9 +16,11 @@ from robosight.camera import CameraModel
 
 # Sample positions along each side (away from the corners) and across it (scaled by the half-window).
 # 12 x 11 samples fit corners as well as 16 x 21 did on the benchmark renders, in half the time.
-_ALONG = np.linspace(0.12, 0.88, 12, dtype=np.float32)
-_ACROSS = np.linspace(-1.0, 1.0, 11, dtype=np.float32)
-_MID = 0.5 * (_ACROSS[1:] + _ACROSS[:-1])  # positions of the derivative samples
+_ALONG = np.linspace(0.12, 0.88, 12)
+_ACROSS = np.linspace(-1.0, 1.0, 11)
+_MID = (0.5 * (_ACROSS[1:] + _ACROSS[:-1])).astype(np.float32)  # positions of the derivative samples
+_NEXT = [1, 2, 3, 0]  # corner k+1 (the end of side k)
+_PREV = [3, 0, 1, 2]  # corner k-1
 
 
 def refine_corners_edges(
@@ -47,41 +49,48 @@ def refine_corners_edges(
         return c.copy()
     img = np.ascontiguousarray(gray)  # uint8: remap's 8-bit rounding is far below sensor noise
     out = c.copy()
-    cur = _offset_sides(c, initial_offset_px) if initial_offset_px else c.copy()
+    start = offset_sides(c, initial_offset_px) if initial_offset_px else c
+    # Points as complex numbers u + iv: half the array operations of separate coordinates, which is
+    # what a pass costs for the few markers of a video frame.
+    z = start[..., 0] + 1j * start[..., 1]
+    lens = camera if camera is not None and camera.has_distortion else None
+    field = lens.ideal_correction_field() if lens is not None else None
     ok = np.ones(len(c), dtype=bool)
     for _ in range(iterations):
-        new, valid = _one_pass(img, cur, camera, cells_per_side)
+        new, valid = _one_pass(img, z, lens, field, cells_per_side)
         ok &= valid
-        cur = np.where(valid[:, None, None], new, cur)
+        z = np.where(valid[:, None], new, z)
+    cur = np.stack([z.real, z.imag], axis=-1)
     shift = np.linalg.norm(cur - c, axis=2).max(axis=1)
     ok &= shift <= max_shift_px
     out[ok] = cur[ok]
     return out
 
 
-def _offset_sides(c: NDArray[np.float64], d: float) -> NDArray[np.float64]:
-    """Move every side of each quad outwards by ``d`` px (corners move along the bisectors)."""
-    e = np.roll(c, -1, axis=1) - c
+def offset_sides(c: NDArray[np.float64], d: float) -> NDArray[np.float64]:
+    """Move every side of each (N, 4, 2) quad (TL, TR, BR, BL, y down) outwards by ``d`` px (inwards for
+    ``d`` < 0); corners move along the bisectors."""
+    e = c[:, _NEXT] - c
     e /= np.maximum(np.linalg.norm(e, axis=2, keepdims=True), 1e-9)
     n_next = np.stack([e[..., 1], -e[..., 0]], axis=-1)  # outward normal of the side leaving corner k
-    n_prev = np.roll(n_next, 1, axis=1)  # ... of the side arriving at corner k
+    n_prev = n_next[:, _PREV]  # ... of the side arriving at corner k
     denom = 1.0 + (n_prev * n_next).sum(axis=-1, keepdims=True)
     return c + d * (n_prev + n_next) / np.maximum(denom, 1e-3)
 
 
-def _one_pass(img, c, camera, cells_per_side):
-    n = len(c)
-    cf = c.astype(np.float32)
-    edge = np.roll(cf, -1, axis=1) - cf  # side k runs from corner k to corner k+1, (N,4,2)
-    length = np.sqrt((edge * edge).sum(axis=-1))  # (N,4)
-    nrm = np.stack([edge[..., 1], -edge[..., 0]], axis=-1) / np.maximum(length, 1e-9)[..., None]  # outward (y down)
-    half = np.clip(0.4 * length.mean(axis=1) / cells_per_side, 0.75, 3.0).astype(np.float32)  # (N,)
-    base = cf[:, :, None, :] + _ALONG[:, None] * edge[:, :, None, :]  # (N,4,A,2) points on the side
-    step = (half[:, None, None] * nrm)[:, :, None, None, :] * _ACROSS[:, None]  # (N,4,1,K,2)
-    rows = n * 4
-    mx = (base[:, :, :, None, 0] + step[..., 0]).reshape(rows, -1)  # (N*4, A*K): one row per side
-    my = (base[:, :, :, None, 1] + step[..., 1]).reshape(rows, -1)
+def _one_pass(img, z, camera, field, cells_per_side):
+    """One pass of the edge fit on quads ``z`` (N, 4) complex (u + iv). ``camera``: a lens with
+    distortion (sides are fitted in its ideal pinhole image, through its correction ``field``), or None."""
+    n = len(z)
+    edge = z[:, _NEXT] - z  # side k runs from corner k to corner k+1
+    length = np.abs(edge)
+    nrm = -1j * edge / np.maximum(length, 1e-9)  # outward normal (edge turned by -90 deg, y down)
+    half = np.minimum(np.maximum(length.mean(axis=1) * (0.4 / cells_per_side), 0.75), 3.0)  # (N,) px
+    base = z[:, :, None] + _ALONG * edge[:, :, None]  # (N,4,A) points on the side
+    pts = base[..., None] + (half[:, None] * nrm)[:, :, None, None] * _ACROSS  # (N,4,A,K)
     # remap wants maps under 32767 in each dimension: one row per side, its samples along the columns.
+    mx = pts.real.astype(np.float32).reshape(n * 4, -1)
+    my = pts.imag.astype(np.float32).reshape(n * 4, -1)
     vals = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     vals = vals.reshape(n, 4, len(_ALONG), len(_ACROSS)).astype(np.float32)
     d = vals[..., 1:] - vals[..., :-1]  # derivative outward, (N,4,A,K-1)
@@ -89,44 +98,43 @@ def _one_pass(img, c, camera, cells_per_side):
     w *= w
     wsum = w.sum(axis=-1)
     good = (wsum > 0) & (vals[..., -1] - vals[..., 0] > 10.0)
-    shift = (w @ _MID) / np.where(good, wsum, 1.0) * half[:, None, None]  # (N,4,A), px along the normal
-    e = base + np.where(good, shift, 0.0)[..., None] * nrm[:, :, None, :]  # (N,4,A,2) edge points
+    shift = np.where(good, (w @ _MID) / np.where(good, wsum, 1.0), 0.0) * half[:, None, None]
+    e = base + shift * nrm[:, :, None]  # (N,4,A) edge points
     # Straight lines live in the undistorted image; fit there (in pixels of the ideal pinhole camera).
-    if camera is not None and camera.has_distortion:
-        e = camera.ideal_pixels_fast(e.reshape(-1, 2)).reshape(e.shape)
-    wts = np.where(good, np.sqrt(wsum), 0.0)
+    if field is not None:
+        # Outside the image the correction is unknown here: NaN, and that marker keeps its corners.
+        fix = cv2.remap(field, e.real.astype(np.float32).reshape(n * 4, -1),
+                        e.imag.astype(np.float32).reshape(n * 4, -1), cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_CONSTANT, borderValue=(np.nan, np.nan))
+        e = e + (fix[..., 0] + 1j * fix[..., 1]).reshape(e.shape)
+    wts = np.sqrt(wsum) * good
     wn = wts.sum(axis=-1)
     valid = (good.sum(axis=-1) >= 5).all(axis=1)
-    mean = (wts[..., None] * e).sum(axis=2) / np.where(wn > 0, wn, 1.0)[..., None]  # (N,4,2) weighted centroid
-    dx, dy = e[..., 0] - mean[..., 0, None], e[..., 1] - mean[..., 1, None]
-    sxx, syy, sxy = (wts * dx * dx).sum(-1), (wts * dy * dy).sum(-1), (wts * dx * dy).sum(-1)
-    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # principal direction of the weighted scatter
-    ax, ay = -np.sin(theta).astype(np.float64), np.cos(theta).astype(np.float64)  # line normal
-    dist = ax * mean[..., 0] + ay * mean[..., 1]  # line: (ax, ay) . x = dist
-    # Corner k is the intersection of side k-1 (ending at k) and side k (starting at k).
-    prev = [3, 0, 1, 2]
-    a1x, a1y, b1 = ax[:, prev], ay[:, prev], dist[:, prev]
-    det = a1x * ay - a1y * ax
-    valid &= (np.abs(det) > 1e-3).all(axis=1)
-    det = np.where(np.abs(det) > 1e-3, det, 1.0)
-    x = (b1 * ay - dist * a1y) / det
-    y = (a1x * dist - ax * b1) / det
-    valid &= np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1)
-    out = c.copy()
+    mean = (wts * e).sum(axis=-1) / np.where(wn > 0, wn, 1.0)  # weighted centroid of each side (N,4)
+    dz = e - mean[..., None]
+    s2 = (wts * dz * dz).sum(axis=-1)  # sum w (dx + i dy)^2: its half-angle is the side's direction
+    u = np.sqrt(s2 / np.maximum(np.abs(s2), 1e-30))  # unit direction (either sign: a line)
+    # Corner k: where side k-1 (mean m1, direction u1) meets side k: m1 + t1 u1 = m + t u.
+    m1, u1 = mean[:, _PREV], u[:, _PREV]
+    den = (np.conj(u) * u1).imag  # cross(u, u1)
+    valid &= (np.abs(den) > 1e-3).all(axis=1)
+    t = (np.conj(m1 - mean) * u1).imag / np.where(np.abs(den) > 1e-3, den, 1.0)
+    corner = mean + t * u
+    valid &= np.isfinite(corner).all(axis=1)
+    out = z.copy()
     if not valid.any():
         return out, valid
-    if camera is None or not camera.has_distortion:
-        out[valid] = np.stack([x, y], axis=-1)[valid]
+    if camera is None:
+        out[valid] = corner[valid]
         return out, valid
-    k = camera.K
-    yn = (y[valid].ravel() - k[1, 2]) / k[1, 1]
-    xn = (x[valid].ravel() - k[0, 2] - k[0, 1] * yn) / k[0, 0]
-    out[valid] = camera.project(np.column_stack([xn, yn, np.ones(len(xn))])).reshape(-1, 4, 2)
+    cv_ = corner[valid].ravel()
+    uv = camera.distort_ideal_pixels(np.column_stack([cv_.real, cv_.imag]))
+    out[valid] = (uv[:, 0] + 1j * uv[:, 1]).reshape(-1, 4)
     return out, valid
 
 
-_W_ALONG = np.linspace(0.2, 0.8, 8, dtype=np.float32)
-_W_ACROSS = np.linspace(-1.0, 1.0, 25, dtype=np.float32)
+_W_ALONG = np.linspace(0.2, 0.8, 5)
+_W_ACROSS = np.linspace(-1.0, 1.0, 21)
 
 
 def edge_width_px(gray: NDArray[Any], corners_px: NDArray[np.float64], cells_per_side: int) -> NDArray[np.float64]:
@@ -135,22 +143,20 @@ def edge_width_px(gray: NDArray[Any], corners_px: NDArray[np.float64], cells_per
     A side's width is the dark-to-bright step across it divided by its steepest slope (the length of a
     linear ramp with the same step and slope): ~1.5-2.5 px for a sharp, slightly defocused edge, about
     the streak length for a side across the direction of motion blur. Sampled over one cell (at least
-    5 px) on either side of the edge, at 8 places along each side; the median over places is kept."""
+    5 px) on either side of the edge, at 5 places along each side; the median over places is kept."""
     c = np.asarray(corners_px, dtype=np.float64).reshape(-1, 4, 2)
-    if len(c) == 0:
+    n = len(c)
+    if n == 0:
         return np.zeros(0)
-    cf = c.astype(np.float32)
-    edge = np.roll(cf, -1, axis=1) - cf
-    length = np.sqrt((edge * edge).sum(axis=-1))
-    nrm = np.stack([edge[..., 1], -edge[..., 0]], axis=-1) / np.maximum(length, 1e-9)[..., None]
-    half = np.maximum(length.mean(axis=1) / cells_per_side, 5.0).astype(np.float32)
-    base = cf[:, :, None, :] + _W_ALONG[:, None] * edge[:, :, None, :]
-    step = (half[:, None, None] * nrm)[:, :, None, None, :] * _W_ACROSS[:, None]
-    mx = (base[:, :, :, None, 0] + step[..., 0]).reshape(len(c) * 4, -1)
-    my = (base[:, :, :, None, 1] + step[..., 1]).reshape(len(c) * 4, -1)
-    vals = cv2.remap(np.ascontiguousarray(gray), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    vals = vals.reshape(len(c), 4, len(_W_ALONG), len(_W_ACROSS)).astype(np.float32)
-    d = np.maximum(np.diff(vals, axis=-1), 0.0)
-    spacing = half[:, None, None] * float(_W_ACROSS[1] - _W_ACROSS[0])
-    width = d.sum(axis=-1) / np.maximum(d.max(axis=-1), 1e-6) * spacing
-    return np.median(width, axis=2).max(axis=1).astype(np.float64)
+    z = c[..., 0] + 1j * c[..., 1]
+    edge = z[:, _NEXT] - z
+    length = np.abs(edge)
+    half = np.maximum(length.mean(axis=1) / cells_per_side, 5.0)
+    nrm = -1j * edge / np.maximum(length, 1e-9) * half[:, None]
+    pts = (z[:, :, None] + _W_ALONG * edge[:, :, None])[..., None] + nrm[:, :, None, None] * _W_ACROSS
+    vals = cv2.remap(np.ascontiguousarray(gray), pts.real.astype(np.float32).reshape(n * 4, -1),
+                     pts.imag.astype(np.float32).reshape(n * 4, -1), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE).reshape(n, 4, len(_W_ALONG), len(_W_ACROSS)).astype(np.float32)
+    d = np.maximum(vals[..., 1:] - vals[..., :-1], 0.0)
+    width = d.sum(axis=-1) / np.maximum(d.max(axis=-1), 1e-6) * (half * (_W_ACROSS[1] - _W_ACROSS[0]))[:, None, None]
+    return np.median(width, axis=2).max(axis=1)
