@@ -243,3 +243,22 @@ def test_distorting_ideal_pixels_inverts_the_undistortion(camera):
     rng = np.random.default_rng(1)
     uv = np.column_stack([rng.uniform(20, 620, 200), rng.uniform(20, 460, 200)])
     assert np.abs(camera.distort_ideal_pixels(camera.undistort_points(uv)) - uv).max() < 1e-6
+
+
+def test_running_the_two_pyramid_levels_at_once_finds_the_same_markers():
+    import cv2
+
+    t = marker_target("6x6_250", 8, 0.05)
+    placements = [Placement(t, _pose((-0.3, 0.0), 0.35, 20, 10, 5)), Placement(t, _pose((0.3, 0.1), 1.0, 30, 80, 40))]
+    res = _render(CAMERA, placements, seed=9)
+    threads = cv2.getNumThreads()
+    try:
+        found = {}
+        for n in (1, 2):
+            cv2.setNumThreads(n)
+            found[n] = MarkerDetector("6x6_250")(res.image, CAMERA)
+    finally:
+        cv2.setNumThreads(threads)
+    assert sorted(found[1].ids.tolist()) == sorted(found[2].ids.tolist()) == [8, 8]
+    a, b = (np.stack(sorted(f.corners, key=lambda q: q[0, 0])) for f in (found[1], found[2]))
+    assert np.array_equal(a, b)

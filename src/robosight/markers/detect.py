@@ -149,10 +149,12 @@ class MarkerDetector:
         self._detector = cv2.aruco.ArucoDetector(self._dictionary, params)
         self._roi_params = _copy_params(params)
         self._roi_rate = -1.0
-        # Half resolution only has to find large markers (sides >= ~30 px at full resolution).
-        half_params = _copy_params(params)
-        half_params.minMarkerPerimeterRate = 0.15
-        self._half_detector = cv2.aruco.ArucoDetector(self._dictionary, half_params)
+        # Half resolution searches the same range of marker sizes (relative to the image) as full
+        # resolution: its window, twice as wide there, finds low-contrast markers the small one misses,
+        # small ones too; their bits, too small to read at half resolution, are decoded at full
+        # resolution as second-chance candidates. (Large markers only, 0.15, missed 6 of 720 markers in
+        # the bench's crowd scene that OpenCV's three windows found; 0.03, OpenCV's default, none.)
+        self._half_detector = cv2.aruco.ArucoDetector(self._dictionary, _copy_params(params))
         self._roi_detector = cv2.aruco.ArucoDetector(self._dictionary, self._roi_params)
 
     def __call__(
@@ -382,10 +384,11 @@ def _distinct(
     ref = quads if others is None else others
     if len(ref) == 0:
         return np.ones(m, bool)
-    ca, cb = quads.mean(axis=1), ref.mean(axis=1)
+    ca = (quads[..., 0] + 1j * quads[..., 1]).sum(axis=1) * 0.25  # centres as complex numbers
+    cb = (ref[..., 0] + 1j * ref[..., 1]).sum(axis=1) * 0.25
     sa, sb = np.sqrt(_quad_area(quads)), np.sqrt(_quad_area(ref))
     big = np.maximum(sa[:, None], sb[None])
-    near = np.linalg.norm(ca[:, None] - cb[None], axis=2) < big / 3.0
+    near = np.abs(ca[:, None] - cb[None]) < big / 3.0
     if same_size:
         near &= np.minimum(sa[:, None], sb[None]) > 0.8 * big
     if others is None:
