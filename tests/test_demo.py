@@ -31,3 +31,11 @@ def test_full_demo_has_no_false_positives(summary):
 def test_the_occluded_marker_is_excluded_while_hidden(summary):
     # Some frames have a marker hidden by the card: they must not count as eligible.
     assert summary.overall.eligible < 5 * 300
+
+
+def test_video_mode_keeps_mirrored_poses_rare_within_1m(summary):
+    # The two poses of a small near-frontal square differ by a fraction of a pixel: a corner method whose
+    # errors repeat from frame to frame (a sampling-phase bias) misleads the AmbiguityResolver over time.
+    # Within 1 m the demo's markers are 30-120 px; one wrong pose in 600 is already a warning.
+    assert summary.within_1m.flips <= 3
+    assert summary.overall.flips <= 0.1 * summary.overall.poses

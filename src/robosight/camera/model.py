@@ -299,10 +299,15 @@ class CameraModel:
         q = _points2(uv)
         if not self.has_distortion:
             return q.copy()
-        mx = q[:, 0].astype(np.float32).reshape(-1, 1)
-        my = q[:, 1].astype(np.float32).reshape(-1, 1)
-        out = q + cv2.remap(self.ideal_correction_field(), mx, my, cv2.INTER_LINEAR,
-                            borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)
+        # remap's maps must stay under 32767 in each dimension: rows of 1024 points.
+        m = len(q)
+        rows = max(-(-m // 1024), 1)
+        mx = np.zeros(rows * 1024, np.float32)
+        my = np.zeros(rows * 1024, np.float32)
+        mx[:m], my[:m] = q[:, 0], q[:, 1]
+        fix = cv2.remap(self.ideal_correction_field(), mx.reshape(rows, 1024), my.reshape(rows, 1024),
+                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        out = q + fix.reshape(-1, 2)[:m]
         inside = (q[:, 0] >= 0) & (q[:, 0] <= self.width - 1) & (q[:, 1] >= 0) & (q[:, 1] <= self.height - 1)
         if not inside.all():
             xy = self.normalize(q[~inside])

@@ -26,7 +26,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.markers.refine import offset_sides
+from robosight.camera import CameraModel
+from robosight.markers.decode import square_to_quads
 
 #: Cells wider than this (pixels) are fitted in a shrunk image (see :func:`align_markers`).
 MAX_CELL_PX = 6.0
@@ -102,22 +103,25 @@ def align_markers(
     corners_px: NDArray[np.float64],
     ids: NDArray[Any],
     dictionary: cv2.aruco.Dictionary,
+    camera: CameraModel | None = None,
     iterations: int = 8,
     max_shift_px: float = 4.0,
     max_residual: float = 0.15,
 ) -> AlignResult:
-    """Fit each decoded marker (corners (N, 4, 2) TL, TR, BR, BL in raw pixels, ``ids`` (N,)) to the
-    image as described in the module docstring. A marker whose fit fails, leaves the image, moves a
+    """Fit each decoded marker (corners (N, 4, 2) TL, TR, BR, BL in distorted pixels, ``ids`` (N,)) to
+    the image as described in the module docstring. A marker whose fit fails, leaves the image, moves a
     corner more than ``max_shift_px`` or leaves a residual RMS above ``max_residual`` of its contrast
     (the pattern does not explain the image: another id, an occlusion) keeps its input corners (``ok``
     False). On renders, fits of the right pattern leave 0.02-0.035 of the contrast, sharp or blurred,
     and the pattern of another id 0.5.
 
-    The pattern is mapped through one homography of the raw pixels: lens distortion bends the sides of
-    a marker by far less than a pixel over its extent for ordinary lenses, the regime where this fit is
-    used. A marker whose cells are wider than ``MAX_CELL_PX`` is fitted in an image shrunk by a power
-    of two (area averaging) until they are not: the cost grows with the marker's area, the precision
-    with the cell size does not, and the blur shrinks by the same factor."""
+    With ``camera`` (and lens distortion), the pattern's homography is one of the ideal pinhole image
+    and every pixel is looked up through the lens: a homography of the raw pixels would bend the
+    marker's sides by a fraction of a pixel, enough to tip the balance between the two poses a square
+    allows (:class:`~robosight.markers.ambiguity.AmbiguityResolver`). A marker whose cells are wider
+    than ``MAX_CELL_PX`` is fitted in an image shrunk by a power of two (area averaging) until they are
+    not: the cost grows with the marker's area, the precision with the cell size does not, and the
+    blur shrinks by the same factor."""
     c = np.asarray(corners_px, np.float64).reshape(-1, 4, 2)
     n = len(c)
     out = c.copy()
@@ -126,6 +130,10 @@ def align_markers(
     ok = np.zeros(n, bool)
     levels = {1: np.ascontiguousarray(gray, dtype=np.float32)}
     cells = int(dictionary.markerSize) + 2
+    lens = camera if camera is not None and camera.has_distortion else None
+    if lens is not None and (lens.width, lens.height) != (gray.shape[1], gray.shape[0]):
+        lens = None  # another size: the caller's problem (the detector checks it), fit raw pixels
+    ideal = c if lens is None else lens.ideal_pixels_fast(c.reshape(-1, 2)).reshape(c.shape)
     side = np.linalg.norm(c - np.roll(c, -1, axis=1), axis=2).mean(axis=1)
     for k in range(n):
         s = 1
@@ -135,54 +143,67 @@ def align_markers(
                 levels[2 * s] = cv2.resize(levels[s], (w // 2, h // 2), interpolation=cv2.INTER_AREA)
             s *= 2
         bits = cv2.aruco.generateImageMarker(dictionary, int(ids[k]), cells)
-        # Pixel centres: full = s * shrunk + (s - 1) / 2.
-        fit = _fit_one(levels[s], (c[k] - 0.5 * (s - 1)) / s, _pattern(bits.tobytes(), cells), cells, iterations)
+        fit = _fit_one(levels[s], s, c[k], ideal[k], lens, _pattern(bits.tobytes(), cells), cells, iterations)
         if fit is None:
             continue
-        q, C, r = fit
-        q, C = s * q + 0.5 * (s - 1), C * s * s
-        if np.all(np.isfinite(q)) and np.linalg.norm(q - c[k], axis=1).max() <= max_shift_px * s and r <= max_residual:
-            out[k], cov[k], rms[k], ok[k] = q, C, r, True
+        q_ideal, C, r = fit
+        q = q_ideal if lens is None else lens.distort_ideal_pixels(q_ideal)
+        if np.all(np.isfinite(q)) and np.linalg.norm(q - c[k], axis=1).max() <= max_shift_px and r <= max_residual:
+            out[k], cov[k], rms[k], ok[k] = q, C * s * s, r, True
     return AlignResult(out, cov, rms, ok)
 
 
-def _fit_one(img, quad, pattern, cells, iterations, blur_iterations=2):
-    tex = pattern
+def _fit_one(img, s, quad_px, quad_ideal, lens, tex, cells, iterations, blur_iterations=2):
+    """Gauss-Newton on one marker in image ``img`` (the frame shrunk by ``s``). ``quad_ideal``: the
+    corners in full-resolution ideal pixels (= raw pixels without ``lens``), which the fit moves; the
+    patch of ``img`` around ``quad_px`` is looked up through the lens once. Returns the fitted ideal
+    corners, the blur covariance (pixels of ``img``) and the relative residual, or None."""
     h, w = img.shape
-    src = np.array([[0, 0], [cells, 0], [cells, cells], [0, cells]], np.float32)
-    q = quad.copy()
+    q = quad_ideal.copy()
     C = np.eye(2)
-    side = float(np.linalg.norm(q - np.roll(q, -1, axis=0), axis=1).mean())
+    side = float(np.linalg.norm(quad_px - np.roll(quad_px, -1, axis=0), axis=1).mean()) / s
     # One patch for every iteration: the quiet zone's outline plus room for the longest streak (15 px).
-    H = cv2.getPerspectiveTransform(src, q.astype(np.float32)).astype(np.float64)
-    outline = _apply(H, np.array([[-1.0, -1.0], [cells + 1, -1.0], [cells + 1, cells + 1], [-1.0, cells + 1]]))
+    H = square_to_quads(q[None])[0] @ np.diag([1.0 / cells, 1.0 / cells, 1.0])  # pattern cells -> ideal px
+    outline_ideal = _apply(H, _QUIET_OUTLINE * (cells + 2) - 1.0)
+    outline = outline_ideal if lens is None else lens.distort_ideal_pixels(outline_ideal)
+    outline = (outline - 0.5 * (s - 1)) / s  # pixels of img: full = s * shrunk + (s - 1) / 2
     u0, v0 = int(np.floor(outline[:, 0].min())) - 10, int(np.floor(outline[:, 1].min())) - 10
     u1, v1 = int(np.ceil(outline[:, 0].max())) + 11, int(np.ceil(outline[:, 1].max())) + 11
     if u0 < 0 or v0 < 0 or u1 > w or v1 > h or (u1 - u0) * (v1 - v0) > 250_000:
         return None
     pw, ph = u1 - u0, v1 - v0
-    patch = img[v0:v1, u0:u1]
-    uu, vv = np.meshgrid(np.arange(u0, u1, dtype=np.float64), np.arange(v0, v1, dtype=np.float64))
-    r_now = float("nan")
+    patch = img[v0:v1, u0:u1].ravel().astype(np.float64)
+    # Full-resolution ideal coordinates of every pixel centre and of every supersample of the patch.
+    ss = _SS
+    jj, ii = np.meshgrid(np.arange(pw * ss), np.arange(ph * ss))
+    sub = np.column_stack([(u0 + (jj.ravel() + 0.5) / ss - 0.5), (v0 + (ii.ravel() + 0.5) / ss - 0.5)])
+    jj, ii = np.meshgrid(np.arange(pw), np.arange(ph))
+    centres = np.column_stack([u0 + jj.ravel(), v0 + ii.ravel()]).astype(np.float64)
+    sub_ideal, px_ideal = (_to_ideal(lens, s * p + 0.5 * (s - 1)) for p in (sub, centres))
+    sub_h = np.vstack([sub_ideal.T, np.ones(len(sub_ideal))])
+    px_h = np.vstack([px_ideal.T, np.ones(len(px_ideal))])
+    r_now, b = float("nan"), 0.0
     for it in range(iterations):
         if it:
-            H = cv2.getPerspectiveTransform(src, q.astype(np.float32)).astype(np.float64)
+            H = square_to_quads(q[None])[0] @ np.diag([1.0 / cells, 1.0 / cells, 1.0])
+        Hinv = np.linalg.inv(H)
         kern = blur_kernel_from_covariance(C)
-        S = _render(tex, H, u0, v0, pw, ph)
+        S = _render(tex, Hinv, sub_h, pw, ph)
         B = cv2.filter2D(S, -1, kern, borderType=cv2.BORDER_REPLICATE)
         fit_blur = it < blur_iterations
         # Pixels whose blurred value depends only on the pattern: the kernel, centred there, lies inside
-        # the quiet zone's outline (shrunk by half a pixel for the pixel's own footprint).
-        outline = offset_sides(_apply(H, _QUIET_OUTLINE * (cells + 2) - 1.0)[None], -0.5)[0]
-        known = np.zeros((ph, pw), np.uint8)
-        cv2.fillConvexPoly(known, np.round((outline - [u0, v0]) * 16).astype(np.int32), 1, cv2.LINE_8, 4)
+        # the quiet zone's outline (less half a pixel for the pixel's own footprint).
+        X = Hinv @ px_h
+        X = X[:2] / X[2]  # pattern coordinates (cells) of each pixel centre
+        inset = 0.5 * s * cells / max(side * s, 1e-9)  # half a pixel, in cells
+        known = ((X > -1.0 + inset) & (X < cells + 1.0 - inset)).all(axis=0).reshape(ph, pw).astype(np.uint8)
         support = (kern > 1e-3 * kern.max()).astype(np.uint8)  # erosion by the kernel's footprint
         m = cv2.erode(known, support, borderType=cv2.BORDER_CONSTANT, borderValue=0).ravel().astype(bool)
         if m.sum() < 8 * cells * cells:
             return None
-        obs = patch.ravel()[m].astype(np.float64)
+        obs = patch[m]
         b_flat = B.ravel()[m].astype(np.float64)
-        pu, pv = uu.ravel()[m], vv.ravel()[m]
+        pu, pv = centres[m, 0], centres[m, 1]
         du, dv = (pu - pu.mean()) / side, (pv - pv.mean()) / side
         # Lighting by linear least squares on the current geometry (a, gu, gv, b).
         A = np.column_stack([np.ones_like(b_flat), du, dv, b_flat])
@@ -192,18 +213,19 @@ def _fit_one(img, quad, pattern, cells, iterations, blur_iterations=2):
         if b < 5.0:  # no contrast between the pattern's black and white: not this marker
             return None
         r_now = float(np.sqrt(np.mean(resid**2)))
-        # d(model)/d(corner): the point at fixed pattern coordinates x moves by dp = dH(x)/dq.
+        # d(model)/d(corner): the point at fixed pattern coordinates moves by dH(x)/dq in the ideal
+        # image, and (to first order, which is all Gauss-Newton's steps need) by that over s in img.
         gy_, gx_ = np.gradient(B)
         gx, gy = gx_.ravel()[m].astype(np.float64), gy_.ravel()[m].astype(np.float64)
-        X = np.linalg.inv(H) @ np.vstack([pu, pv, np.ones_like(pu)])
-        X /= X[2]
+        Xm = np.vstack([X[:, m], np.ones(int(m.sum()))])
+        eps = 0.05
+        Hs = square_to_quads(q[None] + eps * _UNIT_MOVES) @ np.diag([1.0 / cells, 1.0 / cells, 1.0])
+        P = Hs @ Xm  # (8, 3, M)
+        p0 = px_ideal[m]
+        dpu = (P[:, 0] / P[:, 2] - p0[:, 0]) / (eps * s)
+        dpv = (P[:, 1] / P[:, 2] - p0[:, 1]) / (eps * s)
         nb = 3 if fit_blur else 0
         J = np.empty((len(obs), 8 + nb + 4))
-        eps = 0.05
-        Hs = np.stack([cv2.getPerspectiveTransform(src, (q + eps * e).astype(np.float32)) for e in _UNIT_MOVES])
-        P = Hs @ X  # (8, 3, M)
-        dpu = (P[:, 0] / P[:, 2] - pu) / eps
-        dpv = (P[:, 1] / P[:, 2] - pv) / eps
         J[:, :8] = (-b * (gx * dpu + gy * dpv)).T
         # d(model)/d(C) by finite differences of the blurred pattern (the first iterations only: the
         # blur settles fast, the corners then need a few cheaper steps).
@@ -218,16 +240,20 @@ def _fit_one(img, quad, pattern, cells, iterations, blur_iterations=2):
         step = np.linalg.solve(JtJ + 1e-3 * np.diag(np.diag(JtJ) + 1e-9), J.T @ resid)
         if not np.all(np.isfinite(step)):
             return None
-        dq = step[:8].reshape(4, 2)
-        q = q + np.clip(dq, -1.5, 1.5)
+        dq = np.clip(step[:8].reshape(4, 2), -1.5 * s, 1.5 * s)  # full-resolution pixels, like q
+        q = q + dq
         if fit_blur:
             C = C + np.array([[step[8], step[9]], [step[9], step[10]]])
             # Keep C a valid covariance (eigenvalues 0.05 .. (length 15 px)^2 / 12).
             lam, e = np.linalg.eigh(0.5 * (C + C.T))
             C = (e * np.clip(lam, 0.05, 18.0)) @ e.T
-        elif np.abs(dq).max() < 0.005:
+        elif np.abs(dq).max() < 0.005 * s:
             break
     return q, C, r_now / max(b, 1e-9)
+
+
+def _to_ideal(lens: CameraModel | None, uv: NDArray[np.float64]) -> NDArray[np.float64]:
+    return uv if lens is None else lens.ideal_pixels_fast(uv)
 
 
 _UNIT_MOVES = np.eye(8).reshape(8, 4, 2)  # each corner coordinate moved alone
@@ -239,15 +265,12 @@ def _apply(H: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64
     return (p[:2] / p[2]).T
 
 
-def _render(tex, H, u0, v0, pw, ph):
-    """The pattern area-sampled on the patch of pixels (u0.., v0..) x (pw, ph).
-
-    Supersampled pixel (i, j) of the patch sits at image point u = u0 + (j + 0.5) / SS - 0.5; pattern
-    coordinate x (cells) is texel x * TEXELS + 3 * TEXELS - 0.5 of the padded high-resolution pattern."""
-    s = _SS
-    to_img = np.array([[1 / s, 0, u0 + 0.5 / s - 0.5], [0, 1 / s, v0 + 0.5 / s - 0.5], [0, 0, 1]])
-    to_tex = np.array([[_TEXELS, 0, 3 * _TEXELS - 0.5], [0, _TEXELS, 3 * _TEXELS - 0.5], [0, 0, 1]])
-    M = to_tex @ np.linalg.inv(H) @ to_img  # supersampled patch pixel -> texel
-    hi = cv2.warpPerspective(tex, M, (pw * s, ph * s), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                             borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
+def _render(tex, Hinv, sub_h, pw, ph):
+    """The pattern area-sampled on a (ph, pw) patch: ``sub_h`` (3, ph * SS * pw * SS) holds the ideal
+    coordinates (homogeneous) of every supersample, row by row; ``Hinv`` maps them to pattern cells;
+    pattern coordinate x (cells) is texel x * TEXELS + 3 * TEXELS - 0.5 of the padded pattern."""
+    X = Hinv @ sub_h
+    tx = (X[0] / X[2] * _TEXELS + 3 * _TEXELS - 0.5).astype(np.float32).reshape(ph * _SS, pw * _SS)
+    ty = (X[1] / X[2] * _TEXELS + 3 * _TEXELS - 0.5).astype(np.float32).reshape(ph * _SS, pw * _SS)
+    hi = cv2.remap(tex, tx, ty, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
     return cv2.resize(hi, (pw, ph), interpolation=cv2.INTER_AREA)

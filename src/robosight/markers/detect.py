@@ -216,17 +216,17 @@ class MarkerDetector:
             refined = np.concatenate([refined[:n], extra[keep]])
         refined = refined[: len(ids)]
         if self.deblur and len(ids):
-            refined = self._deblur(gray, ids, refined)
+            refined = self._deblur(gray, ids, refined, camera)
         return MarkerDetections(ids, refined, undecoded)
 
-    def _deblur(self, gray, ids, corners):
+    def _deblur(self, gray, ids, corners, camera):
         """Corners of blurred markers (edges wider than :data:`BLUR_WIDTH_PX`) from a fit of the whole
         decoded pattern with its blur (:func:`robosight.markers.align.align_markers`)."""
         cell = np.linalg.norm(corners - np.roll(corners, -1, axis=1), axis=2).mean(axis=1) / self._cells
         blurred = edge_width_px(gray, corners, self._cells) > np.maximum(BLUR_WIDTH_PX, BLUR_WIDTH_CELLS * cell)
         if not blurred.any():
             return corners
-        fit = align_markers(gray, corners[blurred], ids[blurred], self._dictionary)
+        fit = align_markers(gray, corners[blurred], ids[blurred], self._dictionary, camera)
         out = corners.copy()
         out[np.flatnonzero(blurred)[fit.ok]] = fit.corners[fit.ok]
         return out

@@ -15,9 +15,11 @@ from numpy.typing import NDArray
 from robosight.camera import CameraModel
 
 # Sample positions along each side (away from the corners) and across it (scaled by the half-window).
-# 12 x 11 samples fit corners as well as 16 x 21 did on the benchmark renders, in half the time.
+# 12 along fit corners as well as 16 on the benchmark renders; 21 across are needed: with 11 the
+# centroid's sampling phase biases the corners of slowly moving markers consistently from frame to
+# frame, and the demo's AmbiguityResolver picked the mirrored pose 3x as often (175 instead of 52).
 _ALONG = np.linspace(0.12, 0.88, 12)
-_ACROSS = np.linspace(-1.0, 1.0, 11)
+_ACROSS = np.linspace(-1.0, 1.0, 21)
 _MID = (0.5 * (_ACROSS[1:] + _ACROSS[:-1])).astype(np.float32)  # positions of the derivative samples
 _NEXT = [1, 2, 3, 0]  # corner k+1 (the end of side k)
 _PREV = [3, 0, 1, 2]  # corner k-1
