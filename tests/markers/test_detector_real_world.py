@@ -262,3 +262,21 @@ def test_running_the_two_pyramid_levels_at_once_finds_the_same_markers():
     assert sorted(found[1].ids.tolist()) == sorted(found[2].ids.tolist()) == [8, 8]
     a, b = (np.stack(sorted(f.corners, key=lambda q: q[0, 0])) for f in (found[1], found[2]))
     assert np.array_equal(a, b)
+
+
+def test_large_markers_under_a_long_streak_are_fitted_in_a_shrunk_image_to_a_quarter_pixel():
+    # 5 cm at 0.3-0.4 m: 75-100 px sides, cells over MAX_CELL_PX, so the fit runs at half resolution;
+    # an 8 px streak there is wider than the edge fit's window.
+    rng = np.random.default_rng(31)
+    det = MarkerDetector("apriltag_36h11")
+    target = marker_target("apriltag_36h11", 2, 0.05)
+    err = []
+    for k in range(4):
+        T = _pose(tuple(rng.uniform(-0.1, 0.1, 2)), rng.uniform(0.3, 0.4), rng.uniform(0, 40),
+                  rng.uniform(0, 360), rng.uniform(0, 360))
+        res = _render(CAMERA, [Placement(target, T)], Imaging(motion_blur_px=8.0, motion_blur_angle_rad=float(
+            rng.uniform(0, np.pi)), blur_sigma_px=0.6, noise_sigma=2.0), seed=300 + k)
+        d = det(res.image, CAMERA)
+        assert len(d) == 1
+        err += list(np.linalg.norm(d.corners[0] - res.truth[0].keypoints_px, axis=1))
+    assert np.sqrt(np.mean(np.square(err))) < 0.25

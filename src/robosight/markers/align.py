@@ -148,7 +148,7 @@ def align_markers(
             continue
         q_ideal, C, r = fit
         q = q_ideal if lens is None else lens.distort_ideal_pixels(q_ideal)
-        if np.all(np.isfinite(q)) and np.linalg.norm(q - c[k], axis=1).max() <= max_shift_px and r <= max_residual:
+        if np.all(np.isfinite(q)) and np.linalg.norm(q - c[k], axis=1).max() <= max_shift_px * s and r <= max_residual:
             out[k], cov[k], rms[k], ok[k] = q, C * s * s, r, True
     return AlignResult(out, cov, rms, ok)
 
