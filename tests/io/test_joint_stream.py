@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import socket
+import threading
 import time
 
 import numpy as np
@@ -217,13 +218,18 @@ def test_client_that_never_reads_does_not_block_send() -> None:
                 while srv.clients < 2 and time.monotonic() < deadline:
                     time.sleep(0.01)
                 assert srv.clients == 2
-                t0 = time.monotonic()
-                for i in range(1000):
-                    m = _msg(i)
-                    m["quality"] = big_quality
-                    srv.send(m)
-                elapsed = time.monotonic() - t0
-                assert elapsed < 1.5, f"send() took {elapsed:.2f} s for 1000 messages"
+                def send_all() -> None:
+                    for i in range(1000):
+                        m = _msg(i)
+                        m["quality"] = big_quality
+                        srv.send(m)
+
+                # A send() that waited for the stalled client would need its 1 s timeout per message
+                # (~1000 s); one that does not finishes long before this bound, however loaded the machine.
+                sender = threading.Thread(target=send_all, daemon=True)
+                sender.start()
+                sender.join(timeout=6 * WAIT_S)
+                assert not sender.is_alive(), "send() blocked on a client that never reads"
                 # The reading client still gets the newest message; the stalled one's backlog was dropped.
                 deadline = time.monotonic() + WAIT_S
                 while (rx.latest is None or rx.latest.index != 999) and time.monotonic() < deadline:

@@ -280,3 +280,29 @@ def test_large_markers_under_a_long_streak_are_fitted_in_a_shrunk_image_to_a_qua
         assert len(d) == 1
         err += list(np.linalg.norm(d.corners[0] - res.truth[0].keypoints_px, axis=1))
     assert np.sqrt(np.mean(np.square(err))) < 0.25
+
+
+def test_a_forked_child_detects_with_both_pyramid_levels():
+    import multiprocessing
+
+    import cv2
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("no fork on this platform")
+    res = _render(CAMERA, [Placement(marker_target("6x6_250", 8, 0.05), _pose((0.0, 0.0), 0.5))], seed=2)
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    try:
+        MarkerDetector("6x6_250")(res.image, CAMERA)  # the parent's pool exists now
+        with multiprocessing.get_context("fork").Pool(1) as pool:
+            ids = pool.apply_async(_detect_ids, (res.image,)).get(timeout=60)
+    finally:
+        cv2.setNumThreads(threads)
+    assert ids == [8]
+
+
+def _detect_ids(image):
+    import cv2
+
+    cv2.setNumThreads(2)
+    return MarkerDetector("6x6_250")(image, CAMERA).ids.tolist()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from collections.abc import Sequence
@@ -144,7 +146,6 @@ class MarkerDetector:
         self.pyramid = True
         self.deblur = True
         self.concurrent = True
-        self._pool: ThreadPoolExecutor | None = None  # created on first use (two pyramid levels at once)
         self._params = params
         self._detector = cv2.aruco.ArucoDetector(self._dictionary, params)
         self._roi_params = _copy_params(params)
@@ -245,9 +246,7 @@ class MarkerDetector:
             return self._candidates(gray)
         small = cv2.resize(gray, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
         if cv2.getNumThreads() > 1 and self.concurrent:
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="robosight-markers")
-            half = self._pool.submit(self._candidates, small, detector=self._half_detector)
+            half = _level_pool().submit(self._candidates, small, detector=self._half_detector)
             ids, quads, rejected = self._candidates(gray)  # OpenCV releases the GIL while it works
             ids2, quads2, rej2 = half.result()
         else:
@@ -290,6 +289,21 @@ class MarkerDetector:
         rej = (np.stack([r.reshape(4, 2) for r in rejected]).astype(np.float64) + off
                if len(rejected) else np.zeros((0, 4, 2)))
         return found, quads, rej
+
+
+_POOL: tuple[int, ThreadPoolExecutor] | None = None  # (pid that made it, pool)
+_POOL_LOCK = threading.Lock()
+
+
+def _level_pool() -> ThreadPoolExecutor:
+    """One worker thread, shared by every detector, for the half-resolution pass; made on first use
+    (a thread per detector would pile up idle threads in programs that make many detectors), and made
+    again in a forked child, which inherits the pool but not its thread."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None or _POOL[0] != os.getpid():
+            _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=1, thread_name_prefix="robosight-markers"))
+        return _POOL[1]
 
 
 def _copy_params(params: cv2.aruco.DetectorParameters) -> cv2.aruco.DetectorParameters:
