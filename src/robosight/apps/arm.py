@@ -32,6 +32,7 @@ from robosight.markers.detect import MarkerDetector
 from robosight.markers.pose import solve_marker_pose
 from robosight.markers.tracking import MarkerTracker
 from robosight.pipeline import RunStats, run_pipeline
+from robosight.tables import finite_percentile, format_cell
 from robosight.robot import (
     ArmDescription,
     ArmFitter,
@@ -433,12 +434,9 @@ class ArmSummary:
     environment: dict[str, str] = field(default_factory=dict)
 
 
-def _q(a: NDArray[np.float64], p: float) -> float:
-    a = a[np.isfinite(a)]
-    return float(np.percentile(a, p)) if a.size else float("nan")
-
-
-def _joint_rows(scorer: ArmScorer, relative: bool) -> list[JointRow]:
+def joint_rows(scorer: ArmScorer, relative: bool) -> list[JointRow]:
+    """One :class:`JointRow` per joint from ``scorer``'s errors (``relative``: the relative-rotation
+    method's), degrees."""
     err = scorer.errors_deg(relative)
     scored = np.array(scorer.scored).reshape(-1, scorer.arm.n_joints)
     rows = []
@@ -446,7 +444,7 @@ def _joint_rows(scorer: ArmScorer, relative: bool) -> list[JointRow]:
         e = err[scored[:, j], j]
         fin = e[np.isfinite(e)]
         rows.append(JointRow(f"q{j + 1} ({scorer.arm.link_names[j + 1]})", int(scored[:, j].sum()), int(fin.size),
-                             _q(fin, 50), _q(fin, 95), float(fin.max()) if fin.size else float("nan")))
+                             finite_percentile(fin, 50), finite_percentile(fin, 95), float(fin.max()) if fin.size else float("nan")))
     return rows
 
 
@@ -458,10 +456,10 @@ def summarize_arm(scorer: ArmScorer, stats: RunStats, stage: ArmTrackStage, rend
     return ArmSummary(
         method=stage.method,
         frames=stats.frames_processed,
-        rows=_joint_rows(scorer, relative=stage.method == "relative"),
-        relative_rows=_joint_rows(scorer, relative=True) if stage.method == "both" else None,
-        ee_base_median_mm=_q(ee_b, 50), ee_base_p95_mm=_q(ee_b, 95),
-        ee_cam_median_mm=_q(ee_c, 50), ee_cam_p95_mm=_q(ee_c, 95),
+        rows=joint_rows(scorer, relative=stage.method == "relative"),
+        relative_rows=joint_rows(scorer, relative=True) if stage.method == "both" else None,
+        ee_base_median_mm=finite_percentile(ee_b, 50), ee_base_p95_mm=finite_percentile(ee_b, 95),
+        ee_cam_median_mm=finite_percentile(ee_c, 50), ee_cam_p95_mm=finite_percentile(ee_c, 95),
         frames_without_markers=stage.frames_without_markers,
         frames_without_estimate=scorer.frames_without_estimate,
         occlusion_jumps_deg=jumps,
@@ -475,15 +473,11 @@ def summarize_arm(scorer: ArmScorer, stats: RunStats, stage: ArmTrackStage, rend
     )
 
 
-def _fmt(x: float, digits: int = 2) -> str:
-    return "–" if not math.isfinite(x) else f"{x:.{digits}f}"
-
-
 TABLE_COLUMNS = ("joint", "frames", "estimated", "median °", "p95 °", "max °")
 
 
 def table_rows(rows: list[JointRow]) -> list[tuple[str, ...]]:
-    return [(r.joint, str(r.frames), str(r.estimated), _fmt(r.median_deg), _fmt(r.p95_deg), _fmt(r.max_deg))
+    return [(r.joint, str(r.frames), str(r.estimated), format_cell(r.median_deg, 2), format_cell(r.p95_deg, 2), format_cell(r.max_deg, 2))
             for r in rows]
 
 
@@ -498,9 +492,9 @@ def summary_markdown(summary: ArmSummary, scene_text: str) -> str:
         lines += ["| " + " | ".join(r) + " |" for r in table_rows(rows)]
         lines.append("")
     lines += [
-        f"- end effector (from q, base frame): median {_fmt(summary.ee_base_median_mm)} mm, p95 "
-        f"{_fmt(summary.ee_base_p95_mm)} mm; in the camera frame (with T_cam_base): median "
-        f"{_fmt(summary.ee_cam_median_mm)} mm, p95 {_fmt(summary.ee_cam_p95_mm)} mm",
+        f"- end effector (from q, base frame): median {format_cell(summary.ee_base_median_mm, 2)} mm, p95 "
+        f"{format_cell(summary.ee_base_p95_mm, 2)} mm; in the camera frame (with T_cam_base): median "
+        f"{format_cell(summary.ee_cam_median_mm, 2)} mm, p95 {format_cell(summary.ee_cam_p95_mm, 2)} mm",
         "- a joint is scored in frames where a fully visible marker lies on a link it moves and another on a"
         " link it does not; 'estimated' counts the frames with a finite estimate",
         f"- frames: {summary.frames} (skipped {summary.frames_skipped}), without arm markers "
@@ -509,7 +503,7 @@ def summary_markdown(summary: ArmSummary, scene_text: str) -> str:
     ]
     for link, jumps in summary.occlusion_jumps_deg.items():
         lines.append(f"- occlusion of {link}: largest frame-to-frame jump beyond the truth's, per joint: "
-                     + ", ".join(f"q{j + 1} {_fmt(x)}°" for j, x in enumerate(jumps)))
+                     + ", ".join(f"q{j + 1} {format_cell(x, 2)}°" for j, x in enumerate(jumps)))
     lines += [
         f"- arm stage (detection + estimate): {summary.pipeline_ms_per_frame:.1f} ms/frame = "
         f"{summary.pipeline_fps:.0f} frames/s; rendering {summary.render_ms_per_frame:.1f} ms/frame; wall "

@@ -17,6 +17,7 @@ from robosight.markers.detect import CornerRefinement
 from robosight.markers.stage import MarkerPoseStage
 from robosight.pipeline import RunStats, run_pipeline
 from robosight.synth import MarkerScene, demo_scene
+from robosight.tables import format_cell
 
 #: Distance bins of the report, metres (lower edge inclusive).
 DISTANCE_BINS_M = (0.3, 0.5, 0.7, 1.0, 1.3, 1.7, 2.01)
@@ -143,10 +144,6 @@ def summarize(scorer: GroundTruthScorer, stats: RunStats, render_time_s: float) 
     )
 
 
-def _fmt(x: float, digits: int = 1) -> str:
-    return "–" if not np.isfinite(x) else f"{x:.{digits}f}"
-
-
 TABLE_COLUMNS = ("distance", "markers", "found", "rate", "t med mm", "t p95 mm", "r med °", "r p95 °",
                  ">10°")
 
@@ -156,8 +153,8 @@ def table_rows(summary: DemoSummary) -> list[tuple[str, ...]]:
     out: list[tuple[str, ...]] = []
     for r in [*summary.rows, summary.within_1m, summary.overall]:
         rate = "–" if not r.eligible else f"{100 * r.detection_rate:.1f} %"
-        out.append((r.label, str(r.eligible), str(r.detected_eligible), rate, _fmt(r.t_median_mm, 2),
-                    _fmt(r.t_p95_mm), _fmt(r.r_median_deg, 2), _fmt(r.r_p95_deg), str(r.flips)))
+        out.append((r.label, str(r.eligible), str(r.detected_eligible), rate, format_cell(r.t_median_mm, 2),
+                    format_cell(r.t_p95_mm), format_cell(r.r_median_deg, 2), format_cell(r.r_p95_deg), str(r.flips)))
     return out
 
 

@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from robosight.apps.arm import ArmScorer, ArmTrackStage, JointRow, _fmt, _joint_rows, _q
+from robosight.apps.arm import ArmScorer, ArmTrackStage, JointRow, joint_rows
 from robosight.environment import environment
 from robosight.frames import Frame, Result
+from robosight.tables import finite_percentile, format_cell
 
 
 @dataclass
@@ -84,7 +85,7 @@ def run_arm_bench(duration_s: float = 8.0, fps: float = 30.0, seed: int = 0,
     for m, sc in scorers.items():
         ee_b, ee_c = np.array(sc.ee_base_err_mm), np.array(sc.ee_cam_err_mm)
         jumps = {k: [float(x) for x in v] for k, v in sc.occlusion_jumps_deg().items()}
-        results.append(MethodResult(m, _joint_rows(sc, relative=False), _q(ee_b, 50), _q(ee_b, 95), _q(ee_c, 50),
+        results.append(MethodResult(m, joint_rows(sc, relative=False), finite_percentile(ee_b, 50), finite_percentile(ee_b, 95), finite_percentile(ee_c, 50),
                                     1000.0 * times[m] / n, jumps))
     return ArmBenchReport(n, scene.describe(), results, 1000.0 * t_detect / n, env)
 
@@ -101,28 +102,28 @@ def format_arm_report(rep: ArmBenchReport) -> str:
     for j in range(joints):
         for m in ("fit", "relative"):
             r = by[m].rows[j]
-            lines.append(f"| {r.joint} | {_LABEL[m]} | {r.frames} | {r.estimated} | {_fmt(r.median_deg)} | "
-                         f"{_fmt(r.p95_deg)} | {_fmt(r.max_deg)} |")
+            lines.append(f"| {r.joint} | {_LABEL[m]} | {r.frames} | {r.estimated} | {format_cell(r.median_deg, 2)} | "
+                         f"{format_cell(r.p95_deg, 2)} | {format_cell(r.max_deg, 2)} |")
     fit, rel = by["fit"], by["relative"]
 
     def ratio(a: float, b: float) -> str:
-        return _fmt(b / a) + "x" if np.isfinite(a) and np.isfinite(b) and a > 0 else "–"
+        return format_cell(b / a, 2) + "x" if np.isfinite(a) and np.isfinite(b) and a > 0 else "–"
 
     lines += [
         "",
         "| figure | (b) joint fit | (a) baseline | (a) / (b) |",
         "|---|---|---|---|",
-        f"| worst joint median error, ° | {_fmt(max(r.median_deg for r in fit.rows))} | "
-        f"{_fmt(max(r.median_deg for r in rel.rows))} | "
+        f"| worst joint median error, ° | {format_cell(max(r.median_deg for r in fit.rows), 2)} | "
+        f"{format_cell(max(r.median_deg for r in rel.rows), 2)} | "
         f"{ratio(max(r.median_deg for r in fit.rows), max(r.median_deg for r in rel.rows))} |",
-        f"| worst joint p95 error, ° | {_fmt(max(r.p95_deg for r in fit.rows))} | "
-        f"{_fmt(max(r.p95_deg for r in rel.rows))} | "
+        f"| worst joint p95 error, ° | {format_cell(max(r.p95_deg for r in fit.rows), 2)} | "
+        f"{format_cell(max(r.p95_deg for r in rel.rows), 2)} | "
         f"{ratio(max(r.p95_deg for r in fit.rows), max(r.p95_deg for r in rel.rows))} |",
-        f"| end effector (from q) median, mm | {_fmt(fit.ee_base_median_mm)} | {_fmt(rel.ee_base_median_mm)} | "
+        f"| end effector (from q) median, mm | {format_cell(fit.ee_base_median_mm, 2)} | {format_cell(rel.ee_base_median_mm, 2)} | "
         f"{ratio(fit.ee_base_median_mm, rel.ee_base_median_mm)} |",
-        f"| end effector (from q) p95, mm | {_fmt(fit.ee_base_p95_mm)} | {_fmt(rel.ee_base_p95_mm)} | "
+        f"| end effector (from q) p95, mm | {format_cell(fit.ee_base_p95_mm, 2)} | {format_cell(rel.ee_base_p95_mm, 2)} | "
         f"{ratio(fit.ee_base_p95_mm, rel.ee_base_p95_mm)} |",
-        f"| end effector (camera frame) median, mm | {_fmt(fit.ee_cam_median_mm)} | {_fmt(rel.ee_cam_median_mm)} | "
+        f"| end effector (camera frame) median, mm | {format_cell(fit.ee_cam_median_mm, 2)} | {format_cell(rel.ee_cam_median_mm, 2)} | "
         f"{ratio(fit.ee_cam_median_mm, rel.ee_cam_median_mm)} |",
         f"| ms/frame (detection + estimate) | {fit.ms_per_frame:.1f} | {rel.ms_per_frame:.1f} | "
         f"{ratio(fit.ms_per_frame, rel.ms_per_frame)} |",
@@ -135,7 +136,7 @@ def format_arm_report(rep: ArmBenchReport) -> str:
     for m in ("fit", "relative"):
         for link, jumps in by[m].occlusion_jumps_deg.items():
             lines.append(f"- {_LABEL[m]}, {link} occluded 1 s: largest jump beyond the truth's: "
-                         + ", ".join(f"q{j + 1} {_fmt(x)}°" for j, x in enumerate(jumps)))
+                         + ", ".join(f"q{j + 1} {format_cell(x, 2)}°" for j, x in enumerate(jumps)))
     lines += ["- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()), ""]
     return "\n".join(lines)
 

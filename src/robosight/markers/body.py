@@ -329,7 +329,7 @@ def load_body(path: str | Path) -> MarkerBody:
     is newer than :data:`FORMAT_VERSION`.
     """
     p, text = read_text_file(path, "body file")
-    return _body_from_fields(p, load_yaml_mapping(p, text, "body"))
+    return body_from_fields(p, load_yaml_mapping(p, text, "body"))
 
 
 def save_body(body: MarkerBody, path: str | Path, rotation: RotationField = "rpy_deg") -> Path:
@@ -401,7 +401,9 @@ def _tidy(v: float) -> float:
     return r if abs(r - v) <= 1e-12 * max(1.0, abs(v)) else v
 
 
-def _body_from_fields(path: Path, data: dict[str, Any]) -> MarkerBody:
+def body_from_fields(path: Path, data: dict[str, Any]) -> MarkerBody:
+    """A :class:`MarkerBody` from the already parsed fields of a body file (``path`` names it in
+    errors); also used for bodies written inline in an arm file. :class:`FileFormatError` on bad fields."""
     for key in data:
         if key not in _TOP_FIELDS:
             raise FileFormatError(path, str(key), f"unknown field (expected: {', '.join(_TOP_FIELDS)})")

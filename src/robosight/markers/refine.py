@@ -80,21 +80,34 @@ def offset_sides(c: NDArray[np.float64], d: float) -> NDArray[np.float64]:
     return c + d * (n_prev + n_next) / np.maximum(denom, 1e-3)
 
 
+def _sides(z):
+    """Sides of quads ``z`` (N, 4) complex: ``edge`` k from corner k to k+1, its length, and its
+    outward unit normal (the edge turned by -90 deg, image y down)."""
+    edge = z[:, _NEXT] - z
+    length = np.abs(edge)
+    return edge, length, -1j * edge / np.maximum(length, 1e-9)
+
+
+def _sample_across(img, z, edge, step, along, across):
+    """Grey levels on lines across every side: at fractions ``along`` (A,) of each side, at ``across``
+    (K,) times ``step`` (N, 4) complex, the normal scaled to the half-window. Returns the points on the
+    sides (N, 4, A) complex and the samples (N, 4, A, K) float32 (bilinear)."""
+    n = len(z)
+    base = z[:, :, None] + along * edge[:, :, None]
+    pts = base[..., None] + step[:, :, None, None] * across
+    # remap wants maps under 32767 in each dimension: one row per side, its samples along the columns.
+    vals = cv2.remap(img, pts.real.astype(np.float32).reshape(n * 4, -1), pts.imag.astype(np.float32).reshape(n * 4, -1),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return base, vals.reshape(n, 4, len(along), len(across)).astype(np.float32)
+
+
 def _one_pass(img, z, camera, field, cells_per_side):
     """One pass of the edge fit on quads ``z`` (N, 4) complex (u + iv). ``camera``: a lens with
     distortion (sides are fitted in its ideal pinhole image, through its correction ``field``), or None."""
     n = len(z)
-    edge = z[:, _NEXT] - z  # side k runs from corner k to corner k+1
-    length = np.abs(edge)
-    nrm = -1j * edge / np.maximum(length, 1e-9)  # outward normal (edge turned by -90 deg, y down)
+    edge, length, nrm = _sides(z)
     half = np.minimum(np.maximum(length.mean(axis=1) * (0.4 / cells_per_side), 0.75), 3.0)  # (N,) px
-    base = z[:, :, None] + _ALONG * edge[:, :, None]  # (N,4,A) points on the side
-    pts = base[..., None] + (half[:, None] * nrm)[:, :, None, None] * _ACROSS  # (N,4,A,K)
-    # remap wants maps under 32767 in each dimension: one row per side, its samples along the columns.
-    mx = pts.real.astype(np.float32).reshape(n * 4, -1)
-    my = pts.imag.astype(np.float32).reshape(n * 4, -1)
-    vals = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    vals = vals.reshape(n, 4, len(_ALONG), len(_ACROSS)).astype(np.float32)
+    base, vals = _sample_across(img, z, edge, half[:, None] * nrm, _ALONG, _ACROSS)
     d = vals[..., 1:] - vals[..., :-1]  # derivative outward, (N,4,A,K-1)
     w = np.maximum(d, 0.0)
     w *= w
@@ -151,14 +164,9 @@ def edge_width_px(gray: NDArray[Any], corners_px: NDArray[np.float64], cells_per
     if n == 0:
         return np.zeros(0)
     z = c[..., 0] + 1j * c[..., 1]
-    edge = z[:, _NEXT] - z
-    length = np.abs(edge)
+    edge, length, nrm = _sides(z)
     half = np.maximum(length.mean(axis=1) / cells_per_side, 5.0)
-    nrm = -1j * edge / np.maximum(length, 1e-9) * half[:, None]
-    pts = (z[:, :, None] + _W_ALONG * edge[:, :, None])[..., None] + nrm[:, :, None, None] * _W_ACROSS
-    vals = cv2.remap(np.ascontiguousarray(gray), pts.real.astype(np.float32).reshape(n * 4, -1),
-                     pts.imag.astype(np.float32).reshape(n * 4, -1), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_REPLICATE).reshape(n, 4, len(_W_ALONG), len(_W_ACROSS)).astype(np.float32)
+    _, vals = _sample_across(np.ascontiguousarray(gray), z, edge, half[:, None] * nrm, _W_ALONG, _W_ACROSS)
     d = np.maximum(vals[..., 1:] - vals[..., :-1], 0.0)
     width = d.sum(axis=-1) / np.maximum(d.max(axis=-1), 1e-6) * (half * (_W_ACROSS[1] - _W_ACROSS[0]))[:, None, None]
     return np.median(width, axis=2).max(axis=1)

@@ -49,7 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from robosight.errors import FileFormatError, InputError, require_int
 from robosight.geometry import Transform
-from robosight.markers.body import MarkerBody, _body_from_fields, load_body
+from robosight.markers.body import MarkerBody, body_from_fields, load_body
 from robosight.markers.dictionary import canonical_name, dictionary_size
 from robosight.markers.pose import marker_object_points
 from robosight.robot.dh import BASE_LINK, CONVENTIONS, JOINT_TYPES, DHChain, DHLink
@@ -486,7 +486,7 @@ def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:
                 raise FileFormatError(path, f"{w}.inline", f"must be a mapping of body fields, got {fields!r}")
             fields = {"format_version": 1, "dictionary": dictionary, **fields}
             try:
-                body = _body_from_fields(path, fields)
+                body = body_from_fields(path, fields)
             except FileFormatError as exc:
                 raise FileFormatError(path, f"{w}.inline.{exc.field}" if exc.field else f"{w}.inline", exc.problem) from None
             except InputError as exc:

@@ -34,7 +34,7 @@ from robosight.geometry import Transform
 from robosight.markers.pose import marker_object_points
 from robosight.robot.arm import ArmDescription, BodyMount, MarkerMount, Mount
 from robosight.robot.dh import BASE_LINK
-from robosight.robot.estimate import _project
+from robosight.robot.estimate import project_with_jacobian
 
 Frame = tuple[ArrayLike, Mapping[int, ArrayLike]]
 
@@ -223,12 +223,12 @@ def calibrate_mounts(
         cam = p[6 * nm + no:].reshape(n_cam, 6)
         out = np.empty((K, 4, 2))
         if fixed_camera:
-            out[:] = _project(camera, P.reshape(-1, 3), cam[0, :3], cam[0, 3:])[0].reshape(K, 4, 2)
+            out[:] = project_with_jacobian(camera, P.reshape(-1, 3), cam[0, :3], cam[0, 3:])[0].reshape(K, 4, 2)
         else:
             for f in range(F):
                 sel = of == f
                 if sel.any():
-                    out[sel] = _project(camera, P[sel].reshape(-1, 3), cam[f, :3], cam[f, 3:])[0].reshape(-1, 4, 2)
+                    out[sel] = project_with_jacobian(camera, P[sel].reshape(-1, 3), cam[f, :3], cam[f, 3:])[0].reshape(-1, 4, 2)
         return (out - uv).reshape(-1)
 
     # --- start: camera pose(s) by PnP on the nominal arm ---------------------------------------------
@@ -315,7 +315,7 @@ def _camera_only_rms(camera: CameraModel, P: NDArray[np.float64], uv: NDArray[np
     for c in range(len(cams)):
         sel = np.ones(len(P), dtype=bool) if fixed_camera else of == c
         if sel.any():
-            proj = _project(camera, P[sel].reshape(-1, 3), cams[c, :3], cams[c, 3:])[0]
+            proj = project_with_jacobian(camera, P[sel].reshape(-1, 3), cams[c, :3], cams[c, 3:])[0]
             err.append((proj - uv[sel].reshape(-1, 2)).reshape(-1))
     e = np.concatenate(err)
     return float(np.sqrt(np.mean(e ** 2)))

@@ -177,8 +177,8 @@ def observations_from_detections(detections: MarkerDetections) -> dict[int, NDAr
     return {i: np.asarray(c, dtype=np.float64) for i, c in zip(ids, detections.corners) if ids.count(i) == 1}
 
 
-def _project(camera: CameraModel, points: NDArray[np.float64], rvec: NDArray[np.float64], tvec: NDArray[np.float64],
-             jac: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+def project_with_jacobian(camera: CameraModel, points: NDArray[np.float64], rvec: NDArray[np.float64],
+                          tvec: NDArray[np.float64], jac: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
     """Project base-frame points (N, 3) through ``T_cam_base = (rvec, tvec)``; optionally the Jacobian
     (2N, 6) of the interleaved pixels w.r.t. ``(rvec, tvec)``."""
     if camera.model == "fisheye":
@@ -455,7 +455,7 @@ class ArmFitter:
             T = arm.fk(q)
             Tm = T[link_idx]
             P = (np.einsum("mij,mkj->mki", Tm[:, :3, :3], corners) + Tm[:, None, :3, 3]).reshape(-1, 3)
-            uv, Jp = _project(cam, P, rvec, tvec, want_jac)
+            uv, Jp = project_with_jacobian(cam, P, rvec, tvec, want_jac)
             r = uv.reshape(-1) - target
             if not want_jac:
                 return r, None

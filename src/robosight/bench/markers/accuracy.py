@@ -21,13 +21,12 @@ from robosight.bench.markers.common import (
     MATCH_MAX_PX,
     TILT_BINS,
     Detect,
-    fmt_number,
     match_truth,
     nan_mean,
-    nan_percentile,
     opencv_method,
     robosight_method,
 )
+from robosight.tables import finite_percentile, format_cell
 from robosight.bench.scenes import bench_camera, marker_views
 from robosight.camera import CameraModel
 from robosight.environment import environment
@@ -243,11 +242,11 @@ def _bin_cell(a: dict[str, NDArray], m: NDArray[np.bool_], bias: bool = False) -
     if not m.any():
         return "–"
     t = a["t_err_mm"][m]
-    text = (f"{100 * a['detected'][m].mean():.1f} % · {fmt_number(nan_percentile(t, 50), 2)} / "
-            f"{fmt_number(nan_percentile(t, 90))} · ")
+    text = (f"{100 * a['detected'][m].mean():.1f} % · {format_cell(finite_percentile(t, 50), 2)} / "
+            f"{format_cell(finite_percentile(t, 90))} · ")
     if bias:
-        text += f"{fmt_number(nan_mean(a['radial_px'][m]), 3, signed=True)} · "
-    return text + fmt_number(np.sqrt(nan_mean(a["corner_sq_px"][m])), 3)
+        text += f"{format_cell(nan_mean(a['radial_px'][m]), 3, signed=True)} · "
+    return text + format_cell(np.sqrt(nan_mean(a["corner_sq_px"][m])), 3)
 
 
 def format_report(rep: MarkerBenchReport) -> str:
@@ -255,7 +254,7 @@ def format_report(rep: MarkerBenchReport) -> str:
     ratios to the first method (robosight)."""
     ours = rep.records[next(iter(rep.records))]
     ours_ms = float(np.median(ours.frame_ms))
-    ours_t = nan_percentile(ours.arrays()["t_err_mm"], 50)
+    ours_t = finite_percentile(ours.arrays()["t_err_mm"], 50)
     share = rep.motion_blur_share
     blur_text = (f", motion blur {BLUR_BINS[0][0]:g}–{BLUR_BINS[-1][1]:g} px on {100 * share:.0f} % of the views"
                  if share > 0 else "")
@@ -272,10 +271,10 @@ def format_report(rep: MarkerBenchReport) -> str:
     for name, rec in rep.records.items():
         a = rec.arrays()
         ms = float(np.median(rec.frame_ms))
-        tmed = nan_percentile(a["t_err_mm"], 50)
+        tmed = finite_percentile(a["t_err_mm"], 50)
         lines.append(
-            f"| {name} | {100 * a['detected'].mean():.1f} % | {rec.false_positives} | {fmt_number(tmed, 2)} | "
-            f"{fmt_number(nan_percentile(a['t_err_mm'], 90))} | {nan_mean(a['radial_px']):+.3f} | "
+            f"| {name} | {100 * a['detected'].mean():.1f} % | {rec.false_positives} | {format_cell(tmed, 2)} | "
+            f"{format_cell(finite_percentile(a['t_err_mm'], 90))} | {nan_mean(a['radial_px']):+.3f} | "
             f"{np.sqrt(nan_mean(a['corner_sq_px'])):.3f} | {int(np.nansum(a['r_err_deg'] > 10))} | {ms:.1f} | "
             f"{ms / ours_ms:.2f} | {tmed / ours_t:.2f} |"
         )
@@ -291,8 +290,8 @@ def format_report(rep: MarkerBenchReport) -> str:
         b = a["motion_blur_px"] > 0
         rate = f"{100 * a['detected'][m].mean():.1f} %" if m.any() else "–"
         brate = f"{100 * a['detected'][b].mean():.1f} %" if b.any() else "–"
-        lines.append(f"| {name} | {rate} | {_goal(nan_percentile(a['t_err_mm'][m], 50), GOAL_T_MEDIAN_MM)} | "
-                     f"{_goal(nan_percentile(a['t_err_mm'][m], 90), GOAL_T_P90_MM)} | {brate} | "
+        lines.append(f"| {name} | {rate} | {_goal(finite_percentile(a['t_err_mm'][m], 50), GOAL_T_MEDIAN_MM)} | "
+                     f"{_goal(finite_percentile(a['t_err_mm'][m], 90), GOAL_T_P90_MM)} | {brate} | "
                      f"{_goal(np.sqrt(nan_mean(a['corner_sq_px'][b])), GOAL_BLUR_RMSE_PX)} |")
     for title, key, bins, unit in (("distance", "distance_m", DISTANCE_BINS, "m"), ("tilt", "tilt_deg", TILT_BINS, "°")):
         head = " | ".join(f"{lo:g}–{hi:g} {unit}" for lo, hi in bins)

@@ -103,22 +103,11 @@ def match_truth(ids, corners, truth: Sequence) -> tuple[dict[int, int], int]:
     return dict(pairs.tolist()), len(ids) - len(pairs)
 
 
-def fmt_number(x: float, d: int = 1, signed: bool = False) -> str:
-    """``x`` with ``d`` decimals (a sign always when ``signed``) for a table cell; "–" when not finite."""
-    return "–" if not np.isfinite(x) else f"{x:{'+' if signed else ''}.{d}f}"
-
-
 def nan_mean(a: NDArray) -> float:
     """Mean of the finite values of ``a``; NaN when there are none."""
     a = np.asarray(a, float)
     a = a[np.isfinite(a)]
     return float(a.mean()) if len(a) else float("nan")
-
-
-def nan_percentile(a: NDArray, q: float) -> float:
-    """Percentile ``q`` (0-100) of the finite values of the array ``a``; NaN when there are none."""
-    a = a[np.isfinite(a)]
-    return float(np.percentile(a, q)) if len(a) else float("nan")
 
 
 def write_report(path: str | Path, text: str, overwrite: bool = False) -> Path:

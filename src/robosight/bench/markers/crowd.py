@@ -15,11 +15,11 @@ from robosight.bench.markers.common import (
     MATCH_MAX_PX,
     OPENCV_DEFAULT,
     Detect,
-    fmt_number,
     match_truth,
     opencv_method,
     robosight_method,
 )
+from robosight.tables import format_cell
 from robosight.camera import CameraModel
 from robosight.environment import environment
 
@@ -121,8 +121,8 @@ def format_crowd_report(rep: CrowdBenchReport) -> str:
         recall = 100 * found.mean() if len(found) else float("nan")
         vs = ("–", "–") if name == OPENCV_DEFAULT else (str(int((base_found & ~found).sum())),
                                                       str(int((found & ~base_found).sum())))
-        lines.append(f"| {name} | {fmt_number(recall)} % | {int(found.sum())} / {len(found)} | {rec.false_positives} | "
-                     f"{vs[0]} | {vs[1]} | {fmt_number(ms)} | {fmt_number(ms / base_ms, 2)} |")
+        lines.append(f"| {name} | {format_cell(recall)} % | {int(found.sum())} / {len(found)} | {rec.false_positives} | "
+                     f"{vs[0]} | {vs[1]} | {format_cell(ms)} | {format_cell(ms / base_ms, 2)} |")
     lines += ["", "A detection counts when its id is right and every corner is within "
               f"{MATCH_MAX_PX:g} px of a true marker's (each true marker matched once). ms: median per frame; "
               "ratio: method / OpenCV default, both timed on the same views in alternating order.",

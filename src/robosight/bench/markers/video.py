@@ -15,11 +15,10 @@ from robosight.bench.markers.common import (
     MARKER_LENGTH_M,
     OPENCV_DEFAULT,
     Detect,
-    fmt_number,
     match_truth,
-    nan_percentile,
     opencv_method,
 )
+from robosight.tables import finite_percentile, format_cell
 from robosight.camera import CameraModel
 from robosight.environment import environment
 from robosight.errors import InputError
@@ -260,9 +259,9 @@ def format_video_speed_report(rep: VideoSpeedReport) -> str:
         det = f"{100 * np.mean(rec.detected):.1f} %" if rec.detected else "–"
         lines.append(
             f"| {name} | {med:.2f} | {mean:.2f} | {1000 / mean:.0f} | {med / base_ms:.2f} | {det} | "
-            f"{rec.false_positives} | {fmt_number(nan_percentile(t[near], 50), 2)} / "
-            f"{fmt_number(nan_percentile(t[near], 90), 2)} | "
-            f"{fmt_number(nan_percentile(t, 50), 2)} / {fmt_number(nan_percentile(t, 90), 2)} |"
+            f"{rec.false_positives} | {format_cell(finite_percentile(t[near], 50), 2)} / "
+            f"{format_cell(finite_percentile(t[near], 90), 2)} | "
+            f"{format_cell(finite_percentile(t, 50), 2)} / {format_cell(finite_percentile(t, 90), 2)} |"
         )
     lines += ["", f"frames/s = 1000 / mean ms; ms ratio: median ms / OpenCV default's. Detection only (frames "
               f"rendered beforehand). Video mode searched the full frame {rep.full_frames} times and only "
