@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test,eval,viewer]'
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test,eval,viewer,fast]'
 	# TrackEval without its declared opencv-python (see the `eval` extra in pyproject.toml).
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps 'trackeval>=1.3,<2'
 	touch $(STAMP)
