@@ -1,0 +1,53 @@
+"""The ``robosight`` Typer app and its command groups (the commands register themselves on import)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Optional
+
+import typer
+
+from robosight import __version__
+
+app = typer.Typer(
+    name="robosight",
+    help="Robot vision from camera pixels to 6-DoF poses: offline, fast, honest about accuracy.",
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+
+EXIT_FAILED = 1  # ran, but processed nothing or failed
+EXIT_USER_ERROR = 2  # bad usage or input
+EXIT_INTERRUPTED = 130  # SIGINT (128 + 2); SIGTERM gives 143
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"robosight {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        Optional[bool],
+        typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit."),
+    ] = None,
+) -> None:
+    """robosight: acquire, calibrate, detect, track, estimate pose, act."""
+
+
+markers_app = typer.Typer(help="Fiducial markers: detect and estimate poses, generate printable sheets.",
+                           no_args_is_help=True)
+bench_app = typer.Typer(help="Benchmarks: our figures against named baselines, measured in the same run.",
+                        no_args_is_help=True)
+app.add_typer(markers_app, name="markers")
+app.add_typer(bench_app, name="bench")
+train_app = typer.Typer(help="Custom detectors: turn annotations into a YOLO data set, then train offline (training needs the ultralytics extra).",
+                         no_args_is_help=True)
+app.add_typer(train_app, name="train")
+track_app = typer.Typer(help="Multi-object tracking: detect + track a video, score trackers on MOTChallenge data.",
+                        no_args_is_help=True)
+app.add_typer(track_app, name="track")
+arm_app = typer.Typer(help="Robot arms: joint angles from markers on the links (track a video or camera, synthetic demo).",
+                      no_args_is_help=True)
+app.add_typer(arm_app, name="arm")

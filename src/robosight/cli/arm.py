@@ -1,0 +1,160 @@
+"""`robosight arm track | demo`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from robosight.cli.app import EXIT_INTERRUPTED, arm_app
+from robosight.cli.common import open_input, print_arm_table, serve_until_interrupted
+
+
+@arm_app.command("track")
+def arm_track(
+    source: Annotated[str, typer.Argument(help="A video file, a folder of images, or a camera index (0, 1, ...).")],
+    arm_file: Annotated[Path, typer.Option("--arm", help="Arm description YAML (DH table + marker mounts).")],
+    camera: Annotated[Path, typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON).")],
+    method: Annotated[str, typer.Option("--method", help="fit (joint fit, default), relative (per-link poses) or both.")] = "fit",
+    out: Annotated[Path, typer.Option("--out", help="Output folder (arm.jsonl, annotated video).")] = Path("robosight-arm"),
+    viewer: Annotated[bool, typer.Option("--viewer/--no-viewer", help="Serve the live 3-D viewer (rerun web viewer on 127.0.0.1).")] = False,
+    rrd: Annotated[Optional[Path], typer.Option("--rrd", help="Record the 3-D viewer's data to this .rrd file (image every 10th frame without --viewer).")] = None,
+    tcp: Annotated[Optional[int], typer.Option("--tcp", help="Stream joint angles as NDJSON on this TCP port (127.0.0.1).")] = None,
+    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")] = None,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+) -> None:
+    """Track an arm's joints from its markers: arm.jsonl (q, T_cam_base, end effector, quality) + annotated video."""
+    from robosight.apps.arm import METHODS, ArmTrackStage, ArmViewerSink, JointStreamSink, arm_record
+    from robosight.errors import InputError
+    from robosight.io import JsonlSink, VideoSink
+    from robosight.io.sinks import ImageFolderSink
+    from robosight.pipeline import run_pipeline
+    from robosight.robot import load_arm
+    from robosight.viz.draw import annotate_arm
+
+    if method not in METHODS:
+        raise InputError(f"--method must be one of {', '.join(METHODS)}, got '{method}'")
+    if tcp is not None and not 0 <= tcp <= 65535:
+        raise InputError(f"--tcp must be a port number 0..65535, got {tcp}")
+    if max_frames is not None and max_frames < 1:
+        raise InputError("--max-frames must be >= 1")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a folder")
+    arm = load_arm(arm_file)
+    if source.isdigit():
+        from robosight.camera import load_camera
+        from robosight.io import CameraSource
+
+        cam = load_camera(camera)
+        src = CameraSource(int(source), cam, width=cam.width, height=cam.height)
+        is_video, stem = True, f"camera{source}"
+    else:
+        src, cam, is_video = open_input(Path(source), camera)
+        stem = Path(source).stem
+    sinks: list = []
+    viewers: list = []
+    try:
+        stage = ArmTrackStage(arm, cam, method=method, video=is_video)
+        header = {"format": "robosight.arm_track", "arm": arm.name, "arm_file": str(arm_file),
+                  "camera_file": str(camera), "method": method, "joint_names": list(stage.joint_names),
+                  "units": {"t": "s", "q_rad": "rad", "q_deg": "deg", "xyz_m": "m"}}
+        sinks.append(JsonlSink(out / "arm.jsonl", arm_record, header=header))
+        sinks.append(VideoSink(out / f"{stem}_arm.mp4", getattr(src, "fps", 0) or 30.0, annotate_arm) if is_video
+                     else ImageFolderSink(out, annotate_arm, suffix="_arm.png"))
+        if viewer or rrd is not None:
+            from robosight.viz.viewer import ArmViewer
+
+            v = ArmViewer(arm.link_names, recording_path=rrd, serve_web=viewer, web_port=0 if viewer else 9090,
+                          grpc_port=0 if viewer else None, camera_matrix=cam.K, keep_serving=viewer)
+            sinks.append(ArmViewerSink(v, image_every=1 if viewer else 10))
+            viewers.append(v)
+            if v.web_url:
+                typer.echo(f"viewer: {v.web_url}")
+        if tcp is not None:
+            from robosight.io.joint_stream import JointStreamServer
+
+            server = JointStreamServer("127.0.0.1", tcp)
+            sinks.append(JointStreamSink(server))
+            typer.echo(f"joint stream: tcp://127.0.0.1:{server.port} (NDJSON)")
+    except BaseException:
+        for s in sinks:
+            s.close()
+        src.close()
+        raise
+    stats = run_pipeline(src, [stage], sinks, max_frames=max_frames, progress=progress, description="arm")
+    fitted = stats.frames_processed - stage.frames_without_markers - stage.frames_failed
+    typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
+               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "")
+               + f"); arm estimated in {fitted}, no arm markers in {stage.frames_without_markers}; "
+               f"{stats.pipeline_fps:.0f} frames/s")
+    typer.echo(f"wrote {out / 'arm.jsonl'} and annotated {'video' if is_video else 'images'} in {out}"
+               + (f"; recording {rrd}" if rrd is not None else ""))
+    if stats.interrupted:
+        for v in viewers:
+            v.shutdown()
+        raise typer.Exit(EXIT_INTERRUPTED)
+    serve_until_interrupted(viewers)
+
+
+@arm_app.command("demo")
+def arm_demo(
+    out: Annotated[Path, typer.Option("--out", help="Output folder for arm.mp4, arm.jsonl, summary.md.")] = Path("robosight-arm-demo"),
+    duration: Annotated[float, typer.Option("--duration", help="Sequence length in seconds (0 < s <= 600).")] = 10.0,
+    fps: Annotated[float, typer.Option("--fps", help="Frames per second (0 < fps <= 120).")] = 30.0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the noise.")] = 0,
+    method: Annotated[str, typer.Option("--method", help="fit, relative or both.")] = "fit",
+    viewer: Annotated[bool, typer.Option("--viewer/--no-viewer", help="Serve the live 3-D viewer (rerun web viewer on 127.0.0.1).")] = False,
+    rrd: Annotated[Optional[Path], typer.Option("--rrd", help="Record the 3-D viewer's data to this .rrd file.")] = None,
+    video: Annotated[bool, typer.Option("--video/--no-video", help="Write the annotated MP4.")] = True,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+) -> None:
+    """Track a synthetic 4-DoF arm (5 cm markers, camera 1 m) and print joint-angle accuracy vs truth."""
+    from robosight.apps.arm import METHODS, run_arm_demo
+    from robosight.errors import InputError
+    from robosight.viz.draw import annotate_arm
+
+    if not 0 < duration <= 600:
+        raise InputError(f"--duration must be in (0, 600] seconds, got {duration}")
+    if not 0 < fps <= 120:
+        raise InputError(f"--fps must be in (0, 120], got {fps}")
+    if method not in METHODS:
+        raise InputError(f"--method must be one of {', '.join(METHODS)}, got '{method}'")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a folder")
+    made: list = []
+
+    def make_viewer(link_names, K):
+        from robosight.viz.viewer import ArmViewer
+
+        v = ArmViewer(link_names, recording_path=rrd, serve_web=viewer, web_port=0 if viewer else 9090,
+                      grpc_port=0 if viewer else None, camera_matrix=K, keep_serving=viewer)
+        if v.web_url:
+            typer.echo(f"viewer: {v.web_url}")
+        made.append(v)
+        return v
+
+    summary, folder = run_arm_demo(
+        out, duration_s=duration, fps=fps, seed=seed, method=method, annotate=annotate_arm, write_video=video,
+        progress=progress, viewer_factory=make_viewer if (viewer or rrd is not None) else None,
+        image_every=1 if viewer else 10,
+    )
+    print_arm_table(f"Joint angles vs ground truth (method {method}; degrees)", summary.rows)
+    if summary.relative_rows is not None:
+        print_arm_table("Method relative (a) on the same frames", summary.relative_rows)
+    typer.echo(f"end effector: median {summary.ee_base_median_mm:.2f} mm, p95 {summary.ee_base_p95_mm:.2f} mm "
+               f"(from q); camera frame median {summary.ee_cam_median_mm:.2f} mm")
+    for link, jumps in summary.occlusion_jumps_deg.items():
+        typer.echo(f"{link} occluded 1 s: largest jump beyond the truth's: "
+                   + ", ".join(f"q{j + 1} {x:.2f}°" for j, x in enumerate(jumps)))
+    typer.echo(f"frames {summary.frames} (skipped {summary.frames_skipped}, no arm markers "
+               f"{summary.frames_without_markers}); arm stage {summary.pipeline_ms_per_frame:.1f} ms/frame "
+               f"({summary.pipeline_fps:.0f} fps), rendering {summary.render_ms_per_frame:.1f} ms/frame")
+    outputs = ["arm.jsonl", "summary.md"] + (["arm.mp4"] if video else [])
+    assert folder is not None
+    typer.echo(f"wrote {', '.join(str(folder / o) for o in outputs)}" + (f"; recording {rrd}" if rrd else ""))
+    if summary.interrupted:
+        for v in made:
+            v.shutdown()
+        raise typer.Exit(EXIT_INTERRUPTED)
+    serve_until_interrupted(made if viewer else [])

@@ -1,0 +1,169 @@
+"""`robosight bench markers | detect | track | arm`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from robosight.cli.app import bench_app
+
+
+@bench_app.command("markers")
+def bench_markers(
+    views: Annotated[int, typer.Option("--views", help="Renders (3 markers each).")] = 120,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the renders.")] = 0,
+    dictionary: Annotated[str, typer.Option("--dict", help="Dictionary of the rendered markers.")] = "apriltag_36h11",
+    motion_blur_share: Annotated[float, typer.Option("--motion-blur-share", show_default="1/3", help="Share (0-1) of the renders with a 3-9 px motion-blur streak.")] = 1 / 3,
+    tracking: Annotated[bool, typer.Option("--tracking/--no-tracking", help="Also run the tracking-mode video bench.")] = True,
+    tracking_frames: Annotated[int, typer.Option("--tracking-frames", help="Frames of the tracking bench.")] = 150,
+    only: Annotated[Optional[str], typer.Option("--only", help="Comma-separated method names to run, e.g. 'robosight,opencv default'.")] = None,
+    ambiguity: Annotated[bool, typer.Option("--ambiguity/--no-ambiguity", help="Also run the frontal-view ambiguity bench.")] = True,
+    ambiguity_frames: Annotated[int, typer.Option("--ambiguity-frames", help="Frames per frontal-view sequence.")] = 120,
+    crowd: Annotated[bool, typer.Option("--crowd/--no-crowd", help="Also run the crowd bench (30+ small markers, repeated ids) vs OpenCV.")] = True,
+    crowd_views: Annotated[int, typer.Option("--crowd-views", help="Renders of the crowd bench.")] = 20,
+    video_speed: Annotated[bool, typer.Option("--video-speed/--no-video-speed", help="Also run the one-core video-mode speed bench (640x480, 1-5 markers).")] = True,
+    video_frames: Annotated[int, typer.Option("--video-frames", help="Frames of the video-speed bench (>= 5).")] = 200,
+    real_photos: Annotated[bool, typer.Option("--real-photos/--no-real-photos", help="Also compare ids found in real photos with OpenCV.")] = True,
+    real: Annotated[Optional[Path], typer.Option("--real", help="Folder of the real photos (OpenCV's ArUco tutorial images); default ../shared/data/real/charuco if present.")] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --out file.")] = False,
+) -> None:
+    """Marker corner/pose accuracy, detection rate and speed vs OpenCV (and AprilTag 3 if installed)."""
+    from robosight.bench.markers import (
+        format_ambiguity_report,
+        format_crowd_report,
+        format_real_photo_report,
+        format_report,
+        format_tracking_report,
+        format_video_speed_report,
+        run_ambiguity_bench,
+        run_crowd_bench,
+        run_marker_bench,
+        run_real_photo_bench,
+        run_tracking_bench,
+        run_video_speed_bench,
+        write_report,
+    )
+    from robosight.errors import InputError
+
+    if views < 1 or tracking_frames < 1 or ambiguity_frames < 1 or crowd_views < 1:
+        raise InputError("--views, --tracking-frames, --ambiguity-frames and --crowd-views must be >= 1")
+    if video_frames < 5:
+        raise InputError("--video-frames must be >= 5 (one sequence each of 1-5 markers)")
+    if not 0.0 <= motion_blur_share <= 1.0:
+        raise InputError(f"--motion-blur-share must be within 0-1, got {motion_blur_share:g}")
+    # Every input is checked before the (minutes-long) run, so a bad --out or --real fails at once.
+    if out is not None:
+        if out.is_dir():
+            raise InputError(f"--out {out} is a folder; give a file name")
+        if not out.parent.is_dir():
+            raise InputError(f"--out {out}: folder {out.parent} does not exist")
+        if out.exists() and not force:
+            raise InputError(f"--out {out} exists; pass --force to replace it")
+    real_folder: Optional[Path] = None
+    note = ""
+    if real_photos:
+        if real is not None:
+            if not real.is_dir():
+                raise InputError(f"--real {real} is not a folder")
+            real_folder = real
+        elif (Path.cwd().parent / "shared" / "data" / "real" / "charuco").is_dir():
+            real_folder = Path("..") / "shared" / "data" / "real" / "charuco"
+        else:
+            note = ("Real photos: skipped, ../shared/data/real/charuco is not there (give the folder of "
+                    "OpenCV's ArUco tutorial photos with --real DIR).\n")
+    text = format_report(run_marker_bench(n_views=views, seed=seed, dictionary=dictionary,
+                                          only=only.split(",") if only else None,
+                                          motion_blur_share=motion_blur_share))
+    if crowd:
+        text += "\n" + format_crowd_report(run_crowd_bench(n_views=crowd_views, seed=seed, dictionary=dictionary))
+    if video_speed:
+        text += "\n" + format_video_speed_report(run_video_speed_bench(n_frames=video_frames, seed=seed,
+                                                                        dictionary=dictionary))
+    if real_folder is not None:
+        text += "\n" + format_real_photo_report(run_real_photo_bench(real_folder))
+    elif note:
+        text += "\n" + note
+    if tracking:
+        text += "\n" + format_tracking_report(run_tracking_bench(n_frames=tracking_frames, seed=seed))
+    if ambiguity:
+        text += "\n" + format_ambiguity_report(run_ambiguity_bench(n_frames=ambiguity_frames))
+    typer.echo(text)
+    if out is not None:
+        write_report(out, text, overwrite=force)
+
+
+
+@bench_app.command("detect")
+def bench_detect(
+    model: Annotated[Path, typer.Option("--model", help="An .onnx detection model (Ultralytics export or YOLOX).")],
+    image: Annotated[Optional[list[Path]], typer.Option("--image", help="Image(s) to time on (repeatable; default: ../shared/data/real/images).")] = None,
+    runs: Annotated[int, typer.Option("--runs", help="Timed calls per image and implementation.")] = 50,
+    warmup: Annotated[int, typer.Option("--warmup", help="Untimed calls first.")] = 5,
+    threads: Annotated[int, typer.Option("--threads", help="Inference threads for both implementations.")] = 1,
+    conf: Annotated[float, typer.Option("--conf")] = 0.25,
+    iou: Annotated[Optional[float], typer.Option("--iou")] = None,
+    compare: Annotated[bool, typer.Option("--compare/--no-compare", help="Also run ultralytics predict (when installed).")] = True,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+) -> None:
+    """Detector latency per stage and end to end vs ultralytics predict on the same model, and box agreement."""
+    from robosight.bench.detect import format_detect_report, run_detect_bench
+    from robosight.errors import InputError
+
+    if runs < 1 or warmup < 0 or threads < 1:
+        raise InputError("--runs and --threads must be >= 1 and --warmup >= 0")
+    if not image:
+        shared = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real" / "images"
+        image = sorted(shared.glob("*.jpg")) if shared.is_dir() else None
+    text = format_detect_report(run_detect_bench(model, image, runs=runs, warmup=warmup, threads=threads,
+                                                 conf=conf, iou=iou, compare=compare))
+    typer.echo(text)
+    if out is not None:
+        out.write_text(text, encoding="utf-8")
+
+
+
+@bench_app.command("track")
+def bench_track(
+    scenes: Annotated[str, typer.Option("--scenes", help="Comma-separated: mot15, 10, 50, 200 (synthetic objects per frame), panning (CMC).")] = "mot15,10,50,200,panning",
+    frames: Annotated[int, typer.Option("--frames", help="Frames per synthetic scene (MOT15 is always complete; panning at most 150).")] = 300,
+    repeats: Annotated[int, typer.Option("--repeats", help="Timed passes per tracker and scene (round-robin).")] = 3,
+    only: Annotated[Optional[str], typer.Option("--only", help="Comma-separated tracker keys, e.g. 'botsort,bytetrack,trackers-bytetrack' (ours: sort, bytetrack, botsort, ocsort; peers: sv-bytetrack, trackers-bytetrack, trackers-sort, trackers-botsort, trackers-ocsort).")] = None,
+    mot_dir: Annotated[Optional[Path], typer.Option("--mot-dir", help="MOT15-train folder (default ../shared/data/mot/MOT15-train).")] = None,
+    accuracy: Annotated[bool, typer.Option("--accuracy/--no-accuracy", help="Score MOT15 with TrackEval (when installed).")] = True,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the synthetic scenes.")] = 0,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+) -> None:
+    """Tracker-only speed vs supervision / Roboflow trackers (same run), MOT15 accuracy, ID switches, and CMC on a panning camera."""
+    from robosight.bench.track import format_track_report, run_track_bench
+
+    scene_list = [s.strip().lower() for s in scenes.split(",") if s.strip()]
+    text = format_track_report(run_track_bench(scene_list, frames=frames, repeats=repeats,
+                                               only=[k.strip().lower() for k in only.split(",") if k.strip()] if only else None,
+                                               mot_dir=mot_dir, accuracy=accuracy, seed=seed))
+    typer.echo(text)
+    if out is not None:
+        out.write_text(text, encoding="utf-8")
+
+
+
+@bench_app.command("arm")
+def bench_arm(
+    duration: Annotated[float, typer.Option("--duration", help="Sequence length in seconds.")] = 8.0,
+    fps: Annotated[float, typer.Option("--fps", help="Frames per second of the sequence.")] = 30.0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the noise.")] = 0,
+    threads: Annotated[int, typer.Option("--threads", help="OpenCV threads while timing.")] = 1,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+) -> None:
+    """Joint-angle error per joint (median, p95, max; degrees) vs truth and fps: joint fit vs per-link poses."""
+    from robosight.bench.arm import format_arm_report, run_arm_bench
+    from robosight.errors import InputError
+
+    if not 0 < duration <= 600 or not 0 < fps <= 120 or threads < 1:
+        raise InputError("--duration must be in (0, 600], --fps in (0, 120] and --threads >= 1")
+    text = format_arm_report(run_arm_bench(duration_s=duration, fps=fps, seed=seed, threads=threads))
+    typer.echo(text)
+    if out is not None:
+        out.write_text(text, encoding="utf-8")

@@ -1,0 +1,78 @@
+"""`robosight demo`: the embedded synthetic marker scene."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, cast
+
+import typer
+
+from robosight.cli.app import EXIT_INTERRUPTED, app
+
+if TYPE_CHECKING:
+    from robosight.markers.detect import CornerRefinement
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option("--out", help="Output folder for demo.mp4, poses.jsonl, summary.md.")] = Path(
+        "robosight-demo"
+    ),
+    duration: Annotated[float, typer.Option("--duration", help="Scene length in seconds (0 < s <= 600).")] = 10.0,
+    fps: Annotated[float, typer.Option("--fps", help="Frames per second of the scene (0 < fps <= 240).")] = 30.0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the scene's noise and motion.")] = 0,
+    video: Annotated[bool, typer.Option("--video/--no-video", help="Write the annotated MP4.")] = True,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+    corners: Annotated[
+        str,
+        typer.Option("--corners", help="Corner method: edges (robosight), or OpenCV's none, subpix, contour, apriltag."),
+    ] = "edges",
+    video_mode: Annotated[
+        bool, typer.Option("--video-mode/--no-video-mode", help="Track regions and resolve pose ambiguity over time.")
+    ] = True,
+) -> None:
+    """Render a synthetic marker scene with ground truth, run the pose pipeline on it, report accuracy."""
+    from rich import box
+    from rich.console import Console
+    from rich.table import Table
+
+    from robosight.apps.demo import TABLE_COLUMNS, run_demo, table_rows
+    from robosight.errors import InputError
+    from robosight.viz import annotate_markers
+
+    if not 0 < duration <= 600:
+        raise InputError(f"--duration must be in (0, 600] seconds, got {duration}")
+    if not 0 < fps <= 240:
+        raise InputError(f"--fps must be in (0, 240], got {fps}")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a folder")
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=110)  # piped or captured: don't wrap the table at 80 columns
+    summary, folder = run_demo(
+        out,
+        duration_s=duration,
+        fps=fps,
+        seed=seed,
+        annotate=lambda f, r: annotate_markers(f, r, 0.05),
+        write_video=video,
+        progress=progress,
+        corner_refinement=cast("CornerRefinement", corners),  # validated by MarkerDetector
+        video_mode=video_mode,
+    )
+    table = Table(title=f"Marker poses vs ground truth (5 cm markers, IPPE, corners: {corners})", box=box.SIMPLE_HEAD)
+    for col in TABLE_COLUMNS:
+        table.add_column(col, justify="right" if col != "distance" else "left", no_wrap=True)
+    for row in table_rows(summary):
+        table.add_row(*row)
+    console.print(table)
+    console.print(
+        f"frames {summary.frames} (skipped {summary.frames_skipped}), false positives {summary.false_positives}, "
+        f"pipeline {summary.pipeline_ms_per_frame:.1f} ms/frame ({summary.pipeline_fps:.0f} fps), "
+        f"rendering {summary.render_ms_per_frame:.1f} ms/frame, wall {summary.wall_time_s:.1f} s"
+    )
+    outputs = ["poses.jsonl", "summary.md"] + (["demo.mp4"] if video else [])
+    console.print(f"wrote {', '.join(str(folder / o) for o in outputs)}")
+    if summary.interrupted:
+        console.print("interrupted: outputs hold the frames processed so far")
+        raise typer.Exit(EXIT_INTERRUPTED)

@@ -1,0 +1,145 @@
+"""`robosight markers detect | generate`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from robosight.cli.app import EXIT_INTERRUPTED, markers_app
+from robosight.cli.common import open_input
+
+
+@markers_app.command("detect")
+def markers_detect(
+    source: Annotated[Path, typer.Argument(help="An image, a folder of images, or a video file.")],
+    camera: Annotated[Optional[Path], typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON). With --length-mm: poses; without both: ids and corners only.")] = None,
+    length_mm: Annotated[Optional[float], typer.Option("--length-mm", help="Marker side (black square), millimetres; needs --camera.")] = None,
+    dictionary: Annotated[str, typer.Option("--dict", help="Dictionary name, e.g. 6x6_250, apriltag_36h11, or a .yml file.")] = "6x6_250",
+    out: Annotated[Path, typer.Option("--out", help="Output folder (annotated images or video, poses.jsonl).")] = Path("robosight-markers"),
+    video_mode: Annotated[bool, typer.Option("--video-mode/--no-video-mode", help="For videos: ROI tracking and temporal disambiguation.")] = True,
+    smooth: Annotated[bool, typer.Option("--smooth/--no-smooth", help="For videos: SE(3) smoothing of each marker's pose.")] = False,
+    body: Annotated[Optional[list[Path]], typer.Option("--body", help="Rigid marker body YAML (repeatable): adds T_cam_body; needs --camera.")] = None,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+) -> None:
+    """Detect markers (ids and corners) in images or a video; with --camera and --length-mm also their
+    6-DoF poses (T_cam_marker). Every printed marker is reported, also several copies of one id."""
+    import math
+    from collections import Counter
+
+    from robosight.errors import InputError
+    from robosight.io import JsonlSink, VideoSink
+    from robosight.io.sinks import ImageFolderSink
+    from robosight.markers import MarkerDetector
+    from robosight.markers import load_body
+    from robosight.markers.stage import BodyPoseStage, MarkerDetectStage, MarkerPoseStage
+    from robosight.pipeline import run_pipeline
+    from robosight.viz import annotate_markers
+
+    def warn(message: str) -> None:
+        typer.echo(f"warning: {message}", err=True)
+
+    # Validate every input before anything is written.
+    if camera is not None and length_mm is None:
+        raise InputError("--camera needs --length-mm (the marker's black square side in mm) to solve poses; "
+                         "leave both out to detect ids and corners only")
+    if length_mm is not None and camera is None:
+        raise InputError("--length-mm needs --camera (a camera model file) to solve poses; "
+                         "leave both out to detect ids and corners only")
+    if body and camera is None:
+        raise InputError("--body needs --camera and --length-mm (a body pose needs a camera model)")
+    length_m: float | None = None
+    if length_mm is not None:
+        if not (length_mm > 0 and math.isfinite(length_mm)):
+            raise InputError(f"--length-mm must be a positive length in millimetres, got {length_mm}")
+        if length_mm < 5:
+            warn(f"--length-mm {length_mm:g} is a {length_mm:g} mm marker: did you mean metres? "
+                 f"({length_mm:g} m = {length_mm * 1000:g} mm)")
+        elif length_mm > 2000:
+            warn(f"--length-mm {length_mm:g} is a {length_mm / 1000:g} m marker: the unit is millimetres "
+                 "(a 50 mm marker is --length-mm 50); going on")
+        length_m = length_mm / 1000.0
+    if smooth and length_m is None:
+        warn("--smooth smooths poses: it has no effect without --camera and --length-mm")
+    detector = MarkerDetector(dictionary)
+    bodies = [load_body(b) for b in body or []]
+    src, cam, is_video = open_input(source, camera)
+    video = is_video and video_mode
+    stages: list = ([MarkerPoseStage(detector, length_m, cam, video=video, smooth=is_video and smooth)]
+                    if length_m is not None else [MarkerDetectStage(detector, cam, video=video)])
+    if bodies:
+        stages.append(BodyPoseStage(bodies, cam))
+
+    def annotate(f, r):
+        return annotate_markers(f, r, length_m)
+
+    counts: Counter = Counter()
+    body_counts: Counter = Counter()
+    undecoded = 0
+
+    class _Count:
+        def write(self, frame, result):
+            nonlocal undecoded
+            if result.markers is not None:
+                counts.update(result.markers.ids.tolist())  # every row: copies of one id count twice
+                undecoded += result.markers.undecoded
+            body_counts.update(b.body_name for b in result.body_poses)
+
+        def close(self):
+            pass
+
+    image_sink = (VideoSink(out / f"{source.stem}_markers.mp4", getattr(src, "fps", 0) or 30.0, annotate)
+                  if is_video else ImageFolderSink(out, annotate, suffix="_markers.png"))
+    header = {"dictionary": dictionary, "poses": length_m is not None, "marker_length_m": length_m,
+              "camera_file": str(camera) if camera is not None else None}
+    stats = run_pipeline(src, stages, [JsonlSink(out / "poses.jsonl", header=header), image_sink, _Count()],  # type: ignore[arg-type]
+                         progress=progress, description="markers")
+    ids = ", ".join(f"{k}×{v}" for k, v in sorted(counts.items())) or "none"
+    typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
+               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); markers {ids}"
+               + (f"; bodies {', '.join(f'{k}×{v}' for k, v in sorted(body_counts.items())) or 'none'}" if body else "")
+               + ("" if length_m is not None else " (ids and corners only: no --camera/--length-mm)"))
+    if stats.frames_processed and not counts and undecoded:
+        warn(f"no {dictionary} marker found, but {undecoded} square candidate(s) with a marker-like border did "
+             f"not decode: is --dict {dictionary} the dictionary of your markers?")
+    typer.echo(f"wrote {out / 'poses.jsonl'} and annotated {'video' if is_video else 'images'} in {out}")
+    if stats.interrupted:
+        raise typer.Exit(EXIT_INTERRUPTED)
+    if stats.frames_processed == 0:
+        typer.echo(f"robosight: error: no frame of {source} could be processed "
+                   f"({stats.frames_skipped} skipped)", err=True)
+        raise typer.Exit(1)
+
+
+
+@markers_app.command("generate")
+def markers_generate(
+    out: Annotated[Path, typer.Option("--out", help="Output file: .pdf, .svg or .png (the suffix picks the format).")],
+    dictionary: Annotated[str, typer.Option("--dict", help="Dictionary name, e.g. 6x6_250.")] = "6x6_250",
+    ids: Annotated[str, typer.Option("--ids", help="Marker ids, e.g. 0-19,25.")] = "0",
+    length_mm: Annotated[float, typer.Option("--length-mm", help="Marker side (black square), millimetres.")] = 50.0,
+    page: Annotated[str, typer.Option("--page", help="A4, A3, A5, letter, legal, or WxH in mm (e.g. 300x200).")] = "A4",
+    layout: Annotated[str, typer.Option("--layout", help="sheet, grid, charuco or cube.")] = "sheet",
+    dpi: Annotated[float, typer.Option("--dpi", help="Resolution of PNG output.")] = 300.0,
+    cols: Annotated[Optional[int], typer.Option("--cols", help="grid: markers across; charuco: squares across.")] = None,
+    rows: Annotated[Optional[int], typer.Option("--rows", help="grid: markers down; charuco: squares down.")] = None,
+    separation_mm: Annotated[Optional[float], typer.Option("--separation-mm", help="grid: gap between markers.")] = None,
+    square_mm: Annotated[Optional[float], typer.Option("--square-mm", help="charuco: chessboard square side.")] = None,
+    cube_mm: Annotated[Optional[float], typer.Option("--cube-mm", help="cube: edge length of the cube.")] = None,
+) -> None:
+    """Write printable markers at exact physical size (print at 100 %)."""
+    from robosight.errors import InputError
+    from robosight.markers.generate import generate
+
+    page_spec: object = page
+    if "x" in page.lower() and page.lower() not in ("a4", "a3", "a5", "letter", "legal"):
+        try:
+            w, h = (float(v) for v in page.lower().split("x"))
+        except ValueError:
+            raise InputError(f"--page '{page}' is neither a page name nor WxH in millimetres") from None
+        page_spec = (w, h)
+    extra = {k: v for k, v in dict(cols=cols, rows=rows, separation_mm=separation_mm, square_mm=square_mm,
+                                   cube_mm=cube_mm).items() if v is not None}
+    paths = generate(dictionary, ids, length_mm, out, page=page_spec, dpi=dpi, layout=layout, **extra)  # type: ignore[arg-type]
+    typer.echo("wrote " + ", ".join(str(p) for p in paths))
