@@ -1,15 +1,21 @@
 # Two commands for a fresh machine (see README.md):
-#   make demo   - create .venv, install robosight, run `robosight demo`
-#   make test   - create .venv, install robosight with its test extra, run the test suite
+#   make demo   - create .venv, install robosight alone (no extras), run `robosight demo`
+#   make test   - create .venv, install robosight with its test extras, run the test suite
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
+CORE   := $(VENV)/.core
 STAMP  := $(VENV)/.installed
 
 .PHONY: demo test typecheck install clean
 
-$(STAMP): pyproject.toml
+# The demo needs the core package only.
+$(CORE): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e .
+	touch $(CORE)
+
+$(STAMP): pyproject.toml $(CORE)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test,eval,viewer,fast]'
 	# TrackEval without its declared opencv-python (see the `eval` extra in pyproject.toml).
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps 'trackeval>=1.3,<2'
@@ -17,8 +23,9 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-demo: $(STAMP)
-	$(BIN)/robosight demo
+# `make demo` is asked to replace its own previous outputs; robosight itself never does so unasked.
+demo: $(CORE)
+	$(BIN)/robosight demo --overwrite
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

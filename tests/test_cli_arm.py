@@ -62,6 +62,41 @@ def test_arm_demo_prints_the_accuracy_table(tmp_path, capsys):
     assert (out / "summary.md").is_file() and (out / "arm.jsonl").is_file()
 
 
+def test_arm_track_survives_the_demos_own_video(tmp_path, capsys):
+    """Issue 12: ``arm track`` on ``arm demo``'s annotated ``arm.mp4`` aborted on frame 0 (the overlay hides
+    the link markers, only base markers are found). Every frame must come out, a joint that could not be
+    fitted flagged ``held`` (with its last value, or null), never a traceback."""
+    from robosight.synth.arm import demo_arm_scene
+
+    demo = tmp_path / "demo"
+    code = main(["arm", "demo", "--out", str(demo), "--duration", "0.6", "--fps", "5", "--no-progress"])
+    assert code == 0, capsys.readouterr().err
+    capsys.readouterr()
+    scene = demo_arm_scene(0.6, 5.0)[1]
+    cam = save_camera(scene.camera, tmp_path / "cam.yaml")
+    out = tmp_path / "track"
+    code = main(["arm", "track", str(demo / "arm.mp4"), "--arm", str(data_path("desktop_4dof")), "--camera",
+                 str(cam), "--out", str(out), "--no-progress"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "Traceback" not in captured.err
+    lines = (out / "arm.jsonl").read_text().splitlines()
+    records = [json.loads(line) for line in lines[1:]]
+    assert [r["index"] for r in records] == list(range(scene.n_frames))
+    last: list = [None] * 4
+    for r in records:
+        a = r["arm"]
+        assert a is not None and len(a["held"]) == 4 and len(a["q_rad"]) == 4
+        for j, held in enumerate(a["held"]):
+            if held:  # flagged, with the last estimate (null before any), no uncertainty
+                assert a["q_rad"][j] == last[j] and a["q_std_deg"][j] is None and not a["observable"][j]
+            else:
+                assert a["q_rad"][j] is not None and a["observable"][j]
+        last = a["q_rad"]
+    estimated = sum(not all(r["arm"]["held"]) for r in records)
+    assert f"arm estimated in {estimated}," in captured.out
+
+
 def _bad_arm(tmp_path, edit):
     text = data_path("desktop_4dof").read_text()
     p = tmp_path / "bad_arm.yaml"
@@ -75,6 +110,8 @@ def _bad_arm(tmp_path, edit):
         (lambda s: s.replace("  alpha: 1.5707963267948966\n", "", 1), "links[0].alpha"),
         (lambda s: s.replace("- id: 15\n", "- id: 999\n", 1), "999"),
         (lambda s: s.replace("format: robosight.arm", "format: something.else", 1), "format"),
+        (lambda s: s.replace("  d: 0.1\n", "  d: 1.0e+300\n", 1), "links[0].d"),
+        (lambda s: s.replace("  d: 0.1\n", "  d: .nan\n", 1), "links[0].d"),
     ],
 )
 def test_bad_arm_file_is_a_one_line_error_with_exit_2(arm_video, tmp_path, capsys, edit, needle):

@@ -31,7 +31,7 @@ def test_calibrate_real_chessboard_writes_camera_and_report(tmp_path, capsys):
 def test_calibrate_without_any_pattern_is_a_one_line_error(tmp_path, capsys):
     for k in range(3):
         cv2.imwrite(str(tmp_path / f"blank_{k}.png"), np.full((120, 160), 128, np.uint8))
-    code = main(["calibrate", str(tmp_path), "--out", str(tmp_path / "cam.yaml")])
+    code = main(["calibrate", str(tmp_path), "--out", str(tmp_path / "cam.yaml"), "--square-mm", "25"])
     err = capsys.readouterr().err
     assert code == 2 and "pattern not found in any of 3 images" in err and "Traceback" not in err
 
@@ -46,7 +46,7 @@ def test_calibrate_without_any_pattern_is_a_one_line_error(tmp_path, capsys):
     ids=["pattern", "charuco-needs-squares", "square"],
 )
 def test_calibrate_bad_options_are_one_line_errors(tmp_path, capsys, args, needle):
-    code = main(["calibrate", str(tmp_path), "--out", str(tmp_path / "c.yaml"), *args])
+    code = main(["calibrate", str(tmp_path), "--out", str(tmp_path / "c.yaml"), "--square-mm", "25", *args])
     err = capsys.readouterr().err
     assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
 
@@ -81,6 +81,6 @@ def test_handeye_with_mismatched_counts_is_a_one_line_error(tmp_path, capsys):
 
 
 def test_calibrate_from_a_missing_live_camera_is_a_one_line_error(capsys, tmp_path):
-    code = main(["calibrate", "camera:57", "--out", str(tmp_path / "c.yaml")])
+    code = main(["calibrate", "camera:57", "--out", str(tmp_path / "c.yaml"), "--square-mm", "25"])
     err = capsys.readouterr().err
     assert code == 2 and "cannot open camera 57" in err and "Traceback" not in err

@@ -116,7 +116,7 @@ def test_an_unexpected_error_propagates_after_closing_everything(tmp_path):
     jsonl = JsonlSink(tmp_path / "out.jsonl", record=_record)
     with pytest.raises(RuntimeError):
         run_pipeline(src, [Tag(crash_at=3)], [jsonl])
-    assert src.closed and jsonl._file.closed
+    assert src.closed and jsonl.written == [jsonl.path]  # closed: the frames before the crash are kept
     assert len(_jsonl(jsonl.path)) == 3
 
 

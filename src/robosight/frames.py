@@ -28,6 +28,8 @@ class Frame:
     ``image``: (H, W, 3) ``uint8`` BGR, or ``None`` when the source could not decode it (the runner skips
     and counts such frames). ``t``: seconds on the source's clock. ``index``: 0-based position in the
     source. ``camera``: the source's camera model if known. ``truth``: ground truth for synthetic sources.
+    ``source``: the file, video or stream it came from. ``error``: why ``image`` is ``None`` (counted by
+    the runner as the skip reason).
     """
 
     image: NDArray[np.uint8] | None
@@ -36,6 +38,7 @@ class Frame:
     camera: CameraModel | None = None
     truth: Any = None
     source: str = ""
+    error: str = ""
 
 
 @dataclass

@@ -2,8 +2,9 @@
 
 The runner times every stage, skips and counts bad frames (no image, wrong shape, or a stage raising
 :class:`~robosight.errors.FrameError`), shows a progress bar if asked, and shuts down cleanly on Ctrl-C:
-the first SIGINT finishes the current frame and stops; sinks and the source are always closed, so files
-are complete. A second Ctrl-C interrupts immediately (sinks are still closed).
+the first SIGINT or SIGTERM finishes the current frame and stops; sinks and the source are always
+closed, so files are complete. A second signal interrupts immediately (sinks are still closed).
+:attr:`RunStats.signal` says which signal stopped the run (the CLI exits 128 + it: 130, 143).
 """
 
 from __future__ import annotations
@@ -22,7 +23,29 @@ import numpy as np
 from robosight.errors import FrameError
 from robosight.frames import Frame, Result, Sink, Source, Stage
 
-__all__ = ["Frame", "Result", "RunStats", "Sink", "Source", "Stage", "run_pipeline"]
+__all__ = ["Frame", "Result", "RunStats", "Sink", "Source", "Stage", "Terminated", "run_pipeline"]
+
+#: The signals that stop a run politely (Ctrl-C; kill, timeout, systemd and container stop).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM outside a run (see :func:`raise_on_sigterm`): unwinds like Ctrl-C, so every ``finally``
+    closes its files; ``signum`` is the signal."""
+
+    def __init__(self, signum: int = signal.SIGTERM) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def raise_on_sigterm() -> Any:
+    """Make SIGTERM raise :class:`Terminated` in the main thread (as SIGINT raises KeyboardInterrupt);
+    returns the previous handler. For programs (the CLI) that want SIGTERM to unwind cleanly."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise Terminated(signum)
+
+    return signal.signal(signal.SIGTERM, handler)
 
 
 @dataclass
@@ -37,6 +60,7 @@ class RunStats:
     sink_time_s: float = 0.0
     wall_time_s: float = 0.0
     interrupted: bool = False
+    signal: int | None = None  # the signal that interrupted the run (SIGINT or SIGTERM), if any
 
     @property
     def processing_time_s(self) -> float:
@@ -53,7 +77,7 @@ class RunStats:
 def _check_image(frame: Frame) -> str | None:
     img = frame.image
     if img is None:
-        return "unreadable image"
+        return frame.error or "unreadable image"
     if not isinstance(img, np.ndarray) or img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
         return "not an HxWx3 uint8 image"
     if frame.camera is not None and img.shape[:2] != (frame.camera.height, frame.camera.width):
@@ -62,27 +86,30 @@ def _check_image(frame: Frame) -> str | None:
 
 
 class _StopFlag:
-    """Turns the first SIGINT into a polite stop request (main thread only)."""
+    """Turns the first SIGINT or SIGTERM into a polite stop request (main thread only); a second one
+    raises (KeyboardInterrupt, or :class:`Terminated` for SIGTERM) to abort at once."""
 
     def __init__(self) -> None:
         self.requested = False
-        self._previous: Any = None
-        self._installed = False
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
 
     def _handler(self, signum: int, frame: FrameType | None) -> None:
         if self.requested:
-            raise KeyboardInterrupt
+            raise Terminated(signum) if signum == signal.SIGTERM else KeyboardInterrupt
         self.requested = True
+        self.signum = signum
 
     def __enter__(self) -> _StopFlag:
         if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._handler)
-            self._installed = True
+            for sig in STOP_SIGNALS:
+                self._previous[sig] = signal.signal(sig, self._handler)
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._installed:
-            signal.signal(signal.SIGINT, self._previous)
+        for sig, previous in self._previous.items():
+            signal.signal(sig, previous)
+        self._previous.clear()
 
 
 def run_pipeline(
@@ -149,9 +176,11 @@ def run_pipeline(
                     bar.advance(task)
                 if stop.requested:
                     stats.interrupted = True
+                    stats.signal = stop.signum
                     break
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         stats.interrupted = True
+        stats.signal = getattr(exc, "signum", signal.SIGINT)
     finally:
         if bar is not None:
             bar.stop()

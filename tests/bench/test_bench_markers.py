@@ -176,14 +176,14 @@ _SMALL = ["bench", "markers", "--views", "1", "--only", "robosight,opencv defaul
           "--no-ambiguity"]
 
 
-def test_cli_out_refuses_an_existing_file_without_force(tmp_path, capsys):
+def test_cli_out_refuses_an_existing_file_without_overwrite(tmp_path, capsys):
     out = tmp_path / "bench.md"
     out.write_text("keep me")
     args = _SMALL + ["--no-crowd", "--no-video-speed", "--no-real-photos", "--out", str(out)]
     assert main(args) == 2
-    assert "--force" in capsys.readouterr().err
+    assert "--overwrite" in capsys.readouterr().err
     assert out.read_text() == "keep me"
-    assert main(args + ["--force"]) == 0
+    assert main(args + ["--overwrite"]) == 0
     assert out.read_text().startswith("# Marker benchmark")
     assert main(_SMALL + ["--no-crowd", "--no-video-speed", "--real", str(tmp_path / "nope")]) == 2
 

@@ -290,7 +290,7 @@ def test_video_input_samples_every_kth_frame_and_selects(tmp_path):
 def test_pattern_not_found_in_any_image_is_a_clear_error(tmp_path):
     for i in range(3):
         cv2.imwrite(str(tmp_path / f"blank_{i}.png"), np.full((120, 160), 128, np.uint8))
-    with pytest.raises(InputError, match=r"pattern not found in any of 3 images: check --cols/--rows \(inner corners\)"):
+    with pytest.raises(InputError, match=r"pattern not found in any of 3 images: check cols and rows \(the inner corners"):
         run_calibration(tmp_path, "chessboard", 9, 6, 0.025)
 
 
@@ -302,7 +302,7 @@ def test_corrupt_image_among_good_ones_is_skipped_and_reported(tmp_path):
     skipped: list[tuple[str, str]] = []
     names = [n for n, _ in load_views([good, bad, good], skipped=skipped)]
     assert names == ["good.png", "good.png"]
-    assert skipped == [("bad.png", "not a readable image (corrupt or unsupported format)")]
+    assert [name for name, _ in skipped] == ["bad.png"] and "truncated PNG" in skipped[0][1]
 
 
 def test_missing_input_is_an_error(tmp_path):

@@ -136,7 +136,7 @@ def test_image_size_that_contradicts_the_file_is_an_error() -> None:
         load_camera(path, image_size=(1280, 720))
 
 
-@pytest.mark.parametrize("image_size", [(640,), (0, 480), (640.0, 480), "640x480"])
+@pytest.mark.parametrize("image_size", [(640,), (0, 480), (640.0, 480), "640x480", (70000, 480), (640, True)])
 def test_invalid_image_size_argument_is_an_input_error(image_size: Any) -> None:
     with pytest.raises(InputError, match="image_size"):
         load_camera(REAL / "tutorial_camera_params.yml", image_size=image_size)
@@ -270,6 +270,13 @@ def _json(**changes: Any) -> str:
     return json.dumps(_changed(_JSON, changes))
 
 
+def _opencv(old: str, new: str) -> str:
+    """The real OpenCV file with ``old`` replaced by ``new`` (which must be there: else the table would
+    test the unchanged, valid file)."""
+    assert old in _OPENCV, old
+    return _OPENCV.replace(old, new, 1)
+
+
 K_DATA = _ROS["camera_matrix"]["data"]
 
 BAD_FILES = [
@@ -325,6 +332,31 @@ BAD_FILES = [
     ("opencv-K-non-numeric", _OPENCV.replace("4.5251072219637672e+02", "fx"), "camera_matrix"),
     ("opencv-width-text", _OPENCV.replace("image_width: 640", 'image_width: "640px"'), "image_width"),
     ("opencv-fisheye-flag-2", _OPENCV.replace("flags: 0", "flags: 0\nfisheye_model: 2"), "fisheye_model"),
+    # numbers out of range or not numbers at all (issue 12)
+    ("ros-cx-far-outside", _ros(camera_matrix__data=[*K_DATA[:2], -5000.0, *K_DATA[3:]]), "camera_matrix"),
+    ("ros-cy-far-outside", _ros(camera_matrix__data=[*K_DATA[:5], 1e5, *K_DATA[6:]]), "camera_matrix"),
+    ("json-fx-zero", _json(camera_matrix=[[0.0, 0, 320], [0, 500, 240], [0, 0, 1]]), "camera_matrix"),
+    ("json-fy-huge", _json(camera_matrix=[[500.0, 0, 320], [0, 1e9, 240], [0, 0, 1]]), "camera_matrix"),
+    ("json-K-infinity", _json(camera_matrix=[[float("inf"), 0, 320], [0, 500, 240], [0, 0, 1]]), "camera_matrix"),
+    ("json-dist-nan", _json(distortion_coefficients=[0.1, float("nan"), 0, 0, 0]), "distortion_coefficients"),
+    ("json-dist-infinity", _json(distortion_coefficients=[0.1, 0, 0, 0, float("-inf")]), "distortion_coefficients"),
+    ("json-dist-length-3", _json(distortion_coefficients=[0.1, 0.0, 0.0]), "distortion_coefficients"),
+    ("json-fisheye-with-5", _json(model="fisheye"), "distortion_coefficients"),
+    ("json-width-zero", _json(image_width=0), "image_width"),
+    ("json-height-absurd", _json(image_height=10**6), "image_height"),
+    ("json-width-nan", _json(image_width=float("nan")), "image_width"),
+    ("json-width-infinity", _json(image_width=float("inf")), "image_width"),
+    ("ros-projection-nan", _ros(projection_matrix__data=[float("nan")] * 12), "projection_matrix"),
+    ("ros-rectification-infinity", _ros(rectification_matrix__data=[float("inf"), *([0.0] * 8)]), "rectification_matrix"),
+    ("opencv-width-absurd", _opencv("image_width: 640", "image_width: 70000"), "image_width"),
+    ("opencv-cx-far-outside", _opencv("3.1770297317353277e+02", "-5.0e+03"), "camera_matrix"),
+    ("opencv-K-nan", _opencv("4.5251072219637672e+02", ".nan"), "camera_matrix"),
+    ("opencv-dist-inf", _opencv("2.9542589406810080e+00", "-.inf"), "distortion_coefficients"),
+    # nesting: parsers recurse once per level (RecursionError), or a field nests absurdly deep
+    ("json-nested-100000", '{"camera_matrix": ' + "[" * 100_000 + "]" * 100_000 + "}", None),
+    ("yaml-nested-100000", "camera_matrix: " + "[" * 100_000 + "]" * 100_000 + "\n", None),
+    ("json-nested-200", _json(camera_matrix=json.loads("[" * 200 + "]" * 200)), "camera_matrix"),
+    ("opencv-nested-1000", _OPENCV + "\nextra: " + "[" * 1000 + "]" * 1000 + "\n", "extra"),
 ]
 
 
@@ -384,3 +416,72 @@ def test_save_rejects_unknown_flavour_and_missing_directory(tmp_path: Path) -> N
         save_camera(CAMERAS["dist-5"], tmp_path / "c.yml", "xml")  # type: ignore[arg-type]
     with pytest.raises(InputError, match="does not exist"):
         save_camera(CAMERAS["dist-5"], tmp_path / "missing" / "c.yml")
+
+
+# ----- the numbers of a camera (issue 12) -----------------------------------------------------------
+def test_principal_point_far_outside_the_image_names_cx_and_its_range(tmp_path: Path) -> None:
+    path = tmp_path / "cam.yaml"
+    path.write_text(_ros(camera_matrix__data=[*K_DATA[:2], -5000.0, *K_DATA[3:]]))
+    with pytest.raises(CameraFileError) as info:
+        load_camera(path)
+    message = str(info.value)
+    assert info.value.field == "camera_matrix" and "cx" in message and "-5000" in message
+    assert ">= -640" in message and "<= 1280" in message  # the image, widened by one image size
+
+
+@pytest.mark.parametrize(("cx", "cy"), [(-640.0, 240.0), (1280.0, 240.0), (-100.0, 600.0), (320.0, -480.0)])
+def test_principal_point_off_the_image_but_within_one_image_size_loads(tmp_path: Path, cx: float, cy: float) -> None:
+    path = tmp_path / "cam.json"
+    path.write_text(_json(camera_matrix=[[500.0, 0, cx], [0, 500.0, cy], [0, 0, 1]]))
+    camera = load_camera(path)
+    assert (camera.cx, camera.cy) == (cx, cy)
+
+
+def test_a_huge_field_value_gives_a_short_message(tmp_path: Path) -> None:
+    path = tmp_path / "cam.json"
+    path.write_text(_json(distortion_coefficients={"data": [[0.0]] * 100_000}))
+    with pytest.raises(CameraFileError) as info:
+        load_camera(path)
+    assert info.value.field == "distortion_coefficients" and len(str(info.value)) < 400
+
+
+# ----- writing ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("flavour", FLAVOURS)
+def test_a_failed_write_leaves_the_existing_file_as_it_was(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, flavour: str) -> None:
+    import errno
+
+    from robosight import files
+
+    path = save_camera(CAMERAS["dist-5"], tmp_path / "cam.yaml", flavour)  # type: ignore[arg-type]
+    before = path.read_bytes()
+
+    def full_disk(self: files.AtomicFile, data: object) -> int:
+        self.file.write(str(data)[:100])  # part of it reaches the disk, then the disk is full
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(files.AtomicFile, "write", full_disk)
+    with pytest.raises(InputError, match="cannot write camera file .*No space left on device"):
+        save_camera(CAMERAS["dist-8"], path, flavour, overwrite=True)  # type: ignore[arg-type]
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cam.yaml"]  # no temporary file left behind
+    monkeypatch.undo()
+    assert load_camera(path) == CAMERAS["dist-5"]
+
+
+def test_save_refuses_an_existing_file_unless_asked(tmp_path: Path) -> None:
+    from robosight.files import OutputExistsError
+
+    path = save_camera(CAMERAS["dist-5"], tmp_path / "cam.yaml")
+    with pytest.raises(OutputExistsError, match="overwrite"):
+        save_camera(CAMERAS["dist-8"], path)  # the default: never replaced silently
+    assert load_camera(path) == CAMERAS["dist-5"]
+    save_camera(CAMERAS["dist-8"], path, overwrite=True)
+    assert load_camera(path) == CAMERAS["dist-8"]
+    fresh = save_camera(CAMERAS["dist-5"], tmp_path / "new.yaml", overwrite=False)
+    assert load_camera(fresh) == CAMERAS["dist-5"]
+
+
+def test_save_into_a_folder_path_is_an_input_error(tmp_path: Path) -> None:
+    (tmp_path / "cam.yaml").mkdir()
+    with pytest.raises(InputError, match="is a folder"):
+        save_camera(CAMERAS["dist-5"], tmp_path / "cam.yaml")

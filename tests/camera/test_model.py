@@ -185,6 +185,14 @@ _K = np.array([[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]])
         pytest.param({"height": -480}, "height", id="height-negative"),
         pytest.param({"width": 640.0}, "width", id="width-float"),
         pytest.param({"model": "orthographic"}, "model", id="unknown-model"),
+        pytest.param({"K": _K * [[1, 1, 1], [1, 1e5, 1], [1, 1, 1]]}, "K", id="fy-absurd"),
+        pytest.param({"K": np.array([[500.0, 0, -5000], [0, 500, 240], [0, 0, 1]])}, "K", id="cx-far-left"),
+        pytest.param({"K": np.array([[500.0, 0, 320], [0, 500, 961], [0, 0, 1]])}, "K", id="cy-far-below"),
+        pytest.param({"K": np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]]), "width": 100}, "K",
+                     id="cx-beyond-a-small-image"),
+        pytest.param({"width": 70000}, "width", id="width-absurd"),
+        pytest.param({"height": True}, "height", id="height-bool"),
+        pytest.param({"dist": [0.1, np.inf, 0, 0, 0]}, "dist", id="dist-inf"),
     ],
 )
 def test_constructor_rejects_bad_parameter_naming_the_field(kwargs: dict, field: str) -> None:
@@ -200,3 +208,17 @@ def test_constructor_rejects_bad_parameter_naming_the_field(kwargs: dict, field:
 def test_constructor_accepts_every_documented_distortion_length(model: str, length: int) -> None:
     camera = CameraModel(_K, np.zeros(length), 640, 480, model)  # type: ignore[arg-type]
     assert camera.dist.shape == (length,)
+
+
+@pytest.mark.parametrize(("cx", "cy"), [(-640.0, -480.0), (1280.0, 960.0), (700.0, 10.0)])
+def test_constructor_accepts_a_principal_point_within_one_image_size_of_the_image(cx: float, cy: float) -> None:
+    camera = CameraModel.from_intrinsics(500.0, 500.0, cx, cy, 640, 480)
+    assert (camera.cx, camera.cy) == (cx, cy)
+
+
+def test_a_bad_entry_of_K_is_named_in_the_problem() -> None:
+    with pytest.raises(ParameterError, match=r"^K: cx must be .*>= -640 px and <= 1280 px, got -5000 px") as info:
+        CameraModel.from_intrinsics(500.0, 500.0, -5000.0, 240.0, 640, 480)
+    assert info.value.field == "K"
+    with pytest.raises(ParameterError, match=r"^K: fx must be .*> 0"):
+        CameraModel.from_intrinsics(-1.0, 500.0, 320.0, 240.0, 640, 480)

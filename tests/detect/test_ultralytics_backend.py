@@ -18,7 +18,7 @@ from robosight.detect.adapters.ultralytics import (
     from_ultralytics,
 )
 from robosight.detect.detections import Detections
-from robosight.errors import InputError, MissingDependencyError
+from robosight.errors import FrameError, InputError, MissingDependencyError
 
 REAL_IMAGES = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real" / "images"
 MODELS = Path(os.environ.get("ROBOSIGHT_ULTRALYTICS_MODELS", "/nonexistent-ultralytics-models"))
@@ -214,6 +214,21 @@ def test_adapter_refuses_results_without_boxes_and_mismatched_masks():  # type: 
         from_ultralytics(SimpleNamespace(boxes=None, obb=object(), names=NAMES, orig_shape=(10, 10)))
     with pytest.raises(InputError, match="2 masks for 1 boxes"):
         from_ultralytics(fake_result([[0, 0, 5, 5]], [0.5], [0], NAMES, masks=np.zeros((2, 100, 200))))
+
+
+@pytest.mark.parametrize(
+    ("conf", "words"),
+    [([0.5, 10.0], "probabilities in \\[0, 1\\]"), ([0.5, -0.2], "probabilities"), ([np.nan, 0.5], "NaN")],
+)
+def test_adapter_refuses_confidences_outside_zero_one(conf, words):  # type: ignore[no-untyped-def]
+    result = fake_result([[0, 0, 5, 5], [1, 1, 6, 6]], np.array(conf, np.float32), [0, 1], NAMES)
+    with pytest.raises(FrameError, match=words):
+        from_ultralytics(result)
+
+
+def test_adapter_refuses_non_finite_boxes():  # type: ignore[no-untyped-def]
+    with pytest.raises(FrameError, match="non-finite"):
+        from_ultralytics(fake_result([[0, 0, np.inf, 5]], [0.5], [0], NAMES))
 
 
 @pytest.mark.parametrize(

@@ -120,6 +120,8 @@ def test_a_broken_line_before_the_last_is_an_error_not_a_truncation(tmp_path):
 
 def test_other_formats_written_by_the_sink_keep_their_own_name_and_version(tmp_path):
     path = tmp_path / "d.jsonl"
-    JsonlSink(path, record=lambda f, r: {}, header={"format": "robosight.detections", "units": {"t": "s"}}).close()
+    sink = JsonlSink(path, record=lambda f, r: {}, header={"format": "robosight.detections", "units": {"t": "s"}})
+    sink.write(Frame(None, 0.0, 0), Result())  # a sink that got no frame writes no file
+    sink.close()
     meta = json.loads(path.read_text().splitlines()[0])["header"]
     assert meta == {"format": "robosight.detections", "format_version": 1, "units": {"t": "s"}}

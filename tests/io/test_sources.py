@@ -58,7 +58,9 @@ def test_image_folder_source_is_sorted_and_counts_unreadable_files(tmp_path):
     assert frames[1].image.shape == (20, 30, 3) and frames[1].image.mean() == 90
     assert [f.t for f in frames] == [0.0, 0.5, 1.0, 1.5]
     stats = run_pipeline(ImageFolderSource(tmp_path), [], [])
-    assert stats.frames_processed == 3 and stats.skip_reasons["unreadable image"] == 1
+    assert stats.frames_processed == 3 and stats.frames_skipped == 1
+    (reason,) = stats.skip_reasons  # the reader's own reason, without the file name
+    assert "not a readable image" in reason and "img_01b" not in reason
 
 
 @pytest.mark.parametrize(

@@ -220,6 +220,33 @@ BAD = [
     ("offsets of wrong length", _set("joint_zero_offsets", [0.0, 0.0]), "joint_zero_offsets"),
     ("unknown unmarked link", _set("allow_unmarked", ["elbow"]), "allow_unmarked[0]"),
     ("body id reused", _dup_body, "bodies[0]"),
+    # numbers: refused when the file is loaded (robosight.checks.NUMBERS), the field named (issue 12)
+    ("d of 1e300", _set("links.1.d", 1e300), "links[1].d"),
+    ("infinite a", _set("links.0.a", math.inf), "links[0].a"),
+    ("NaN alpha", _set("links.2.alpha", math.nan), "links[2].alpha"),
+    ("absurd theta_offset", _set("links.3.theta_offset", 1e6), "links[3].theta_offset"),
+    ("absurd limit", _set("links.0.limits", [-1e9, 1.0]), "links[0].limits[0]"),
+    ("text limit", _set("links.0.limits", [-1.0, "far"]), "links[0].limits[1]"),
+    ("prismatic limit of 1e300 m", lambda d: d["links"][0].update(type="prismatic", limits=[0.0, 1e300]),
+     "links[0].limits[1]"),
+    ("marker 100 km wide", _set("markers.4.length_m", 1e5), "markers[4].length_m"),
+    ("marker far away", _set("markers.0.T_link_marker.xyz_m", [1e300, 0, 0]), "markers[0].T_link_marker.xyz_m[0]"),
+    ("absurd rpy", _set("markers.0.T_link_marker.rpy_deg", [0, 1e300, 0]), "markers[0].T_link_marker.rpy_deg[1]"),
+    ("NaN quaternion", _set("markers.0.T_link_marker", {"xyz_m": [0, 0, 0], "quat_xyzw": [math.nan, 0, 0, 1]}),
+     "markers[0].T_link_marker.quat_xyzw[0]"),
+    ("overflowing quaternion", _set("markers.0.T_link_marker", {"xyz_m": [0, 0, 0], "quat_xyzw": [1e300, 0, 0, 1]}),
+     "markers[0].T_link_marker.quat_xyzw[0]"),
+    ("matrix far away", _set("markers.0.T_link_marker", {"matrix": [[1, 0, 0, 1e9], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}),
+     "markers[0].T_link_marker.matrix[0][3]"),
+    ("NaN in a matrix", _set("markers.0.T_link_marker", {"matrix": [[1, 0, 0, 0], [0, math.nan, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}),
+     "markers[0].T_link_marker.matrix[1][1]"),
+    ("tool far away", _set("T_last_end", {"xyz_m": [0, 0, 1e300], "rpy_deg": [0, 0, 0]}), "T_last_end.xyz_m[2]"),
+    ("base beyond the world", _set("T_world_base", {"xyz_m": [math.inf, 0, 0], "rpy_deg": [0, 0, 0]}),
+     "T_world_base.xyz_m[0]"),
+    ("absurd zero offset", _set("joint_zero_offsets", [0.0, 1e300, 0.0, 0.0]), "joint_zero_offsets[1]"),
+    ("body far away", lambda d: d.update(bodies=[{"inline": {"name": "cube", "markers": [
+        {"id": 40, "length_m": 0.03, "xyz_m": [0, 0, 0], "rpy_deg": [0, 0, 0]}]}, "link": "hand",
+        "T_link_body": {"xyz_m": [0, 1e300, 0], "rpy_deg": [0, 0, 0]}}]), "bodies[0].T_link_body.xyz_m[1]"),
 ]
 
 
@@ -233,6 +260,49 @@ def test_bad_arm_file_names_the_field(tmp_path: Path, label, edit, field):
         load_arm(p)
     assert info.value.field == field, str(info.value)
     assert field in str(info.value) and str(p) in str(info.value)
+
+
+def test_an_absurd_number_is_refused_with_its_valid_range(tmp_path: Path):
+    data = arm_to_fields(desktop_4dof())
+    data["links"][1]["d"] = 1e300
+    p = tmp_path / "bad.yaml"
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(FileFormatError, match=r"links\[1\]\.d.*>= -100 m and <= 100 m, got 1e\+300 m"):
+        load_arm(p)
+
+
+def test_degrees_files_are_checked_in_degrees(tmp_path: Path):
+    data = arm_to_fields(desktop_4dof())
+    data["units"]["angle"] = "deg"
+    for link in data["links"]:
+        link["alpha"], link["theta_offset"] = math.degrees(link["alpha"]), math.degrees(link["theta_offset"])
+        link["limits"] = [math.degrees(v) for v in link["limits"]]
+    data["links"][0]["alpha"] = 1e6
+    p = tmp_path / "deg.yaml"
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(FileFormatError, match="deg") as info:
+        load_arm(p)
+    assert info.value.field == "links[0].alpha"
+
+
+def test_numbers_yaml_reads_as_text_are_numbers(tmp_path: Path):
+    """``6e-2`` (no dot; YAML 1.1 would read it as text) is the number it looks like."""
+    text = data_path("desktop_4dof").read_text().replace("  a: 0.06\n", "  a: 6e-2\n", 1)
+    assert "a: 6e-2" in text
+    p = tmp_path / "arm.yaml"
+    p.write_text(text)
+    assert load_arm(p).chain.links[3].a == 0.06
+
+
+def test_api_refuses_absurd_mounts_and_offsets():
+    from robosight.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="marker_length_m") as info:
+        MarkerMount("hand", 1, 1e5, Transform.identity())
+    assert info.value.field == "marker_length_m"
+    with pytest.raises(ParameterError) as info:
+        desktop_4dof().replace(joint_zero_offsets=np.array([0.0, 1e300, 0.0, 0.0]))
+    assert info.value.field == "joint_zero_offsets[1]"
 
 
 def test_unmarked_links_are_fine_when_allowed_or_not_required(tmp_path: Path):

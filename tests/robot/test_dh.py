@@ -238,3 +238,32 @@ def test_names_limits_and_clip():
 def test_bad_links_chains_and_joint_vectors_raise_input_error(make):
     with pytest.raises(InputError):
         make()
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"d": 1e300}, "d"),
+        ({"d": float("inf")}, "d"),
+        ({"a": -1e3}, "a"),
+        ({"alpha": float("nan")}, "alpha"),
+        ({"theta_offset": 1e300}, "theta_offset"),
+        ({"a": "long"}, "a"),
+        ({"a": True}, "a"),
+        ({"q_max": 1e300}, "q_max"),
+        ({"joint_type": "prismatic", "q_min": 0.0, "q_max": 1e3}, "q_max"),  # metres: at most 100
+    ],
+)
+def test_dh_numbers_out_of_range_name_the_parameter(kwargs, field):
+    from robosight.errors import ParameterError
+
+    args = {"a": 0.1, "alpha": 0.0, "d": 0.2, **kwargs}
+    with pytest.raises(ParameterError) as info:
+        DHLink("elbow", **args)
+    assert info.value.field == field and "elbow" in str(info.value)
+
+
+def test_dh_numbers_in_range_are_kept_as_floats():
+    link = DHLink("elbow", np.float32(0.5), 1, -0.25, theta_offset=np.int64(0), q_min=-2 * math.pi, q_max=2 * math.pi)
+    assert (link.a, link.alpha, link.d, link.theta_offset) == (0.5, 1.0, -0.25, 0.0)
+    assert all(type(getattr(link, k)) is float for k in ("a", "alpha", "d", "theta_offset", "q_min", "q_max"))

@@ -295,3 +295,145 @@ def test_a_singular_arm_pose_holds_and_flags_a_joint():
         assert bool(fit.observable.all()) == expect_all, (q5, fit.observable)
         if not expect_all:
             assert np.isnan(fit.q_std[~fit.observable]).all()
+
+
+# ----- every frame survives: what the markers cannot fix is held and flagged (issue 12) -------------------
+# Observations are the renderer's exact marker corners (ArmScene truth) for the markers it reports visible,
+# cut down to each case.
+@pytest.fixture(scope="module")
+def rendered():
+    from robosight.synth.arm import ArmScene
+
+    arm = desktop_4dof()
+    scene = ArmScene(arm, duration_s=0.3, fps=10.0, seed=1)
+    return arm, scene.camera, [scene.render(i)[1] for i in range(3)]
+
+
+def truth_obs(arm, truth, links=None):
+    """``{id: corners}`` of the truth's visible markers on ``links`` (default: all)."""
+    return {m: truth.marker_corners_px[m].copy() for m in truth.visible_ids
+            if links is None or arm.link_of(m) in links}
+
+
+def angle_err_deg(q, q_true):
+    return np.degrees(np.abs(q - q_true))
+
+
+@pytest.mark.parametrize("fixed_camera", [False, True], ids=["free_camera", "fixed_camera"])
+def test_only_base_markers_fit_the_camera_and_hold_every_joint(rendered, fixed_camera):
+    arm, cam, truths = rendered
+    fitter = ArmFitter(arm, cam, T_cam_base_fixed=truths[0].T_cam_base if fixed_camera else None)
+    full = fitter.fit(truth_obs(arm, truths[0]))
+    assert full.observable.all()
+    part = fitter.fit(truth_obs(arm, truths[1], {"base"}))  # raised on reshape(-1, 0) before
+    assert part.held.all() and not part.observable.any()
+    np.testing.assert_array_equal(part.q, full.q)  # held at the last solution, exactly
+    assert np.isnan(part.q_std).all()
+    assert part.T_cam_base.distance_to(truths[1].T_cam_base)[0] < 1e-3
+    assert set(part.marker_ids) <= set(arm.markers_on("base")) and part.rms_px < 1e-3
+
+
+def test_no_marker_at_all_raises_not_visible_and_keeps_the_last_solution(rendered):
+    arm, cam, truths = rendered
+    fitter = ArmFitter(arm, cam)
+    full = fitter.fit(truth_obs(arm, truths[0]))
+    with pytest.raises(ArmNotVisibleError):
+        fitter.fit({})
+    assert fitter.last is full
+    again = fitter.fit(truth_obs(arm, truths[1]))
+    assert again.warm_started and angle_err_deg(again.q, truths[1].q_true).max() < 0.01
+
+
+def test_link_markers_without_the_base_hold_joint_one(rendered):
+    arm, cam, truths = rendered
+    fitter = ArmFitter(arm, cam)
+    full = fitter.fit(truth_obs(arm, truths[0]))
+    part = fitter.fit(truth_obs(arm, truths[1], {"turret", "upper_arm", "forearm", "hand"}))
+    np.testing.assert_array_equal(part.held, [True, False, False, False])
+    assert part.q[0] == full.q[0]  # the base yaw cannot be told from the camera pose: held, not guessed
+    assert angle_err_deg(part.q[1:], truths[1].q_true[1:]).max() < 0.01
+
+
+def test_one_marker_per_link_fixes_every_joint_from_a_cold_start(rendered):
+    arm, cam, truths = rendered
+    for truth in truths:
+        obs = truth_obs(arm, truth)
+        one = {}
+        for m in sorted(obs):
+            one.setdefault(arm.link_of(m), m)
+        assert len(one) == 5
+        fit = ArmFitter(arm, cam).fit({m: obs[m] for m in one.values()})
+        assert fit.observable.all() and not fit.warm_started
+        assert angle_err_deg(fit.q, truth.q_true).max() < 0.01
+
+
+def test_a_single_marker_on_the_last_link_holds_every_joint(rendered):
+    arm, cam, truths = rendered
+    obs = truth_obs(arm, truths[0], {"hand"})
+    fit = ArmFitter(arm, cam).fit({min(obs): obs[min(obs)]})
+    assert fit.held.all() and np.isfinite(fit.q).all() and fit.rms_px < 1e-3  # only the camera pose moves
+
+
+def _nan_corner(c):
+    c[1, 0] = np.nan
+    return c
+
+
+def _inf_corner(c):
+    c[2, 1] = np.inf
+    return c
+
+
+def _collinear(c):
+    return np.column_stack([np.linspace(c[0, 0], c[2, 0], 4), np.linspace(c[0, 1], c[2, 1], 4)])
+
+
+def _coincident(c):
+    return np.repeat(c[:1], 4, axis=0)
+
+
+def _far_outside(c):
+    return c + 1e12
+
+
+@pytest.mark.parametrize("corrupt", [_nan_corner, _inf_corner, _collinear, _coincident, _far_outside],
+                         ids=["nan", "inf", "collinear", "coincident", "far_outside"])
+def test_unusable_corners_are_set_aside_named_and_the_rest_fitted(rendered, corrupt):
+    arm, cam, truths = rendered
+    obs = truth_obs(arm, truths[0])
+    bad = min(m for m in obs if arm.link_of(m) == "base")
+    clean = ArmFitter(arm, cam).fit({m: c for m, c in obs.items() if m != bad})
+    obs[bad] = corrupt(obs[bad])
+    fit = ArmFitter(arm, cam).fit(obs)
+    assert fit.rejected_ids == (bad,) and bad not in fit.marker_ids
+    np.testing.assert_allclose(fit.q, clean.q, atol=1e-9)
+    assert angle_err_deg(fit.q, truths[0].q_true).max() < 0.01
+
+
+def test_only_unusable_corners_raise_not_visible_naming_why(rendered):
+    arm, cam, truths = rendered
+    obs = {m: np.full((4, 2), np.nan) for m in truth_obs(arm, truths[0])}
+    with pytest.raises(ArmNotVisibleError, match="not finite"):
+        ArmFitter(arm, cam).fit(obs)
+
+
+def test_screen_observations_splits_usable_from_rejected(rendered):
+    from robosight.robot.estimate import screen_observations
+
+    arm, cam, truths = rendered
+    obs = truth_obs(arm, truths[0])
+    a, b = sorted(obs)[:2]
+    obs[a] = _collinear(obs[a])
+    obs[b] = _nan_corner(obs[b])
+    obs[200] = np.zeros((4, 2))  # not on the arm: somebody else's marker, dropped without a word
+    usable, rejected = screen_observations(arm, cam, obs)
+    assert set(usable) == set(obs) - {a, b, 200}
+    assert set(rejected) == {a, b} and "collinear" in rejected[a] and "finite" in rejected[b]
+    with pytest.raises(ValueError):
+        screen_observations(arm, cam, {a: np.zeros((3, 2))})
+
+
+def test_a_non_finite_start_is_refused(rendered):
+    arm, cam, truths = rendered
+    with pytest.raises(ValueError, match="q0"):
+        ArmFitter(arm, cam).fit(truth_obs(arm, truths[0]), q0=[0.0, np.nan, 0.0, 0.0])

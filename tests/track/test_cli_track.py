@@ -111,6 +111,8 @@ def test_track_run_on_images_with_cmc_writes_annotated_images(tmp_path):
         (["track", "run", "{video}", "--model", "weights.bin"], "is not an .onnx file"),
         (["track", "eval", "--data", "{tmp}/nowhere"], "does not exist"),
         (["track", "eval", "--data", "{tmp}", "--tracker", "kcf"], "--tracker must be one of"),
+        (["track", "eval", "--data", "{tmp}", "--benchmark", "kitti"], "MOT15, MOT16, MOT17, MOT20"),
+        (["track", "eval", "--data", "{tmp}"], "no MOTChallenge sequences in"),
         (["bench", "track", "--scenes", "mars"], "unknown scene"),
         (["bench", "track", "--scenes", "10", "--only", "deepsort"], "unknown tracker"),
     ],
@@ -127,6 +129,11 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, message):
     assert message in err
 
 
+def _without_wrote_line(stdout: str, out: Path) -> str:
+    """What the command printed, less the "wrote <out>" line it may add after writing ``out``."""
+    return "\n".join(line for line in stdout.strip().splitlines() if line != f"wrote {out}").strip()
+
+
 def test_track_eval_on_tud_campus_prints_hota(capsys, tmp_path):
     pytest.importorskip("trackeval")
     if not (MOT15 / "TUD-Campus").is_dir():
@@ -138,7 +145,7 @@ def test_track_eval_on_tud_campus_prints_hota(capsys, tmp_path):
     row = next(line for line in text.splitlines() if line.startswith("TUD-Campus"))
     hota = float(row.split()[1])
     assert 30.0 < hota < 80.0
-    assert out.read_text().strip() == text.strip()
+    assert _without_wrote_line(text, out) == out.read_text().strip()
 
 
 def test_bench_track_cli_writes_markdown(tmp_path, capsys):
@@ -148,4 +155,4 @@ def test_bench_track_cli_writes_markdown(tmp_path, capsys):
     assert code == 0
     text = out.read_text()
     assert "| robosight BoT-SORT (default) |" in text and "| robosight SORT |" in text
-    assert text.strip() == capsys.readouterr().out.strip()
+    assert text.strip() == _without_wrote_line(capsys.readouterr().out, out)

@@ -1,9 +1,8 @@
-"""Camera-motion compensation on a panning camera: cheap enough per 640x480 frame, and it removes most of
-the ID switches the camera's motion causes (same tracker, same rendered frames and detections)."""
+"""Camera-motion compensation on a panning camera: it estimates every frame's motion and removes most of
+the ID switches the camera's motion causes (same tracker, same rendered frames and detections). Its cost
+per frame is a row of `robosight bench track`, not a test (no wall-clock asserts)."""
 
 from __future__ import annotations
-
-import time
 
 import numpy as np
 
@@ -46,18 +45,32 @@ def test_cmc_at_least_halves_id_switches_on_a_panning_camera(capsys):
     assert with_cmc <= 0.5 * without
 
 
-def test_cmc_costs_at_most_3_ms_per_640x480_frame(capsys):
+def test_cmc_estimates_every_frame_of_the_panning_scene():
+    # The per-frame cost is measured by `robosight bench track` (panning scene), as a ratio to the tracker's
+    # update without CMC in the same run; a test asserts behaviour only.
     images, dets, _ = panning_scene(60, seed=1)
-    # Best of three passes per frame: the cost of the work, not of whatever else shares the machine.
-    per_frame = np.full(len(images), np.inf)
-    for _ in range(3):
-        est = CameraMotionEstimator("sparse_flow")
-        for i, (d, img) in enumerate(zip(dets, images)):
-            t0 = time.perf_counter()
-            est(img, exclude_xyxy=d.xyxy)
-            per_frame[i] = min(per_frame[i], (time.perf_counter() - t0) * 1e3)
-        assert est.failures == 0
-    median = float(np.median(per_frame[1:]))
-    with capsys.disabled():
-        print(f"\nCMC sparse_flow 640x480: median {median:.2f} ms/frame (best of 3 per frame)")
-    assert median <= 3.0
+    est = CameraMotionEstimator("sparse_flow")
+    moves = [est(img, exclude_xyxy=d.xyxy) for d, img in zip(dets, images)]
+    assert est.failures == 0 and est.frames == 60
+    assert np.array_equal(moves[0], np.eye(2, 3))  # nothing to compare the first frame with
+    # the camera pans (20, 5) px/frame with 5 px of shake: every later frame moves, about that much
+    shift = np.array([m[:, 2] for m in moves[1:]])
+    assert np.all(np.abs(shift).max(axis=1) > 1.0)
+    assert 10.0 < np.median(np.abs(shift[:, 0])) < 30.0
+
+
+def test_bench_panning_reports_the_cmc_cost_against_the_tracker_without_cmc():
+    from robosight.bench.track import (
+        TrackBenchResult,
+        bench_panning,
+        format_track_report,
+    )
+
+    p = bench_panning(12, seed=0, repeats=2)
+    assert p.repeats == 2 and p.frames == 12
+    for v in (p.cmc_best_ms, p.tracker_best_ms_without, p.tracker_best_ms_with, p.cmc_ratio, p.with_cmc_ratio):
+        assert np.isfinite(v) and v > 0
+    assert p.cmc_ratio == p.cmc_best_ms / p.tracker_best_ms_without
+    text = format_track_report(TrackBenchResult([], p, {"machine": "test"}, []))
+    assert "| CMC alone (CameraMotionEstimator, sparse_flow, 640x480) |" in text
+    assert "tracker without CMC (cmc=None): the baseline" in text and "× tracker without CMC" in text

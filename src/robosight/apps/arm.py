@@ -9,6 +9,11 @@ Sinks: :func:`arm_record` for :class:`~robosight.io.JsonlSink`, :class:`ArmViewe
 
 Frames as in :mod:`robosight.robot`: ``T_cam_base`` maps base coordinates into the camera frame; angles
 are radians inside, degrees only in records and reports (named ``*_deg``).
+
+Every frame the stage sees gets an estimate, whatever its markers: a joint this frame's markers cannot
+fix (its link or the link before it hidden, only the base seen, no arm marker at all, markers with unusable
+corners) is *held* at its last estimated value in the stream (NaN before it was ever estimated) and flagged
+in :attr:`ArmFrameResult.held` and in the record's ``held`` list; nothing raises and no frame is dropped.
 """
 
 from __future__ import annotations
@@ -29,10 +34,8 @@ from robosight.errors import FrameError, InputError
 from robosight.frames import Frame, Result
 from robosight.geometry import Transform
 from robosight.markers.detect import MarkerDetector
-from robosight.markers.pose import solve_marker_pose
 from robosight.markers.tracking import MarkerTracker
 from robosight.pipeline import RunStats, run_pipeline
-from robosight.tables import finite_percentile, format_cell
 from robosight.robot import (
     ArmDescription,
     ArmFitter,
@@ -42,6 +45,8 @@ from robosight.robot import (
     observations_from_detections,
 )
 from robosight.robot.dh import BASE_LINK
+from robosight.robot.estimate import marker_poses_from_observations, screen_observations
+from robosight.tables import finite_percentile, format_cell
 
 Method = Literal["fit", "relative", "both"]
 METHODS: tuple[str, ...] = ("fit", "relative", "both")
@@ -54,13 +59,17 @@ ARM_KEY = "arm"
 class ArmFrameResult:
     """The arm in one frame.
 
-    ``q`` (n,) joint readings (radians; from the fit, or from method (a) with ``method="relative"``; NaN
-    where unknown); ``q_std`` (n,) 1-sigma (radians; NaN where not estimated); ``observable`` (n,) which
-    joints this frame's markers constrain; ``T_cam_base`` / ``T_cam_end`` (None when unknown);
-    ``T_base_links`` (n+1, 4, 4) at ``q`` (None if some joint is unknown); ``n_markers`` / ``marker_ids``
-    the arm markers used; ``rms_px`` the fit's corner RMS (NaN for method (a)); ``q_relative`` /
-    ``relative_valid`` method (a)'s answer when it ran; ``warm_started`` whether the fit began from the last
-    frame.
+    ``q`` (n,) joint readings (radians; from the fit, or from method (a) with ``method="relative"``);
+    ``held`` (n,) the joints *not* estimated from this frame's markers: their ``q`` is the last estimated
+    value of the stream (NaN if there was none; always NaN in image mode, where frames are unrelated);
+    ``q_std`` (n,) 1-sigma (radians; NaN for held joints); ``observable`` (n,) which joints this frame's
+    markers constrain (today ``held == ~observable``, the default when ``held`` is not given);
+    ``T_cam_base`` / ``T_cam_end`` (None when unknown); ``T_base_links`` (n+1, 4, 4) at ``q`` (None if
+    some joint is NaN); ``n_markers`` / ``marker_ids`` the arm markers used (0 / () when none was usable);
+    ``rejected_ids`` arm markers detected but set aside (unusable corners, see
+    :func:`~robosight.robot.estimate.screen_observations`); ``rms_px`` the fit's corner RMS (NaN for method
+    (a) and when nothing was fitted); ``q_relative`` / ``relative_valid`` method (a)'s answer when it ran;
+    ``warm_started`` whether the fit began from the last frame.
     """
 
     q: NDArray[np.float64]
@@ -78,6 +87,17 @@ class ArmFrameResult:
     warm_started: bool = False
     joint_names: tuple[str, ...] = ()
     link_names: tuple[str, ...] = ()
+    held: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    rejected_ids: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.held.size == 0:  # not given: a joint the markers do not constrain is a held one
+            object.__setattr__(self, "held", ~np.asarray(self.observable, dtype=bool))
+
+    @property
+    def estimated(self) -> bool:
+        """Whether this frame estimated any joint (False: every joint is held)."""
+        return not bool(self.held.all())
 
     @property
     def T_base_end(self) -> NDArray[np.float64] | None:
@@ -89,8 +109,10 @@ class ArmFrameResult:
 
 class ArmTrackStage:
     """Pipeline stage ``"arm"``: fills ``result.markers`` (the arm's dictionary) and
-    ``result.extras["arm"]`` (an :class:`ArmFrameResult`, or ``None`` when no marker of the arm is seen:
-    counted in :attr:`frames_without_markers`, never fatal).
+    ``result.extras["arm"]`` (an :class:`ArmFrameResult`) on every frame. A frame without any arm marker
+    (counted in :attr:`frames_without_markers`) or whose arm markers fix no joint (only base markers,
+    unusable corners, no start pose: :attr:`frames_failed`) still gets one, with every joint held (see the
+    module docstring); neither is fatal.
 
     ``method``: ``"fit"`` (b, default), ``"relative"`` (a) or ``"both"`` (``q`` from the fit, ``q_relative``
     from (a)). ``video``: frames are one stream in order (ROI tracking, warm starts); off for unrelated
@@ -128,6 +150,8 @@ class ArmTrackStage:
         self.frames = 0
         self.frames_without_markers = 0
         self.frames_failed = 0
+        # The last estimated value of each joint in this stream: what a held joint reports.
+        self._last_q = np.full(arm.n_joints, np.nan)
 
     def _fitter(self, camera: CameraModel) -> ArmFitter:
         key = id(camera)
@@ -135,6 +159,9 @@ class ArmTrackStage:
         if f is None or f.camera is not camera:
             f = ArmFitter(self.arm, camera, T_cam_base_fixed=self.T_cam_base_fixed)
             self._fitters = {key: f}
+            # A new fitter has no previous solution to hold joints at; the stage's memory must agree with
+            # it, or a held joint would report a value the fit did not use.
+            self._last_q = np.full(self.arm.n_joints, np.nan)
         return f
 
     def __call__(self, frame: Frame, result: Result) -> None:
@@ -154,53 +181,75 @@ class ArmTrackStage:
         obs = {k: v for k, v in observations_from_detections(det).items() if self.arm.has_marker(k)}
         if not obs:
             self.frames_without_markers += 1
-            result.extras[ARM_KEY] = None
+            result.extras[ARM_KEY] = self.held_estimate(camera)
             return
         try:
-            result.extras[ARM_KEY] = self.estimate(obs, camera)
+            est = self.estimate(obs, camera)
         except ArmNotVisibleError:
+            rejected = screen_observations(self.arm, camera, obs)[1]
+            est = self.held_estimate(camera, tuple(sorted(rejected)))
+        if not est.estimated:  # arm markers seen, but none fixes a joint (only the base's, unusable corners)
             self.frames_failed += 1
-            result.extras[ARM_KEY] = None
+        result.extras[ARM_KEY] = est
+
+    def held_estimate(self, camera: CameraModel, rejected_ids: tuple[int, ...] = ()) -> ArmFrameResult:
+        """The estimate of a frame that fixes no joint: every joint held at its last value (NaN if none),
+        the camera pose only if it is known and fixed (``T_cam_base_fixed``), no markers used."""
+        if not self.video:
+            self._last_q = np.full(self.arm.n_joints, np.nan)
+        nothing = np.zeros(self.arm.n_joints, dtype=bool)
+        return self._result(self._last_q.copy(), nothing, np.full(self.arm.n_joints, np.nan),
+                            self.T_cam_base_fixed, (), float("nan"), rejected_ids=rejected_ids)
+
+    def _result(self, q_est: NDArray[np.float64], estimated: NDArray[np.bool_], q_std: NDArray[np.float64],
+                T_cam_base: Transform | None, marker_ids: tuple[int, ...], rms_px: float, **more: Any
+                ) -> ArmFrameResult:
+        """An :class:`ArmFrameResult` with the joints not ``estimated`` held at the stream's last value,
+        and that memory updated; link and end poses at the reported ``q`` when every joint has a value."""
+        arm = self.arm
+        q = np.where(estimated, q_est, self._last_q)
+        self._last_q = q.copy()
+        T_bl = T_end = None
+        if np.all(np.isfinite(q)):
+            T_bl = arm.fk(q)
+            if T_cam_base is not None:
+                T_end = Transform(T_cam_base.matrix @ arm.fk_end(q), "cam", "end", _validated=True)
+        return ArmFrameResult(
+            q=q, q_std=np.where(estimated, q_std, np.nan), observable=estimated.copy(), T_cam_base=T_cam_base,
+            T_cam_end=T_end, T_base_links=T_bl, method=self.method, n_markers=len(marker_ids),
+            marker_ids=marker_ids, rms_px=rms_px, joint_names=self.joint_names, link_names=arm.link_names,
+            held=~estimated, **more,
+        )
 
     def estimate(self, obs: dict[int, NDArray[np.float64]], camera: CameraModel) -> ArmFrameResult:
-        """Joints from ``obs`` ``{marker_id: corners (4, 2) px}`` (arm markers only) with this stage's method."""
+        """Joints from ``obs`` ``{marker_id: corners (4, 2) px}`` (arm markers only) with this stage's method;
+        joints ``obs`` cannot fix are held (see :class:`ArmFrameResult`). Markers with unusable corners are
+        set aside (``rejected_ids``). Raises :class:`~robosight.robot.ArmNotVisibleError` when the fit finds
+        nothing usable (:meth:`__call__` then holds every joint) and :class:`InputError` on corner arrays
+        that are not 4 (u, v) points."""
         arm = self.arm
+        if not self.video:
+            self._last_q = np.full(arm.n_joints, np.nan)  # unrelated images: nothing to hold
         q_rel = valid = None
         T_cam_base_rel: Transform | None = None
+        usable, rejected = screen_observations(arm, camera, obs)
+        rejected_ids = tuple(sorted(rejected))
         if self.method in ("relative", "both"):
-            poses = []
-            for mid, c in obs.items():
-                try:
-                    poses.append(solve_marker_pose(c, arm.marker_length_m(mid), camera, mid))
-                except InputError:
-                    continue
-            links = link_poses_from_markers(arm, poses)
+            links = link_poses_from_markers(arm, marker_poses_from_observations(arm, camera, usable))
             est = joints_from_link_poses(arm, links, self.T_cam_base_fixed)
             q_rel, valid = est.q, est.valid
             T_cam_base_rel = links.get(BASE_LINK, self.T_cam_base_fixed)
-        ids = tuple(sorted(obs))
         if self.method == "relative":
             assert q_rel is not None and valid is not None
-            T_bl = arm.fk(q_rel) if bool(valid.all()) else None
-            T_end = None
-            if T_bl is not None and T_cam_base_rel is not None:
-                T_end = Transform(T_cam_base_rel.matrix @ arm.fk_end(q_rel), "cam", "end", _validated=True)
-            return ArmFrameResult(
-                q=q_rel, q_std=np.full(arm.n_joints, np.nan), observable=valid.copy(), T_cam_base=T_cam_base_rel,
-                T_cam_end=T_end, T_base_links=T_bl, method="relative", n_markers=len(ids), marker_ids=ids,
-                rms_px=float("nan"), q_relative=q_rel, relative_valid=valid, joint_names=self.joint_names,
-                link_names=arm.link_names,
-            )
+            return self._result(q_rel, valid, np.full(arm.n_joints, np.nan), T_cam_base_rel, tuple(sorted(usable)),
+                                float("nan"), q_relative=q_rel, relative_valid=valid, rejected_ids=rejected_ids)
         fitter = self._fitter(camera)
         if not self.video:
             fitter.reset()
-        fit = fitter.fit(obs)
-        return ArmFrameResult(
-            q=fit.q.copy(), q_std=fit.q_std.copy(), observable=fit.observable.copy(), T_cam_base=fit.T_cam_base,
-            T_cam_end=fit.T_cam_end, T_base_links=fit.T_base_link, method=self.method, n_markers=fit.n_markers,
-            marker_ids=fit.marker_ids, rms_px=fit.rms_px, q_relative=q_rel, relative_valid=valid,
-            warm_started=fit.warm_started, joint_names=self.joint_names, link_names=arm.link_names,
-        )
+        fit = fitter.fit(usable)
+        return self._result(fit.q, fit.observable, fit.q_std, fit.T_cam_base, fit.marker_ids, fit.rms_px,
+                            q_relative=q_rel, relative_valid=valid, warm_started=fit.warm_started,
+                            rejected_ids=rejected_ids)
 
 
 # ----- records and sinks ---------------------------------------------------------------------------
@@ -219,11 +268,19 @@ def _nan_list(a: NDArray[np.float64] | None, digits: int) -> list[float | None] 
 
 
 def arm_record(frame: Frame, result: Result) -> dict[str, Any]:
-    """The JSONL record of one frame: ``t``, ``index`` and ``arm`` (``None`` when no arm marker was seen),
-    else ``q_rad``, ``q_deg``, ``q_std_deg`` (1-sigma, null where not estimated), ``observable``,
-    ``T_cam_base`` (4x4, + ``_xyz_m`` / ``_quat_xyzw``), ``T_cam_end``, ``T_base_end`` (end-effector pose in
-    the base frame), ``method``, ``n_markers``, ``marker_ids``, ``rms_px``, and ``q_relative_deg`` when
-    method (a) ran. Unknown numbers are ``null``."""
+    """The JSONL record (format ``robosight.arm_track``) of one frame: ``t``, ``index`` and ``arm``, an
+    object on every frame the arm stage processed (``null`` only when no arm stage ran), with
+
+    * ``q_rad``, ``q_deg``: joint readings; ``held`` (list of bools, one per joint): ``true`` where the
+      joint was *not* estimated from this frame's markers and ``q`` repeats its last estimated value
+      (``null`` if it never had one); a frame without arm markers has every joint held, ``n_markers`` 0;
+    * ``q_std_deg`` (1-sigma, null where held), ``observable`` (the joints this frame's markers constrain),
+      ``joint_names``, ``method``, ``n_markers``, ``marker_ids`` (used), ``rejected_marker_ids`` (arm
+      markers detected but set aside: unusable corners), ``rms_px``, ``warm_started``;
+    * ``T_cam_base`` (4x4, + ``_xyz_m`` / ``_quat_xyzw``), ``T_cam_end``, ``T_base_end`` (end-effector pose
+      in the base frame), and ``q_relative_deg`` when method (a) ran.
+
+    Unknown numbers are ``null``."""
     arm: ArmFrameResult | None = result.extras.get(ARM_KEY)
     rec: dict[str, Any] = {"t": round(float(frame.t), 6), "index": int(frame.index), "arm": None}
     if arm is None:
@@ -233,10 +290,12 @@ def arm_record(frame: Frame, result: Result) -> dict[str, Any]:
         "q_rad": _nan_list(arm.q, 9),
         "q_deg": _nan_list(np.degrees(arm.q), 6),
         "q_std_deg": _nan_list(np.degrees(arm.q_std), 6),
+        "held": [bool(x) for x in arm.held],
         "observable": [bool(x) for x in arm.observable],
         "joint_names": list(arm.joint_names),
         "n_markers": arm.n_markers,
         "marker_ids": list(arm.marker_ids),
+        "rejected_marker_ids": list(arm.rejected_ids),
         "rms_px": round(arm.rms_px, 6) if math.isfinite(arm.rms_px) else None,
         "warm_started": arm.warm_started,
     }
@@ -255,7 +314,8 @@ def _quality(arm: ArmFrameResult) -> dict[str, Any]:
 
 class ArmViewerSink:
     """Logs every frame with an arm estimate to an :class:`~robosight.viz.viewer.ArmViewer` (3-D arm,
-    camera, image, joint series, quality); frames without one are left out. The camera image goes with every
+    camera, image, joint series, quality); frames that estimated no joint (all held) or whose joints are not
+    all known are left out (the viewer keeps showing the last one). The camera image goes with every
     ``image_every``-th frame (0: never; raw images make recordings ~0.5 MB a frame). Closes the viewer."""
 
     def __init__(self, viewer: Any, image_every: int = 1) -> None:
@@ -267,7 +327,7 @@ class ArmViewerSink:
 
     def write(self, frame: Frame, result: Result) -> None:
         arm: ArmFrameResult | None = result.extras.get(ARM_KEY)
-        if arm is None or arm.T_base_links is None:
+        if arm is None or arm.T_base_links is None or not arm.estimated:
             return
         self.viewer.log_frame(
             frame.index, frame.t, arm.T_base_links, arm.q,
@@ -283,8 +343,9 @@ class ArmViewerSink:
 
 class JointStreamSink:
     """Sends each frame's joints as one NDJSON message (:func:`~robosight.io.joint_stream.joint_message`)
-    through a :class:`~robosight.io.joint_stream.JointStreamServer`; frames without a full estimate are
-    not sent (a reader keeps its last good state). Closes the server on close when ``owns_server``."""
+    through a :class:`~robosight.io.joint_stream.JointStreamServer`; frames that estimated no joint, or
+    with a joint that never had a value, are not sent (a reader keeps its last good state); ``quality.held``
+    flags the joints repeated from earlier frames. Closes the server on close when ``owns_server``."""
 
     def __init__(self, server: Any, owns_server: bool = True) -> None:
         self.server = server
@@ -295,11 +356,11 @@ class JointStreamSink:
         from robosight.io.joint_stream import joint_message
 
         arm: ArmFrameResult | None = result.extras.get(ARM_KEY)
-        if arm is None or not np.all(np.isfinite(arm.q)):
+        if arm is None or not arm.estimated or not np.all(np.isfinite(arm.q)):
             return
         T_be = arm.T_base_end
         quality = {"rms_px": arm.rms_px if math.isfinite(arm.rms_px) else None, "n_markers": arm.n_markers,
-                   "observable": [bool(x) for x in arm.observable],
+                   "observable": [bool(x) for x in arm.observable], "held": [bool(x) for x in arm.held],
                    "q_std_deg": _nan_list(np.degrees(arm.q_std), 6)}
         self.server.send(joint_message(
             frame.t, frame.index, arm.q, arm.joint_names,
@@ -327,7 +388,9 @@ def scored_joints(arm: ArmDescription, visible_ids: Sequence[int]) -> NDArray[np
 @dataclass
 class ArmScorer:
     """A sink that compares each frame's estimate (``q``, and ``q_relative`` when present) with
-    ``frame.truth`` (an :class:`~robosight.synth.arm.ArmTruth`)."""
+    ``frame.truth`` (an :class:`~robosight.synth.arm.ArmTruth`). Held joints are not estimates: they count
+    as not estimated (NaN), as does the end effector of a frame with any held joint; a frame that estimated
+    no joint counts in :attr:`frames_without_estimate`."""
 
     arm: ArmDescription
     index: list[int] = field(default_factory=list)
@@ -350,21 +413,22 @@ class ArmScorer:
         self.q_true.append(np.asarray(truth.q_true, dtype=np.float64))
         self.scored.append(scored_joints(self.arm, truth.visible_ids))
         self.occluded.append(tuple(truth.occluded_links))
-        if arm_res is None:
+        if arm_res is None or not arm_res.estimated:
             self.frames_without_estimate += 1
             self.q_est.append(np.full(n, np.nan))
             self.q_rel.append(np.full(n, np.nan))
             self.ee_base_err_mm.append(float("nan"))
             self.ee_cam_err_mm.append(float("nan"))
             return
-        self.q_est.append(arm_res.q.copy())
+        q = np.where(arm_res.held, np.nan, arm_res.q)
+        self.q_est.append(q)
         self.q_rel.append(arm_res.q_relative.copy() if arm_res.q_relative is not None else np.full(n, np.nan))
-        if np.all(np.isfinite(arm_res.q)):
-            p = self.arm.fk_end(arm_res.q)[:3, 3]
+        if np.all(np.isfinite(q)):
+            p = self.arm.fk_end(q)[:3, 3]
             self.ee_base_err_mm.append(1000.0 * float(np.linalg.norm(p - truth.end_effector_base_m)))
         else:
             self.ee_base_err_mm.append(float("nan"))
-        if arm_res.T_cam_end is not None:
+        if arm_res.T_cam_end is not None and np.all(np.isfinite(q)):
             pc = arm_res.T_cam_end.translation
             self.ee_cam_err_mm.append(1000.0 * float(np.linalg.norm(pc - truth.T_cam_end[:3, 3])))
         else:
@@ -431,6 +495,7 @@ class ArmSummary:
     wall_time_s: float
     frames_skipped: int
     interrupted: bool
+    signal: int | None = None  # SIGINT or SIGTERM when interrupted
     environment: dict[str, str] = field(default_factory=dict)
 
 
@@ -469,6 +534,7 @@ def summarize_arm(scorer: ArmScorer, stats: RunStats, stage: ArmTrackStage, rend
         wall_time_s=stats.wall_time_s,
         frames_skipped=stats.frames_skipped,
         interrupted=stats.interrupted,
+        signal=stats.signal,
         environment=environment(),
     )
 
@@ -528,6 +594,7 @@ def run_arm_demo(
     progress: bool = False,
     camera_distance_m: float = 1.0,
     extra_sinks: Sequence[Any] = (),
+    overwrite: bool = False,
 ) -> tuple[ArmSummary, Path | None]:
     """Render the synthetic arm sequence (:class:`~robosight.synth.arm.ArmScene`, desktop 4-DoF arm, camera
     ``camera_distance_m`` away), track it with :class:`ArmTrackStage` and score it against the truth.
@@ -537,8 +604,14 @@ def run_arm_demo(
     (``None``: write nothing). ``viewer_factory(link_names, K)``: makes a 3-D viewer (e.g.
     :class:`robosight.viz.viewer.ArmViewer`; apps do not import viz) logged through :class:`ArmViewerSink`
     with the camera image on every ``image_every``-th frame. Returns the summary and the output folder.
+    Existing outputs are refused before anything runs unless ``overwrite``; files are written atomically.
     """
+    from robosight.files import atomic_write, check_all_writable
     from robosight.io import JsonlSink, SyntheticSource, VideoSink
+
+    if out_dir is not None:
+        check_all_writable([Path(out_dir) / n for n in ["arm.jsonl", "summary.md"] + (["arm.mp4"] if write_video else [])],
+                           overwrite, make_parents=True)
     from robosight.synth.arm import demo_arm_scene
 
     arm, scene = demo_arm_scene(duration_s, fps, seed, occlusions, camera_distance_m)
@@ -549,25 +622,23 @@ def run_arm_demo(
     sinks: list[Any] = [scorer, *extra_sinks]
     out = None if out_dir is None else Path(out_dir)
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
         cam = scene.camera
         sinks.append(JsonlSink(out / "arm.jsonl", arm_record, header={
             "format": "robosight.arm_track", "arm": arm.name, "method": method,
             "joint_names": list(stage.joint_names), "units": {"q_rad": "rad", "q_deg": "deg", "xyz_m": "m"},
-            "camera": {"K": cam.K.tolist(), "dist": cam.dist.tolist(), "size": list(cam.size)}}))
+            "camera": {"K": cam.K.tolist(), "dist": cam.dist.tolist(), "size": list(cam.size)}}, overwrite=overwrite))
         if write_video:
-            sinks.append(VideoSink(out / "arm.mp4", fps, annotate))
+            sinks.append(VideoSink(out / "arm.mp4", fps, annotate, overwrite=overwrite))
     if viewer_factory is not None:
         try:
             v = viewer_factory(tuple(arm.link_names), scene.camera.K)
         except BaseException:
-            for sink in sinks:  # the JSONL and video files opened above
-                if hasattr(sink, "close"):
-                    sink.close()
+            for sink in sinks:  # nothing was processed: the files made above write nothing
+                getattr(sink, "discard", getattr(sink, "close", lambda: None))()
             raise
         sinks.append(ArmViewerSink(v, image_every=image_every))
     stats = run_pipeline(source, [stage], sinks, progress=progress, description="arm demo")
     summary = summarize_arm(scorer, stats, stage, source.render_time_s)
-    if out is not None:
-        (out / "summary.md").write_text(summary_markdown(summary, scene.describe()), encoding="utf-8")
+    if out is not None and stats.frames_processed:
+        atomic_write(out / "summary.md", summary_markdown(summary, scene.describe()), overwrite)
     return summary, out

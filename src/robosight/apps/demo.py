@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.environment import environment
+from robosight.files import atomic_write, check_all_writable
 from robosight.frames import Frame, Result
 from robosight.io import JsonlSink, SyntheticSource, VideoSink
 from robosight.markers import MarkerDetector
@@ -105,6 +106,7 @@ class DemoSummary:
     wall_time_s: float
     frames_skipped: int
     interrupted: bool
+    signal: int | None = None  # SIGINT or SIGTERM when interrupted
     environment: dict[str, str] = field(default_factory=dict)
 
 
@@ -140,6 +142,7 @@ def summarize(scorer: GroundTruthScorer, stats: RunStats, render_time_s: float) 
         wall_time_s=stats.wall_time_s,
         frames_skipped=stats.frames_skipped,
         interrupted=stats.interrupted,
+        signal=stats.signal,
         environment=environment(),
     )
 
@@ -200,14 +203,17 @@ def run_demo(
     progress: bool = True,
     corner_refinement: CornerRefinement = "edges",
     video_mode: bool = True,
+    overwrite: bool = False,
 ) -> tuple[DemoSummary, Path]:
     """Render the demo scene, run detection -> refinement -> IPPE pose on every frame, write
     ``poses.jsonl``, ``demo.mp4`` (annotated by ``annotate`` when given) and ``summary.md`` in
     ``out_dir``, and return the summary and the output folder. ``corner_refinement`` selects the corner
     method of :class:`MarkerDetector` (to compare robosight's with OpenCV's on the same frames);
-    ``video_mode`` searches predicted regions first and resolves pose ambiguity over time."""
+    ``video_mode`` searches predicted regions first and resolves pose ambiguity over time. Existing
+    outputs are refused before anything runs unless ``overwrite``; every file is written atomically."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    check_all_writable([out / "poses.jsonl", out / "summary.md"] + ([out / "demo.mp4"] if write_video else []),
+                       overwrite, make_parents=True)
     scene = demo_scene(duration_s=duration_s, fps=fps, seed=seed)
     source = SyntheticSource(scene)
     stage = MarkerPoseStage(MarkerDetector(scene.dictionary, corner_refinement), marker_length_m=scene.marker_length_m,
@@ -218,14 +224,16 @@ def run_demo(
                                                "marker_length_m": scene.marker_length_m,
                                                "camera": {"K": scene.camera.K.tolist(),
                                                           "dist": scene.camera.dist.tolist(),
-                                                          "size": list(scene.camera.size)}}),
+                                                          "size": list(scene.camera.size)}},
+                  overwrite=overwrite),
         scorer,
     ]
     if write_video:
-        sinks.append(VideoSink(out / "demo.mp4", fps, annotate))
+        sinks.append(VideoSink(out / "demo.mp4", fps, annotate, overwrite=overwrite))
     stats = run_pipeline(source, [stage], sinks, progress=progress, description="demo")
     summary = summarize(scorer, stats, source.render_time_s)
     summary.environment["corners"] = corner_refinement
     summary.environment["video mode"] = "on" if video_mode else "off"
-    (out / "summary.md").write_text(summary_markdown(summary, describe_scene(scene)), encoding="utf-8")
+    if stats.frames_processed:
+        atomic_write(out / "summary.md", summary_markdown(summary, describe_scene(scene)), overwrite)
     return summary, out

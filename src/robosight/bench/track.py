@@ -1,7 +1,8 @@
 """``robosight bench track``: tracker-only speed of robosight's trackers against supervision's ByteTrack and
 Roboflow ``trackers`` (SORT, ByteTrack, BoT-SORT, OC-SORT) on the same pre-loaded detections, in the same
 run; MOT15-train accuracy (HOTA / MOTA / IDF1 / IDSW, TrackEval) for all of them; ID switches against the
-ground truth on synthetic scenes; and camera-motion compensation on a panning camera.
+ground truth on synthetic scenes; and camera-motion compensation on a panning camera (ID switches with and
+without it, and its cost per frame as a ratio to the tracker's update without CMC, measured in the same run).
 
 Timing: every scene's detections are read or generated first and converted to each library's input type
 (``sv.Detections`` for the peers) outside the timed loop; only ``update`` is timed, frame by frame, with
@@ -256,7 +257,12 @@ class SceneResult:
 
 @dataclass
 class PanningResult:
-    """BoT-SORT with and without CMC on a rendered panning-camera scene."""
+    """BoT-SORT with and without CMC on a rendered panning-camera scene, and the CMC estimator alone.
+
+    Times in ms per frame: ``tracker_ms_*`` the mean ``update`` time (median over passes);
+    ``cmc_ms_median`` / ``cmc_ms_p99`` over every frame of every pass (the first frame of a pass, which has
+    nothing to compare with, left out); ``*_best_ms`` the median over frames of each frame's fastest
+    pass (what the work costs without other processes' preemption)."""
 
     description: str
     frames: int
@@ -267,6 +273,23 @@ class PanningResult:
     cmc_ms_p99: float
     tracker_ms_without: float
     tracker_ms_with: float
+    repeats: int = 1
+    cmc_best_ms: float = float("nan")
+    tracker_best_ms_without: float = float("nan")
+    tracker_best_ms_with: float = float("nan")
+
+    @property
+    def cmc_ratio(self) -> float:
+        """CMC alone over the tracker update without CMC (the baseline of the same run), both best of
+        passes per frame; NaN where the baseline is not positive."""
+        base = self.tracker_best_ms_without
+        return self.cmc_best_ms / base if base > 0 else float("nan")
+
+    @property
+    def with_cmc_ratio(self) -> float:
+        """Tracker update with CMC over without, both best of passes per frame."""
+        base = self.tracker_best_ms_without
+        return self.tracker_best_ms_with / base if base > 0 else float("nan")
 
 
 @dataclass
@@ -419,35 +442,71 @@ def bench_mot15(runners: Sequence[_Runner], data_dir: Path, repeats: int, warmup
     return SceneResult("mot15", f"MOT15-train, {len(seqs)} sequences, public detections", n, dpf, timings, repeats)
 
 
-def bench_panning(n_frames: int = 150, seed: int = 0) -> PanningResult:
-    """Default tracker with ``cmc=None`` and ``cmc="sparse_flow"`` on :func:`panning_scene`; CMC time is
-    :class:`~robosight.track.cmc.CameraMotionEstimator` alone (this frame's detections masked out)."""
+def _best_of_passes_median(passes: Sequence[Sequence[float]], skip: int = 0) -> float:
+    """Median over frames (from ``skip``) of each frame's fastest time over ``passes`` (equal lengths)."""
+    per = np.min(np.asarray(passes, np.float64), axis=0)[skip:]
+    return float(np.median(per)) if per.size else float("nan")
+
+
+def _panning_tracker_pass(cmc: str | None, images: Sequence[NDArray[np.uint8]], dets: Sequence[Detections]
+                          ) -> tuple[int, list[float]]:
+    """A fresh default tracker over the scene: (ID switches, ms per frame of ``update``)."""
     from robosight.track import BoTSORT, BoTSORTConfig
+
+    tracker = BoTSORT(BoTSORTConfig(cmc=cmc))
+    pairs = []
+    ms = []
+    clock = time.perf_counter
+    for d, img in zip(dets, images):
+        t0 = clock()
+        out = tracker.update(d, frame=img)
+        ms.append((clock() - t0) * 1e3)
+        pairs.append((out.data["truth_id"], out.tracker_id))
+    return id_switches(pairs), ms
+
+
+def _cmc_pass(images: Sequence[NDArray[np.uint8]], dets: Sequence[Detections]) -> list[float]:
+    """A fresh sparse-flow estimator over the scene (each frame's detections masked out): ms per frame."""
     from robosight.track.cmc import CameraMotionEstimator
 
-    images, dets, desc = panning_scene(n_frames, seed)
-    result: dict[Any, tuple[int, float]] = {}
-    for cmc in (None, "sparse_flow"):
-        tracker = BoTSORT(BoTSORTConfig(cmc=cmc))
-        pairs = []
-        total = 0.0
-        for d, img in zip(dets, images):
-            t0 = time.perf_counter()
-            out = tracker.update(d, frame=img)
-            total += time.perf_counter() - t0
-            pairs.append((out.data["truth_id"], out.tracker_id))
-        result[cmc] = (id_switches(pairs), 1e3 * total / len(dets))
     est = CameraMotionEstimator("sparse_flow")
     ms = []
+    clock = time.perf_counter
     for d, img in zip(dets, images):
-        t0 = time.perf_counter()
+        t0 = clock()
         est(img, exclude_xyxy=d.xyxy)
-        ms.append((time.perf_counter() - t0) * 1e3)
+        ms.append((clock() - t0) * 1e3)
+    return ms
+
+
+def bench_panning(n_frames: int = 150, seed: int = 0, repeats: int = 1) -> PanningResult:
+    """Default tracker with ``cmc=None`` and ``cmc="sparse_flow"`` on :func:`panning_scene`, and
+    :class:`~robosight.track.cmc.CameraMotionEstimator` alone (this frame's detections masked out), each
+    ``repeats`` passes, round-robin. The tracker without CMC is the baseline of the CMC cost
+    (:attr:`PanningResult.cmc_ratio`). :class:`InputError` for ``n_frames`` < 2 or ``repeats`` < 1."""
+    if n_frames < 2 or repeats < 1:
+        raise InputError("n_frames must be >= 2 and repeats >= 1")
+    images, dets, desc = panning_scene(n_frames, seed)
+    idsw: dict[str | None, int] = {}
+    tracker_ms: dict[str | None, list[list[float]]] = {None: [], "sparse_flow": []}
+    cmc_ms: list[list[float]] = []
+    gc.collect()
+    for _ in range(repeats):
+        for cmc in (None, "sparse_flow"):
+            idsw[cmc], ms = _panning_tracker_pass(cmc, images, dets)  # deterministic: same each pass
+            tracker_ms[cmc].append(ms)
+        cmc_ms.append(_cmc_pass(images, dets))
+    pooled = np.concatenate([np.asarray(p[1:]) for p in cmc_ms])
     return PanningResult(
         desc, n_frames, float(np.mean([len(d) for d in dets])),
-        result[None][0], result["sparse_flow"][0],
-        float(np.median(ms[1:])), float(np.percentile(ms[1:], 99)),
-        result[None][1], result["sparse_flow"][1],
+        idsw[None], idsw["sparse_flow"],
+        float(np.median(pooled)), float(np.percentile(pooled, 99)),
+        float(np.median([np.mean(p) for p in tracker_ms[None]])),
+        float(np.median([np.mean(p) for p in tracker_ms["sparse_flow"]])),
+        repeats=repeats,
+        cmc_best_ms=_best_of_passes_median(cmc_ms, skip=1),
+        tracker_best_ms_without=_best_of_passes_median(tracker_ms[None]),
+        tracker_best_ms_with=_best_of_passes_median(tracker_ms["sparse_flow"]),
     )
 
 
@@ -492,7 +551,7 @@ def run_track_bench(
             if runners:
                 results.append(bench_mot15(runners, folder, repeats, accuracy=accuracy, notes=notes))
         elif name == "panning":
-            panning = bench_panning(min(frames, 150), seed)
+            panning = bench_panning(min(frames, 150), seed, repeats)
         elif runners:
             results.append(bench_synthetic(runners, int(name), frames, repeats, seed=seed))
     env = environment(("supervision", "trackers", "trackeval"))
@@ -563,17 +622,27 @@ def format_track_report(res: TrackBenchResult) -> str:
                                   f"→ {'met' if ok else 'NOT met'}")
     p = res.panning
     if p is not None:
-        lines += [f"## Camera-motion compensation: {p.description}", "",
-                  f"{p.frames} frames, {p.detections_per_frame:.1f} detections/frame; robosight BoT-SORT (default "
-                  "config) on the same frames and detections; ID switches against ground truth.", "",
-                  "| | ID switches | tracker ms/frame (incl. CMC) |", "|---|---|---|",
-                  f"| without CMC (cmc=None) | {p.idsw_without} | {p.tracker_ms_without:.3f} |",
-                  f"| with CMC (cmc=\"sparse_flow\") | {p.idsw_with} | {p.tracker_ms_with:.3f} |", "",
-                  f"CMC alone (CameraMotionEstimator, sparse_flow, 640x480): median {p.cmc_ms_median:.2f} ms, "
-                  f"p99 {p.cmc_ms_p99:.2f} ms per frame.", ""]
+        lines += [
+            f"## Camera-motion compensation: {p.description}", "",
+            (f"{p.frames} frames, {p.detections_per_frame:.1f} detections/frame; robosight BoT-SORT (default "
+             f"config) on the same frames and detections, {p.repeats} pass(es) each, round-robin; ID switches "
+             "against ground truth."), "",
+            "| | ID switches | ms/frame (mean) | ms/frame, median of best of passes | × tracker without CMC |",
+            "|---|---|---|---|---|",
+            (f"| tracker without CMC (cmc=None): the baseline | {p.idsw_without} | {p.tracker_ms_without:.3f} "
+             f"| {_fmt(p.tracker_best_ms_without, 3)} | 1.00 |"),
+            (f"| tracker with CMC (cmc=\"sparse_flow\") | {p.idsw_with} | {p.tracker_ms_with:.3f} "
+             f"| {_fmt(p.tracker_best_ms_with, 3)} | {_fmt(p.with_cmc_ratio, 2)} |"),
+            (f"| CMC alone (CameraMotionEstimator, sparse_flow, 640x480) | - | - "
+             f"| {_fmt(p.cmc_best_ms, 3)} | {_fmt(p.cmc_ratio, 2)} |"), "",
+            (f"CMC alone over every frame of every pass: median {p.cmc_ms_median:.2f} ms, p99 {p.cmc_ms_p99:.2f} ms "
+             "per frame. Ratios are against the tracker's update without CMC in this run."), "",
+        ]
         cut = p.idsw_with <= 0.5 * p.idsw_without and p.idsw_without > 0
-        goal_lines.append(f"- CMC ≤ 3 ms per 640x480 frame: median {p.cmc_ms_median:.2f} ms → "
-                          f"{'met' if p.cmc_ms_median <= 3 else 'NOT met'}; ID switches at least halved: "
+        cost = p.cmc_best_ms if np.isfinite(p.cmc_best_ms) else p.cmc_ms_median
+        goal_lines.append(f"- CMC ≤ 3 ms per 640x480 frame: median {cost:.2f} ms (best of passes; "
+                          f"{_fmt(p.cmc_ratio, 2)}× the tracker without CMC) → "
+                          f"{'met' if cost <= 3 else 'NOT met'}; ID switches at least halved: "
                           f"{p.idsw_without} → {p.idsw_with} → {'met' if cut else 'NOT met'}")
     if goal_lines:
         lines += ["## Goals", "", *goal_lines, ""]

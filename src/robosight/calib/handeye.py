@@ -82,7 +82,9 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from robosight.camera import CameraModel
-from robosight.errors import FileFormatError, InputError
+from robosight.errors import FileFormatError, FrameError, InputError
+from robosight.files import atomic_write, check_writable
+from robosight.imagefile import read_image
 from robosight.geometry import Transform
 from robosight.yamlio import Yaml12SafeLoader, read_text_file
 
@@ -808,8 +810,9 @@ def _transform_from(p: Path, where: str, d: Any) -> Transform:
         raise FileFormatError(p, where, f"expected {{xyz_m: [3], quat_xyzw: [4]}}: {exc}") from None
 
 
-def save_hand_eye(result: HandEyeResult, path: str | Path) -> Path:
-    """Write ``result`` as YAML (format_version 1, lengths in metres, residuals in deg and mm); return the path.
+def save_hand_eye(result: HandEyeResult, path: str | Path, overwrite: bool = False) -> Path:
+    """Write ``result`` as YAML (format_version 1, lengths in metres, residuals in deg and mm), atomically;
+    return the path. An existing file is refused unless ``overwrite``.
 
     Raises :class:`InputError` if ``result`` is not a :class:`HandEyeResult` or the file cannot be written.
     """
@@ -853,7 +856,7 @@ def save_hand_eye(result: HandEyeResult, path: str | Path) -> Path:
         "metres, quaternion x, y, z, w\n" + yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
     )
     try:
-        p.write_text(text, encoding="utf-8")
+        atomic_write(p, text, overwrite)
     except OSError as exc:
         raise InputError(f"cannot write hand-eye file {p}: {exc.strerror or exc}") from None
     return p
@@ -985,6 +988,7 @@ def run_hand_eye(
     unit: LengthUnit | None = None,
     rotation: RotationFormat | None = None,
     refine: bool = True,
+    overwrite: bool = False,
 ) -> HandEyeResult:
     """Calibrate from a robot pose file and either ``target_poses`` (``T_cam_target`` per robot pose) or
     ``images`` of ``board`` seen by ``camera``; write the result to ``out_path`` if given.
@@ -1002,6 +1006,8 @@ def run_hand_eye(
     image cannot be read, images come without a board or camera, the dictionary is unknown, or fewer
     than 3 pairs remain.
     """
+    if out_path is not None:
+        check_writable(out_path, overwrite)  # before any work: a result is never lost at the end
     robot = load_robot_poses(robot_poses_path, unit=unit, rotation=rotation)
     if (target_poses is None) == (images is None):
         raise InputError("give either target_poses (T_cam_target per robot pose) or images of the board, not both")
@@ -1036,9 +1042,10 @@ def run_hand_eye(
             src = images[k]
             label = str(src) if isinstance(src, (str, Path)) else f"image {k}"
             if isinstance(src, (str, Path)):
-                arr = cv2.imread(str(src), cv2.IMREAD_COLOR)
-                if arr is None:
-                    raise InputError(f"cannot read image {src}")
+                try:
+                    arr = read_image(src)
+                except FrameError as exc:
+                    raise InputError(str(exc)) from None
             else:
                 arr = np.asarray(src)
             found = _detect_board(arr, board, camera)
@@ -1061,7 +1068,7 @@ def run_hand_eye(
             result, warnings=result.warnings + tuple(notes), skipped=tuple(notes), pose_names=tuple(kept_names)
         )
     if out_path is not None:
-        save_hand_eye(result, out_path)
+        save_hand_eye(result, out_path, overwrite)
     return result
 
 

@@ -35,13 +35,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.camera import DISTORTION_LENGTHS, CameraModel, save_camera
-from robosight.errors import InputError, require_int
+from robosight.errors import FrameError, InputError, require_int
+from robosight.files import atomic_write, check_all_writable
+from robosight.imagefile import IMAGE_SUFFIXES, VIDEO_SUFFIXES, read_image_gray
 from robosight.geometry import Transform
 
 ModelName = Literal["pinhole", "fisheye"]
 
-IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".pbm", ".webp")
-VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv")
+IMAGE_EXTENSIONS = IMAGE_SUFFIXES  # one list for the whole project (robosight.imagefile)
+VIDEO_EXTENSIONS = VIDEO_SUFFIXES
 
 #: Intrinsic parameter names in the order of OpenCV's ``stdDeviationsIntrinsics`` (pinhole).
 PINHOLE_PARAM_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6",
@@ -220,7 +222,7 @@ def load_views(
         p = Path(item)
         if p.is_dir():
             found = sorted(q for q in p.iterdir()
-                           if q.is_file() and q.suffix.lower() in IMAGE_EXTENSIONS + VIDEO_EXTENSIONS)
+                           if not q.is_dir() and q.suffix.lower() in IMAGE_EXTENSIONS + VIDEO_EXTENSIONS)
             if not found:
                 raise InputError(f"folder {p} holds no images ({', '.join(IMAGE_EXTENSIONS)}) or videos")
             files.extend(found)
@@ -279,18 +281,11 @@ def _iter_views(files: list[Path | int], every: int, skipped: list[tuple[str, st
                 cap.release()
             continue
         try:
-            data = np.fromfile(str(p), dtype=np.uint8)
-        except OSError as exc:
-            skip(p.name, f"cannot read file: {exc.strerror or exc}")
+            gray = read_image_gray(p)  # the project's one reader: truncated, corrupt, 16-bit, FIFO refused
+        except (FrameError, InputError) as exc:
+            skip(p.name, str(exc).replace(f"{p}: ", ""))
             continue
-        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-        if img is None:
-            skip(p.name, "not a readable image (corrupt or unsupported format)")
-            continue
-        try:
-            yield p.name, _to_gray(img)
-        except InputError as exc:
-            skip(p.name, str(exc))
+        yield p.name, gray
 
 
 def _sharpness(gray: NDArray[np.uint8], uv: NDArray[np.float64]) -> float:
@@ -903,6 +898,7 @@ def run_calibration(
     sb: bool = False,
     select: bool | None = None,
     flags: int = 0,
+    overwrite: bool = False,
 ) -> CalibrationResult:
     """Detect, select, calibrate, save and report in one call (what ``robosight calibrate`` runs).
 
@@ -910,7 +906,8 @@ def run_calibration(
     squares (``squares_x`` x ``squares_y``) with ``marker_m`` markers of ``dictionary`` (default
     ``6x6_250``). ``select`` (default: only when an input is a video, or ``max_views`` is given) runs
     :func:`select_views`. The camera is written to ``out_path`` with :func:`robosight.camera.save_camera`
-    (``flavour``), the report (``report.md`` and PNGs) into ``report_dir``.
+    (``flavour``), the report (``report.md`` and PNGs) into ``report_dir``. Every output is checked
+    before any image is read (existing files refused unless ``overwrite``) and written atomically.
 
     Raises :class:`InputError` when the pattern is found in no image, on bad sizes or an unknown
     dictionary.
@@ -928,13 +925,15 @@ def run_calibration(
         raise InputError(f"unknown pattern '{pattern}' (chessboard or charuco)")
     if flavour not in ("opencv", "ros", "json"):
         raise InputError(f"unknown camera file flavour '{flavour}' (opencv, ros or json)")
+    report_files = [Path(report_dir) / n for n in ("report.md", "coverage.png", "view_errors.png")] if report_dir else []
+    check_all_writable(([Path(out_path)] if out_path is not None else []) + report_files, overwrite, make_parents=True)
     skipped: list[tuple[str, str]] = []
     views = load_views(inputs, every=every, skipped=skipped)
     observations, log = detect_views(views, spec)
     n_images = len(log)
     if not observations:
-        hint = ("check --cols/--rows (inner corners)" if pattern == "chessboard"
-                else "check --cols/--rows (squares), --dictionary and the marker size")
+        hint = ("check cols and rows (the inner corners across and down)" if pattern == "chessboard"
+                else "check cols and rows (the squares across and down), the dictionary and marker_m")
         extra = f" ({len(skipped)} more could not be read)" if skipped else ""
         raise InputError(f"pattern not found in any of {n_images} images{extra}: {hint}")
     items = [inputs] if isinstance(inputs, (str, Path)) else list(inputs)
@@ -951,13 +950,11 @@ def run_calibration(
     notes += [f"no pattern in {name}" for name, found, _ in log if not found]
     result = _with_notes(result, notes)
     if out_path is not None:
-        Path(out_path).parent.mkdir(parents=True, exist_ok=True)
-        save_camera(result.camera, out_path, flavour=flavour)  # type: ignore[arg-type]
+        save_camera(result.camera, out_path, flavour=flavour, overwrite=overwrite)  # type: ignore[arg-type, call-arg]
     if report_dir is not None:
         d = Path(report_dir)
-        d.mkdir(parents=True, exist_ok=True)
-        (d / "report.md").write_text(report_markdown(result, selection), encoding="utf-8")
-        save_report_images(result, observations, d)
+        atomic_write(d / "report.md", report_markdown(result, selection), overwrite, make_parents=True)
+        save_report_images(result, observations, d, overwrite)
     return result
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.errors import InputError
+from robosight.files import check_all_writable, publish, temp_sibling
 
 if TYPE_CHECKING:
     from robosight.calib.intrinsics import CalibrationResult, Observation, ViewSelection
@@ -99,26 +100,35 @@ def corner_density(observations: Sequence[Observation], image_size: tuple[int, i
 
 
 def save_report_images(result: CalibrationResult, observations: Sequence[Observation],
-                       folder: str | Path) -> list[Path]:
+                       folder: str | Path, overwrite: bool = False) -> list[Path]:
     """Write ``coverage.png`` (corner density over the image) and ``view_errors.png`` (per-view RMS bar
-    chart, outliers in red) into ``folder`` (created if missing); returns their paths."""
+    chart, outliers in red) into ``folder`` (created if missing), each atomically; existing files are
+    refused unless ``overwrite``. Returns their paths."""
     d = Path(folder)
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"cannot create report folder {d}: {exc.strerror or exc}") from None
     cov_path, err_path = d / "coverage.png", d / "view_errors.png"
+    check_all_writable([cov_path, err_path], overwrite)
     size = result.camera.size
     dens = corner_density(observations, size)
+    tmp = [temp_sibling(cov_path, overwrite), temp_sibling(err_path, overwrite)]
     try:
-        import matplotlib
+        try:
+            import matplotlib
 
-        matplotlib.use("Agg")
-        _mpl_coverage(dens, size, observations, cov_path)
-        _mpl_errors(result, err_path)
-    except ImportError:
-        _write(cov_path, _cv_coverage(dens, size, observations))
-        _write(err_path, _cv_errors(result))
+            matplotlib.use("Agg")
+            _mpl_coverage(dens, size, observations, tmp[0])
+            _mpl_errors(result, tmp[1])
+        except ImportError:
+            _write(tmp[0], _cv_coverage(dens, size, observations))
+            _write(tmp[1], _cv_errors(result))
+        publish(tmp[0], cov_path, overwrite)
+        publish(tmp[1], err_path, overwrite)
+    finally:
+        for t in tmp:
+            t.unlink(missing_ok=True)
     return [cov_path, err_path]
 
 

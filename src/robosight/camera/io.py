@@ -22,12 +22,21 @@ content, never from the file name.
 Distortion coefficients are in OpenCV's order (see :data:`~robosight.camera.DISTORTION_LENGTHS`). ROS
 defines no model name for OpenCV's 12- and 14-coefficient (thin-prism, tilted) models; they are written
 as ``rational_polynomial`` with all coefficients, which ROS' ``image_geometry`` passes to OpenCV unchanged.
+
+Reading checks every number (the ranges are :data:`robosight.checks.NUMBERS`' ``fx``, ``fy``, ``cx``,
+``cy``, ``width``, ``height``, applied by :class:`~robosight.camera.CameraModel`): NaN or infinity in any
+matrix, a focal length <= 0, a principal point more than one image size outside the image, an image size
+of 0 or above 65535 px, a distortion vector of a length the model does not know, or nesting deeper than
+:data:`MAX_NESTING` levels is a :class:`~robosight.errors.CameraFileError` naming the file and the field.
+Writing is atomic (:func:`robosight.files.atomic_write`): a failed write (a full disk) leaves the old
+file as it was.
 """
 
 from __future__ import annotations
 
 import json
 import re
+import reprlib
 from pathlib import Path
 from typing import Any, Literal
 
@@ -37,7 +46,9 @@ import yaml
 from numpy.typing import NDArray
 
 from robosight.camera.model import CameraModel
+from robosight.checks import check_number
 from robosight.errors import CameraFileError, InputError, ParameterError
+from robosight.files import atomic_write, check_writable
 from robosight.yamlio import load_yaml_mapping
 
 CameraFileFlavour = Literal["opencv", "ros", "json"]
@@ -46,6 +57,18 @@ CameraFileFlavour = Literal["opencv", "ros", "json"]
 FORMAT_VERSION = 1
 
 FLAVOURS: tuple[str, ...] = ("opencv", "ros", "json")
+
+#: Deepest nesting of mappings and lists a camera file may have (real ones have 3 levels); deeper is a
+#: :class:`CameraFileError`, not a RecursionError.
+MAX_NESTING = 16
+
+# Values quoted in messages are shortened: a field holding a 10 MB list must not become a 10 MB message.
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 3, 6, 4, 40, 40
+
+
+def _short(value: Any) -> str:
+    return _REPR.repr(value)
 
 #: What ``units`` records in every file written; on reading, a ``units`` entry that disagrees is an error.
 UNITS: dict[str, str] = {
@@ -100,14 +123,19 @@ def save_camera(
     flavour: CameraFileFlavour = "opencv",
     *,
     camera_name: str = "camera",
+    overwrite: bool = False,
 ) -> Path:
     """Write ``camera`` to ``path`` as ``flavour`` (``"opencv"``, ``"ros"`` or ``"json"``); return the path.
 
-    An existing file is replaced. ``camera_name`` is used by the ``ros`` flavour only (its ``camera_name``
-    field). The file records ``robosight_format_version`` / ``format_version`` and ``units``.
+    Atomically (:func:`robosight.files.atomic_write`: a temporary file in the same folder, fsynced, then
+    moved over ``path``), so a failed write leaves an existing file as it was. An existing file is
+    replaced only with ``overwrite=True``; otherwise it is an :class:`~robosight.files.OutputExistsError`,
+    raised before anything is written. ``camera_name`` is
+    used by the ``ros`` flavour only (its ``camera_name`` field). The file records
+    ``robosight_format_version`` / ``format_version`` and ``units``.
 
     Raises :class:`~robosight.errors.InputError` on an unknown flavour, a ``camera`` that is not a
-    :class:`CameraModel`, a missing parent directory or a failed write.
+    :class:`CameraModel`, a missing parent folder, a ``path`` that is a folder, or a failed write.
     """
     if not isinstance(camera, CameraModel):
         raise InputError(f"save_camera needs a CameraModel, got {type(camera).__name__}")
@@ -115,9 +143,7 @@ def save_camera(
         raise InputError(f"unknown camera file flavour {flavour!r} (valid: {', '.join(FLAVOURS)})")
     if not isinstance(camera_name, str) or not camera_name:
         raise InputError(f"camera_name must be a non-empty string, got {camera_name!r}")
-    p = Path(path)
-    if not p.parent.is_dir():
-        raise InputError(f"cannot write camera file {p}: directory {p.parent} does not exist")
+    p = check_writable(path, overwrite=bool(overwrite))
     if flavour == "opencv":
         text = _opencv_text(camera)
     elif flavour == "ros":
@@ -125,7 +151,7 @@ def save_camera(
     else:
         text = _json_text(camera)
     try:
-        p.write_text(text, encoding="utf-8")
+        atomic_write(p, text, overwrite=bool(overwrite))
     except OSError as exc:
         raise InputError(f"cannot write camera file {p}: {exc.strerror or exc}") from None
     return p
@@ -203,16 +229,21 @@ def _json_text(camera: CameraModel) -> str:
 
 # ----- reading: text -> dict -------------------------------------------------------------------------
 def _check_image_size(image_size: tuple[int, int] | None) -> tuple[int, int] | None:
+    """``(width, height)`` as ints in the ``width`` / ``height`` ranges of :data:`robosight.checks.NUMBERS`,
+    or :class:`~robosight.errors.ParameterError` for ``image_size``."""
     if image_size is None:
         return None
     try:
         w, h = image_size
     except (TypeError, ValueError):
-        raise InputError(f"image_size must be (width, height), got {image_size!r}") from None
+        raise ParameterError("image_size", f"must be (width, height), got {_short(image_size)}") from None
     for v in (w, h):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
-            raise InputError(f"image_size must be two positive integers (width, height), got {image_size!r}")
-    return int(w), int(h)
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            raise ParameterError("image_size", f"must be two integers (width, height), got {_short(image_size)}")
+    try:
+        return int(check_number("width", int(w))), int(check_number("height", int(h)))
+    except ParameterError as exc:
+        raise ParameterError("image_size", f"{exc.field} {exc.problem}") from None
 
 
 def _read_text(path: Path) -> str:
@@ -235,15 +266,19 @@ def _read_text(path: Path) -> str:
 
 def _parse(path: Path, text: str) -> dict[str, Any]:
     head = text.lstrip()
-    if head.startswith("%YAML") or "!!opencv-matrix" in text:
-        data: Any = _parse_opencv(path, text)
-    elif head.startswith("{"):
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise CameraFileError(path, None, f"not valid JSON: {exc}") from None
-    else:
-        return load_yaml_mapping(path, text, "camera", CameraFileError)
+    try:
+        if head.startswith("%YAML") or "!!opencv-matrix" in text:
+            data: Any = _parse_opencv(path, text)
+        elif head.startswith("{"):
+            try:
+                data = json.loads(text)
+            except json.JSONDecodeError as exc:
+                raise CameraFileError(path, None, f"not valid JSON: {exc}") from None
+        else:
+            data = load_yaml_mapping(path, text, "camera", CameraFileError)
+    except RecursionError:  # the json and yaml parsers recurse once per level of nesting
+        raise CameraFileError(path, None, f"nested too deeply (a camera file has at most {MAX_NESTING} levels)") from None
+    _check_nesting(path, data)
     if not isinstance(data, dict):
         raise CameraFileError(
             path, None, f"expected a mapping of camera fields at the top level, got {type(data).__name__}"
@@ -262,7 +297,7 @@ def _parse_opencv(path: Path, text: str) -> dict[str, Any]:
         root = fs.root()
         if not root.isMap():
             raise CameraFileError(path, None, "OpenCV FileStorage file holds no mapping of fields")
-        return {key: _node_value(root.getNode(key)) for key in root.keys()}
+        return {key: _node_value(path, key, root.getNode(key)) for key in root.keys()}
     except cv2.error as exc:
         raise CameraFileError(
             path, None, f"not a readable OpenCV FileStorage YAML file ({_cv_error_detail(exc, added_lines)})"
@@ -271,12 +306,15 @@ def _parse_opencv(path: Path, text: str) -> dict[str, Any]:
         fs.release()
 
 
-def _node_value(node: cv2.FileNode) -> Any:
-    """FileNode -> plain Python (dict, list, str, int, float, None); matrices stay {rows, cols, dt, data}."""
+def _node_value(path: Path, field: str, node: cv2.FileNode, depth: int = 1) -> Any:
+    """FileNode -> plain Python (dict, list, str, int, float, None); matrices stay {rows, cols, dt, data}.
+    :class:`CameraFileError` naming ``field`` (the top-level key) below :data:`MAX_NESTING` levels."""
+    if (node.isMap() or node.isSeq()) and depth > MAX_NESTING:
+        raise CameraFileError(path, field, f"nested deeper than {MAX_NESTING} levels")
     if node.isMap():
-        return {key: _node_value(node.getNode(key)) for key in node.keys()}
+        return {key: _node_value(path, field, node.getNode(key), depth + 1) for key in node.keys()}
     if node.isSeq():
-        return [_node_value(node.at(i)) for i in range(node.size())]
+        return [_node_value(path, field, node.at(i), depth + 1) for i in range(node.size())]
     if node.isInt():
         return int(node.real())
     if node.isReal():
@@ -298,6 +336,22 @@ def _cv_error_detail(exc: cv2.error, added_lines: int) -> str:
 
 def _one_line(msg: str) -> str:
     return " ".join(msg.split())
+
+
+def _check_nesting(path: Path, data: Any) -> None:
+    """:class:`CameraFileError` naming the top-level field whose value nests deeper than
+    :data:`MAX_NESTING` levels (iterative: no recursion however deep the data)."""
+    if not isinstance(data, dict):
+        return
+    for key, value in data.items():
+        stack = [(value, 2)]
+        while stack:
+            item, depth = stack.pop()
+            if isinstance(item, (dict, list)):
+                if depth > MAX_NESTING:
+                    raise CameraFileError(path, str(key), f"nested deeper than {MAX_NESTING} levels")
+                children = item.values() if isinstance(item, dict) else item
+                stack.extend((child, depth + 1) for child in children)
 
 
 
@@ -361,7 +415,7 @@ def _check_version(path: Path, data: dict[str, Any]) -> None:
     if isinstance(value, float) and value.is_integer():
         value = int(value)
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise CameraFileError(path, field, f"must be a positive integer, got {value!r}")
+        raise CameraFileError(path, field, f"must be a positive integer, got {_short(value)}")
     if value > FORMAT_VERSION:
         raise CameraFileError(
             path,
@@ -376,11 +430,11 @@ def _check_units(path: Path, data: dict[str, Any]) -> None:
     if units is None:
         return
     if not isinstance(units, dict):
-        raise CameraFileError(path, "units", f"must be a mapping of field name to unit, got {units!r}")
+        raise CameraFileError(path, "units", f"must be a mapping of field name to unit, got {_short(units)}")
     for name, expected in UNITS.items():
         if name in units and str(units[name]).strip().lower() != expected:
             raise CameraFileError(
-                path, f"units.{name}", f"must be '{expected}' (the only unit supported), got {units[name]!r}"
+                path, f"units.{name}", f"must be '{expected}' (the only unit supported), got {_short(units[name])}"
             )
 
 
@@ -394,13 +448,13 @@ def _model(path: Path, data: dict[str, Any]) -> tuple[str, str | None]:
             model = _MODEL_NAMES.get(value.strip().lower()) if isinstance(value, str) else None
             if model is None:
                 raise CameraFileError(
-                    path, name, f"unknown distortion model {value!r} (known: {', '.join(_MODEL_NAMES)})"
+                    path, name, f"unknown distortion model {_short(value)} (known: {', '.join(_MODEL_NAMES)})"
                 )
             found.append((name, model))
     if "fisheye_model" in data:
         value = data["fisheye_model"]
         if isinstance(value, str) or value not in (0, 1):
-            raise CameraFileError(path, "fisheye_model", f"must be 0 or 1, got {value!r}")
+            raise CameraFileError(path, "fisheye_model", f"must be 0 or 1, got {_short(value)}")
         found.append(("fisheye_model", "fisheye" if value else "pinhole"))
     if not found:
         return "pinhole", None
@@ -437,7 +491,7 @@ def _integer(path: Path, field: str, value: Any) -> int:
     if isinstance(value, float) and value.is_integer():
         return int(value)
     if isinstance(value, bool) or not isinstance(value, int):
-        raise CameraFileError(path, field, f"must be an integer number of pixels, got {value!r}")
+        raise CameraFileError(path, field, f"must be an integer number of pixels, got {_short(value)}")
     return value
 
 
@@ -459,10 +513,10 @@ def _matrix(path: Path, field: str, value: Any) -> NDArray[np.float64]:
         if value is None:
             value = []
         if not isinstance(value, list) or any(isinstance(v, (list, dict)) for v in value):
-            raise CameraFileError(path, field, f"'data' must be a flat list of numbers, got {value!r}")
+            raise CameraFileError(path, field, f"'data' must be a flat list of numbers, got {_short(value)}")
     if not isinstance(value, list):
         raise CameraFileError(
-            path, field, f"expected a matrix ({{rows, cols, data}} or a list of numbers), got {value!r}"
+            path, field, f"expected a matrix ({{rows, cols, data}} or a list of numbers), got {_short(value)}"
         )
     if value and all(isinstance(r, list) for r in value):
         lengths = {len(r) for r in value}
@@ -477,11 +531,14 @@ def _matrix(path: Path, field: str, value: Any) -> NDArray[np.float64]:
         shape = (1, len(value))
     for x in flat:
         if isinstance(x, bool) or not isinstance(x, (int, float)):
-            raise CameraFileError(path, field, f"non-numeric value {x!r}")
+            raise CameraFileError(path, field, f"non-numeric value {_short(x)}")
     try:
         arr = np.array(flat, dtype=np.float64)
     except OverflowError:
         raise CameraFileError(path, field, "a value is too large for a 64-bit float") from None
+    if not np.all(np.isfinite(arr)):
+        bad = arr[~np.isfinite(arr)][0]
+        raise CameraFileError(path, field, f"non-finite value {bad}; every entry must be a finite number")
     if rows is not None and cols is not None:
         if rows * cols != arr.size:
             raise CameraFileError(

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from robosight.checks import NumberCheck, check_number, principal_point_check
 from robosight.errors import InputError, ParameterError
 
 CameraModelName = Literal["pinhole", "fisheye"]
@@ -33,9 +34,12 @@ _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-
 class CameraModel:
     """Intrinsics ``K`` (3x3), distortion coefficients, image size in pixels and model name.
 
-    Raises :class:`~robosight.errors.ParameterError` (naming the field) on a wrong K shape,
-    non-positive focal length, non-finite values, a distortion length the model does not know, or a
-    non-positive image size.
+    Raises :class:`~robosight.errors.ParameterError` (naming the field: ``K``, ``dist``, ``width``,
+    ``height`` or ``model``) on a wrong K shape, non-finite values, a focal length or image size outside
+    its range in :data:`robosight.checks.NUMBERS` (``fx``, ``fy`` in (0, 1e7] px; ``width``, ``height``
+    whole numbers in 1..65535 px), a principal point more than one image size outside the image
+    (:func:`robosight.checks.principal_point_check`: ``-width <= cx <= 2 width``, likewise ``cy``), a K
+    that is not upper-triangular with ``K[2, 2] = 1``, or a distortion length the model does not know.
     """
 
     K: NDArray[np.float64]
@@ -51,6 +55,11 @@ class CameraModel:
             raise ParameterError(
                 "model", f"unknown camera model '{self.model}' (valid: {', '.join(DISTORTION_LENGTHS)})"
             )
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise ParameterError(name, f"must be an integer number of pixels, got {v!r}")
+            object.__setattr__(self, name, int(check_number(name, int(v))))
         try:
             k = np.array(self.K, dtype=np.float64)
         except (TypeError, ValueError) as exc:
@@ -62,10 +71,12 @@ class CameraModel:
                 raise ParameterError("K", f"must be 3x3 (9 numbers), got shape {k.shape}")
         if not np.all(np.isfinite(k)):
             raise ParameterError("K", "contains non-finite values")
-        if k[0, 0] <= 0 or k[1, 1] <= 0:
-            raise ParameterError("K", f"focal lengths must be positive, got fx={k[0, 0]}, fy={k[1, 1]}")
+        _check_k_entry("fx", k[0, 0])
+        _check_k_entry("fy", k[1, 1])
         if abs(k[1, 0]) > 0 or abs(k[2, 0]) > 0 or abs(k[2, 1]) > 0 or abs(k[2, 2] - 1.0) > 1e-9:
             raise ParameterError("K", "must be upper-triangular with K[2, 2] = 1")
+        _check_k_entry("cx", k[0, 2], principal_point_check(self.width))
+        _check_k_entry("cy", k[1, 2], principal_point_check(self.height))
         try:
             d = np.array(self.dist if self.dist is not None else [], dtype=np.float64).reshape(-1)
         except (TypeError, ValueError) as exc:
@@ -78,11 +89,6 @@ class CameraModel:
             )
         if not np.all(np.isfinite(d)):
             raise ParameterError("dist", "contains non-finite values")
-        for name in ("width", "height"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or int(v) <= 0:
-                raise ParameterError(name, f"must be a positive integer number of pixels, got {v!r}")
-            object.__setattr__(self, name, int(v))
         k.setflags(write=False)
         d.setflags(write=False)
         object.__setattr__(self, "K", k)
@@ -329,6 +335,15 @@ class CameraModel:
         else:
             uv, _ = cv2.projectPoints(p, zero, zero, self.K, self._dist_for_cv())
         return uv.reshape(-1, 2).astype(np.float64)
+
+
+def _check_k_entry(name: str, value: float, check: NumberCheck | None = None) -> None:
+    """:func:`check_number` on one entry of K (``fx``, ``fy``, ``cx``, ``cy``); its ParameterError is
+    re-raised for the field ``K``, the entry named in the problem."""
+    try:
+        check_number(name, float(value), check)
+    except ParameterError as exc:
+        raise ParameterError("K", f"{name} {exc.problem}") from None
 
 
 def _points(points: ArrayLike, dim: int, what: str) -> NDArray[np.float64]:

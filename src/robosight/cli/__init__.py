@@ -5,35 +5,44 @@ One module per command group; each only parses flags, calls the library (or an a
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 
 import typer
 
 # Importing a command module registers its commands; this order is the order of `robosight --help`.
-from robosight.cli import demo, markers, detect, track, arm, calib, bench  # noqa: F401, I001
-from robosight.cli.app import EXIT_INTERRUPTED, EXIT_USER_ERROR, app
+from robosight.cli import arm, bench, calib, demo, detect, markers, track  # noqa: F401, I001
+from robosight.cli.app import EXIT_USER_ERROR, app
+from robosight.cli.common import user_message
 from robosight.errors import RobosightError
+from robosight.pipeline import raise_on_sigterm
 
 __all__ = ["app", "main"]
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: run the app, turning library errors into one line on stderr and exit code 2."""
+    """Entry point: run the app; library errors become one line on stderr and exit code 2, a run that
+    processed nothing 1, SIGINT 130 and SIGTERM 143 (after a clean shutdown: every sink closed)."""
+    previous = raise_on_sigterm() if threading.current_thread() is threading.main_thread() else None
     try:
-        app(args=argv, prog_name="robosight", standalone_mode=False)
+        rv = app(args=argv, prog_name="robosight", standalone_mode=False)
+        return rv if isinstance(rv, int) and not isinstance(rv, bool) else 0
     except RobosightError as exc:
-        print(f"robosight: error: {exc}", file=sys.stderr)
+        print(f"robosight: error: {user_message(exc)}", file=sys.stderr)
         return EXIT_USER_ERROR
     except typer.Exit as exc:
         return int(exc.exit_code or 0)
-    except typer.Abort:
-        print("robosight: aborted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except KeyboardInterrupt:
-        print("robosight: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except (typer.Abort, KeyboardInterrupt) as exc:
+        cause = exc if isinstance(exc, KeyboardInterrupt) else exc.__cause__ or exc.__context__
+        signum = getattr(cause, "signum", signal.SIGINT)
+        print(f"robosight: {'terminated' if signum == signal.SIGTERM else 'interrupted'}", file=sys.stderr)
+        return 128 + int(signum)
     except OSError as exc:
         print(f"robosight: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        return EXIT_USER_ERROR
+    except RecursionError:
+        print("robosight: error: input nested too deeply to read", file=sys.stderr)
         return EXIT_USER_ERROR
     except Exception as exc:
         # Typer vendors click; its usage errors carry format_message() and exit_code.
@@ -44,7 +53,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"robosight: error: {exc.format_message()} (see 'robosight --help')", file=sys.stderr)
             return int(exc.exit_code) or EXIT_USER_ERROR
         raise
-    return 0
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -7,8 +7,16 @@ from typing import Annotated, Optional
 
 import typer
 
-from robosight.cli.app import EXIT_INTERRUPTED, arm_app
-from robosight.cli.common import open_input, print_arm_table, serve_until_interrupted
+from robosight.cli.app import arm_app
+from robosight.cli.common import (
+    OVERWRITE_HELP,
+    check_flag,
+    check_sequence,
+    finish_run,
+    open_input,
+    print_arm_table,
+    serve_until_interrupted,
+)
 
 
 @arm_app.command("track")
@@ -23,9 +31,16 @@ def arm_track(
     tcp: Annotated[Optional[int], typer.Option("--tcp", help="Stream joint angles as NDJSON on this TCP port (127.0.0.1).")] = None,
     max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Track an arm's joints from its markers: arm.jsonl (q, T_cam_base, end effector, quality) + annotated video."""
-    from robosight.apps.arm import METHODS, ArmTrackStage, ArmViewerSink, JointStreamSink, arm_record
+    from robosight.apps.arm import (
+        METHODS,
+        ArmTrackStage,
+        ArmViewerSink,
+        JointStreamSink,
+        arm_record,
+    )
     from robosight.errors import InputError
     from robosight.io import JsonlSink, VideoSink
     from robosight.io.sinks import ImageFolderSink
@@ -37,8 +52,8 @@ def arm_track(
         raise InputError(f"--method must be one of {', '.join(METHODS)}, got '{method}'")
     if tcp is not None and not 0 <= tcp <= 65535:
         raise InputError(f"--tcp must be a port number 0..65535, got {tcp}")
-    if max_frames is not None and max_frames < 1:
-        raise InputError("--max-frames must be >= 1")
+    if max_frames is not None:
+        check_flag("--max-frames", max_frames, "max_frames")
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
     arm = load_arm(arm_file)
@@ -59,9 +74,9 @@ def arm_track(
         header = {"format": "robosight.arm_track", "arm": arm.name, "arm_file": str(arm_file),
                   "camera_file": str(camera), "method": method, "joint_names": list(stage.joint_names),
                   "units": {"t": "s", "q_rad": "rad", "q_deg": "deg", "xyz_m": "m"}}
-        sinks.append(JsonlSink(out / "arm.jsonl", arm_record, header=header))
-        sinks.append(VideoSink(out / f"{stem}_arm.mp4", getattr(src, "fps", 0) or 30.0, annotate_arm) if is_video
-                     else ImageFolderSink(out, annotate_arm, suffix="_arm.png"))
+        sinks.append(JsonlSink(out / "arm.jsonl", arm_record, header=header, overwrite=overwrite))
+        sinks.append(VideoSink(out / f"{stem}_arm.mp4", getattr(src, "fps", 0) or 30.0, annotate_arm, overwrite=overwrite)
+                     if is_video else ImageFolderSink(out, annotate_arm, "_arm.png", getattr(src, "paths", None), overwrite))
         if viewer or rrd is not None:
             from robosight.viz.viewer import ArmViewer
 
@@ -79,7 +94,9 @@ def arm_track(
             typer.echo(f"joint stream: tcp://127.0.0.1:{server.port} (NDJSON)")
     except BaseException:
         for s in sinks:
-            s.close()
+            getattr(s, "discard", s.close)()  # nothing was processed: nothing may replace a file
+        for v in viewers:
+            v.shutdown()
         src.close()
         raise
     stats = run_pipeline(src, [stage], sinks, max_frames=max_frames, progress=progress, description="arm")
@@ -88,12 +105,14 @@ def arm_track(
                + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "")
                + f"); arm estimated in {fitted}, no arm markers in {stage.frames_without_markers}; "
                f"{stats.pipeline_fps:.0f} frames/s")
-    typer.echo(f"wrote {out / 'arm.jsonl'} and annotated {'video' if is_video else 'images'} in {out}"
-               + (f"; recording {rrd}" if rrd is not None else ""))
-    if stats.interrupted:
+    if rrd is not None and rrd.exists():
+        typer.echo(f"recording {rrd}")
+    try:
+        finish_run(stats, sinks, source, out)
+    except typer.Exit:
         for v in viewers:
-            v.shutdown()
-        raise typer.Exit(EXIT_INTERRUPTED)
+            v.shutdown()  # the viewer's child process must not outlive an interrupted or failed run
+        raise
     serve_until_interrupted(viewers)
 
 
@@ -108,16 +127,15 @@ def arm_demo(
     rrd: Annotated[Optional[Path], typer.Option("--rrd", help="Record the 3-D viewer's data to this .rrd file.")] = None,
     video: Annotated[bool, typer.Option("--video/--no-video", help="Write the annotated MP4.")] = True,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Track a synthetic 4-DoF arm (5 cm markers, camera 1 m) and print joint-angle accuracy vs truth."""
     from robosight.apps.arm import METHODS, run_arm_demo
     from robosight.errors import InputError
     from robosight.viz.draw import annotate_arm
 
-    if not 0 < duration <= 600:
-        raise InputError(f"--duration must be in (0, 600] seconds, got {duration}")
-    if not 0 < fps <= 120:
-        raise InputError(f"--fps must be in (0, 120], got {fps}")
+    check_sequence(duration, fps, max_fps=120.0)
+    check_flag("--seed", seed, "seed")
     if method not in METHODS:
         raise InputError(f"--method must be one of {', '.join(METHODS)}, got '{method}'")
     if out.exists() and not out.is_dir():
@@ -137,7 +155,7 @@ def arm_demo(
     summary, folder = run_arm_demo(
         out, duration_s=duration, fps=fps, seed=seed, method=method, annotate=annotate_arm, write_video=video,
         progress=progress, viewer_factory=make_viewer if (viewer or rrd is not None) else None,
-        image_every=1 if viewer else 10,
+        image_every=1 if viewer else 10, overwrite=overwrite,
     )
     print_arm_table(f"Joint angles vs ground truth (method {method}; degrees)", summary.rows)
     if summary.relative_rows is not None:
@@ -150,11 +168,12 @@ def arm_demo(
     typer.echo(f"frames {summary.frames} (skipped {summary.frames_skipped}, no arm markers "
                f"{summary.frames_without_markers}); arm stage {summary.pipeline_ms_per_frame:.1f} ms/frame "
                f"({summary.pipeline_fps:.0f} fps), rendering {summary.render_ms_per_frame:.1f} ms/frame")
-    outputs = ["arm.jsonl", "summary.md"] + (["arm.mp4"] if video else [])
-    assert folder is not None
-    typer.echo(f"wrote {', '.join(str(folder / o) for o in outputs)}" + (f"; recording {rrd}" if rrd else ""))
+    outputs = [out / o for o in ["arm.jsonl", "summary.md"] + (["arm.mp4"] if video else [])]
+    typer.echo("wrote " + ", ".join(str(p) for p in outputs if p.exists()) + (f"; recording {rrd}" if rrd else ""))
     if summary.interrupted:
         for v in made:
             v.shutdown()
-        raise typer.Exit(EXIT_INTERRUPTED)
+        typer.echo(f"robosight: interrupted after {summary.frames} frame(s); the files written hold those frames",
+                   err=True)
+        raise typer.Exit(128 + int(summary.signal or 2))
     serve_until_interrupted(made if viewer else [])

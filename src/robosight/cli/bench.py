@@ -8,6 +8,8 @@ from typing import Annotated, Optional
 import typer
 
 from robosight.cli.app import bench_app
+from robosight.cli.common import OVERWRITE_HELP, check_sequence
+from robosight.files import atomic_write, check_writable
 
 
 @bench_app.command("markers")
@@ -28,7 +30,7 @@ def bench_markers(
     real_photos: Annotated[bool, typer.Option("--real-photos/--no-real-photos", help="Also compare ids found in real photos with OpenCV.")] = True,
     real: Annotated[Optional[Path], typer.Option("--real", help="Folder of the real photos (OpenCV's ArUco tutorial images); default ../shared/data/real/charuco if present.")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
-    force: Annotated[bool, typer.Option("--force", help="Replace an existing --out file.")] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", "--force", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Marker corner/pose accuracy, detection rate and speed vs OpenCV (and AprilTag 3 if installed)."""
     from robosight.bench.markers import (
@@ -44,7 +46,6 @@ def bench_markers(
         run_real_photo_bench,
         run_tracking_bench,
         run_video_speed_bench,
-        write_report,
     )
     from robosight.errors import InputError
 
@@ -56,12 +57,7 @@ def bench_markers(
         raise InputError(f"--motion-blur-share must be within 0-1, got {motion_blur_share:g}")
     # Every input is checked before the (minutes-long) run, so a bad --out or --real fails at once.
     if out is not None:
-        if out.is_dir():
-            raise InputError(f"--out {out} is a folder; give a file name")
-        if not out.parent.is_dir():
-            raise InputError(f"--out {out}: folder {out.parent} does not exist")
-        if out.exists() and not force:
-            raise InputError(f"--out {out} exists; pass --force to replace it")
+        check_writable(out, overwrite)
     real_folder: Optional[Path] = None
     note = ""
     if real_photos:
@@ -92,7 +88,7 @@ def bench_markers(
         text += "\n" + format_ambiguity_report(run_ambiguity_bench(n_frames=ambiguity_frames))
     typer.echo(text)
     if out is not None:
-        write_report(out, text, overwrite=force)
+        atomic_write(out, text, overwrite)
 
 
 
@@ -107,6 +103,7 @@ def bench_detect(
     iou: Annotated[Optional[float], typer.Option("--iou")] = None,
     compare: Annotated[bool, typer.Option("--compare/--no-compare", help="Also run ultralytics predict (when installed).")] = True,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Detector latency per stage and end to end vs ultralytics predict on the same model, and box agreement."""
     from robosight.bench.detect import format_detect_report, run_detect_bench
@@ -115,13 +112,16 @@ def bench_detect(
     if runs < 1 or warmup < 0 or threads < 1:
         raise InputError("--runs and --threads must be >= 1 and --warmup >= 0")
     if not image:
-        shared = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real" / "images"
+        shared = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "real" / "images"
         image = sorted(shared.glob("*.jpg")) if shared.is_dir() else None
+    if out is not None:
+        check_writable(out, overwrite)  # before the run, not after it
     text = format_detect_report(run_detect_bench(model, image, runs=runs, warmup=warmup, threads=threads,
                                                  conf=conf, iou=iou, compare=compare))
     typer.echo(text)
     if out is not None:
-        out.write_text(text, encoding="utf-8")
+        atomic_write(out, text, overwrite)
+        typer.echo(f"wrote {out}")
 
 
 
@@ -135,17 +135,21 @@ def bench_track(
     accuracy: Annotated[bool, typer.Option("--accuracy/--no-accuracy", help="Score MOT15 with TrackEval (when installed).")] = True,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the synthetic scenes.")] = 0,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Tracker-only speed vs supervision / Roboflow trackers (same run), MOT15 accuracy, ID switches, and CMC on a panning camera."""
     from robosight.bench.track import format_track_report, run_track_bench
 
     scene_list = [s.strip().lower() for s in scenes.split(",") if s.strip()]
+    if out is not None:
+        check_writable(out, overwrite)  # before the run, not after it
     text = format_track_report(run_track_bench(scene_list, frames=frames, repeats=repeats,
                                                only=[k.strip().lower() for k in only.split(",") if k.strip()] if only else None,
                                                mot_dir=mot_dir, accuracy=accuracy, seed=seed))
     typer.echo(text)
     if out is not None:
-        out.write_text(text, encoding="utf-8")
+        atomic_write(out, text, overwrite)
+        typer.echo(f"wrote {out}")
 
 
 
@@ -156,14 +160,19 @@ def bench_arm(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the noise.")] = 0,
     threads: Annotated[int, typer.Option("--threads", help="OpenCV threads while timing.")] = 1,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Joint-angle error per joint (median, p95, max; degrees) vs truth and fps: joint fit vs per-link poses."""
     from robosight.bench.arm import format_arm_report, run_arm_bench
     from robosight.errors import InputError
 
-    if not 0 < duration <= 600 or not 0 < fps <= 120 or threads < 1:
-        raise InputError("--duration must be in (0, 600], --fps in (0, 120] and --threads >= 1")
+    check_sequence(duration, fps, max_fps=120.0)
+    if threads < 1:
+        raise InputError(f"--threads must be >= 1, got {threads}")
+    if out is not None:
+        check_writable(out, overwrite)  # before the run, not after it
     text = format_arm_report(run_arm_bench(duration_s=duration, fps=fps, seed=seed, threads=threads))
     typer.echo(text)
     if out is not None:
-        out.write_text(text, encoding="utf-8")
+        atomic_write(out, text, overwrite)
+        typer.echo(f"wrote {out}")

@@ -8,18 +8,18 @@ from typing import Annotated, Optional
 import typer
 
 from robosight.cli.app import app
-from robosight.cli.common import open_input
+from robosight.cli.common import OVERWRITE_HELP, check_flag, finish_run, open_input
 
 
 @app.command()
 def calibrate(
     inputs: Annotated[list[str], typer.Argument(help="Images, folders of images, videos, or camera:N (live).")],
     out: Annotated[Path, typer.Option("--out", help="Camera file to write (.yaml: OpenCV; use --flavour ros|json).")],
+    square_mm: Annotated[float, typer.Option("--square-mm", help="Square side in millimetres, as printed (measure it: it scales every extrinsic).")],
     pattern: Annotated[str, typer.Option("--pattern", help="chessboard or charuco.")] = "chessboard",
     cols: Annotated[int, typer.Option("--cols", help="Chessboard: inner corners across.")] = 9,
     rows: Annotated[int, typer.Option("--rows", help="Chessboard: inner corners down.")] = 6,
     squares: Annotated[Optional[str], typer.Option("--squares", help="ChArUco: squares as COLSxROWS, e.g. 5x7.")] = None,
-    square_mm: Annotated[float, typer.Option("--square-mm", help="Square side in millimetres.")] = 25.0,
     marker_mm: Annotated[Optional[float], typer.Option("--marker-mm", help="ChArUco: marker side in millimetres.")] = None,
     dictionary: Annotated[str, typer.Option("--dict", help="ChArUco: marker dictionary.")] = "6x6_250",
     model: Annotated[str, typer.Option("--model", help="pinhole or fisheye.")] = "pinhole",
@@ -30,6 +30,7 @@ def calibrate(
     reject_outliers: Annotated[bool, typer.Option("--reject-outliers/--keep-outliers", help="Drop outlier views and re-solve.")] = False,
     flavour: Annotated[str, typer.Option("--flavour", help="Camera file flavour: opencv, ros or json.")] = "opencv",
     report: Annotated[Optional[Path], typer.Option("--report", help="Folder for report.md, coverage.png, view_errors.png.")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Calibrate camera intrinsics from chessboard or ChArUco views, with an honest error report."""
     from robosight.calib import run_calibration
@@ -37,8 +38,12 @@ def calibrate(
 
     if pattern not in ("chessboard", "charuco"):
         raise InputError(f"--pattern must be chessboard or charuco, got '{pattern}'")
-    if not square_mm > 0:
-        raise InputError(f"--square-mm must be positive, got {square_mm}")
+    square_m = check_flag("--square-mm", square_mm, "square_length_m", scale=1e-3, unit="mm")
+    marker_m = None if marker_mm is None else check_flag("--marker-mm", marker_mm, "marker_length_m", scale=1e-3, unit="mm")
+    if max_views is not None:
+        check_flag("--max-views", max_views, "max_views")
+    if every < 1:
+        raise InputError(f"--every must be >= 1 (use every N-th video frame), got {every}")
     if pattern == "charuco":
         if squares is None or marker_mm is None:
             raise InputError("--pattern charuco needs --squares COLSxROWS and --marker-mm")
@@ -46,14 +51,13 @@ def calibrate(
             cols, rows = (int(v) for v in squares.lower().split("x"))
         except ValueError:
             raise InputError(f"--squares must look like 5x7, got '{squares}'") from None
-    out.parent.mkdir(parents=True, exist_ok=True)
     report_dir = report if report is not None else out.parent / f"{out.stem}_report"
     result = run_calibration(
         list(inputs), pattern=pattern, cols=cols, rows=rows,  # type: ignore[arg-type]
-        square_m=square_mm / 1000.0, marker_m=None if marker_mm is None else marker_mm / 1000.0,
+        square_m=square_m, marker_m=marker_m,
         dictionary=dictionary if pattern == "charuco" else None, model=model, n_dist=n_dist,  # type: ignore[arg-type]
         every=every, max_views=max_views, reject_outliers=reject_outliers, out_path=out, report_dir=report_dir,
-        flavour=flavour, sb=sb,
+        flavour=flavour, sb=sb, overwrite=overwrite,
     )
     cam = result.camera
     typer.echo(f"RMS {result.rms_px:.3f} px over {result.n_views_used} views; fx {cam.fx:.2f} fy {cam.fy:.2f} "
@@ -70,6 +74,7 @@ def undistort(
     source: Annotated[Path, typer.Argument(help="An image, a folder of images, or a video.")],
     camera: Annotated[Path, typer.Option("--camera", help="Camera model file.")],
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("robosight-undistorted"),
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Resample images or a video into the ideal pinhole camera (same K, no distortion)."""
     from robosight.frames import Frame, Result
@@ -81,10 +86,11 @@ def undistort(
     def fix(frame: Frame, result: Result):
         return cam.undistort_image(frame.image)
 
-    sink = (VideoSink(out / f"{source.stem}_undistorted.mp4", getattr(src, "fps", 0) or 30.0, fix) if is_video
-            else ImageFolderSink(out, fix, suffix="_undistorted.png"))
+    sink = (VideoSink(out / f"{source.stem}_undistorted.mp4", getattr(src, "fps", 0) or 30.0, fix, overwrite=overwrite)
+            if is_video else ImageFolderSink(out, fix, "_undistorted.png", getattr(src, "paths", None), overwrite))
     stats = run_pipeline(src, [], [sink])  # type: ignore[arg-type]
-    typer.echo(f"undistorted {stats.frames_processed} frames (skipped {stats.frames_skipped}) into {out}")
+    typer.echo(f"undistorted {stats.frames_processed} frames (skipped {stats.frames_skipped})")
+    finish_run(stats, [sink], source, out)
 
 
 @app.command()
@@ -98,19 +104,20 @@ def handeye(
     method: Annotated[str, typer.Option("--method", help="all, tsai, park, horaud, andreff, daniilidis, shah, li.")] = "all",
     unit: Annotated[Optional[str], typer.Option("--unit", help="Robot pose length unit: m or mm.")] = None,
     rotation: Annotated[Optional[str], typer.Option("--rotation", help="quat_xyzw, rotvec, rpy_deg or rpy_rad.")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Hand-eye calibration (AX = XB) from robot poses and images of a board, with per-pose residuals."""
     from robosight.calib import run_hand_eye
     from robosight.camera import load_camera
     from robosight.errors import InputError
-    from robosight.io.sources import IMAGE_SUFFIXES
+    from robosight.imagefile import IMAGE_SUFFIXES
     from robosight.markers import load_body
 
     if not images.is_dir():
         raise InputError(f"--images must be a folder of images, got {images}")
     files = sorted(p for p in images.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
     result = run_hand_eye(robot, images=files, board=load_body(board), camera=load_camera(camera),
-                          setup=setup, method=method, out_path=out, unit=unit, rotation=rotation)  # type: ignore[arg-type]
+                          setup=setup, method=method, out_path=out, unit=unit, rotation=rotation, overwrite=overwrite)  # type: ignore[arg-type]
     typer.echo(result.table())
     for w in result.warnings:
         typer.echo(f"warning: {w}")

@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-from robosight.cli.app import EXIT_INTERRUPTED  # noqa: F401
+from robosight.cli.app import EXIT_FAILED
 
 
 def open_input(source: Path, camera: Path | None):
@@ -25,23 +25,29 @@ def open_input(source: Path, camera: Path | None):
 
 
 def first_image(source: Path):
-    """(path, image) of the input's first frame: the image, the first image of a folder, or the first
-    frame of a video; image None if it cannot be read."""
+    """(path, image) of the input's first frame: the image, the first readable image of a folder, or
+    the first frame of a video; image None if none can be read."""
     import cv2
 
-    first = source
-    if source.is_dir():
-        from robosight.io.sources import IMAGE_SUFFIXES
+    from robosight.errors import FrameError, InputError
+    from robosight.files import is_regular_file
+    from robosight.imagefile import read_image
+    from robosight.imagefile import IMAGE_SUFFIXES, VIDEO_SUFFIXES
 
-        files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-        first = files[0] if files else source
-    img = cv2.imread(str(first)) if first.is_file() else None
-    if img is None and first.is_file():  # not an image: try it as a video
-        cap = cv2.VideoCapture(str(first))
-        ok, frame = cap.read()
-        cap.release()
-        img = frame if ok else None
-    return first, img
+    files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if source.is_dir() else [source]
+    for first in files:
+        if not is_regular_file(first):
+            continue
+        if first.suffix.lower() in VIDEO_SUFFIXES:
+            cap = cv2.VideoCapture(str(first))
+            ok, frame = cap.read()
+            cap.release()
+            return first, frame if ok else None
+        try:
+            return first, read_image(first)
+        except (FrameError, InputError):
+            continue
+    return (files[0] if files else source), None
 
 
 def load_camera_for(camera: Path, source: Path):
@@ -136,3 +142,120 @@ def serve_until_interrupted(viewers: list) -> None:
                 pass
             finally:
                 v.shutdown()
+
+
+OVERWRITE_HELP = "Replace existing output files (without it, a command refuses before doing any work)."
+
+
+# ---- messages: API parameter names -> this CLI's flags (the library never names flags) ---------------
+
+#: Parameter names of the library and the flag that sets each (where the CLI has one).
+FLAGS: dict[str, str] = {
+    "overwrite": "--overwrite",
+    "reject_outliers": "--reject-outliers",
+    "marker_length_m": "--length-mm",
+    "square_length_m": "--square-mm",
+    "depth_scale_m": "--depth-scale",
+    "max_views": "--max-views",
+    "max_frames": "--max-frames",
+    "seed": "--seed",
+    "confidence": "--conf",
+    "min_confidence": "--min-conf",
+    "min_conf": "--min-conf",
+    "iou_threshold": "--iou",
+    "benchmark": "--benchmark",
+    "dictionary": "--dict",
+    "full_frame_every": "--full-frame-every",
+    "sequences": "--sequences",
+}
+
+
+def user_message(exc: BaseException) -> str:
+    """The error's message with API parameter names replaced by this CLI's flags: a
+    :class:`~robosight.errors.ParameterError`'s leading ``field:`` and phrases such as
+    ``overwrite=True`` (see :data:`FLAGS`)."""
+    import re
+
+    text = str(exc)
+    field = getattr(exc, "field", None)
+    if field in FLAGS and text.startswith(f"{field}:") and not getattr(exc, "path", None):
+        text = FLAGS[field] + text[len(field):]
+    for name, flag in FLAGS.items():
+        text = re.sub(rf"\b(pass |with |use )?{name}=True\b", lambda m: (m.group(1) or "") + flag, text)
+    return text
+
+
+def check_flag(flag: str, value, parameter: str, scale: float = 1.0, unit: str = ""):
+    """Check a flag's value (in the flag's unit, ``scale`` times the parameter's) against the library's
+    table :data:`robosight.checks.NUMBERS` for ``parameter``; the error names the flag and its unit.
+    Returns the value in the parameter's unit (metres for ``--length-mm``)."""
+    from robosight.checks import NUMBERS, NumberCheck, check_number
+    from robosight.errors import InputError, ParameterError
+
+    spec = NUMBERS[parameter]
+    flag_spec = NumberCheck(
+        lo=None if spec.lo is None else spec.lo / scale, hi=None if spec.hi is None else spec.hi / scale,
+        lo_open=spec.lo_open, hi_open=spec.hi_open, integer=spec.integer, unit=unit or spec.unit,
+    )
+    try:
+        check_number(parameter, value, flag_spec)
+    except ParameterError as exc:
+        raise InputError(f"{flag} {exc.problem}") from None
+    return check_number(parameter, value * scale if scale != 1.0 else value)
+
+
+def check_sequence(duration: float, fps: float, max_fps: float) -> None:
+    """``--duration`` (s, at most 600) and ``--fps`` (at most ``max_fps``) of a synthetic sequence: both
+    finite and positive, and at least one frame long."""
+    from robosight.checks import NumberCheck
+    from robosight.errors import InputError
+
+    check_flag("--duration", duration, "duration_s")
+    try:
+        from robosight.checks import check_number
+
+        check_number("fps", fps, NumberCheck(lo=0.0, lo_open=True, hi=max_fps, unit="frames/s"))
+    except InputError as exc:
+        raise InputError(f"--fps {getattr(exc, 'problem', exc)}") from None
+    if duration * fps < 1:
+        raise InputError(f"--duration {duration:g} s at --fps {fps:g} is less than one frame")
+
+
+# ---- how a run ends -----------------------------------------------------------------------------------
+
+
+def written_files(sinks) -> list[Path]:
+    """Files the sinks actually wrote (a sink that got no frame wrote none)."""
+    return [p for s in sinks for p in getattr(s, "written", [])]
+
+
+def describe_written(sinks, out: Path) -> str | None:
+    """``wrote A, B and N images in OUT`` for what exists, or None if nothing was written."""
+    files = written_files(sinks)
+    if not files:
+        return None
+    singles = [str(p) for p in files if p.suffix.lower() not in (".png", ".jpg", ".jpeg")]
+    images = [p for p in files if p.suffix.lower() in (".png", ".jpg", ".jpeg")]
+    parts = singles + ([f"{len(images)} annotated image{'s' * (len(images) != 1)} in {out}"] if images else [])
+    return "wrote " + ", ".join(parts)
+
+
+def finish_run(stats, sinks, source, out: Path) -> None:
+    """Print what was written (only files that exist), then end the command: exit 130/143 if a signal
+    interrupted the run ("interrupted after N frames"), 1 if no frame could be processed, else return."""
+    import sys
+
+    message = describe_written(sinks, out)
+    if message:
+        typer.echo(message)
+    if stats.interrupted:
+        signum = int(stats.signal or 2)
+        name = "SIGTERM" if signum == 15 else "Ctrl-C" if signum == 2 else f"signal {signum}"
+        print(f"robosight: interrupted ({name}) after {stats.frames_processed} frame(s); the files written hold "
+              "those frames", file=sys.stderr)
+        raise typer.Exit(128 + signum)
+    if stats.frames_processed == 0:
+        reasons = "; ".join(f"{k}: {v}" for k, v in stats.skip_reasons.items())
+        print(f"robosight: error: no frame of {source} could be processed ({stats.frames_skipped} skipped"
+              + (f": {reasons}" if reasons else "") + "); nothing was written", file=sys.stderr)
+        raise typer.Exit(EXIT_FAILED)

@@ -7,7 +7,8 @@ from typing import TYPE_CHECKING, Annotated, cast
 
 import typer
 
-from robosight.cli.app import EXIT_INTERRUPTED, app
+from robosight.cli.app import app
+from robosight.cli.common import OVERWRITE_HELP, check_flag, check_sequence
 
 if TYPE_CHECKING:
     from robosight.markers.detect import CornerRefinement
@@ -30,6 +31,7 @@ def demo(
     video_mode: Annotated[
         bool, typer.Option("--video-mode/--no-video-mode", help="Track regions and resolve pose ambiguity over time.")
     ] = True,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Render a synthetic marker scene with ground truth, run the pose pipeline on it, report accuracy."""
     from rich import box
@@ -40,10 +42,8 @@ def demo(
     from robosight.errors import InputError
     from robosight.viz import annotate_markers
 
-    if not 0 < duration <= 600:
-        raise InputError(f"--duration must be in (0, 600] seconds, got {duration}")
-    if not 0 < fps <= 240:
-        raise InputError(f"--fps must be in (0, 240], got {fps}")
+    check_sequence(duration, fps, max_fps=240.0)
+    check_flag("--seed", seed, "seed")
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
     console = Console()
@@ -59,6 +59,7 @@ def demo(
         progress=progress,
         corner_refinement=cast("CornerRefinement", corners),  # validated by MarkerDetector
         video_mode=video_mode,
+        overwrite=overwrite,
     )
     table = Table(title=f"Marker poses vs ground truth (5 cm markers, IPPE, corners: {corners})", box=box.SIMPLE_HEAD)
     for col in TABLE_COLUMNS:
@@ -71,8 +72,10 @@ def demo(
         f"pipeline {summary.pipeline_ms_per_frame:.1f} ms/frame ({summary.pipeline_fps:.0f} fps), "
         f"rendering {summary.render_ms_per_frame:.1f} ms/frame, wall {summary.wall_time_s:.1f} s"
     )
-    outputs = ["poses.jsonl", "summary.md"] + (["demo.mp4"] if video else [])
-    console.print(f"wrote {', '.join(str(folder / o) for o in outputs)}")
+    outputs = [folder / o for o in ["poses.jsonl", "summary.md"] + (["demo.mp4"] if video else [])]
+    console.print("wrote " + ", ".join(str(p) for p in outputs if p.exists()))
     if summary.interrupted:
-        console.print("interrupted: outputs hold the frames processed so far")
-        raise typer.Exit(EXIT_INTERRUPTED)
+        signum = int(summary.signal or 2)
+        typer.echo(f"robosight: interrupted after {summary.frames} frame(s); the files written hold those frames",
+                   err=True)
+        raise typer.Exit(128 + signum)

@@ -7,8 +7,14 @@ from typing import Annotated, Optional
 
 import typer
 
-from robosight.cli.app import EXIT_INTERRUPTED, app, train_app
-from robosight.cli.common import load_camera_for, split_classes
+from robosight.cli.app import app, train_app
+from robosight.cli.common import (
+    OVERWRITE_HELP,
+    check_flag,
+    finish_run,
+    load_camera_for,
+    split_classes,
+)
 
 
 @app.command()
@@ -28,6 +34,7 @@ def detect(
     object_width_m: Annotated[Optional[float], typer.Option("--object-width-m", help="Without depth: known object width (m) for monocular distance.")] = None,
     handeye: Annotated[Optional[Path], typer.Option("--handeye", help="Eye-to-hand result YAML (T_base_cam): adds positions in the robot base frame.")] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Detect objects (boxes, classes, scores, masks) and, with depth or a known width, their 3-D positions."""
     from collections import Counter
@@ -48,8 +55,16 @@ def detect(
         raise InputError("3-D positions (--depth, --object-width-m, --handeye) need --camera")
     if depth is not None and object_width_m is not None:
         raise InputError("give either --depth or --object-width-m, not both")
-    if object_width_m is not None and not object_width_m > 0:
-        raise InputError(f"--object-width-m must be positive, got {object_width_m}")
+    if object_width_m is not None:
+        check_flag("--object-width-m", object_width_m, "object_width_m", unit="m")
+    if depth_scale is not None:
+        check_flag("--depth-scale", depth_scale, "depth_scale_m", unit="m per depth unit")
+    if conf is not None:
+        check_flag("--conf", conf, "confidence")
+    if iou is not None:
+        check_flag("--iou", iou, "iou_threshold")
+    if imgsz is not None:
+        check_flag("--imgsz", imgsz, "imgsz")
     detector = make_detector(model, imgsz=imgsz, conf=conf, iou=iou, classes=split_classes(classes),
                              threads=threads, names=names)
     cam = load_camera_for(camera, source) if camera is not None else None
@@ -86,23 +101,20 @@ def detect(
         def close(self):
             pass
 
-    image_sink = (VideoSink(out / f"{source.stem}_detections.mp4", getattr(src, "fps", 0) or 30.0, annotate_detections)
-                  if is_video else ImageFolderSink(out, annotate_detections, suffix="_detections.png"))
     header = {"format": "robosight.detections", "units": {"t": "s", "xyxy_px": "px", "position_cam_m": "m"},
               "model": str(model), "class_names": list(detector.class_names),
               "camera_file": str(camera) if camera else None}
-    stats = run_pipeline(src, stages, [JsonlSink(out / "detections.jsonl", detection_record, header=header),
-                                       image_sink, _Count()],  # type: ignore[arg-type]
-                         progress=progress, description="detect")
+    sinks = [JsonlSink(out / "detections.jsonl", detection_record, header=header, overwrite=overwrite),
+             VideoSink(out / f"{source.stem}_detections.mp4", getattr(src, "fps", 0) or 30.0, annotate_detections,
+                       overwrite=overwrite) if is_video
+             else ImageFolderSink(out, annotate_detections, "_detections.png", getattr(src, "paths", None), overwrite)]
+    stats = run_pipeline(src, stages, [*sinks, _Count()], progress=progress, description="detect")  # type: ignore[list-item]
     found = ", ".join(f"{k}×{v}" for k, v in counts.most_common()) or "none"
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
                + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); objects {found}")
     if lookup is not None and lookup.missing:
         typer.echo(f"warning: {lookup.missing} frame(s) had no matching depth image (no 3-D positions there)")
-    typer.echo(f"wrote {out / 'detections.jsonl'} and annotated {'video' if is_video else 'images'} in {out}")
-    if stats.interrupted:
-        raise typer.Exit(EXIT_INTERRUPTED)
-
+    finish_run(stats, sinks, source, out)
 
 
 @train_app.command("prepare")
@@ -117,7 +129,12 @@ def train_prepare(
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace an existing split in --out.")] = False,
 ) -> None:
     """Convert VOC or COCO annotations to YOLO labels, split train/val (seeded) and write data.yaml."""
-    from robosight.detect.training import coco_to_yolo, split_dataset, voc_to_yolo, write_data_yaml
+    from robosight.detect.training import (
+        coco_to_yolo,
+        split_dataset,
+        voc_to_yolo,
+        write_data_yaml,
+    )
     from robosight.errors import InputError
 
     if (voc is None) == (coco is None):
@@ -125,6 +142,10 @@ def train_prepare(
     if not images.is_dir():
         raise InputError(f"--images must be a folder of images, got {images}")
     labels = out / "all_labels"
+    # Refuse before touching anything: labels, split and data.yaml of a previous run stay consistent.
+    previous = [p for p in (out / "data.yaml", labels, out / "images", out / "labels") if p.exists()]
+    if previous and not overwrite:
+        raise InputError(f"{previous[0]} exists (a previous split in {out}); pass --overwrite to replace it")
     if labels.exists():
         import shutil
 
@@ -134,7 +155,7 @@ def train_prepare(
     else:
         report = coco_to_yolo(coco, labels)  # type: ignore[arg-type]
     split = split_dataset(images, labels, out, val_fraction=val_fraction, seed=seed, overwrite=overwrite)
-    data_yaml = write_data_yaml(out, report.class_names)
+    data_yaml = write_data_yaml(out, report.class_names, overwrite=overwrite)
     typer.echo(f"{report.n_images} annotation files, {report.n_boxes} boxes "
                f"(clipped {report.n_clipped}, skipped {report.n_skipped}); classes: {', '.join(report.class_names)}")
     typer.echo(f"train {split.n_train} / val {split.n_val} images"

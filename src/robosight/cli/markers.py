@@ -7,8 +7,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from robosight.cli.app import EXIT_INTERRUPTED, markers_app
-from robosight.cli.common import open_input
+from robosight.cli.app import markers_app
+from robosight.cli.common import OVERWRITE_HELP, check_flag, finish_run, open_input
 
 
 @markers_app.command("detect")
@@ -22,18 +22,21 @@ def markers_detect(
     smooth: Annotated[bool, typer.Option("--smooth/--no-smooth", help="For videos: SE(3) smoothing of each marker's pose.")] = False,
     body: Annotated[Optional[list[Path]], typer.Option("--body", help="Rigid marker body YAML (repeatable): adds T_cam_body; needs --camera.")] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Detect markers (ids and corners) in images or a video; with --camera and --length-mm also their
     6-DoF poses (T_cam_marker). Every printed marker is reported, also several copies of one id."""
-    import math
     from collections import Counter
 
     from robosight.errors import InputError
     from robosight.io import JsonlSink, VideoSink
     from robosight.io.sinks import ImageFolderSink
-    from robosight.markers import MarkerDetector
-    from robosight.markers import load_body
-    from robosight.markers.stage import BodyPoseStage, MarkerDetectStage, MarkerPoseStage
+    from robosight.markers import MarkerDetector, load_body
+    from robosight.markers.stage import (
+        BodyPoseStage,
+        MarkerDetectStage,
+        MarkerPoseStage,
+    )
     from robosight.pipeline import run_pipeline
     from robosight.viz import annotate_markers
 
@@ -51,15 +54,13 @@ def markers_detect(
         raise InputError("--body needs --camera and --length-mm (a body pose needs a camera model)")
     length_m: float | None = None
     if length_mm is not None:
-        if not (length_mm > 0 and math.isfinite(length_mm)):
-            raise InputError(f"--length-mm must be a positive length in millimetres, got {length_mm}")
+        length_m = float(check_flag("--length-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm"))
         if length_mm < 5:
             warn(f"--length-mm {length_mm:g} is a {length_mm:g} mm marker: did you mean metres? "
                  f"({length_mm:g} m = {length_mm * 1000:g} mm)")
         elif length_mm > 2000:
             warn(f"--length-mm {length_mm:g} is a {length_mm / 1000:g} m marker: the unit is millimetres "
                  "(a 50 mm marker is --length-mm 50); going on")
-        length_m = length_mm / 1000.0
     if smooth and length_m is None:
         warn("--smooth smooths poses: it has no effect without --camera and --length-mm")
     detector = MarkerDetector(dictionary)
@@ -89,12 +90,13 @@ def markers_detect(
         def close(self):
             pass
 
-    image_sink = (VideoSink(out / f"{source.stem}_markers.mp4", getattr(src, "fps", 0) or 30.0, annotate)
-                  if is_video else ImageFolderSink(out, annotate, suffix="_markers.png"))
     header = {"dictionary": dictionary, "poses": length_m is not None, "marker_length_m": length_m,
               "camera_file": str(camera) if camera is not None else None}
-    stats = run_pipeline(src, stages, [JsonlSink(out / "poses.jsonl", header=header), image_sink, _Count()],  # type: ignore[arg-type]
-                         progress=progress, description="markers")
+    # Every output is checked (and refused if it exists without --overwrite) before the first frame.
+    sinks = [JsonlSink(out / "poses.jsonl", header=header, overwrite=overwrite),
+             VideoSink(out / f"{source.stem}_markers.mp4", getattr(src, "fps", 0) or 30.0, annotate, overwrite=overwrite)
+             if is_video else ImageFolderSink(out, annotate, "_markers.png", getattr(src, "paths", None), overwrite)]
+    stats = run_pipeline(src, stages, [*sinks, _Count()], progress=progress, description="markers")  # type: ignore[list-item]
     ids = ", ".join(f"{k}×{v}" for k, v in sorted(counts.items())) or "none"
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
                + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); markers {ids}"
@@ -103,14 +105,7 @@ def markers_detect(
     if stats.frames_processed and not counts and undecoded:
         warn(f"no {dictionary} marker found, but {undecoded} square candidate(s) with a marker-like border did "
              f"not decode: is --dict {dictionary} the dictionary of your markers?")
-    typer.echo(f"wrote {out / 'poses.jsonl'} and annotated {'video' if is_video else 'images'} in {out}")
-    if stats.interrupted:
-        raise typer.Exit(EXIT_INTERRUPTED)
-    if stats.frames_processed == 0:
-        typer.echo(f"robosight: error: no frame of {source} could be processed "
-                   f"({stats.frames_skipped} skipped)", err=True)
-        raise typer.Exit(1)
-
+    finish_run(stats, sinks, source, out)
 
 
 @markers_app.command("generate")
@@ -127,11 +122,14 @@ def markers_generate(
     separation_mm: Annotated[Optional[float], typer.Option("--separation-mm", help="grid: gap between markers.")] = None,
     square_mm: Annotated[Optional[float], typer.Option("--square-mm", help="charuco: chessboard square side.")] = None,
     cube_mm: Annotated[Optional[float], typer.Option("--cube-mm", help="cube: edge length of the cube.")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Write printable markers at exact physical size (print at 100 %)."""
     from robosight.errors import InputError
     from robosight.markers.generate import generate
 
+    check_flag("--length-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm")
+    check_flag("--dpi", dpi, "dpi")
     page_spec: object = page
     if "x" in page.lower() and page.lower() not in ("a4", "a3", "a5", "letter", "legal"):
         try:
@@ -141,5 +139,5 @@ def markers_generate(
         page_spec = (w, h)
     extra = {k: v for k, v in dict(cols=cols, rows=rows, separation_mm=separation_mm, square_mm=square_mm,
                                    cube_mm=cube_mm).items() if v is not None}
-    paths = generate(dictionary, ids, length_mm, out, page=page_spec, dpi=dpi, layout=layout, **extra)  # type: ignore[arg-type]
+    paths = generate(dictionary, ids, length_mm, out, page=page_spec, dpi=dpi, layout=layout, overwrite=overwrite, **extra)  # type: ignore[arg-type]
     typer.echo("wrote " + ", ".join(str(p) for p in paths))

@@ -7,8 +7,14 @@ from typing import Annotated, Optional
 
 import typer
 
-from robosight.cli.app import EXIT_INTERRUPTED, track_app
-from robosight.cli.common import make_tracker_factory, split_classes
+from robosight.cli.app import track_app
+from robosight.cli.common import (
+    OVERWRITE_HELP,
+    check_flag,
+    finish_run,
+    make_tracker_factory,
+    split_classes,
+)
 
 
 @track_app.command("run")
@@ -23,6 +29,7 @@ def track_run(
     out: Annotated[Path, typer.Option("--out", help="Output folder (annotated video or images, tracks.jsonl).")] = Path("robosight-track"),
     trail: Annotated[int, typer.Option("--trail", help="Frames of trail drawn behind each track (0: none).")] = 30,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Detect and track objects: an annotated video (or images) with track ids and trails, and JSONL records."""
     from collections import deque
@@ -40,6 +47,10 @@ def track_run(
         raise InputError(f"input not found: {source}")
     if trail < 0:
         raise InputError(f"--trail must be >= 0 frames, got {trail}")
+    if conf is not None:
+        check_flag("--conf", conf, "confidence")
+    if imgsz is not None:
+        check_flag("--imgsz", imgsz, "imgsz")
     make_tracker = make_tracker_factory(tracker, cmc)
     detector = make_detector(model, imgsz=imgsz, conf=conf, classes=split_classes(classes))
     src = open_source(source)
@@ -70,19 +81,17 @@ def track_run(
         def close(self):
             pass
 
-    image_sink = (VideoSink(out / f"{source.stem}_tracks.mp4", getattr(src, "fps", 0) or 30.0, annotate)
-                  if is_video else ImageFolderSink(out, annotate, suffix="_tracks.png"))
     header = {"format": "robosight.detections", "units": {"t": "s", "xyxy_px": "px"}, "model": str(model),
               "class_names": list(detector.class_names), "tracker": tracker.strip().lower(), "cmc": cmc}
+    sinks = [JsonlSink(out / "tracks.jsonl", detection_record, header=header, overwrite=overwrite),
+             VideoSink(out / f"{source.stem}_tracks.mp4", getattr(src, "fps", 0) or 30.0, annotate, overwrite=overwrite)
+             if is_video else ImageFolderSink(out, annotate, "_tracks.png", getattr(src, "paths", None), overwrite)]
     stats = run_pipeline(src, [DetectStage(detector), TrackStage(make_tracker())],  # type: ignore[list-item]
-                         [JsonlSink(out / "tracks.jsonl", detection_record, header=header), image_sink, _Count()],  # type: ignore[list-item]
-                         progress=progress, description="track")
+                         [*sinks, _Count()], progress=progress, description="track")  # type: ignore[list-item]
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
                + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); tracks {len(ids_seen)}; "
                f"tracker {stats.stage_time_s.get('track', 0.0) * 1e3 / max(stats.frames_processed, 1):.2f} ms/frame")
-    typer.echo(f"wrote {out / 'tracks.jsonl'} and annotated {'video' if is_video else 'images'} in {out}")
-    if stats.interrupted:
-        raise typer.Exit(EXIT_INTERRUPTED)
+    finish_run(stats, sinks, source, out)
 
 
 @track_app.command("eval")
@@ -90,14 +99,20 @@ def track_eval(
     data: Annotated[Path, typer.Option("--data", help="MOTChallenge folder of sequences (seqinfo.ini, det/det.txt, gt/gt.txt).")],
     tracker: Annotated[str, typer.Option("--tracker", help="botsort (default), bytetrack, sort or ocsort.")] = "botsort",
     sequences: Annotated[Optional[str], typer.Option("--sequences", help="Comma-separated sequence names (default: all).")] = None,
-    benchmark: Annotated[str, typer.Option("--benchmark", help="TrackEval benchmark preprocessing: MOT15, MOT16, MOT17 or MOT20.")] = "MOT15",
+    benchmark: Annotated[Optional[str], typer.Option("--benchmark", help="Scoring protocol: auto (from the ground truth's columns), MOT15, MOT16, MOT17 or MOT20 (any case).")] = None,
     min_conf: Annotated[Optional[float], typer.Option("--min-conf", help="Drop detections below this score first.")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this file.")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Track the sequences' public detections and score them with TrackEval: HOTA, MOTA, IDF1, IDSW per sequence and combined."""
     from robosight.errors import MissingDependencyError
+    from robosight.files import atomic_write, check_writable
     from robosight.track.evaluate import evaluate_mot
 
+    if out is not None:
+        check_writable(out, overwrite)
+    if min_conf is not None:
+        check_flag("--min-conf", min_conf, "mot_min_confidence")
     make_tracker = make_tracker_factory(tracker)
     try:
         import trackeval  # noqa: F401
@@ -110,4 +125,5 @@ def track_eval(
             + f"\n\n{tracker.strip().lower()}: {scores.frames} frames, tracker-only {scores.fps:,.0f} fps")
     typer.echo(text)
     if out is not None:
-        out.write_text(text + "\n", encoding="utf-8")
+        atomic_write(out, text + "\n", overwrite)
+        typer.echo(f"wrote {out}")

@@ -71,7 +71,9 @@ def plan_letterbox(
         left, top = int(round(dw - 0.1)), int(round(dh - 0.1))
         return Letterbox((h, w), (ih, iw), r, float(left), float(top), (nh, nw))
     if placement == "top_left":
-        nw, nh = max(int(w * r), 1), max(int(h * r), 1)
+        # YOLOX truncates w * r; the epsilon keeps a side that is exactly the input's (1269 * 640/1269 =
+        # 639.99999...) from losing a column to float rounding.
+        nw, nh = max(int(w * r + 1e-6), 1), max(int(h * r + 1e-6), 1)
         return Letterbox((h, w), (ih, iw), r, 0.0, 0.0, (nh, nw))
     raise InputError(f"letterbox placement must be 'centre' or 'top_left', got {placement!r}")
 

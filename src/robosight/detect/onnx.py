@@ -5,6 +5,14 @@
 from the model's metadata (Ultralytics exports), else a names file, else COCO's 80 names for an 80-class
 model without names. onnxruntime is an optional dependency (extra ``onnx``), imported when a detector is
 made. One inference thread by default: on a shared CPU that is the robust choice.
+
+What a model must look like is checked when the detector is made, never at the first frame (see
+:func:`check_model_input` and :meth:`OnnxDetector.__init__`): one image input ``(1, 3, H, W)`` (batch 1
+or symbolic, channels-first, 3 channels or a symbolic count, which is taken as 3) of element type
+float32, float16 or uint8; a height and width that are fixed or symbolic (then ``imgsz``, else the
+model's ``imgsz`` metadata, else :data:`DEFAULT_IMGSZ`); a floating-point 3-D detection output. The model
+is then run once on a blank input, so a graph onnxruntime cannot execute, or scores that are not
+probabilities, fail at load with a :class:`~robosight.errors.FileFormatError` naming the model file.
 """
 
 from __future__ import annotations
@@ -18,13 +26,27 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from robosight.detect.adapters.scores import ScoreKind, check_score_kind
 from robosight.detect.adapters.yolo import LAYOUTS, Layout, decode, infer_layout
 from robosight.detect.base import as_bgr_image
 from robosight.detect.detections import Detections
-from robosight.detect.letterbox import Letterbox, Placement, apply_letterbox, plan_letterbox
+from robosight.detect.letterbox import (
+    Letterbox,
+    Placement,
+    apply_letterbox,
+    plan_letterbox,
+)
 from robosight.detect.names import COCO80, load_names_file, names_from_metadata
 from robosight.detect.nms import nms
-from robosight.errors import FileFormatError, InputError, MissingDependencyError
+from robosight.errors import (
+    FileFormatError,
+    FrameError,
+    InputError,
+    MissingDependencyError,
+    require_float,
+    require_int,
+)
+from robosight.files import regular_file
 
 
 @dataclass(frozen=True)
@@ -45,6 +67,81 @@ _INPUT_SPECS: dict[str, InputSpec] = {
 }
 # Default IoU thresholds of each family's reference predictor (Ultralytics predict: 0.7; YOLOX: 0.45).
 _DEFAULT_IOU = {"ultralytics": 0.7, "end2end": 0.7, "yolov5": 0.45, "yolox": 0.45}
+
+
+#: Input size (pixels, height = width) of a model whose input size is symbolic, when neither ``imgsz``
+#: nor the model's ``imgsz`` metadata gives one: what Ultralytics and most YOLO exports use.
+DEFAULT_IMGSZ = 640
+
+#: onnxruntime input element types and the NumPy type robosight feeds for each. A uint8 input gets the
+#: letterboxed 0..255 pixel values unscaled (such a model normalises in its graph); float inputs get
+#: them scaled as the family's :class:`InputSpec` says.
+INPUT_TYPES: dict[str, type] = {
+    "tensor(float)": np.float32,
+    "tensor(float16)": np.float16,
+    "tensor(uint8)": np.uint8,
+}
+
+
+@dataclass(frozen=True)
+class ModelInput:
+    """A model's image input as robosight feeds it: onnxruntime ``name``, the NumPy ``dtype`` fed, and
+    the fixed ``height`` / ``width`` in pixels (None where the model's dimension is symbolic)."""
+
+    name: str
+    dtype: type
+    height: int | None
+    width: int | None
+
+
+def _fixed(dim: Any) -> bool:
+    """A dimension onnxruntime reports as a positive int (symbolic ones are names or None)."""
+    return isinstance(dim, int) and not isinstance(dim, bool) and dim > 0
+
+
+def _shape_text(shape: Any) -> str:
+    return "(" + ", ".join(str(d) if _fixed(d) else repr(d if d is not None else "?") for d in shape) + ")"
+
+
+def check_model_input(path: Path, inputs: list[Any]) -> ModelInput:
+    """The one image input of a model, from onnxruntime's ``session.get_inputs()`` (objects with
+    ``name``, ``shape``, ``type``), or :class:`FileFormatError` naming ``path`` and what is wrong:
+    not exactly one input, not rank 4, a fixed batch other than 1, channels-last (N, H, W, 3), a fixed
+    channel count other than 3, or an element type other than float32, float16 or uint8. A symbolic
+    channel count is taken as 3 (the detector's load-time run proves it)."""
+    if len(inputs) != 1:
+        listed = ", ".join(f"'{i.name}' {_shape_text(i.shape)}" for i in inputs) or "none"
+        raise FileFormatError(
+            path, "inputs", f"expected one image input (1, 3, H, W), the model has {len(inputs)}: {listed}"
+        )
+    arg = inputs[0]
+    shape = list(arg.shape) if arg.shape is not None else []
+    where = f"input '{arg.name}' {_shape_text(shape)}"
+    if len(shape) != 4:
+        raise FileFormatError(path, "inputs", f"{where}: expected rank 4 (1, 3, H, W) = batch, channels, height, width")
+    batch, channels, _, last = shape
+    if _fixed(batch) and batch != 1:
+        raise FileFormatError(
+            path, "inputs", f"{where}: fixed batch of {batch}; robosight runs one image at a time "
+            "(export with batch 1 or a dynamic batch)"
+        )
+    if last == 3 and channels != 3:
+        raise FileFormatError(
+            path, "inputs", f"{where}: looks channels-last (N, H, W, 3); robosight feeds channels-first "
+            "(1, 3, H, W): export the model as NCHW"
+        )
+    if _fixed(channels) and channels != 3:
+        raise FileFormatError(
+            path, "inputs", f"{where}: takes {channels} channel{'s' if channels != 1 else ''}; robosight feeds "
+            "3-channel colour images"
+        )
+    dtype = INPUT_TYPES.get(str(arg.type))
+    if dtype is None:
+        raise FileFormatError(
+            path, "inputs", f"{where}: element type {arg.type} is not supported (float32, float16 or uint8)"
+        )
+    h, w = shape[2], shape[3]
+    return ModelInput(str(arg.name), dtype, int(h) if _fixed(h) else None, int(w) if _fixed(w) else None)
 
 
 @dataclass
@@ -71,17 +168,28 @@ def _import_onnxruntime() -> Any:
 class OnnxDetector:
     """A YOLO-family ONNX model as a :class:`~robosight.detect.Detector`.
 
-    - ``model_path``: an ``.onnx`` file (a missing file is an :class:`InputError`; nothing is downloaded);
-    - ``imgsz``: network input size for models with a dynamic input (int or (h, w)); a fixed-size model
-      must be run at its own size;
+    - ``model_path``: an ``.onnx`` file (a missing file or one that is not a regular file is an
+      :class:`InputError`; nothing is downloaded). A file onnxruntime cannot load, or a model whose input
+      or outputs robosight cannot feed or read (see the module docstring), is a :class:`FileFormatError`
+      naming the file and what is wrong, raised here, not at the first frame;
+    - ``imgsz``: network input size for models with a symbolic input size (int or (h, w), multiples of
+      32); default: the model's ``imgsz`` metadata, else :data:`DEFAULT_IMGSZ`. A fixed-size model must
+      be run at its own size (a fixed height or width must agree with ``imgsz``);
     - ``conf``: minimum score; ``iou``: NMS IoU threshold (default: the family's own, 0.7 for Ultralytics
       and 0.45 for YOLOX/YOLOv5); ``classes``: keep only these ids or names; ``agnostic``: NMS across
       classes; ``max_det``: at most this many boxes;
     - ``layout``: ``auto`` or one of ``ultralytics``, ``end2end``, ``yolov5``, ``yolox``;
     - ``names``: a names file (or a sequence of names) when the model has none in its metadata;
-    - ``threads``: onnxruntime intra-op threads (1 by default).
+    - ``threads``: onnxruntime intra-op threads (1 by default);
+    - ``scores``: ``"probability"`` (every family's reference export: a sigmoid in the graph; a score
+      outside [0, 1] or NaN is an error) or ``"logits"`` (a head exported without the sigmoid: robosight
+      applies it). See :mod:`robosight.detect.adapters.yolo`.
 
-    ``last_times`` holds the pre/inference/post milliseconds of the last call.
+    Making a detector runs the model once on a blank input (the checks above, and the layout of outputs
+    with symbolic shapes). A frame whose outputs hold scores that are not probabilities, NaN, or
+    non-finite or inverted boxes raises :class:`~robosight.errors.FrameError` naming the model, so
+    ``confidence`` is always in [0, 1]. ``last_times`` holds the pre/inference/post milliseconds of the
+    last call.
     """
 
     def __init__(
@@ -97,16 +205,20 @@ class OnnxDetector:
         layout: str = "auto",
         names: str | Path | tuple[str, ...] | list[str] | None = None,
         threads: int = 1,
+        scores: ScoreKind = "probability",
     ) -> None:
         path = Path(model_path)
-        if not path.is_file():
+        if not path.exists():
             raise InputError(f"model file not found: {path} (pass the path of an existing .onnx file)")
-        if not 0.0 <= conf <= 1.0:
-            raise InputError(f"conf must be in [0, 1], got {conf}")
-        if iou is not None and not 0.0 <= iou <= 1.0:
-            raise InputError(f"iou must be in [0, 1], got {iou}")
-        if threads < 1:
-            raise InputError(f"threads must be >= 1, got {threads}")
+        regular_file(path, "model file")
+        conf = require_float("conf", conf, 0.0, 1.0)
+        if iou is not None:
+            iou = require_float("iou", iou, 0.0, 1.0)
+        threads = require_int("threads", threads, 1)
+        max_det = require_int("max_det", max_det, 1)
+        self.scores: ScoreKind = check_score_kind(scores)
+        if layout != "auto" and layout not in LAYOUTS:
+            raise InputError(f"layout must be 'auto' or one of {', '.join(LAYOUTS)}, got {layout!r}")
         ort = _import_onnxruntime()
         options = ort.SessionOptions()
         options.intra_op_num_threads = int(threads)
@@ -117,39 +229,43 @@ class OnnxDetector:
             self._session = ort.InferenceSession(
                 str(path), sess_options=options, providers=["CPUExecutionProvider"]
             )
-        except Exception as exc:  # onnxruntime raises its own Fail/InvalidGraph types
-            raise FileFormatError(path, None, f"not a loadable ONNX model: {str(exc).splitlines()[0]}") from None
+        except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own Fail/InvalidGraph/InvalidProtobuf types
+            raise FileFormatError(path, None, f"not a loadable ONNX model: {_first_line(exc)}") from None
         self.model_path = path
-        inputs = self._session.get_inputs()
-        channels = inputs[0].shape[1] if len(inputs) == 1 and len(inputs[0].shape) == 4 else None
-        if channels is None or (isinstance(channels, int) and channels != 3):
-            raise FileFormatError(path, "inputs", "expected one image input of shape (1, 3, H, W)")
-        self._input_name = inputs[0].name
+        self._input = check_model_input(path, list(self._session.get_inputs()))
+        self._input_name = self._input.name
+        self.input_dtype = np.dtype(self._input.dtype)
         meta = dict(self._session.get_modelmeta().custom_metadata_map)
         self.metadata = meta
-        self.input_hw = self._input_size(inputs[0].shape, imgsz, meta, path)
-        outputs = self._session.get_outputs()
-        self._output_names = [o.name for o in outputs]
-        self._proto_index = next(
-            (i for i, o in enumerate(outputs) if len(o.shape) == 4), None
-        )  # -seg models: (1, nm, mh, mw) mask prototypes
-        self._det_index = next((i for i, o in enumerate(outputs) if len(o.shape) == 3), None)
-        if self._det_index is None:
-            raise FileFormatError(path, "outputs", "no 3-D detection output (1, a, b) found")
-        nm = 0
-        if self._proto_index is not None:
-            nm_dim = outputs[self._proto_index].shape[1]
-            nm = int(nm_dim) if isinstance(nm_dim, int) else 32
-        self._nm = nm
-        det_shape = tuple(outputs[self._det_index].shape)
+        self.input_hw = self._input_size(self._input, imgsz, meta, path)
+        self._output_names = [o.name for o in self._session.get_outputs()]
+
+        # One run on a blank input: whatever onnxruntime cannot execute fails here, with the file named,
+        # and the real output shapes (symbolic ones included) are known from now on.
+        try:
+            probe = self._run(self._blank())
+        except Exception as exc:  # noqa: BLE001 - onnxruntime's Fail/InvalidArgument/RuntimeException
+            raise FileFormatError(
+                path, "inputs", f"onnxruntime cannot run it on a blank {self.input_dtype} input "
+                f"(1, 3, {self.input_hw[0]}, {self.input_hw[1]}): {_first_line(exc)}"
+            ) from None
+        self._det_index, self._proto_index = _find_outputs(path, self._output_names, probe)
+        nm = int(probe[self._proto_index].shape[1]) if self._proto_index is not None else 0
+        self._nm = nm  # -seg models: (1, nm, mh, mw) mask prototypes
+        det_shape = tuple(int(d) for d in probe[self._det_index].shape)
         if layout == "auto":
-            if any(not isinstance(d, int) for d in det_shape):
-                det_shape = tuple(self._run(self._blank())[self._det_index].shape)
-            self.layout: Layout = infer_layout(det_shape, self.input_hw, nm)
-        elif layout in LAYOUTS:
-            self.layout = layout  # type: ignore[assignment]
+            try:
+                self.layout: Layout = infer_layout(det_shape, self.input_hw, nm)
+            except InputError as exc:
+                raise InputError(f"{path}: {exc}") from None
         else:
-            raise InputError(f"layout must be 'auto' or one of {', '.join(LAYOUTS)}, got {layout!r}")
+            self.layout = layout  # type: ignore[assignment]
+        nc = self._nc_from_shape(det_shape, nm)
+        if nc is not None and nc < 1:
+            raise FileFormatError(
+                path, "outputs", f"detection output {det_shape} leaves {nc} class channels for the "
+                f"{self.layout} layout{f' with {nm} mask coefficients' if nm else ''}"
+            )
         self.class_names = self._class_names(names, meta, det_shape, nm)
         self.spec = _INPUT_SPECS[self.layout]
         self.conf = float(conf)
@@ -161,42 +277,50 @@ class OnnxDetector:
             if classes is None
             else Detections.empty(self.class_names).class_ids_for(classes)
         )
+        try:  # scores on the blank input: a logit head declared as probabilities is caught at load
+            decode(self.layout, probe[self._det_index], len(self.class_names), self.conf, None,
+                   self.input_hw, self.scores)
+        except FrameError as exc:
+            raise FileFormatError(path, "outputs", f"on a blank input: {exc}") from None
+        except InputError as exc:  # an explicit layout the output does not fit
+            raise InputError(f"{path}: {exc}") from None
         self.last_times = StageTimes()
 
     # --- set-up helpers ---------------------------------------------------------------------------
 
     @staticmethod
     def _input_size(
-        shape: list[Any], imgsz: int | tuple[int, int] | None, meta: dict[str, str], path: Path
+        model_input: ModelInput, imgsz: int | tuple[int, int] | None, meta: dict[str, str], path: Path
     ) -> tuple[int, int]:
-        fixed = all(isinstance(d, int) and d > 0 for d in shape[2:])
+        """(h, w) pixels: the model's fixed dimensions; symbolic ones from ``imgsz``, else the
+        ``imgsz`` metadata, else :data:`DEFAULT_IMGSZ`. :class:`InputError` when ``imgsz`` is not a
+        multiple of 32 or contradicts a fixed dimension; :class:`FileFormatError` for unusable
+        ``imgsz`` metadata that would be needed."""
         want: tuple[int, int] | None = None
         if imgsz is not None:
-            want = (int(imgsz), int(imgsz)) if isinstance(imgsz, (int, np.integer)) else (
-                int(imgsz[0]),
-                int(imgsz[1]),
-            )
+            if isinstance(imgsz, (int, np.integer)) and not isinstance(imgsz, bool):
+                want = (int(imgsz), int(imgsz))
+            elif isinstance(imgsz, (tuple, list)) and len(imgsz) == 2:
+                want = (int(imgsz[0]), int(imgsz[1]))
+            else:
+                raise InputError(f"imgsz must be an int or (height, width), got {imgsz!r}")
             if min(want) < 32 or want[0] % 32 or want[1] % 32:
                 raise InputError(f"imgsz must be a multiple of 32 (>= 32), got {imgsz}")
-        if fixed:
-            size = (int(shape[2]), int(shape[3]))
+        fixed = (model_input.height, model_input.width)
+        if fixed[0] is not None and fixed[1] is not None:
+            size = (fixed[0], fixed[1])
             if want is not None and want != size:
                 raise InputError(
                     f"{path.name} has a fixed input of {size[0]}x{size[1]}; run it at that size "
                     f"(or export the model again at imgsz {want[0]})"
                 )
             return size
-        if want is not None:
-            return want
-        if "imgsz" in meta:
-            try:
-                import ast
-
-                v = ast.literal_eval(meta["imgsz"])
-                return (int(v[0]), int(v[1])) if isinstance(v, (list, tuple)) else (int(v), int(v))
-            except (ValueError, SyntaxError, TypeError, IndexError):
-                pass
-        return (640, 640)
+        default = want if want is not None else _metadata_imgsz(meta, path) or (DEFAULT_IMGSZ, DEFAULT_IMGSZ)
+        size = (fixed[0] or default[0], fixed[1] or default[1])
+        if want is not None and want != size:
+            dim, value = ("height", fixed[0]) if fixed[0] is not None else ("width", fixed[1])
+            raise InputError(f"{path.name} has a fixed input {dim} of {value}; imgsz {want} does not match it")
+        return size
 
     def _class_names(
         self,
@@ -234,27 +358,37 @@ class OnnxDetector:
             return int(b) - 5 - nm if isinstance(b, int) else None
         return None  # end2end: class ids are values, not channels
 
-    def _blank(self) -> NDArray[np.float32]:
-        return np.zeros((1, 3, *self.input_hw), np.float32)
+    def _blank(self) -> NDArray[Any]:
+        return np.zeros((1, 3, *self.input_hw), self.input_dtype)
 
-    def _run(self, blob: NDArray[np.float32]) -> list[NDArray[np.float32]]:
-        return self._session.run(self._output_names, {self._input_name: blob})  # type: ignore[no-any-return]
+    def _run(self, blob: NDArray[Any]) -> list[NDArray[Any]]:
+        """Outputs of one run; float16 and float64 outputs come back as float32."""
+        outs = self._session.run(self._output_names, {self._input_name: blob})
+        return [o.astype(np.float32) if o.dtype in (np.float16, np.float64) else o for o in outs]
 
     # --- the three stages -------------------------------------------------------------------------
 
-    def preprocess(self, image: NDArray[np.uint8]) -> tuple[NDArray[np.float32], Letterbox]:
-        """8-bit BGR (or grey) image -> network input blob (1, 3, H, W) float32 and its letterbox."""
+    def preprocess(self, image: NDArray[np.uint8]) -> tuple[NDArray[Any], Letterbox]:
+        """8-bit BGR (or grey) image -> network input blob (1, 3, H, W) of :attr:`input_dtype` and its
+        letterbox: float32/float16 scaled as the family was trained, uint8 as the 0..255 pixels."""
         img = as_bgr_image(image)
         box = plan_letterbox(img.shape[:2], self.input_hw, self.spec.placement)
         padded = apply_letterbox(img, box)
+        if self.input_dtype == np.uint8:
+            chw = (padded[..., ::-1] if self.spec.rgb else padded).transpose(2, 0, 1)
+            return np.ascontiguousarray(chw)[None], box
         blob = cv2.dnn.blobFromImage(padded, self.spec.scale, swapRB=self.spec.rgb, crop=False)
-        return np.asarray(blob, dtype=np.float32), box
+        return np.asarray(blob, dtype=self.input_dtype), box
 
     def postprocess(self, outputs: list[NDArray[np.float32]], box: Letterbox) -> Detections:
-        """Raw outputs -> Detections in image pixels (decode, NMS, undo the letterbox, masks)."""
+        """Raw outputs -> Detections in image pixels (decode, NMS, undo the letterbox, masks);
+        :class:`FrameError` naming the model for scores or boxes that are not valid (see the class)."""
         det = outputs[self._det_index]  # type: ignore[index]
         nc = len(self.class_names)
-        cand = decode(self.layout, det, nc, self.conf, self._classes, self.input_hw)
+        try:
+            cand = decode(self.layout, det, nc, self.conf, self._classes, self.input_hw, self.scores)
+        except FrameError as exc:
+            raise FrameError(f"{self.model_path}: {exc}") from None
         if self.layout == "end2end":
             keep = np.arange(min(len(cand.score), self.max_det))
         else:
@@ -298,6 +432,52 @@ class OnnxDetector:
             f"OnnxDetector({self.model_path.name}, layout={self.layout}, input={self.input_hw}, "
             f"classes={len(self.class_names)}, conf={self.conf}, iou={self.iou})"
         )
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _metadata_imgsz(meta: dict[str, str], path: Path) -> tuple[int, int] | None:
+    """``imgsz`` from Ultralytics' export metadata (``"640"`` or ``"[640, 640]"``) as (h, w), None when
+    absent; :class:`FileFormatError` when present but not one or two positive whole numbers."""
+    if "imgsz" not in meta:
+        return None
+    import ast
+
+    try:
+        v = ast.literal_eval(meta["imgsz"])
+        hw = (v[0], v[1]) if isinstance(v, (list, tuple)) and len(v) == 2 else (v, v)
+    except (ValueError, SyntaxError, TypeError, IndexError, MemoryError, RecursionError):
+        hw = None
+    if hw is None or not all(isinstance(d, int) and not isinstance(d, bool) and 0 < d <= 65535 for d in hw):
+        raise FileFormatError(
+            path, "metadata.imgsz", f"must be a positive size such as [640, 640], got {meta['imgsz'][:40]!r}"
+        )
+    return int(hw[0]), int(hw[1])
+
+
+def _find_outputs(path: Path, names: list[str], outputs: list[NDArray[Any]]) -> tuple[int, int | None]:
+    """Indices of the detection output (the first 3-D one) and of the mask prototypes (the first 4-D
+    one, or None) among ``outputs`` of a run; :class:`FileFormatError` when there is no 3-D output, its
+    batch is not 1, or either is not floating-point."""
+    det = next((i for i, o in enumerate(outputs) if o.ndim == 3), None)
+    proto = next((i for i, o in enumerate(outputs) if o.ndim == 4), None)
+    if det is None:
+        listed = ", ".join(f"'{n}' {tuple(o.shape)}" for n, o in zip(names, outputs))
+        raise FileFormatError(path, "outputs", f"no 3-D detection output (1, a, b) found; outputs: {listed}")
+    for i in (det, proto):
+        if i is None:
+            continue
+        o = outputs[i]
+        if not np.issubdtype(o.dtype, np.floating):
+            raise FileFormatError(path, "outputs", f"output '{names[i]}' has element type {o.dtype}; expected float")
+        if o.shape[0] != 1:
+            raise FileFormatError(
+                path, "outputs", f"output '{names[i]}' has shape {tuple(o.shape)}; expected batch 1 for one image"
+            )
+    return det, proto
 
 
 def masks_from_prototypes(

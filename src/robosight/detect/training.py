@@ -44,6 +44,7 @@ from robosight.errors import (
     RobosightError,
     require_int,
 )
+from robosight.files import atomic_write
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -721,8 +722,10 @@ def write_data_yaml(
     val: str = "images/val",
     *,
     filename: str = "data.yaml",
+    overwrite: bool = False,
 ) -> Path:
-    """Write an Ultralytics dataset file ``out_dir/filename`` and return its path.
+    """Write an Ultralytics dataset file ``out_dir/filename`` (atomically; an existing one is refused
+    unless ``overwrite``) and return its path.
 
     Content: ``path`` (``out_dir`` made absolute, so Ultralytics does not resolve it against its own
     datasets folder), ``train`` and ``val`` (relative to ``path``), and ``names`` as ``{id: name}``.
@@ -738,7 +741,7 @@ def write_data_yaml(
     out.mkdir(parents=True, exist_ok=True)
     content = {"path": str(out.resolve()), "train": train, "val": val, "names": dict(enumerate(names))}
     target = out / filename
-    target.write_text(yaml.safe_dump(content, sort_keys=False, allow_unicode=True), encoding="utf-8")
+    atomic_write(target, yaml.safe_dump(content, sort_keys=False, allow_unicode=True), overwrite)
     return target
 
 

@@ -68,7 +68,7 @@ class DepthLookup:
     def __call__(self, frame: Frame) -> NDArray[np.float32] | None:
         if not self.by_stem:
             return read_depth(self.files[0], self.depth_scale)
-        from robosight.io.sources import IMAGE_SUFFIXES
+        from robosight.imagefile import IMAGE_SUFFIXES
 
         source = Path(frame.source) if frame.source else Path()
         p = self.by_stem.get(source.stem)

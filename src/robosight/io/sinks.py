@@ -1,5 +1,12 @@
-"""Sinks: JSONL records and video files. Both write as they go and are complete after ``close()``,
-which the runner calls on every exit path, Ctrl-C included."""
+"""Sinks: JSONL records, video files and image folders.
+
+Every sink follows the project's file rules (:mod:`robosight.files`): its outputs are checked when it is
+made (folder writable; an existing file is refused unless ``overwrite``), before any frame is processed;
+it writes into a hidden temporary file beside the target and moves it into place on ``close()``, which
+the runner calls on every exit path (Ctrl-C and SIGTERM included). A sink that received no frame leaves
+no file, so a run that processed nothing never replaces a previous result. After SIGKILL only the
+hidden ``.NAME.*`` temporary file is left; the target is untouched. :attr:`written` lists what exists.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +20,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.errors import InputError
+from robosight.files import (
+    AtomicFile,
+    atomic_write,
+    check_writable,
+    publish,
+    temp_sibling,
+)
 from robosight.frames import Frame, Result
 from robosight.io.records import FORMATS, POSES
 from robosight.markers.stage import poses_by_row
@@ -89,47 +103,69 @@ def pose_record(frame: Frame, result: Result) -> dict[str, Any]:
 
 
 class JsonlSink:
-    """One JSON object per line per frame (default :func:`pose_record`); flushed line by line.
+    """One JSON object per line per frame (default :func:`pose_record`); flushed line by line into a
+    temporary file that becomes ``path`` on :meth:`close` (see the module docstring).
 
     ``header`` (when given) is written first as ``{"header": {...}}``: ``format`` (default
     ``robosight.poses``), and, for a format declared in :mod:`robosight.io.records`, its
-    ``format_version`` and ``units``; the given fields are added (and win)."""
+    ``format_version`` and ``units``; the given fields are added (and win). ``overwrite``: replace an
+    existing ``path`` (else :class:`~robosight.files.OutputExistsError` here, before the run)."""
 
     def __init__(
         self,
         path: str | Path,
         record: Callable[[Frame, Result], dict[str, Any]] = pose_record,
         header: dict[str, Any] | None = None,
+        overwrite: bool = False,
     ) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = check_writable(path, overwrite, make_parents=True)
+        self.overwrite = overwrite
         self._record = record
-        self._file = self.path.open("w", encoding="utf-8")
+        self._header = header
+        self._file: AtomicFile | None = None
         self.count = 0
-        if header is not None:
+        self.written: list[Path] = []
+
+    def _open(self) -> AtomicFile:
+        f = AtomicFile(self.path, "w", self.overwrite)
+        if self._header is not None:
             # A declared format (io/records.py) gets its version and units; the default is poses.
-            name = header.get("format", POSES.name)
+            name = self._header.get("format", POSES.name)
             fmt = FORMATS.get(name)
             meta = {"format": name, "format_version": fmt.version if fmt else 1,
                     "units": dict(fmt.units) if fmt else {}}
-            meta.update(header)
-            self._file.write(json.dumps({"header": meta}) + "\n")
-            self._file.flush()
+            meta.update(self._header)
+            f.write(json.dumps({"header": meta}) + "\n")
+        return f
 
     def write(self, frame: Frame, result: Result) -> None:
-        self._file.write(json.dumps(self._record(frame, result)) + "\n")
+        line = json.dumps(self._record(frame, result)) + "\n"
+        if self._file is None:
+            self._file = self._open()
+        self._file.write(line)
         self._file.flush()
         self.count += 1
 
     def close(self) -> None:
-        if not self._file.closed:
-            self._file.close()
+        """Move the records into place (nothing is written if no frame came)."""
+        f, self._file = self._file, None
+        if f is not None:
+            f.commit()
+            self.written.append(self.path)
+
+    def discard(self) -> None:
+        """Drop what was written; ``path`` is left as it was."""
+        f, self._file = self._file, None
+        if f is not None:
+            f.discard()
 
 
 class VideoSink:
     """Writes frames (optionally annotated by ``annotate(frame, result) -> image``) to a video file.
 
-    MP4 (``mp4v``) by default; the writer opens at the first frame, with that frame's size.
+    MP4 (``mp4v``) by default; the writer opens at the first frame, with that frame's size, on a hidden
+    temporary file that becomes ``path`` on :meth:`close` (after the container is finalised, so the file
+    is playable also after Ctrl-C or SIGTERM). ``overwrite`` as for :class:`JsonlSink`.
     """
 
     def __init__(
@@ -138,17 +174,20 @@ class VideoSink:
         fps: float,
         annotate: Callable[[Frame, Result], NDArray[np.uint8]] | None = None,
         fourcc: str = "mp4v",
+        overwrite: bool = False,
     ) -> None:
-        if not fps > 0:
+        if not (fps > 0 and np.isfinite(fps)):
             raise InputError("video fps must be positive")
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = check_writable(path, overwrite, make_parents=True)
+        self.overwrite = overwrite
         self.fps = float(fps)
         self._annotate = annotate
         self._fourcc = fourcc
         self._writer: cv2.VideoWriter | None = None
+        self._tmp: Path | None = None
         self._size: tuple[int, int] | None = None
         self.count = 0
+        self.written: list[Path] = []
 
     def write(self, frame: Frame, result: Result) -> None:
         if frame.image is None:
@@ -156,45 +195,102 @@ class VideoSink:
         image = self._annotate(frame, result) if self._annotate else frame.image
         h, w = image.shape[:2]
         if self._writer is None:
-            self._writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter.fourcc(*self._fourcc), self.fps, (w, h))
+            self._tmp = temp_sibling(self.path, self.overwrite)
+            self._writer = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter.fourcc(*self._fourcc), self.fps, (w, h))
             if not self._writer.isOpened():
+                self.discard()
                 raise InputError(f"cannot write video {self.path} with codec {self._fourcc}")
             self._size = (w, h)
         self._writer.write(image if (w, h) == self._size else cv2.resize(image, self._size))
         self.count += 1
 
     def close(self) -> None:
-        if self._writer is not None:
-            self._writer.release()
-            self._writer = None
+        """Finalise the container and move it into place (nothing is written if no frame came)."""
+        writer, tmp = self._writer, self._tmp
+        self._writer = self._tmp = None
+        if writer is not None:
+            writer.release()
+        if tmp is not None:
+            if self.count:
+                publish(tmp, self.path, self.overwrite)
+                self.written.append(self.path)
+            else:
+                tmp.unlink(missing_ok=True)
+
+    def discard(self) -> None:
+        writer, tmp = self._writer, self._tmp
+        self._writer = self._tmp = None
+        if writer is not None:
+            writer.release()
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
+
+
+def output_names(inputs: list[Path], suffix: str) -> dict[str, str]:
+    """Output file names, one per input path (keyed by ``str(path)``), unique: ``STEM{suffix}``, or
+    ``STEM_EXT{suffix}`` for inputs whose stems collide (``shot.jpg`` and ``shot.png``)."""
+    stems: dict[str, int] = {}
+    for p in inputs:
+        stems[p.stem] = stems.get(p.stem, 0) + 1
+    names: dict[str, str] = {}
+    taken: set[str] = set()
+    for p in inputs:
+        base = p.stem if stems[p.stem] == 1 else f"{p.stem}_{p.suffix.lstrip('.').lower()}"
+        name, k = f"{base}{suffix}", 2
+        while name in taken:  # same stem and suffix in different folders
+            name, k = f"{base}_{k}{suffix}", k + 1
+        taken.add(name)
+        names[str(p)] = name
+    return names
 
 
 class ImageFolderSink:
-    """Writes each frame (optionally annotated) as an image named after its source file (or index)."""
+    """Writes each frame (optionally annotated) as an image named after its source file (or index),
+    each atomically. ``inputs``: the source's files, so that names are unique per input
+    (:func:`output_names`) and every target is checked before the run; ``overwrite`` as for
+    :class:`JsonlSink`."""
 
     def __init__(
         self,
         folder: str | Path,
         annotate: Callable[[Frame, Result], NDArray[np.uint8]] | None = None,
         suffix: str = ".png",
+        inputs: list[Path] | None = None,
+        overwrite: bool = False,
     ) -> None:
         self.folder = Path(folder)
-        self.folder.mkdir(parents=True, exist_ok=True)
+        if self.folder.exists() and not self.folder.is_dir():
+            raise InputError(f"{self.folder} exists and is not a folder")
         self._annotate = annotate
         self._suffix = suffix
+        self.overwrite = overwrite
+        self._names = output_names(list(inputs), suffix) if inputs else {}
+        for name in self._names.values():
+            check_writable(self.folder / name, overwrite, make_parents=True)
         self.count = 0
+        self.written: list[Path] = []
 
     def write(self, frame: Frame, result: Result) -> None:
         if frame.image is None:
             return
         image = self._annotate(frame, result) if self._annotate else frame.image
-        stem = Path(frame.source).stem if frame.source else f"frame_{frame.index:06d}"
-        path = self.folder / f"{stem}{self._suffix}"
-        if not cv2.imwrite(str(path), image):
-            raise InputError(f"cannot write image {path}")
+        name = self._names.get(frame.source or "")
+        if name is None:
+            stem = Path(frame.source).stem if frame.source else f"frame_{frame.index:06d}"
+            name = f"{stem}{self._suffix}"
+        path = self.folder / name
+        ok, data = cv2.imencode(Path(self._suffix).suffix or ".png", image)
+        if not ok:
+            raise InputError(f"cannot encode image {path}")
+        self.folder.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, data.tobytes(), overwrite=self.overwrite or path in self.written)
+        self.written.append(path)
         self.count += 1
 
     def close(self) -> None:
+        pass
+
+    def discard(self) -> None:
         pass
 
 

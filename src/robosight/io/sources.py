@@ -13,10 +13,11 @@ from pathlib import Path
 import cv2
 
 from robosight.camera import CameraModel
-from robosight.errors import InputError
+from robosight.errors import FrameError, InputError
+from robosight.files import is_regular_file
 from robosight.frames import Frame
+from robosight.imagefile import IMAGE_SUFFIXES, VIDEO_SUFFIXES, read_image
 
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
 
 
 def _to_bgr(image):
@@ -118,13 +119,18 @@ class CameraSource(_CaptureSource):
 
 
 class ImageFolderSource:
-    """Images of a folder in name order; ``t`` = index / ``fps``. Unreadable files become bad frames."""
+    """Images of a folder in name order; ``t`` = index / ``fps``. Files are read with
+    :func:`robosight.imagefile.read_image`: a truncated, corrupt or 16-bit file, or one that is not a
+    regular file (a FIFO named ``b.jpg``), becomes a bad frame whose ``error`` says why (the runner
+    skips and counts it)."""
 
     def __init__(self, folder: str | Path, fps: float = 1.0, camera: CameraModel | None = None) -> None:
         d = Path(folder)
         if not d.is_dir():
             raise InputError(f"image folder not found: {d}")
-        self._init(sorted(p for p in d.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES), fps, camera, str(d))
+        # Image suffixes only; anything that is not a regular file still becomes a counted bad frame.
+        self._init(sorted(p for p in d.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and not p.is_dir()),
+                   fps, camera, str(d))
 
     def _init(self, paths: list[Path], fps: float, camera: CameraModel | None, name: str) -> None:
         if not paths:
@@ -141,8 +147,8 @@ class ImageFolderSource:
         """A source over the given image files, in the order given."""
         paths = [Path(f) for f in files]
         for p in paths:
-            if not p.is_file():
-                raise InputError(f"image file not found: {p}")
+            if not is_regular_file(p):
+                raise InputError(f"image file not found: {p}" if not p.exists() else f"{p} is not a regular file")
         src = cls.__new__(cls)
         src._init(paths, fps, camera, ", ".join(str(p) for p in paths))
         return src
@@ -152,7 +158,12 @@ class ImageFolderSource:
 
     def __iter__(self) -> Iterator[Frame]:
         for i, p in enumerate(self.paths):
-            yield Frame(_to_bgr(cv2.imread(str(p), cv2.IMREAD_UNCHANGED)), i / self.fps, i, self.camera, source=str(p))
+            try:
+                image, error = read_image(p), ""
+            except (FrameError, InputError) as exc:
+                # The reason without the file name, so that the runner counts bad files by kind.
+                image, error = None, str(exc).replace(f"{p}: ", "").replace(str(p), "").strip() or "unreadable image"
+            yield Frame(image, i / self.fps, i, self.camera, source=str(p), error=error)
 
     def close(self) -> None:
         pass
@@ -184,7 +195,6 @@ class SyntheticSource:
         pass
 
 
-VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
 
 
 def open_source(path: str | Path, camera: CameraModel | None = None) -> VideoSource | ImageFolderSource:

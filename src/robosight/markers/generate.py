@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.errors import InputError, require_int
+from robosight.files import atomic_write, check_all_writable
 from robosight.markers.dictionary import canonical_name, dictionary_size, get_dictionary
 
 MM_PER_INCH = 25.4
@@ -180,7 +181,15 @@ def page_size_mm(page: PageSpec) -> tuple[float, float]:
         w, h = page
     except (TypeError, ValueError):
         raise InputError(f"page must be a name or a (width_mm, height_mm) pair, got {page!r}") from None
-    return _positive("page width_mm", w), _positive("page height_mm", h)
+    w, h = _positive("page width_mm", w), _positive("page height_mm", h)
+    if not (MIN_PAGE_MM <= w <= MAX_PAGE_MM and MIN_PAGE_MM <= h <= MAX_PAGE_MM):
+        raise InputError(f"page {w:g} x {h:g} mm: each side must be {MIN_PAGE_MM:g}-{MAX_PAGE_MM:g} mm "
+                         "(PDF's largest page is 200 inches)")
+    return w, h
+
+
+MIN_PAGE_MM = 10.0
+MAX_PAGE_MM = 5080.0  # 14400 PDF units of 1/72 inch: the largest page PDF readers open
 
 
 def parse_ids(text: str, dictionary: str | None = None) -> list[int]:
@@ -900,6 +909,7 @@ def generate(
     square_mm: float | None = None,
     cube_mm: float | None = None,
     legacy_pattern: bool = False,
+    overwrite: bool = False,
 ) -> list[Path]:
     """Build a layout and write it to ``out_path``; the suffix picks the writer (``.svg``, ``.pdf``,
     ``.png`` at ``dpi``). Returns the files written: one for PDF (all pages) or a single page; for a
@@ -947,15 +957,12 @@ def generate(
             if w * h > _MAX_PIXELS:
                 raise InputError(f"{w} x {h} pixels at {dpi} dpi is too large; use a lower dpi")
 
-    path.parent.mkdir(parents=True, exist_ok=True)
+    paths = [path] if suffix == ".pdf" or len(sheets) == 1 else [
+        path.with_name(f"{path.stem}-{i}{path.suffix}") for i in range(1, len(sheets) + 1)]
+    check_all_writable(paths, overwrite, make_parents=True)  # all of them before the first is written
     if suffix == ".pdf":
-        path.write_bytes(to_pdf(sheets))
+        atomic_write(path, to_pdf(sheets), overwrite)
         return [path]
-    paths = [path] if len(sheets) == 1 else [path.with_name(f"{path.stem}-{i}{path.suffix}")
-                                             for i in range(1, len(sheets) + 1)]
     for s, p in zip(sheets, paths):
-        if suffix == ".svg":
-            p.write_text(to_svg(s), encoding="utf-8")
-        else:
-            p.write_bytes(to_png(s, dpi))
+        atomic_write(p, to_svg(s) if suffix == ".svg" else to_png(s, dpi), overwrite)
     return paths

@@ -31,6 +31,13 @@ Arm files (YAML)::
     T_last_end: {xyz_m: [...], rpy_deg: [...]}     # optional tool / flange frame on the last link
 
 ``rpy_deg`` is always degrees, whatever ``units.angle`` says (its name says so).
+
+Every number is checked when the file is loaded against one entry of :data:`robosight.checks.NUMBERS`
+(``a`` ``dh_a_m``, ``d`` ``dh_d_m``, angles ``angle_rad`` / ``angle_deg`` in the file's unit, prismatic
+limits and offsets ``dh_d_m``, ``length_m`` ``marker_length_m``, pose translations ``mount_xyz_m`` (on a
+link) or ``world_xyz_m`` (``T_world_base``), ``quat_xyzw``, ``matrix`` entries ``transform_entry``): NaN,
+infinities, text and absurd values (a ``d`` of 1e300) are refused with a
+:class:`~robosight.errors.FileFormatError` naming the field, before anything is computed from them.
 """
 
 from __future__ import annotations
@@ -47,12 +54,21 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
-from robosight.errors import FileFormatError, InputError, require_int
+from robosight.checks import check_number
+from robosight.errors import FileFormatError, InputError, ParameterError, require_int
 from robosight.geometry import Transform
 from robosight.markers.body import MarkerBody, body_from_fields, load_body
 from robosight.markers.dictionary import canonical_name, dictionary_size
 from robosight.markers.pose import marker_object_points
-from robosight.robot.dh import BASE_LINK, CONVENTIONS, JOINT_TYPES, DHChain, DHLink
+from robosight.robot.dh import (
+    BASE_LINK,
+    CONVENTIONS,
+    DH_NUMBER_CHECKS,
+    JOINT_TYPES,
+    LIMIT_CHECKS,
+    DHChain,
+    DHLink,
+)
 from robosight.yamlio import load_yaml_mapping, read_text_file
 
 FORMAT = "robosight.arm"
@@ -61,7 +77,11 @@ FORMAT_VERSION = 1
 
 @dataclass(frozen=True)
 class MarkerMount:
-    """One square marker ``marker_id`` (side ``marker_length_m``) fixed on link ``link`` at ``T_link_marker``."""
+    """One square marker ``marker_id`` (side ``marker_length_m``) fixed on link ``link`` at ``T_link_marker``.
+
+    Raises :class:`InputError` on a negative id or a ``T_link_marker`` that is not a Transform, and
+    :class:`~robosight.errors.ParameterError` on a length outside ``marker_length_m``'s range
+    (:data:`robosight.checks.NUMBERS`)."""
 
     link: str
     marker_id: int
@@ -70,9 +90,10 @@ class MarkerMount:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "marker_id", require_int("marker_id", self.marker_id, 0))
-        L = self.marker_length_m
-        if isinstance(L, bool) or not isinstance(L, (int, float, np.floating)) or not (math.isfinite(L) and L > 0):
-            raise InputError(f"marker {self.marker_id}: marker_length_m must be a positive length in metres, got {L!r}")
+        try:
+            L = check_number("marker_length_m", self.marker_length_m)
+        except ParameterError as exc:
+            raise ParameterError("marker_length_m", f"{exc.problem} (marker {self.marker_id})") from None
         object.__setattr__(self, "marker_length_m", float(L))
         if not isinstance(self.T_link_marker, Transform):
             raise InputError(f"marker {self.marker_id}: T_link_marker must be a Transform")
@@ -101,7 +122,8 @@ class ArmDescription:
     """A DH chain and its marker mounts (see the module docstring for frames and ``joint_zero_offsets``).
 
     Raises :class:`InputError` on a mount on a link the chain does not have, a marker id used twice or
-    outside ``dictionary``, a body of another dictionary, or ``joint_zero_offsets`` of the wrong shape.
+    outside ``dictionary``, a body of another dictionary, or ``joint_zero_offsets`` of the wrong shape or
+    outside its joint's range (``angle_rad``, prismatic ``dh_d_m`` of :data:`robosight.checks.NUMBERS`).
     Links without markers are allowed here; :func:`load_arm` checks them (``allow_unmarked``).
     """
 
@@ -150,8 +172,13 @@ class ArmDescription:
         off = np.asarray(self.joint_zero_offsets, dtype=np.float64).reshape(-1)
         if off.size == 0:
             off = np.zeros(n)
-        if off.shape != (n,) or not np.all(np.isfinite(off)):
+        if off.shape != (n,):
             raise InputError(f"joint_zero_offsets must be {n} finite numbers, got shape {off.shape}")
+        for i, (v, link) in enumerate(zip(off, self.chain.links)):
+            try:
+                check_number(LIMIT_CHECKS[link.joint_type], v)
+            except ParameterError as exc:
+                raise ParameterError(f"joint_zero_offsets[{i}]", exc.problem) from None
         off = off.copy()
         off.setflags(write=False)
         object.__setattr__(self, "joint_zero_offsets", off)
@@ -335,19 +362,25 @@ def _mapping_entries(
         yield w, e
 
 
-def _num(path: Path, where: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise FileFormatError(path, where, f"must be a finite number, got {value!r}")
-    return float(value)
+def _num(path: Path, where: str, value: Any, check: str) -> float:
+    """``value`` of field ``where`` if it passes ``robosight.checks.NUMBERS[check]``, else a
+    :class:`FileFormatError` naming the file and the field."""
+    try:
+        return float(check_number(check, value))
+    except ParameterError as exc:
+        raise FileFormatError(path, where, exc.problem) from None
 
 
-def _nums(path: Path, where: str, value: Any, n: int) -> NDArray[np.float64]:
+def _nums(path: Path, where: str, value: Any, n: int, check: str) -> NDArray[np.float64]:
+    """A list field of ``n`` numbers, each checked as :func:`_num` (``where[k]`` names a bad one)."""
     if not isinstance(value, list) or len(value) != n:
         raise FileFormatError(path, where, f"must be a list of {n} numbers, got {value!r}")
-    return np.array([_num(path, f"{where}[{k}]", v) for k, v in enumerate(value)])
+    return np.array([_num(path, f"{where}[{k}]", v, check) for k, v in enumerate(value)])
 
 
-def _pose(path: Path, where: str, value: Any) -> Transform:
+def _pose(path: Path, where: str, value: Any, xyz_check: str = "mount_xyz_m") -> Transform:
+    """A pose field (``xyz_m`` + ``rpy_deg`` / ``quat_xyzw`` / ``matrix``); its translation is checked
+    against ``xyz_check`` (``mount_xyz_m`` on a link, ``world_xyz_m`` for the base in the world)."""
     if not isinstance(value, dict):
         raise FileFormatError(path, where, f"must be a mapping with xyz_m and rpy_deg / quat_xyzw / matrix, got {value!r}")
     _check_keys(path, value, _POSE, f"{where}.")
@@ -359,17 +392,19 @@ def _pose(path: Path, where: str, value: Any) -> Transform:
             m = value["matrix"]
             if not isinstance(m, list) or len(m) != 4:
                 raise FileFormatError(path, f"{where}.matrix", "must be 4 rows of 4 numbers")
-            mat = np.array([_nums(path, f"{where}.matrix[{r}]", row, 4) for r, row in enumerate(m)])
-            if "xyz_m" in value and np.abs(_nums(path, f"{where}.xyz_m", value["xyz_m"], 3) - mat[:3, 3]).max() > 1e-12:
+            mat = np.array([_nums(path, f"{where}.matrix[{r}]", row, 4, "transform_entry") for r, row in enumerate(m)])
+            for r in range(3):
+                _num(path, f"{where}.matrix[{r}][3]", mat[r, 3], xyz_check)
+            if "xyz_m" in value and np.abs(_nums(path, f"{where}.xyz_m", value["xyz_m"], 3, xyz_check) - mat[:3, 3]).max() > 1e-12:
                 raise FileFormatError(path, f"{where}.xyz_m", "disagrees with the matrix's translation; give one")
             return Transform(mat)
-        xyz = _nums(path, f"{where}.xyz_m", _need(path, value, "xyz_m", f"{where}."), 3)
+        xyz = _nums(path, f"{where}.xyz_m", _need(path, value, "xyz_m", f"{where}."), 3, xyz_check)
         if not rot:
             raise FileFormatError(path, f"{where}.rpy_deg", "missing: give rpy_deg, quat_xyzw or matrix")
         if rot == ["rpy_deg"]:
-            r, p_, y = np.radians(_nums(path, f"{where}.rpy_deg", value["rpy_deg"], 3))
+            r, p_, y = np.radians(_nums(path, f"{where}.rpy_deg", value["rpy_deg"], 3, "angle_deg"))
             return Transform.from_rpy(r, p_, y, xyz)
-        q = _nums(path, f"{where}.quat_xyzw", value["quat_xyzw"], 4)
+        q = _nums(path, f"{where}.quat_xyzw", value["quat_xyzw"], 4, "quat_xyzw")
         return Transform.from_quaternion(q, xyz)
     except InputError as exc:
         raise FileFormatError(path, f"{where}.{rot[0] if rot else 'xyz_m'}", str(exc)) from None
@@ -401,6 +436,7 @@ def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:
     if angle_unit not in ("rad", "deg"):
         raise FileFormatError(path, "units.angle", f"must be 'rad' or 'deg', got {angle_unit!r}")
     ang = math.radians if angle_unit == "deg" else float
+    angle_check = "angle_deg" if angle_unit == "deg" else "angle_rad"  # checked in the unit the file uses
     dictionary = _need(path, data, "dictionary", "")
     try:
         dictionary = canonical_name(str(dictionary))
@@ -421,13 +457,13 @@ def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:
         jtype = e.get("type", "revolute")
         if jtype not in JOINT_TYPES:
             raise FileFormatError(path, f"{w}.type", f"must be 'revolute' or 'prismatic', got {jtype!r}")
-        a = _num(path, f"{w}.a", _need(path, e, "a", f"{w}."))
-        alpha = ang(_num(path, f"{w}.alpha", _need(path, e, "alpha", f"{w}.")))
-        d = _num(path, f"{w}.d", _need(path, e, "d", f"{w}."))
-        off = ang(_num(path, f"{w}.theta_offset", e.get("theta_offset", 0.0)))
+        a = _num(path, f"{w}.a", _need(path, e, "a", f"{w}."), DH_NUMBER_CHECKS["a"])
+        alpha = ang(_num(path, f"{w}.alpha", _need(path, e, "alpha", f"{w}."), angle_check))
+        d = _num(path, f"{w}.d", _need(path, e, "d", f"{w}."), DH_NUMBER_CHECKS["d"])
+        off = ang(_num(path, f"{w}.theta_offset", e.get("theta_offset", 0.0), angle_check))
         qconv = float if jtype == "prismatic" else ang
         if "limits" in e:
-            lim = _nums(path, f"{w}.limits", e["limits"], 2)
+            lim = _nums(path, f"{w}.limits", e["limits"], 2, LIMIT_CHECKS[jtype] if jtype == "prismatic" else angle_check)
             lo, hi = qconv(lim[0]), qconv(lim[1])
             if not lo < hi:
                 raise FileFormatError(path, f"{w}.limits", f"min must be below max, got {e['limits']!r}")
@@ -435,11 +471,16 @@ def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:
             raise FileFormatError(path, f"{w}.limits", "missing: a prismatic joint needs [min, max] in metres")
         else:
             lo, hi = -math.pi, math.pi
-        links.append(DHLink(lname, a, alpha, d, off, jtype, lo, hi))
+        try:
+            links.append(DHLink(lname, a, alpha, d, off, jtype, lo, hi))
+        except ParameterError as exc:  # the range in radians, after a degrees file's conversion
+            key = {"q_min": "limits[0]", "q_max": "limits[1]"}.get(exc.field, exc.field)
+            raise FileFormatError(path, f"{w}.{key}", exc.problem) from None
     extra: dict[str, Transform] = {}
-    for key, frames in (("T_world_base", ("world", BASE_LINK)), ("T_last_end", (None, None))):
+    for key, frames, xyz_check in (("T_world_base", ("world", BASE_LINK), "world_xyz_m"),
+                                   ("T_last_end", (None, None), "mount_xyz_m")):
         if key in data:
-            T = _pose(path, key, data[key])
+            T = _pose(path, key, data[key], xyz_check)
             extra[key] = Transform(T.matrix, frames[0], frames[1])
     chain = DHChain(name, tuple(links), convention, **extra)
     names = chain.link_names
@@ -462,9 +503,7 @@ def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:
             raise FileFormatError(path, f"{w}.id", f"duplicate marker id {mid} (also {seen[mid]})")
         seen[mid] = w
         lk = link_field(e, w)
-        length = _num(path, f"{w}.length_m", _need(path, e, "length_m", f"{w}."))
-        if length <= 0:
-            raise FileFormatError(path, f"{w}.length_m", f"must be a positive length in metres, got {length}")
+        length = _num(path, f"{w}.length_m", _need(path, e, "length_m", f"{w}."), "marker_length_m")
         T = _pose(path, f"{w}.T_link_marker", _need(path, e, "T_link_marker", f"{w}."))
         mounts.append(MarkerMount(lk, mid, length, Transform(T.matrix, lk, f"marker_{mid}")))
 
@@ -504,8 +543,14 @@ def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:
     n = chain.n_joints
     offsets = np.zeros(n)
     if "joint_zero_offsets" in data:
-        raw = _nums(path, "joint_zero_offsets", data["joint_zero_offsets"], n)
-        offsets = np.array([v if links[k].joint_type == "prismatic" else ang(v) for k, v in enumerate(raw)])
+        raw = data["joint_zero_offsets"]
+        if not isinstance(raw, list) or len(raw) != n:
+            raise FileFormatError(path, "joint_zero_offsets", f"must be a list of {n} numbers, got {raw!r}")
+        offsets = np.array([
+            _num(path, f"joint_zero_offsets[{k}]", v, LIMIT_CHECKS["prismatic"]) if links[k].joint_type == "prismatic"
+            else ang(_num(path, f"joint_zero_offsets[{k}]", v, angle_check))
+            for k, v in enumerate(raw)
+        ])
     allow = data.get("allow_unmarked", []) or []
     if not isinstance(allow, list):
         raise FileFormatError(path, "allow_unmarked", f"must be a list of link names, got {allow!r}")

@@ -36,7 +36,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robosight.errors import InputError
+from robosight.checks import check_number
+from robosight.errors import InputError, ParameterError
 from robosight.geometry import Transform
 
 JointType = Literal["revolute", "prismatic"]
@@ -48,14 +49,21 @@ CONVENTIONS: tuple[str, ...] = ("standard", "modified")
 #: Name of link frame 0 in every chain.
 BASE_LINK = "base"
 
+#: The :data:`robosight.checks.NUMBERS` entry each DH number is checked against (joint limits: by joint type).
+DH_NUMBER_CHECKS: dict[str, str] = {"a": "dh_a_m", "alpha": "angle_rad", "d": "dh_d_m", "theta_offset": "angle_rad"}
+LIMIT_CHECKS: dict[str, str] = {"revolute": "angle_rad", "prismatic": "dh_d_m"}
+
 
 @dataclass(frozen=True)
 class DHLink:
     """One DH row and its joint: ``a``, ``d`` metres; ``alpha``, ``theta_offset`` radians; joint limits
     ``q_min <= q <= q_max`` in radians (revolute) or metres (prismatic).
 
-    Raises :class:`InputError` on an empty name or the name ``"base"``, non-finite numbers, an unknown
-    ``joint_type`` or ``q_min >= q_max``.
+    Raises :class:`InputError` on an empty name or the name ``"base"``, an unknown ``joint_type`` or
+    ``q_min >= q_max``, and its :class:`~robosight.errors.ParameterError` (``field`` = the attribute, e.g.
+    ``"d"``) on a number that is not finite or outside its range in :data:`robosight.checks.NUMBERS`
+    (:data:`DH_NUMBER_CHECKS`; limits ``angle_rad`` or, prismatic, ``dh_d_m``): a ``d`` of 1e300 would
+    make every pose downstream inf / NaN.
     """
 
     name: str
@@ -75,9 +83,11 @@ class DHLink:
         if self.joint_type not in JOINT_TYPES:
             raise InputError(f"link {self.name}: joint_type must be one of {JOINT_TYPES}, got {self.joint_type!r}")
         for key in ("a", "alpha", "d", "theta_offset", "q_min", "q_max"):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
-                raise InputError(f"link {self.name}: {key} must be a finite number, got {v!r}")
+            check = DH_NUMBER_CHECKS.get(key, LIMIT_CHECKS[self.joint_type])
+            try:
+                v = check_number(check, getattr(self, key))
+            except ParameterError as exc:
+                raise ParameterError(key, f"{exc.problem} (link {self.name})") from None
             object.__setattr__(self, key, float(v))
         if not self.q_min < self.q_max:
             raise InputError(f"link {self.name}: q_min ({self.q_min}) must be below q_max ({self.q_max})")

@@ -11,10 +11,16 @@
 Frames: ``T_cam_link`` is link frame -> camera frame; link frames are the DH frames of
 :mod:`robosight.robot.dh`; ``q`` are joint readings (see :mod:`robosight.robot.arm` for the zero offsets).
 Pixels are distorted pixels of the given :class:`~robosight.camera.CameraModel`.
+
+Bad observations never fail a frame: :func:`screen_observations` sets aside markers whose corners are not
+finite, lie far outside the image or span no area (collinear or coincident corners), and names them; the
+fit uses the rest. A joint the remaining markers do not constrain is *held* at its previous value and
+flagged (``ArmFit.observable`` / ``ArmFit.held``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -44,12 +50,20 @@ MIN_JACOBIAN_PX = 1e-3
 OUTLIER_FACTOR = 4.0
 # A joint whose 1-sigma uncertainty at the solution exceeds this is unobservable in practice (two joint
 # axes lined up at a singularity, a joint only the camera pose could explain): the most uncertain one is
-# held at its start value and flagged, and the rest solved again.
+# held (at its previous value, see ArmFit.q) and flagged, and the rest solved again.
 MAX_JOINT_STD_RAD = 0.1
+
+#: A marker whose corner quad spans less than this many square pixels is set aside: its corners are
+#: collinear or coincide, so no pose and no useful residual direction can come from it.
+MIN_QUAD_AREA_PX2 = 1.0
+#: Corners further outside the image than this many image widths / heights are set aside: no detector
+#: reports them, and projecting far outside the lens model's valid range is meaningless.
+MAX_OUTSIDE_IMAGE = 1.0
 
 
 class ArmNotVisibleError(InputError):
-    """No marker of the arm is among the observations: there is nothing to fit."""
+    """No usable marker of the arm is among the observations (or none gives a start pose): there is
+    nothing to fit. A tracker holds every joint for that frame (see :class:`ArmFit`)."""
 
 
 # ===================================================================================================
@@ -177,6 +191,63 @@ def observations_from_detections(detections: MarkerDetections) -> dict[int, NDAr
     return {i: np.asarray(c, dtype=np.float64) for i, c in zip(ids, detections.corners) if ids.count(i) == 1}
 
 
+def quad_problem(corners: NDArray[np.float64], width: int, height: int) -> str | None:
+    """Why corner quad ``corners`` (4, 2) (distorted pixels of a ``width`` x ``height`` image) cannot be
+    used, or ``None`` when it can: non-finite corners, corners more than :data:`MAX_OUTSIDE_IMAGE` image
+    sizes outside the image, or an area below :data:`MIN_QUAD_AREA_PX2` (collinear / coincident corners)."""
+    if not np.all(np.isfinite(corners)):
+        return "corners are not finite"
+    u, v = corners[:, 0], corners[:, 1]
+    if (np.abs(u - 0.5 * width) > (0.5 + MAX_OUTSIDE_IMAGE) * width).any() or (
+            np.abs(v - 0.5 * height) > (0.5 + MAX_OUTSIDE_IMAGE) * height).any():
+        return "corners lie far outside the image"
+    area = 0.5 * abs(float(np.dot(u, np.roll(v, -1)) - np.dot(v, np.roll(u, -1))))  # shoelace
+    if not area >= MIN_QUAD_AREA_PX2:
+        return f"corners span {area:.2g} px^2 (collinear or coincident)"
+    return None
+
+
+def screen_observations(
+    arm: ArmDescription, camera: CameraModel, observations: Mapping[int, ArrayLike]
+) -> tuple[dict[int, NDArray[np.float64]], dict[int, str]]:
+    """Split ``observations`` ``{marker_id: corners (4, 2) px}`` into the usable ones (float64 copies) and
+    ``{marker_id: why}`` for the arm markers set aside by :func:`quad_problem`. Ids not on the arm are
+    dropped silently (they belong to other objects). Raises :class:`InputError` when ``observations`` is
+    not a mapping or a corner array does not hold 4 (u, v) points: that is a caller's bug, not bad data."""
+    if not isinstance(observations, Mapping):
+        raise InputError("observations must be a mapping {marker_id: corners (4, 2)}")
+    usable: dict[int, NDArray[np.float64]] = {}
+    rejected: dict[int, str] = {}
+    for k, v in observations.items():
+        mid = int(k)
+        if not arm.has_marker(mid):
+            continue
+        c = np.array(v, dtype=np.float64).reshape(-1, 2)
+        if c.shape != (4, 2):
+            raise InputError(f"marker {mid}: corners must be 4 (u, v) points, got shape {np.shape(v)}")
+        why = quad_problem(c, camera.width, camera.height)
+        if why is None:
+            usable[mid] = c
+        else:
+            rejected[mid] = why
+    return usable, rejected
+
+
+def marker_poses_from_observations(
+    arm: ArmDescription, camera: CameraModel, observations: Mapping[int, NDArray[np.float64]]
+) -> list[MarkerPose]:
+    """Per-marker IPPE poses (:func:`~robosight.markers.solve_marker_pose`) of screened ``observations``;
+    a marker with no finite pose is left out (OpenCV's solvers can also assert on near-degenerate quads:
+    that too only costs the marker)."""
+    poses = []
+    for mid, c in observations.items():
+        try:
+            poses.append(solve_marker_pose(c, arm.marker_length_m(mid), camera, mid))
+        except (InputError, cv2.error):
+            continue
+    return poses
+
+
 def project_with_jacobian(camera: CameraModel, points: NDArray[np.float64], rvec: NDArray[np.float64],
                           tvec: NDArray[np.float64], jac: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
     """Project base-frame points (N, 3) through ``T_cam_base = (rvec, tvec)``; optionally the Jacobian
@@ -239,7 +310,8 @@ def project_arm_markers(
 class ArmFit:
     """The result of one :meth:`ArmFitter.fit`.
 
-    * ``q`` (n,): joint readings (radians / metres); unobservable joints hold their start value.
+    * ``q`` (n,): joint readings (radians / metres); a joint not :attr:`observable` is *held*: it keeps
+      the previous solution's value (or ``q0``'s), and with neither its start value (method (a) or 0).
     * ``q_cov`` (n, n): Gauss-Newton covariance ``sigma^2 (J^T J)^-1`` of the observable joints (with the
       camera pose as nuisance), ``sigma`` the residual RMS floored at :data:`COVARIANCE_SIGMA_FLOOR_PX`;
       rows and columns of unobservable joints are NaN. ``q_std`` (n,) its diagonal's square root.
@@ -250,8 +322,10 @@ class ArmFit:
       (n + 1, 4, 4) every link frame in the base frame.
     * ``rms_px``: RMS reprojection error per corner coordinate over the markers used (as
       :class:`~robosight.markers.MarkerPose`); ``per_marker_rms_px`` the same per marker id.
-    * ``n_markers``, ``marker_ids``: the arm markers used; ``nfev``: residual evaluations;
-      ``warm_started``: began from the previous frame (else from method (a) and PnP).
+    * ``n_markers``, ``marker_ids``: the arm markers used; ``rejected_ids``: arm markers observed but set
+      aside (:func:`screen_observations`: non-finite, far outside the image or degenerate corners);
+      ``nfev``: residual evaluations; ``warm_started``: began from the previous frame (else from method
+      (a) and PnP).
     """
 
     q: NDArray[np.float64]
@@ -269,6 +343,12 @@ class ArmFit:
     success: bool
     warm_started: bool
     link_names: tuple[str, ...] = field(default=())
+    rejected_ids: tuple[int, ...] = field(default=())
+
+    @property
+    def held(self) -> NDArray[np.bool_]:
+        """(n,) the joints this fit did not solve for (``~observable``): their ``q`` is held."""
+        return ~self.observable
 
     def T_cam_link(self, name: str) -> Transform:
         """Pose of link ``name`` in the camera frame."""
@@ -334,12 +414,18 @@ class ArmFitter:
 
         Start: ``q0`` / ``T_cam_base0`` when given, else the previous frame's solution, else method (a)
         on per-marker IPPE poses and the camera pose from the best-seen link (several starts, best kept).
-        Ids not on the arm are ignored. Raises :class:`ArmNotVisibleError` when no arm marker is observed
-        and :class:`InputError` on corners that are not (4, 2) finite pixels.
+        Joints the markers do not constrain are held at ``q0`` or the previous solution (see
+        :class:`ArmFit`). Ids not on the arm are ignored; arm markers with unusable corners (not finite,
+        far outside the image, collinear) are set aside and listed in ``ArmFit.rejected_ids``.
+
+        Raises :class:`ArmNotVisibleError` when no usable arm marker is observed or no start pose can be
+        found from them (the previous solution is kept for the next frame), and :class:`InputError` on
+        corners that are not 4 (u, v) points or a ``q0`` that is not ``n`` finite numbers.
         """
-        obs = self._clean(observations)
+        obs, rejected = screen_observations(self.arm, self.camera, observations)
         if not obs:
-            raise ArmNotVisibleError(f"no marker of arm '{self.arm.name}' is among the observations")
+            why = f" ({len(rejected)} set aside: {next(iter(rejected.values()))})" if rejected else ""
+            raise ArmNotVisibleError(f"no usable marker of arm '{self.arm.name}' is among the observations{why}")
         ids = np.array(sorted(obs), dtype=np.int64)
         uv = np.concatenate([obs[int(i)] for i in ids])  # (4M, 2)
         rows = np.array([self.arm._row(int(i)) for i in ids], dtype=np.intp)
@@ -353,52 +439,39 @@ class ArmFitter:
                 last.q if last is not None else None)
             Ts = T_cam_base0 if T_cam_base0 is not None else (
                 fixed if fixed is not None else (last.T_cam_base if last is not None else None))
-            if qs is not None and qs.shape != (n,):
-                raise InputError(f"q0 must have {n} joint values, got shape {qs.shape}")
+            if qs is not None and (qs.shape != (n,) or not np.all(np.isfinite(qs))):
+                raise InputError(f"q0 must be {n} finite joint values, got {qs.tolist()}")
             if qs is not None and Ts is not None:
                 starts.append((qs, Ts))
                 warm = last is not None and q0 is None and T_cam_base0 is None
+        # What a held joint keeps: the caller's q0, else the previous solution (never a fresh guess, so a
+        # joint hidden for a while stays where it was last seen).
+        q_prev = np.asarray(q0, dtype=np.float64).reshape(-1) if q0 is not None else (
+            self._last.q if self._last is not None else None)
         best = None
         if starts:
-            best = self._solve(starts[0][0], starts[0][1], ids, rows, uv)
-            best = _replace_warm(best, warm)
+            best = self._solve(starts[0][0], starts[0][1], ids, rows, uv, q_prev=q_prev)
+            if best is not None:
+                best = dataclasses.replace(best, warm_started=warm) if best.warm_started != warm else best
         if best is None or best.rms_px > self.reinit_rms_px:
             for qs, Ts in self._cold_starts(obs, q0, T_cam_base0):
-                cand = self._solve(qs, Ts, ids, rows, uv)
-                if best is None or cand.rms_px < best.rms_px:
+                cand = self._solve(qs, Ts, ids, rows, uv, q_prev=q_prev)
+                if cand is not None and (best is None or cand.rms_px < best.rms_px):
                     best = cand
-                if best.rms_px < 0.5 * self.reinit_rms_px:
+                if best is not None and best.rms_px < 0.5 * self.reinit_rms_px:
                     break
         if best is None:
             raise ArmNotVisibleError("could not find a start pose from the observed markers")
+        if rejected:
+            best = dataclasses.replace(best, rejected_ids=tuple(sorted(rejected)))
         self._last = best
         return best
 
     # ----- internals -----------------------------------------------------------------------------
-    def _clean(self, observations: Mapping[int, ArrayLike]) -> dict[int, NDArray[np.float64]]:
-        if not isinstance(observations, Mapping):
-            raise InputError("observations must be a mapping {marker_id: corners (4, 2)}")
-        out = {}
-        for k, v in observations.items():
-            mid = int(k)
-            if not self.arm.has_marker(mid):
-                continue
-            c = np.asarray(v, dtype=np.float64).reshape(-1, 2)
-            if c.shape != (4, 2) or not np.all(np.isfinite(c)):
-                raise InputError(f"marker {mid}: corners must be 4 finite (u, v) points, got shape {np.shape(v)}")
-            out[mid] = c
-        return out
-
     def _cold_starts(self, obs: dict[int, NDArray[np.float64]], q0: ArrayLike | None,
                      T_cam_base0: Transform | None) -> list[tuple[NDArray[np.float64], Transform]]:
         arm = self.arm
-        poses = []
-        for mid, c in obs.items():
-            try:
-                poses.append(solve_marker_pose(c, arm.marker_length_m(mid), self.camera, mid))
-            except InputError:
-                continue
-        links = link_poses_from_markers(arm, poses)
+        links = link_poses_from_markers(arm, marker_poses_from_observations(arm, self.camera, obs))
         fixed = self.T_cam_base_fixed if self.T_cam_base_fixed is not None else T_cam_base0
         est = joints_from_link_poses(arm, links, fixed)
         if q0 is not None:
@@ -423,7 +496,10 @@ class ArmFitter:
 
     def _solve(self, q_start: NDArray[np.float64], T_start: Transform, ids: NDArray[np.int64],
                rows: NDArray[np.intp], uv_obs: NDArray[np.float64],
-               hold: NDArray[np.bool_] | None = None) -> ArmFit:
+               hold: NDArray[np.bool_] | None = None, q_prev: NDArray[np.float64] | None = None) -> ArmFit | None:
+        """One fit from ``(q_start, T_start)``; joints in ``hold`` (and the unobservable ones) are held at
+        ``q_prev`` where it is finite, else at ``q_start``. ``None`` when the model is not finite at the
+        start (a start pose that puts corners on the camera plane): the caller tries another start."""
         arm, cam = self.arm, self.camera
         n = arm.n_joints
         chain = arm.chain
@@ -439,7 +515,15 @@ class ArmFitter:
         observable = after & before
         if hold is not None:
             observable &= ~hold
-        q_hold = chain.clip(np.asarray(q_start, dtype=np.float64))
+        q_start = chain.clip(np.asarray(q_start, dtype=np.float64))
+        keep = None if q_prev is None else chain.clip(np.asarray(q_prev, dtype=np.float64))
+
+        def held_values(observable: NDArray[np.bool_]) -> NDArray[np.float64]:
+            if keep is None:
+                return q_start.copy()
+            return np.where(observable | ~np.isfinite(keep), q_start, keep)
+
+        q_hold = held_values(observable)
         rvec0, t0 = T_start.as_rvec_tvec()
         target = uv_obs.reshape(-1)
 
@@ -468,7 +552,9 @@ class ArmFitter:
             if prismatic_free.any():
                 dP[:, prismatic_free] = zf[prismatic_free]
             dP = dP * (pt_link[:, None] >= joints[free][None, :])[..., None]  # (N, k, 3)
-            Jq = np.einsum("nij,nkj->nik", Jt, dP @ R.T).reshape(-1, k)
+            # reshape(-1, 0) cannot infer the row count: with no free joint (only base markers seen) the
+            # joint block is spelled out as empty.
+            Jq = np.einsum("nij,nkj->nik", Jt, dP @ R.T).reshape(-1, k) if k else np.zeros((r.size, 0))
             J = Jq if fix_pose else np.hstack([Jq, Jp])
             return r, J
 
@@ -478,18 +564,20 @@ class ArmFitter:
         prismatic_free = chain.prismatic[free]
         k = len(free)
         x0 = np.concatenate([q_hold[free]] + ([] if fix_pose else [rvec0, t0]))
-        if k:
-            r0, J0 = model(x0, True)
-            assert J0 is not None
-            weak = np.linalg.norm(J0[:, :k], axis=0) < MIN_JACOBIAN_PX
-            if weak.any():
-                observable[free[weak]] = False
-                free = np.flatnonzero(observable)
-                prismatic_free = chain.prismatic[free]
-                k = len(free)
-                x0 = np.concatenate([q_hold[free]] + ([] if fix_pose else [rvec0, t0]))
-            else:
-                cache[x0.tobytes()] = (r0, J0)
+        r0, J0 = model(x0, True)
+        assert J0 is not None
+        if not (np.all(np.isfinite(r0)) and np.all(np.isfinite(J0))):
+            return None
+        weak = np.linalg.norm(J0[:, :k], axis=0) < MIN_JACOBIAN_PX
+        if weak.any():
+            observable[free[weak]] = False
+            q_hold = held_values(observable)
+            free = np.flatnonzero(observable)
+            prismatic_free = chain.prismatic[free]
+            k = len(free)
+            x0 = np.concatenate([q_hold[free]] + ([] if fix_pose else [rvec0, t0]))
+        else:
+            cache[x0.tobytes()] = (r0, J0)
 
         def both(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
             key = x.tobytes()
@@ -534,7 +622,7 @@ class ArmFitter:
             if std.max() > MAX_JOINT_STD_RAD:  # each pass holds one more joint, so this ends
                 held = ~observable
                 held[free[int(np.argmax(std))]] = True
-                return self._solve(q_start, T_start, ids, rows, uv_obs, hold=held)
+                return self._solve(q_start, T_start, ids, rows, uv_obs, hold=held, q_prev=q_prev)
             q_cov[np.ix_(free, free)] = cov[:k, :k]
         q_std = np.sqrt(np.where(np.isnan(np.diag(q_cov)), np.nan, np.abs(np.diag(q_cov))))
         T_base_link = arm.fk(q)
@@ -555,11 +643,3 @@ def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
-def _replace_warm(fit: ArmFit, warm: bool) -> ArmFit:
-    if fit.warm_started == warm:
-        return fit
-    import dataclasses
-
-    return dataclasses.replace(fit, warm_started=warm)

@@ -3,11 +3,21 @@ benchmarks publish.
 
 Needs the optional package ``trackeval`` (``pip install 'robosight[eval]'``; version 1.3 or later, which
 runs on NumPy 2 as it is; older releases use the removed ``np.float``/``np.int`` aliases and are not
-supported). The setup is TrackEval's ``MotChallenge2DBox`` with the sequence folders as ground truth:
-for ``BENCHMARK="MOT15"`` no class filtering and no distractor removal is done (MOT15 ground truth has no
-classes); ground-truth rows with ``conf == 0`` are ignored. Other benchmarks (MOT16/17/20) use TrackEval's
-preprocessing. "Combined" figures are TrackEval's combination over all frames of all sequences, not an
-average of the per-sequence ones.
+supported). The setup is TrackEval's ``MotChallenge2DBox``.
+
+Everything is validated before TrackEval sees it: the ground truth (every row, see
+:func:`~robosight.track.mot.read_mot_rows`), the tracker output, the sequence list and every parameter.
+TrackEval is then handed *copies* written by robosight (validated rows, ids renumbered 1..K per sequence,
+which changes no score), never the user's files.
+
+The protocol follows the ground truth's layout (:func:`choose_protocol`): MOT15 ground truth (7 or 10
+columns, no classes) is scored with the MOT15 protocol, where every box with ``conf == 1`` counts and
+nothing is filtered; MOT16/17/20 ground truth (9 columns: class, visibility) with the MOT17 protocol
+(the same as MOT16's): pedestrians (class 1) with ``conf == 1`` are scored, and tracker boxes matched to a
+distractor (person on vehicle, static person, distractor, reflection) are removed first; MOT20's
+protocol also treats non-motorized vehicles as distractors. ``benchmark`` may name a protocol that fits
+the layout; one that does not is refused. "Combined" figures are TrackEval's combination over all frames
+of all sequences, not an average of the per-sequence ones.
 """
 
 from __future__ import annotations
@@ -21,12 +31,31 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight.checks import NUMBERS, check_number
 from robosight.detect.detections import Detections
-from robosight.errors import MissingDependencyError
-from robosight.track.mot import MOTSequence, list_sequences, write_mot_file
+from robosight.errors import FileFormatError, InputError, MissingDependencyError
+from robosight.track.mot import (
+    GT_FORMATS,
+    MOTRows,
+    MOTSequence,
+    gt_format,
+    list_sequences,
+    read_mot_rows,
+)
 
 METRICS = ("HOTA", "DetA", "AssA", "MOTA", "MOTP", "IDF1", "IDSW", "FP", "FN", "Frag")
 """The columns of :class:`MOTScores` (percentages except the counts IDSW, FP, FN, Frag)."""
+
+BENCHMARKS = ("MOT15", "MOT16", "MOT17", "MOT20")
+"""Accepted ``benchmark`` values (any case); ``None`` chooses from the ground truth's columns."""
+
+_FITS = {"MOT15": ("MOT15",), "MOT16": ("MOT17", "MOT16", "MOT20")}  # gt layout -> protocols, default first
+
+MIN_GT_COVERAGE = 0.5
+"""Ground truth with scored boxes in fewer than this fraction of a sequence's frames gives a warning."""
 
 
 class Tracker(Protocol):
@@ -37,7 +66,8 @@ class Tracker(Protocol):
 class MOTScores:
     """TrackEval figures per sequence and combined (``"COMBINED"``), each a dict over :data:`METRICS`;
     ``tracker_seconds`` is the time spent in ``update`` alone (no file reading or scoring) over
-    ``frames`` frames."""
+    ``frames`` frames. ``benchmark`` is the protocol used and ``protocol`` says why; ``warnings`` lists
+    what may make the figures misleading (sparse ground truth, sequences without tracks)."""
 
     per_sequence: dict[str, dict[str, float]]
     combined: dict[str, float]
@@ -46,14 +76,19 @@ class MOTScores:
     name: str = "tracker"
     benchmark: str = "MOT15"
     extra: dict[str, Any] = field(default_factory=dict)
+    protocol: str = ""
+    warnings: tuple[str, ...] = ()
 
     @property
     def fps(self) -> float:
         """Tracker-only frames per second."""
         return self.frames / self.tracker_seconds if self.tracker_seconds > 0 else float("nan")
 
-    def table(self, columns: Sequence[str] = ("HOTA", "MOTA", "IDF1", "IDSW", "DetA", "AssA")) -> str:
-        """A plain-text table, one row per sequence and the combined row last."""
+    def table(
+        self, columns: Sequence[str] = ("HOTA", "MOTA", "IDF1", "IDSW", "DetA", "AssA"), notes: bool = True
+    ) -> str:
+        """A plain-text table, one row per sequence and the combined row last; with ``notes``, then the
+        protocol line and one ``warning:`` line per warning."""
         width = max([len(s) for s in self.per_sequence] + [8])
         head = f"{'sequence':<{width}} " + " ".join(f"{c:>7}" for c in columns)
         lines = [head, "-" * len(head)]
@@ -62,6 +97,10 @@ class MOTScores:
                 f"{row[c]:7.0f}" if c in ("IDSW", "FP", "FN", "Frag") else f"{row[c]:7.2f}" for c in columns
             ]
             lines.append(f"{name:<{width}} " + " ".join(cells))
+        if notes:
+            if self.protocol:
+                lines.append(f"protocol: {self.protocol}")
+            lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
 
@@ -73,6 +112,185 @@ def _trackeval() -> Any:
             "trackeval", extra="eval", purpose="Scoring trackers with HOTA / MOTA / IDF1"
         ) from None
     return trackeval
+
+
+# --- checks (pure) --------------------------------------------------------------------------------------
+
+
+def check_benchmark(benchmark: str | None) -> str | None:
+    """``benchmark`` as one of :data:`BENCHMARKS` (``"mot15"`` → ``"MOT15"``), or None (also for
+    ``"auto"``/``""``) to choose from the ground truth; :class:`InputError` listing the accepted values
+    otherwise."""
+    if benchmark is None:
+        return None
+    key = benchmark.strip().upper() if isinstance(benchmark, str) else None
+    if key in ("", "AUTO"):
+        return None
+    if key not in BENCHMARKS:
+        raise InputError(
+            f"benchmark must be one of {', '.join(BENCHMARKS)} (any case) or None to choose from the "
+            f"ground truth's columns, got {benchmark!r}"
+        )
+    return key
+
+
+def check_tracker_name(name: str) -> str:
+    """``name`` if it can name a results folder (non-empty, no path separators, not ``.``/``..``);
+    :class:`InputError` otherwise."""
+    if not _plain_name(name):
+        raise InputError(f"name must be a plain name for the tracker (no '/' or '\\'), got {name!r}")
+    return name
+
+
+def _plain_name(name: object) -> bool:
+    return (isinstance(name, str) and bool(name.strip()) and name == name.strip() and name not in (".", "..")
+            and not any(c in name for c in "/\\\0"))
+
+
+def check_sequences(sequences: Sequence[MOTSequence]) -> list[MOTSequence]:
+    """``sequences`` as a list: at least one, each a :class:`MOTSequence` with a plain, unique name and a
+    valid ``length``; :class:`InputError` otherwise. Sequences may come from different folders."""
+    seqs = list(sequences)
+    if not seqs:
+        raise InputError("no sequences to score: sequences is empty")
+    seen: dict[str, Path] = {}
+    for s in seqs:
+        if not isinstance(s, MOTSequence):
+            raise InputError(f"sequences must be MOTSequence objects (see read_sequence), got {type(s).__name__}")
+        if not _plain_name(s.name):
+            raise InputError(f"sequence name {s.name!r} cannot name a file: use the sequence folder's name")
+        if s.name in seen:
+            raise InputError(f"two sequences are named {s.name!r} ({seen[s.name]} and {s.path}): "
+                             "score them separately or rename one")
+        seen[s.name] = s.path
+        check_number("length", s.length, NUMBERS["seq_length"])
+    return seqs
+
+
+def choose_protocol(benchmark: str | None, formats: Mapping[str, str]) -> tuple[str, str]:
+    """The TrackEval benchmark to use and a sentence saying why, from ``benchmark`` (a value of
+    :func:`check_benchmark`) and each sequence's ground-truth layout (``formats[name]``, see
+    :func:`~robosight.track.mot.gt_format`). None chooses MOT15 for MOT15 ground truth and MOT17 for
+    MOT16+ ground truth (MOT20 when every sequence is named ``MOT20-…``). :class:`InputError` for
+    sequences of different layouts, or a ``benchmark`` that does not fit the layout (never silently
+    scored with another protocol)."""
+    layouts = sorted(set(formats.values()))
+    if not layouts:
+        raise InputError("no sequences to score")
+    if len(layouts) > 1:
+        by = "; ".join(f"{', '.join(n for n, f in formats.items() if f == lay)}: {GT_FORMATS[lay]}" for lay in layouts)
+        raise InputError(f"the sequences' ground truth mixes layouts ({by}): score them separately")
+    layout = layouts[0]
+    fits = _FITS[layout]
+    if benchmark is None:
+        chosen = fits[0]
+        if layout == "MOT16" and all(n.upper().startswith("MOT20") for n in formats):
+            chosen = "MOT20"
+        why = f"chosen from the ground truth's columns ({GT_FORMATS[layout]})"
+    elif benchmark in fits:
+        chosen, why = benchmark, f"benchmark={benchmark!r}, which fits the ground truth ({GT_FORMATS[layout]})"
+    else:
+        what = ("would ignore its class and visibility columns and score every class as people"
+                if layout == "MOT16" else "would read column 8 (a world coordinate or -1) as a class")
+        raise InputError(
+            f"benchmark={benchmark!r} does not fit this ground truth ({GT_FORMATS[layout]}): it {what}; "
+            f"use benchmark={' or '.join(repr(f) for f in fits)}, or None to choose from the columns"
+        )
+    return chosen, f"{chosen}, {why}; {_PROTOCOLS[chosen]}"
+
+
+_PROTOCOLS = {
+    "MOT15": "every ground-truth box with conf 1 is scored; no classes, no distractor removal",
+    "MOT16": "pedestrians (class 1) with conf 1 are scored; tracks on distractors are removed first",
+    "MOT17": "pedestrians (class 1) with conf 1 are scored; tracks on distractors are removed first",
+    "MOT20": "pedestrians (class 1) with conf 1 are scored; tracks on distractors and non-motorized "
+             "vehicles are removed first",
+}
+
+
+def check_ground_truth(seq: MOTSequence, rows: MOTRows, benchmark: str) -> list[str]:
+    """Refuse ground truth that cannot give a meaningful score, warn of one that may mislead.
+
+    :class:`FileFormatError` for an empty ``gt.txt`` (every track would be a false positive: an empty
+    file once scored MOTA -27900) and for one with no box the ``benchmark`` protocol scores (all
+    ``conf`` 0; for MOT16+ protocols no pedestrian with ``conf`` 1). Returns warnings (not an error,
+    since frames without people are legitimate) when scored boxes cover fewer than
+    :data:`MIN_GT_COVERAGE` of the sequence's frames: tracks in the other frames count as false
+    positives."""
+    _refuse_empty(seq, rows)
+    v = rows.values
+    scored = v[:, 6] == 1
+    per_class = benchmark != "MOT15" and v.shape[1] == 9
+    if per_class:
+        scored &= v[:, 7] == 1
+    if not scored.any():
+        what = ("no pedestrian box (class 1 with conf 1), and the protocol scores pedestrians only"
+                if per_class else "every box is marked to be ignored (conf 0)")
+        raise FileFormatError(seq.gt_path, "conf", f"nothing to score: {what}")
+    frames = np.unique(v[scored, 0])
+    if frames.size < MIN_GT_COVERAGE * seq.length:
+        return [(f"{seq.name}: ground truth has scored boxes in {frames.size} of {seq.length} frames (seqLength), "
+                 f"frames {int(frames[0])} to {int(frames[-1])}; tracks in the other frames count as false positives")]
+    return []
+
+
+def _refuse_empty(seq: MOTSequence, rows: MOTRows) -> None:
+    if len(rows) == 0:
+        raise FileFormatError(seq.gt_path, None, "empty: no ground-truth boxes to score against "
+                              "(every track would count as a false positive)")
+
+
+def _ground_truth(seqs: Sequence[MOTSequence]) -> dict[str, MOTRows]:
+    """Every sequence's validated ground-truth rows; empty files refused first (before layouts are
+    compared)."""
+    gts = {s.name: s.ground_truth_rows() for s in seqs}
+    for s in seqs:
+        _refuse_empty(s, gts[s.name])
+    return gts
+
+
+def check_tracks(seq: MOTSequence, frames: Sequence[Detections]) -> list[Detections]:
+    """``frames`` (tracker output for ``seq``) as a list, if it has one :class:`Detections` per frame of
+    the sequence, each non-empty one with ``tracker_id`` >= 0 and no id twice in a frame;
+    :class:`InputError` naming the sequence and frame (from 1) otherwise."""
+    if isinstance(frames, Detections) or not isinstance(frames, Sequence):
+        raise InputError(f"tracks[{seq.name!r}] must be a list of Detections, one per frame, "
+                         f"got {type(frames).__name__}")
+    out = list(frames)
+    if len(out) != seq.length:
+        raise InputError(f"tracks[{seq.name!r}] has {len(out)} frames, but sequence {seq.name} has "
+                         f"{seq.length} (seqLength): give one Detections per frame")
+    for f, det in enumerate(out, start=1):
+        if not isinstance(det, Detections):
+            raise InputError(f"tracks[{seq.name!r}] frame {f}: expected Detections, got {type(det).__name__}")
+        if len(det) == 0:
+            continue
+        if det.tracker_id is None:
+            raise InputError(f"tracks[{seq.name!r}] frame {f}: Detections without tracker_id are not tracks")
+        ids = det.tracker_id
+        if ids.min() < 0:
+            raise InputError(f"tracks[{seq.name!r}] frame {f}: tracker id {int(ids.min())} < 0 "
+                             "(untracked rows must be dropped before scoring)")
+        u, counts = np.unique(ids, return_counts=True)
+        if counts.max() > 1:
+            raise InputError(f"tracks[{seq.name!r}] frame {f}: tracker id {int(u[counts > 1][0])} appears twice")
+    return out
+
+
+def _check_track_keys(seqs: Sequence[MOTSequence], tracks: Mapping[str, Any]) -> None:
+    if not isinstance(tracks, Mapping):
+        raise InputError(f"tracks must map sequence names to lists of Detections, got {type(tracks).__name__}")
+    names = [s.name for s in seqs]
+    missing = [n for n in names if n not in tracks]
+    if missing:
+        raise InputError(f"tracks has no entry for sequence(s) {', '.join(missing)}")
+    extra = sorted(str(k) for k in tracks if k not in names)
+    if extra:
+        raise InputError(f"tracks has sequence(s) {', '.join(extra)} that are not among the sequences scored "
+                         f"({', '.join(names)})")
+
+
+# --- running --------------------------------------------------------------------------------------------
 
 
 def run_tracker(tracker: Tracker, frames: Sequence[Detections]) -> tuple[list[Detections], float]:
@@ -89,37 +307,71 @@ def run_tracker(tracker: Tracker, frames: Sequence[Detections]) -> tuple[list[De
     return out, total
 
 
+def _detections(seq: MOTSequence, min_confidence: float | None) -> list[Detections]:
+    """The sequence's detections; refuses a det.txt with none (at or above ``min_confidence``), which
+    would be scored as a tracker that found nobody."""
+    dets = seq.detections(min_confidence=min_confidence)
+    if any(len(d) for d in dets):
+        return dets
+    rows = read_mot_rows(seq.det_path, seq.length)
+    if len(rows) == 0:
+        raise FileFormatError(seq.det_path, None, "empty: no detections to track")
+    lo, hi = float(rows.values[:, 6].min()), float(rows.values[:, 6].max())
+    raise InputError(f"min_confidence={min_confidence:g} drops every detection of sequence {seq.name} "
+                     f"(its scores are {lo:g} to {hi:g})")
+
+
 def evaluate_mot(
     data_dir: str | Path,
     tracker_factory: Callable[[], Tracker],
     sequences: Sequence[str] | None = None,
     *,
-    benchmark: str = "MOT15",
+    benchmark: str | None = None,
     min_confidence: float | None = None,
     name: str = "tracker",
 ) -> MOTScores:
     """Run a fresh ``tracker_factory()`` over each sequence's ``det/det.txt`` (all of ``data_dir``'s
-    sequences, or those named) and score the output against ``gt/gt.txt`` with TrackEval.
-    ``min_confidence`` drops detections before tracking. Raises :class:`MissingDependencyError` without
-    trackeval, :class:`InputError` for a missing folder or sequence."""
+    sequences, or those named; sequences one folder down, as in ``MOT17/train``, are found) and score the
+    output against ``gt/gt.txt`` with TrackEval. ``benchmark``: see :func:`choose_protocol` (None:
+    chosen from the ground truth's columns). ``min_confidence`` (any finite score) drops detections
+    before tracking.
+
+    Everything is validated before any tracker runs. Raises :class:`MissingDependencyError` without
+    trackeval; :class:`InputError` for a missing folder or sequence, a bad parameter, a ``benchmark``
+    that does not fit the ground truth, or a ``min_confidence`` that drops every detection of a
+    sequence; :class:`FileFormatError` (file, line, column) for a bad ``seqinfo.ini``, ``det.txt`` or
+    ``gt.txt``, and for empty ones. Sparse ground truth is scored with a warning in
+    :attr:`MOTScores.warnings` (see :func:`check_ground_truth`)."""
+    bench = check_benchmark(benchmark)
+    if min_confidence is not None:
+        min_confidence = float(check_number("min_confidence", min_confidence, NUMBERS["mot_min_confidence"]))
+    name = check_tracker_name(name)
+    if not callable(tracker_factory):
+        raise InputError(f"tracker_factory must be a callable that returns a new tracker, got {tracker_factory!r}")
+    trackeval = _trackeval()
     seqs = list_sequences(data_dir, sequences)
+    gts = _ground_truth(seqs)
+    protocol, why = choose_protocol(bench, {n: gt_format(r.values.shape[1]) for n, r in gts.items()})
+    warnings = [w for s in seqs for w in check_ground_truth(s, gts[s.name], protocol)]
+    dets = {s.name: _detections(s, min_confidence) for s in seqs}
     results: dict[str, list[Detections]] = {}
     seconds = 0.0
     frames = 0
     for seq in seqs:
-        dets = seq.detections(min_confidence=min_confidence)
-        out, dt = run_tracker(tracker_factory(), dets)
-        results[seq.name] = out
+        out, dt = run_tracker(tracker_factory(), dets[seq.name])
+        results[seq.name] = check_tracks(seq, out)
         seconds += dt
-        frames += len(dets)
-    scores = score_mot(seqs, results, benchmark=benchmark, name=name)
+        frames += len(out)
+    scores = _score(trackeval, seqs, gts, results, protocol, name)
     return MOTScores(
         per_sequence=scores.per_sequence,
         combined=scores.combined,
         frames=frames,
         tracker_seconds=seconds,
         name=name,
-        benchmark=benchmark,
+        benchmark=protocol,
+        protocol=why,
+        warnings=tuple(warnings + _empty_track_warnings(seqs, results)),
     )
 
 
@@ -127,21 +379,89 @@ def score_mot(
     sequences: Sequence[MOTSequence],
     tracks: Mapping[str, Sequence[Detections]],
     *,
-    benchmark: str = "MOT15",
+    benchmark: str | None = None,
     name: str = "tracker",
 ) -> MOTScores:
     """TrackEval scores of tracker output ``tracks[sequence name]`` (one Detections with ``tracker_id``
-    per frame) against the sequences' ground truth. All sequences must share one parent folder."""
-    trackeval = _trackeval()
-    parents = {s.path.parent.resolve() for s in sequences}
-    if len(parents) != 1:
-        from robosight.errors import InputError
+    per frame) against the sequences' ground truth; the sequences may come from different folders but
+    need distinct names. ``benchmark``: see :func:`choose_protocol`.
 
-        raise InputError("score_mot needs sequences from one data folder")
-    gt_root = str(parents.pop())
+    Raises :class:`MissingDependencyError` without trackeval; :class:`InputError` for a bad parameter,
+    no sequences or two of one name, ``tracks`` that lack a sequence, name one not scored, or have the
+    wrong number of frames or bad ids (:func:`check_tracks`); :class:`FileFormatError` for bad or empty
+    ground truth. Warnings as :func:`evaluate_mot`."""
+    bench = check_benchmark(benchmark)
+    name = check_tracker_name(name)
+    trackeval = _trackeval()
+    seqs = check_sequences(sequences)
+    _check_track_keys(seqs, tracks)
+    checked = {s.name: check_tracks(s, tracks[s.name]) for s in seqs}
+    gts = _ground_truth(seqs)
+    protocol, why = choose_protocol(bench, {n: gt_format(r.values.shape[1]) for n, r in gts.items()})
+    warnings = [w for s in seqs for w in check_ground_truth(s, gts[s.name], protocol)]
+    scores = _score(trackeval, seqs, gts, checked, protocol, name)
+    return MOTScores(per_sequence=scores.per_sequence, combined=scores.combined, name=name, benchmark=protocol,
+                     protocol=why, warnings=tuple(warnings + _empty_track_warnings(seqs, checked)))
+
+
+def _empty_track_warnings(seqs: Sequence[MOTSequence], tracks: Mapping[str, Sequence[Detections]]) -> list[str]:
+    return [f"{s.name}: the tracker output no tracks" for s in seqs if not any(len(d) for d in tracks[s.name])]
+
+
+# --- TrackEval ------------------------------------------------------------------------------------------
+
+
+def _renumber(ids: NDArray[Any]) -> NDArray[np.int64]:
+    """Ids as 1..K in order of value (TrackEval sizes an array by the largest id)."""
+    if ids.size == 0:
+        return np.zeros(0, np.int64)
+    return np.unique(ids, return_inverse=True)[1].astype(np.int64).reshape(-1) + 1
+
+
+def gt_copy_rows(rows: MOTRows, benchmark: str) -> NDArray[np.float64]:
+    """The ground-truth rows as written for TrackEval: ids renumbered 1..K; MOT15 ground truth as
+    ``frame, id, box, conf, -1, -1, -1`` (its world coordinates are not used, and TrackEval needs 8+
+    columns), MOT16+ ground truth with its 9 columns."""
+    v = rows.values.copy()
+    v[:, 1] = _renumber(v[:, 1])
+    if benchmark == "MOT15":
+        return np.hstack([v[:, :7], np.full((v.shape[0], 3), -1.0)])
+    return v
+
+
+def track_copy_rows(frames: Sequence[Detections]) -> NDArray[np.float64]:
+    """Tracker output as MOT rows ``frame, id, left, top, width, height, conf, -1, -1, -1`` with ids
+    renumbered 1..K (frames from 1)."""
+    kept = [(f, d) for f, d in enumerate(frames, start=1) if len(d)]
+    if not kept:
+        return np.zeros((0, 10))
+    frame = np.concatenate([np.full(len(d), f, np.float64) for f, d in kept])
+    ids = _renumber(np.concatenate([np.asarray(d.tracker_id) for _, d in kept]))
+    b = np.concatenate([d.xyxy for _, d in kept]).astype(np.float64)
+    conf = np.concatenate([d.confidence for _, d in kept]).astype(np.float64)
+    minus = np.full((frame.size, 3), -1.0)
+    return np.column_stack([frame, ids, b[:, :2], b[:, 2:] - b[:, :2], conf, minus])
+
+
+def _score(
+    trackeval: Any,
+    sequences: Sequence[MOTSequence],
+    gts: Mapping[str, MOTRows],
+    tracks: Mapping[str, Sequence[Detections]],
+    benchmark: str,
+    name: str,
+) -> MOTScores:
+    """TrackEval on validated inputs, via copies in a temporary folder."""
     with tempfile.TemporaryDirectory(prefix="robosight-mot-") as tmp:
+        root = Path(tmp)
         for s in sequences:
-            write_mot_file(Path(tmp) / name / "data" / f"{s.name}.txt", tracks[s.name])
+            gt_file = root / "gt" / s.name / "gt" / "gt.txt"
+            gt_file.parent.mkdir(parents=True)
+            np.savetxt(gt_file, gt_copy_rows(gts[s.name], benchmark), fmt="%.10g", delimiter=",")
+            tr_file = root / "trackers" / name / "data" / f"{s.name}.txt"
+            tr_file.parent.mkdir(parents=True, exist_ok=True)
+            np.savetxt(tr_file, track_copy_rows(tracks[s.name]), delimiter=",",
+                       fmt=["%d", "%d", "%.3f", "%.3f", "%.3f", "%.3f", "%.6g", "%d", "%d", "%d"])
         eval_cfg = {
             "USE_PARALLEL": False,
             "BREAK_ON_ERROR": True,
@@ -155,9 +475,9 @@ def score_mot(
             "PLOT_CURVES": False,
         }
         ds_cfg = {
-            "GT_FOLDER": gt_root,
-            "TRACKERS_FOLDER": tmp,
-            "OUTPUT_FOLDER": tmp,
+            "GT_FOLDER": str(root / "gt"),
+            "TRACKERS_FOLDER": str(root / "trackers"),
+            "OUTPUT_FOLDER": str(root / "out"),
             "TRACKERS_TO_EVAL": [name],
             "BENCHMARK": benchmark,
             "SPLIT_TO_EVAL": "train",
@@ -178,7 +498,8 @@ def score_mot(
             raw, _ = evaluator.evaluate([dataset], metrics)
     res = raw["MotChallenge2DBox"][name]
     per_seq = {s.name: _row(res[s.name]["pedestrian"]) for s in sequences}
-    return MOTScores(per_sequence=per_seq, combined=_row(res["COMBINED_SEQ"]["pedestrian"]), name=name)
+    return MOTScores(per_sequence=per_seq, combined=_row(res["COMBINED_SEQ"]["pedestrian"]), name=name,
+                     benchmark=benchmark)
 
 
 def _row(r: dict[str, Any]) -> dict[str, float]:

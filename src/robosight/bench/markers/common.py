@@ -5,8 +5,6 @@ truth by location, the number formatting and NaN-aware statistics of the tables,
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -16,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.camera import CameraModel
-from robosight.errors import InputError
+from robosight.files import atomic_write
 from robosight.markers import MarkerDetector, get_dictionary
 
 Detect = Callable[[NDArray[Any]], tuple[NDArray, NDArray]]  # grey -> (ids (N,), corners (N,4,2))
@@ -111,35 +109,7 @@ def nan_mean(a: NDArray) -> float:
 
 
 def write_report(path: str | Path, text: str, overwrite: bool = False) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically: a temporary file in the same folder, flushed to disk,
-    then moved into place, so a reader never sees half a report. An existing ``path`` is never replaced
-    unless ``overwrite``; :class:`InputError` then (and when the folder is missing)."""
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise InputError(f"cannot write {path}: folder {path.parent} does not exist")
-    if path.is_dir():
-        raise InputError(f"cannot write {path}: it is a folder")
-    if path.exists() and not overwrite:
-        raise InputError(f"{path} exists; refusing to overwrite it")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        if overwrite:
-            os.replace(tmp, path)
-        else:
-            try:
-                os.link(tmp, path)  # fails if path appeared meanwhile: it is never replaced silently
-            except FileExistsError:
-                raise InputError(f"{path} exists; refusing to overwrite it") from None
-            except OSError:  # a filesystem without hard links
-                if path.exists():
-                    raise InputError(f"{path} exists; refusing to overwrite it") from None
-                os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`robosight.files.atomic_write`: a reader never
+    sees half a report). An existing ``path`` is never replaced unless ``overwrite``; :class:`InputError`
+    then (and when the folder is missing or ``path`` is a folder)."""
+    return atomic_write(path, text, overwrite)

@@ -21,8 +21,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from robosight.detect.adapters.scores import as_confidence
 from robosight.detect.detections import Detections
-from robosight.errors import InputError
+from robosight.errors import FrameError, InputError
 
 __all__ = ["class_names_from_mapping", "from_ultralytics"]
 
@@ -89,7 +90,10 @@ def from_ultralytics(result: Any) -> Detections:
     - ``class_names`` from ``result.names`` ordered by id.
 
     Raises :class:`InputError` for a result without axis-aligned boxes (classification ``probs`` or
-    oriented ``obb`` results) and for masks or keypoints whose count does not match the boxes.
+    oriented ``obb`` results) and for masks or keypoints whose count does not match the boxes, and
+    :class:`~robosight.errors.FrameError` for confidences outside [0, 1] or NaN (ultralytics' ``conf``
+    is a sigmoid probability, so such a value means a broken model or result, never a logit to rescue)
+    and for boxes that are not finite.
     """
     names = class_names_from_mapping(getattr(result, "names", None))
     boxes = getattr(result, "boxes", None)
@@ -101,7 +105,9 @@ def from_ultralytics(result: Any) -> Detections:
         )
     xyxy = _to_numpy(boxes.xyxy).astype(np.float32, copy=False).reshape(-1, 4)
     n = xyxy.shape[0]
-    confidence = _to_numpy(boxes.conf).astype(np.float32, copy=False).reshape(n)
+    confidence = as_confidence(_to_numpy(boxes.conf).reshape(n), "probability", "ultralytics confidences")
+    if not np.all(np.isfinite(xyxy)):
+        raise FrameError("ultralytics result has boxes with non-finite coordinates")
     class_id = np.rint(_to_numpy(boxes.cls).astype(np.float64)).astype(np.int32).reshape(n)
     track = getattr(boxes, "id", None)
     tracker_id = None if track is None else np.rint(_to_numpy(track).astype(np.float64)).astype(np.int64)

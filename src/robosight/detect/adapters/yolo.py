@@ -13,6 +13,20 @@ Layouts (``A`` anchors/cells, ``nc`` classes, ``nm`` mask coefficients):
   YOLOv5/v7 exports, 3 anchors per cell). Score = objectness x class probability.
 - ``yolox``: ``(1, A, 5 + nc)`` raw YOLOX head on grids of strides 8, 16, 32 (row-major):
   ``cx = (o0 + gx) s``, ``cy = (o1 + gy) s``, ``w = exp(o2) s``, ``h = exp(o3) s``; score = obj x cls.
+
+Scores (``scores=``, see :mod:`robosight.detect.adapters.scores`): every decoder takes the score channels
+as probabilities by default, because each family's reference exporter puts the sigmoid in the graph
+(Ultralytics' detect heads, YOLOv5's ``Detect`` head, YOLOv10/YOLO26 end-to-end heads, and YOLOX's
+``export_onnx.py``, which sigmoids objectness and class scores). A probability outside [0, 1] (beyond
+:data:`~robosight.detect.adapters.scores.SCORE_TOLERANCE`) or NaN is therefore a broken or mis-declared
+export and raises :class:`~robosight.errors.FrameError`, checked over *all* score channels of the frame,
+not only those above the threshold, so a logit head is caught even on a frame whose logits happen to be
+small. ``scores="logits"`` (for heads exported without the sigmoid) applies the sigmoid instead; NaN is
+still an error. Candidate confidences are thus always in [0, 1].
+
+Boxes of candidates that are not finite or have a negative width or height are a
+:class:`~robosight.errors.FrameError` too; an end-to-end head's class value must be a whole number in
+``0..nc-1``.
 """
 
 from __future__ import annotations
@@ -23,7 +37,14 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.errors import InputError
+from robosight.detect.adapters.scores import (
+    ScoreKind,
+    as_confidence,
+    require_no_nan,
+    require_probabilities,
+    sigmoid,
+)
+from robosight.errors import FrameError, InputError
 
 Layout = Literal["ultralytics", "end2end", "yolov5", "yolox"]
 LAYOUTS: tuple[str, ...] = ("ultralytics", "end2end", "yolov5", "yolox")
@@ -77,12 +98,23 @@ def _class_filter(cls: NDArray[np.int32], classes: NDArray[np.int32] | None) -> 
 
 
 def decode_ultralytics(
-    out: NDArray[np.float32], nc: int, conf: float, classes: NDArray[np.int32] | None = None
+    out: NDArray[np.float32],
+    nc: int,
+    conf: float,
+    classes: NDArray[np.int32] | None = None,
+    scores: ScoreKind = "probability",
 ) -> Candidates:
-    """``(1, 4 + nc [+ nm], A)`` -> candidates with max class probability ``> conf``."""
+    """``(1, 4 + nc [+ nm], A)`` -> candidates with max class probability ``> conf``; :class:`FrameError`
+    for scores that are not probabilities (see the module docstring)."""
     x = out[0]
     probs = x[4 : 4 + nc]
-    best = probs.max(axis=0)  # (A,) - reduce before transposing: only candidates are gathered
+    raw_best = probs.max(axis=0)  # (A,) - reduce before transposing: only candidates are gathered
+    if scores == "logits":
+        require_no_nan(raw_best, "class scores")  # max propagates a NaN of any class
+        best = sigmoid(raw_best)  # monotone: the best logit is the best probability
+    else:
+        require_probabilities(probs, "class scores")
+        best = np.clip(raw_best, 0.0, 1.0).astype(np.float32, copy=False)
     idx = np.flatnonzero(best > np.float32(conf))
     if idx.size:
         cls = probs[:, idx].argmax(axis=0).astype(np.int32)
@@ -99,29 +131,50 @@ def decode_ultralytics(
 
 
 def decode_end2end(
-    out: NDArray[np.float32], nc: int, conf: float, classes: NDArray[np.int32] | None = None
+    out: NDArray[np.float32],
+    nc: int,
+    conf: float,
+    classes: NDArray[np.int32] | None = None,
+    scores: ScoreKind = "probability",
 ) -> Candidates:
-    """``(1, K, 6 [+ nm])`` already-suppressed boxes -> those with score ``> conf``."""
+    """``(1, K, 6 [+ nm])`` already-suppressed boxes -> those with score ``> conf``; :class:`FrameError`
+    for scores that are not probabilities and for a kept row whose class is not a whole number in
+    ``0..nc-1``."""
     x = out[0]
-    keep = x[:, 4] > np.float32(conf)
-    cls = x[:, 5].astype(np.int32)
+    score = as_confidence(x[:, 4], scores, "scores")
+    keep = score > np.float32(conf)
+    raw_cls = x[keep, 5]
+    whole = np.isfinite(raw_cls) & (raw_cls == np.round(raw_cls)) & (raw_cls >= 0) & (raw_cls <= nc - 1)
+    if not whole.all():
+        bad = float(raw_cls[~whole][0])
+        raise FrameError(f"class values must be whole numbers in 0..{nc - 1}, got {bad:g}")
+    cls = np.zeros(x.shape[0], np.int32)
+    cls[keep] = raw_cls.astype(np.int32)
     extra = _class_filter(cls, classes)
     if extra is not None:
         keep &= extra
-    x, cls = x[keep], cls[keep]
+    x, cls, score = x[keep], cls[keep], score[keep]
     coef = x[:, 6:].astype(np.float32) if x.shape[1] > 6 else None
-    return Candidates(np.ascontiguousarray(x[:, :4], dtype=np.float32), x[:, 4].astype(np.float32), cls, coef)
+    return Candidates(np.ascontiguousarray(x[:, :4], dtype=np.float32), score, cls, coef)
 
 
 def _decode_objectness(
-    x: NDArray[np.float32], nc: int, conf: float, classes: NDArray[np.int32] | None
+    x: NDArray[np.float32], nc: int, conf: float, classes: NDArray[np.int32] | None, scores: ScoreKind
 ) -> tuple[NDArray[np.intp], NDArray[np.float32], NDArray[np.int32]]:
-    obj = x[:, 4]
+    channels = x[:, 4 : 5 + nc]
+    if scores == "logits":
+        require_no_nan(channels, "objectness and class scores")
+        obj = sigmoid(x[:, 4])
+    else:
+        require_probabilities(channels, "objectness and class scores")
+        obj = np.clip(x[:, 4], 0.0, 1.0).astype(np.float32, copy=False)
     # score = obj * cls <= obj, so obj > conf is a cheap exact pre-filter.
     idx = np.flatnonzero(obj > np.float32(conf))
     probs = x[idx, 5 : 5 + nc]
-    cls = probs.argmax(axis=1).astype(np.int32)
-    score = (probs[np.arange(idx.size), cls] * obj[idx]).astype(np.float32)
+    cls = probs.argmax(axis=1).astype(np.int32)  # argmax of logits = argmax of their sigmoids
+    best = probs[np.arange(idx.size), cls]
+    best = sigmoid(best) if scores == "logits" else np.clip(best, 0.0, 1.0)
+    score = (best * obj[idx]).astype(np.float32)
     keep = score > np.float32(conf)
     extra = _class_filter(cls, classes)
     if extra is not None:
@@ -130,11 +183,16 @@ def _decode_objectness(
 
 
 def decode_yolov5(
-    out: NDArray[np.float32], nc: int, conf: float, classes: NDArray[np.int32] | None = None
+    out: NDArray[np.float32],
+    nc: int,
+    conf: float,
+    classes: NDArray[np.int32] | None = None,
+    scores: ScoreKind = "probability",
 ) -> Candidates:
-    """``(1, A, 5 + nc [+ nm])`` -> candidates with objectness x class probability ``> conf``."""
+    """``(1, A, 5 + nc [+ nm])`` -> candidates with objectness x class probability ``> conf``;
+    :class:`FrameError` for scores that are not probabilities."""
     x = out[0]
-    idx, score, cls = _decode_objectness(x, nc, conf, classes)
+    idx, score, cls = _decode_objectness(x, nc, conf, classes, scores)
     c = x[idx]
     coef = c[:, 5 + nc :].astype(np.float32) if x.shape[1] > 5 + nc else None
     return Candidates(_xywh_to_xyxy(c[:, 0], c[:, 1], c[:, 2], c[:, 3]), score, cls, coef)
@@ -166,21 +224,34 @@ def decode_yolox(
     conf: float,
     classes: NDArray[np.int32] | None = None,
     input_hw: tuple[int, int] = (416, 416),
+    scores: ScoreKind = "probability",
 ) -> Candidates:
-    """Raw YOLOX head ``(1, A, 5 + nc)`` -> candidates with obj x cls ``> conf`` (grid-decoded boxes)."""
+    """Raw YOLOX head ``(1, A, 5 + nc)`` -> candidates with obj x cls ``> conf`` (grid-decoded boxes);
+    :class:`FrameError` for scores that are not probabilities."""
     x = out[0]
     grid, stride = _yolox_grid(input_hw)
     if grid.shape[0] != x.shape[0]:
         raise InputError(
             f"YOLOX output has {x.shape[0]} cells but an input of {input_hw} has {grid.shape[0]}"
         )
-    idx, score, cls = _decode_objectness(x, nc, conf, classes)
+    idx, score, cls = _decode_objectness(x, nc, conf, classes, scores)
     c, g, s = x[idx], grid[idx], stride[idx]
     cx = (c[:, 0] + g[:, 0]) * s
     cy = (c[:, 1] + g[:, 1]) * s
-    w = np.exp(c[:, 2]) * s
-    h = np.exp(c[:, 3]) * s
+    with np.errstate(over="ignore"):  # a huge log-size gives inf, refused by check_boxes
+        w = np.exp(c[:, 2]) * s
+        h = np.exp(c[:, 3]) * s
     return Candidates(_xywh_to_xyxy(cx, cy, w, h), score, cls, None)
+
+
+def check_boxes(cand: Candidates) -> Candidates:
+    """``cand`` if every box is finite with ``x1 <= x2`` and ``y1 <= y2``, else :class:`FrameError`."""
+    b = cand.xyxy
+    if b.size and not np.all(np.isfinite(b)):
+        raise FrameError(f"{int((~np.isfinite(b)).any(axis=1).sum())} candidate boxes have non-finite coordinates")
+    if b.size and (np.any(b[:, 2] < b[:, 0]) or np.any(b[:, 3] < b[:, 1])):
+        raise FrameError("candidate boxes have a negative width or height")
+    return cand
 
 
 def decode(
@@ -190,14 +261,16 @@ def decode(
     conf: float,
     classes: NDArray[np.int32] | None,
     input_hw: tuple[int, int],
+    scores: ScoreKind = "probability",
 ) -> Candidates:
-    """Dispatch to the decoder of ``layout``."""
+    """Dispatch to the decoder of ``layout``; the candidates' boxes are checked (:func:`check_boxes`).
+    :class:`FrameError` for bad scores or boxes (see the module docstring)."""
     if layout == "ultralytics":
-        return decode_ultralytics(out, nc, conf, classes)
+        return check_boxes(decode_ultralytics(out, nc, conf, classes, scores))
     if layout == "end2end":
-        return decode_end2end(out, nc, conf, classes)
+        return check_boxes(decode_end2end(out, nc, conf, classes, scores))
     if layout == "yolov5":
-        return decode_yolov5(out, nc, conf, classes)
+        return check_boxes(decode_yolov5(out, nc, conf, classes, scores))
     if layout == "yolox":
-        return decode_yolox(out, nc, conf, classes, input_hw)
+        return check_boxes(decode_yolox(out, nc, conf, classes, input_hw, scores))
     raise InputError(f"unknown layout {layout!r}; use one of {', '.join(LAYOUTS)}")

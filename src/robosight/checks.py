@@ -1,0 +1,160 @@
+"""One table of number checks, used by the API, the file readers and the CLI.
+
+Every physical or counting parameter a user can set is declared once in :data:`NUMBERS`: its unit, its
+valid range and whether it must be a whole number. :func:`check_number` (or :func:`checked`) returns the
+value as ``float`` / ``int`` or raises :class:`~robosight.errors.ParameterError` naming the *parameter*
+(``marker_length_m``); the CLI maps parameter names to its flags (``--length-mm``) in one place, so the
+library never speaks of flags.
+
+NaN, infinities, booleans, strings and numbers too large for a float are refused everywhere.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from numbers import Integral, Real
+from typing import Any
+
+from robosight.errors import ParameterError
+
+
+@dataclass(frozen=True)
+class NumberCheck:
+    """A parameter's valid values: ``lo`` <= value <= ``hi`` (strict where ``*_open``), finite, whole
+    if ``integer``; ``unit`` for the message."""
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    integer: bool = False
+    unit: str = ""
+
+    def describe(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        kind = "a whole number" if self.integer else "a finite number"
+        parts = []
+        if self.lo is not None:
+            parts.append(f"{'>' if self.lo_open else '>='} {_fmt(self.lo)}{unit}")
+        if self.hi is not None:
+            parts.append(f"{'<' if self.hi_open else '<='} {_fmt(self.hi)}{unit}")
+        return kind + (" " + " and ".join(parts) if parts else "")
+
+
+def _fmt(v: float) -> str:
+    return str(int(v)) if float(v).is_integer() and abs(v) < 1e15 else f"{v:g}"
+
+
+POSITIVE = NumberCheck(lo=0.0, lo_open=True)
+COUNT = NumberCheck(lo=1, integer=True)
+
+#: The parameters of the API and of the files it reads, by name. Lengths in metres (the library's unit).
+NUMBERS: dict[str, NumberCheck] = {
+    # markers
+    # 10 µm: far below any printed marker, but a length typed in the wrong unit (0.05 "mm") is still
+    # let through to the caller's unit warning rather than refused.
+    "marker_length_m": NumberCheck(lo=1e-5, hi=100.0, unit="m"),
+    "square_length_m": NumberCheck(lo=1e-4, hi=100.0, unit="m"),
+    "object_width_m": NumberCheck(lo=1e-4, hi=1e3, unit="m"),
+    "depth_scale_m": NumberCheck(lo=0.0, lo_open=True, hi=1e3, unit="m per depth unit"),
+    # camera intrinsics
+    "fx": NumberCheck(lo=0.0, lo_open=True, hi=1e7, unit="px"),
+    "fy": NumberCheck(lo=0.0, lo_open=True, hi=1e7, unit="px"),
+    "width": NumberCheck(lo=1, hi=65535, integer=True, unit="px"),
+    "height": NumberCheck(lo=1, hi=65535, integer=True, unit="px"),
+    # principal point: the size-independent bound (the largest image, widened by one image size on each
+    # side); CameraModel checks the bound for its own size, principal_point_check(width or height)
+    "cx": NumberCheck(lo=-65535, hi=2 * 65535, unit="px"),
+    "cy": NumberCheck(lo=-65535, hi=2 * 65535, unit="px"),
+    # counts and seeds
+    "seed": NumberCheck(lo=0, hi=2**32 - 1, integer=True),
+    "max_frames": COUNT,
+    "max_views": COUNT,
+    "views": COUNT,
+    "frames": COUNT,
+    "full_frame_every": COUNT,
+    # detection
+    "confidence": NumberCheck(lo=0.0, hi=1.0),
+    "min_confidence": NumberCheck(lo=0.0, hi=1.0),
+    "iou_threshold": NumberCheck(lo=0.0, hi=1.0),
+    "fps": NumberCheck(lo=0.0, lo_open=True, hi=1e4, unit="frames/s"),
+    "duration_s": NumberCheck(lo=0.0, lo_open=True, hi=600.0, unit="s"),
+    "imgsz": NumberCheck(lo=32, hi=8192, integer=True, unit="px"),
+    "dpi": NumberCheck(lo=10.0, hi=2400.0, unit="dpi"),
+    # MOTChallenge data (track/mot.py, track/evaluate.py)
+    "seq_length": NumberCheck(lo=1, hi=1_000_000, integer=True, unit="frames"),  # one list item per frame
+    # a threshold on det.txt scores: any finite number (DPM's MOT16/17 scores are not in [0, 1]);
+    # checked under the parameter's own name, min_confidence
+    "mot_min_confidence": NumberCheck(),
+    # robots (DH parameters, metres and radians)
+    "dh_a_m": NumberCheck(lo=-100.0, hi=100.0, unit="m"),
+    "dh_d_m": NumberCheck(lo=-100.0, hi=100.0, unit="m"),
+    "angle_rad": NumberCheck(lo=-1e3, hi=1e3, unit="rad"),
+    # the same angles written in degrees (hand-written arm files, rpy_deg of poses)
+    "angle_deg": NumberCheck(lo=-math.degrees(1e3), hi=math.degrees(1e3), unit="deg"),
+    # poses in robot files: offsets on a link (marker / body mounts, tool frame) and the base in a world frame
+    "mount_xyz_m": NumberCheck(lo=-100.0, hi=100.0, unit="m"),
+    "world_xyz_m": NumberCheck(lo=-1e6, hi=1e6, unit="m"),
+    "quat_xyzw": NumberCheck(lo=-1.0 - 1e-9, hi=1.0 + 1e-9),  # a unit quaternion's components (+ rounding)
+    "transform_entry": NumberCheck(lo=-1e6, hi=1e6),  # any entry of a 4x4 pose matrix (rotation or metres)
+}
+
+
+def principal_point_check(size_px: int) -> NumberCheck:
+    """The valid principal point coordinate ``cx`` (``size_px`` = image width) or ``cy`` (height), in
+    pixels: the image (pixel centres ``0 .. size_px - 1``) widened by one image size on each side,
+    ``-size_px <= c <= 2 size_px``. A principal point off the image centre, even outside the image, is
+    real (crops, shifted sensors); one image size beyond its edge is a unit, sign or field error."""
+    return NumberCheck(lo=-float(size_px), hi=2.0 * float(size_px), unit="px")
+
+
+def check_number(name: str, value: Any, check: NumberCheck | None = None) -> float | int:
+    """``value`` as a float (an int for whole-number parameters) if it satisfies ``check`` (default:
+    ``NUMBERS[name]``), else :class:`ParameterError` naming ``name``, the value and the valid range."""
+    spec = check if check is not None else NUMBERS.get(name)
+    if spec is None:
+        raise KeyError(f"no number check declared for {name!r}")  # a programming error, not user input
+    if isinstance(value, str):  # YAML reads 1e-3 (no dot) as text
+        value = _parse(value)
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise ParameterError(name, f"must be {spec.describe()}, got {value!r}")
+    try:
+        x = float(value)
+    except OverflowError:
+        raise ParameterError(name, f"must be {spec.describe()}, got a number too large") from None
+    if not math.isfinite(x):
+        raise ParameterError(name, f"must be {spec.describe()}, got {value!r}")
+    if spec.integer:
+        if isinstance(value, Integral):
+            n = int(value)
+        elif x.is_integer():
+            n = int(x)
+        else:
+            raise ParameterError(name, f"must be {spec.describe()}, got {value!r}")
+        _bounds(name, n, spec)
+        return n
+    _bounds(name, x, spec)
+    return x
+
+
+def _parse(text: str) -> Any:
+    for kind in (int, float):
+        try:
+            return kind(text.strip())
+        except ValueError:
+            pass
+    return text
+
+
+def _bounds(name: str, x: float, spec: NumberCheck) -> None:
+    too_low = spec.lo is not None and (x <= spec.lo if spec.lo_open else x < spec.lo)
+    too_high = spec.hi is not None and (x >= spec.hi if spec.hi_open else x > spec.hi)
+    if too_low or too_high:
+        unit = f" {spec.unit}" if spec.unit else ""
+        raise ParameterError(name, f"must be {spec.describe()}, got {_fmt(x)}{unit}")
+
+
+def checked(**values: Any) -> dict[str, float | int]:
+    """Check several declared parameters at once: ``checked(marker_length_m=0.05, seed=3)``."""
+    return {name: check_number(name, v) for name, v in values.items()}
