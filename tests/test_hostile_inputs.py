@@ -26,6 +26,34 @@ from robosight.synth import Imaging, Placement, Renderer, marker_target
 from robosight.synth.scenes import cluttered_background, demo_camera, facing_rotation
 
 BAD_NUMBERS = ["0", "-1", "nan", "inf", "-inf", "1e-300", "1e300", "abc", ""]
+
+# (text in desktop_4dof.yaml, its replacement): one defect per arm file.
+ARM_EDITS = {
+    "d_1e300": ("  d: 0.1\n", "  d: 1e300\n"),
+    "d_nan": ("  d: 0.1\n", "  d: .nan\n"),
+    "a_inf": ("  a: 0.14\n", "  a: .inf\n"),
+    "alpha_text": ("  alpha: 0.0\n", "  alpha: ninety\n"),
+    "no_links": ("links:", "linkz:"),
+    "xyz_short": ("xyz_m: [0.06, 0.07, 0.0]", "xyz_m: [0.06, 0.07]"),
+    "rpy_nan": ("rpy_deg: [0.0, 90.0, 0.0]", "rpy_deg: [0.0, .nan, 0.0]"),
+    "id_negative": ("- id: 0\n", "- id: -3\n"),
+    "id_text": ("- id: 1\n", "- id: one\n"),
+    "xyz_huge": ("xyz_m: [0.11, 0.0, -0.03]", "xyz_m: [1e300, 0.0, -0.03]"),
+}
+_SEQINFO = "[Sequence]\nname=SEQ-01\nimDir=img1\nframeRate=10\nseqLength=2\nimWidth=640\nimHeight=480\nimExt=.jpg\n"
+_GT = "1,1,10,10,20,40,1,1,1\n2,1,11,10,20,40,1,1,1\n"
+MOT_CASES = {
+    "gt_text": (_SEQINFO, "1,1,10,x,20,40,1,1,1\n"),
+    "gt_nan": (_SEQINFO, "1,1,10,nan,20,40,1,1,1\n"),
+    "gt_frame0": (_SEQINFO, "0,1,10,10,20,40,1,1,1\n"),
+    "gt_ragged": (_SEQINFO, "1,1,10,10\n"),
+    "gt_empty": (_SEQINFO, ""),
+    "gt_negative_size": (_SEQINFO, "1,1,10,10,-20,40,1,1,1\n"),
+    "seqinfo_missing_key": ("[Sequence]\nname=SEQ-01\n", _GT),
+    "seqinfo_not_ini": ("this is not ini", _GT),
+    "seqinfo_length_nan": (_SEQINFO.replace("seqLength=2", "seqLength=nan"), _GT),
+    "seqinfo_name_differs": (_SEQINFO.replace("name=SEQ-01", "name=OTHER"), _GT),
+}
 BAD_COUNTS = ["0", "-1", "1.5", "abc", "nan"]
 
 
@@ -78,10 +106,35 @@ def ws(tmp_path_factory) -> Path:
     (d / "arm_bad_d.yaml").write_text(arm.replace("d: ", "d: 1e300 #", 1))
     (d / "arm_garbage.yaml").write_text("{{{{ not yaml")
     (d / "body_bad.yaml").write_text("format: robosight.body\nmarkers: 3\n")
+    arms = d / "arms"
+    arms.mkdir()
+    for name, (old, new) in ARM_EDITS.items():
+        assert old in arm, old
+        (arms / f"{name}.yaml").write_text(arm.replace(old, new, 1))
+    (arms / "empty.yaml").write_text("")
+    (arms / "binary.yaml").write_bytes(os.urandom(500))
+    (arms / "nested.yaml").write_text("a: " + "[" * 5000 + "]" * 5000 + "\n")
+    bodies = d / "bodies"
+    bodies.mkdir()
+    (bodies / "empty.yaml").write_text("")
+    (bodies / "list.yaml").write_text("- 1\n")
+    (bodies / "nested.yaml").write_text("markers: " + "[" * 5000 + "]" * 5000 + "\n")
+    (bodies / "binary.yaml").write_bytes(os.urandom(300))
+    # MOT folders, each with one defect.
+    for name, (seqinfo, gt) in MOT_CASES.items():
+        seq = d / "mot" / name / "SEQ-01"
+        (seq / "gt").mkdir(parents=True)
+        (seq / "det").mkdir()
+        (seq / "seqinfo.ini").write_text(seqinfo)
+        (seq / "gt" / "gt.txt").write_text(gt)
+        (seq / "det" / "det.txt").write_text("1,-1,10,10,20,40,0.9,-1,-1,-1\n2,-1,11,10,20,40,0.9,-1,-1,-1\n")
     (d / "poses.csv").write_text("x,y,z\n1,2\n")
     # Finished outputs of earlier runs: must survive every bad command byte for byte.
-    for folder, names in {"prev_markers": ["poses.jsonl", "good_markers.png"], "prev_demo": ["poses.jsonl", "demo.mp4", "summary.md"],
-                          "prev_detect": ["detections.jsonl"], "prev_calib": ["cam_report/report.md"]}.items():
+    for folder, names in {"prev_markers": ["poses.jsonl", "good_markers.png"],
+                          "prev_demo": ["poses.jsonl", "demo.mp4", "summary.md"], "prev_detect": ["detections.jsonl"],
+                          "prev_calib": ["cam_report/report.md"], "prev_und": ["good_undistorted.png"],
+                          "prev_track": ["tracks.jsonl", "good_tracks.mp4"], "prev_arm": ["arm.jsonl", "good_arm.mp4"],
+                          "prev_armdemo": ["arm.jsonl", "arm.mp4", "summary.md"]}.items():
         for name in names:
             p = d / folder / name
             p.parent.mkdir(parents=True, exist_ok=True)
@@ -139,6 +192,8 @@ def _cases() -> list[tuple[str, list[str]]]:
         add(f"markers-generate-page-{page}", *mg, "--out", "{ws}/o_sheet.pdf", "--page", page)
     for dpi in ["0", "-1", "nan", "inf", "1e9"]:
         add(f"markers-generate-dpi-{dpi}", *mg, "--out", "{ws}/o_sheet.png", "--dpi", dpi)
+    for v in ["-1", "nan", "inf", "1e300", "abc"]:
+        add(f"markers-generate-margin-{v}", *mg, "--out", "{ws}/o_sheet.pdf", "--margin-mm", v)
     add("markers-generate-layout-bad", *mg, "--out", "{ws}/o_sheet.pdf", "--layout", "spiral")
     add("markers-generate-suffix-bad", *mg, "--out", "{ws}/o_sheet.txt")
     add("markers-generate-grid-missing-cols", *mg, "--out", "{ws}/o_sheet.pdf", "--layout", "grid")
@@ -165,7 +220,6 @@ def _cases() -> list[tuple[str, list[str]]]:
         add(f"detect-object-width-{v}", *det, "--model", "hog", "--camera", "{ws}/cam.yaml", "--object-width-m", v)
     add("detect-3d-without-camera", *det, "--model", "hog", "--object-width-m", "0.2")
     add("detect-input-missing", "detect", "{ws}/missing.png", "--model", "hog", "--out", "{ws}/o_det")
-    add("detect-input-text", "detect", "{ws}/text", "--model", "hog", "--out", "{ws}/o_det", "--no-progress")
     add("detect-previous-results", "detect", "{ws}/images", "--model", "hog", "--out", "{ws}/prev_detect", "--no-progress")
 
     tr = ["track", "run", "{ws}/good.mp4", "--out", "{ws}/o_track", "--no-progress"]
@@ -220,7 +274,6 @@ def _cases() -> list[tuple[str, list[str]]]:
     und = ["undistort", "{ws}/images", "--out", "{ws}/o_und"]
     for cam in ["missing.yaml", "cams/empty.yaml", "cams/nested.json", "cams/cx.yaml", "cams/other_size.yaml"]:
         add(f"undistort-camera-{cam}", *und, "--camera", f"{{ws}}/{cam}")
-    add("undistort-input-text", "undistort", "{ws}/text", "--camera", "{ws}/cam.yaml", "--out", "{ws}/o_und")
 
     he = ["handeye", "--camera", "{ws}/cam.yaml", "--board", "{ws}/body_bad.yaml", "--out", "{ws}/o_he.yaml"]
     add("handeye-robot-missing", *he, "--robot", "{ws}/missing.csv", "--images", "{ws}/images")
@@ -250,6 +303,79 @@ def _cases() -> list[tuple[str, list[str]]]:
     add("bench-track-out-previous", "bench", "track", "--scenes", "10", "--frames", "5", "--out", "{ws}/prev_table.md")
     add("bench-detect-model-missing", "bench", "detect", "--model", "{ws}/missing.onnx", "--image", "{ws}/good.png")
     add("bench-detect-model-not-onnx", "bench", "detect", "--model", "{ws}/good.png", "--image", "{ws}/good.png")
+    # Every bad input with every command that reads images or video.
+    bad_inputs = ["missing.png", "empty", "text", "truncated", "deep", "fifo", "empty.mp4", "garbage.mp4"]
+    for src in bad_inputs:
+        add(f"detect-input-{src}", "detect", f"{{ws}}/{src}", "--model", "hog", "--out", "{ws}/o_det", "--no-progress")
+        add(f"track-run-input-{src}", "track", "run", f"{{ws}}/{src}", "--model", "hog", "--out", "{ws}/o_track",
+            "--no-progress")
+        add(f"undistort-input-{src}", "undistort", f"{{ws}}/{src}", "--camera", "{ws}/cam.yaml", "--out", "{ws}/o_und")
+        add(f"calibrate-input-{src}", "calibrate", f"{{ws}}/{src}", "--out", "{ws}/o_cal/cam.yaml", "--square-mm", "25")
+        add(f"arm-track-input-{src}", "arm", "track", f"{{ws}}/{src}", "--arm", str(data_path("desktop_4dof")),
+            "--camera", "{ws}/cam.yaml", "--out", "{ws}/o_arm", "--no-progress")
+    # Every bad camera file with every command that reads one.
+    bad_cams = ["missing.yaml", "cams/empty.yaml", "cams/binary.yaml", "cams/list.yaml", "cams/nested.json",
+                "cams/truncated.yaml", "cams/cx.yaml", "cams/fx_nan.yaml", "cams/fx_zero.yaml", "cams/other_size.yaml",
+                "images"]
+    for cam in bad_cams:
+        tag = cam.replace("cams/", "")
+        add(f"detect-camera-{tag}", "detect", "{ws}/good.png", "--model", "hog", "--camera", f"{{ws}}/{cam}",
+            "--object-width-m", "0.2", "--out", "{ws}/o_det", "--no-progress")
+        add(f"arm-track-camera-{tag}", "arm", "track", "{ws}/good.mp4", "--arm", str(data_path("desktop_4dof")),
+            "--camera", f"{{ws}}/{cam}", "--out", "{ws}/o_arm", "--no-progress")
+        add(f"handeye-camera-{tag}", "handeye", "--camera", f"{{ws}}/{cam}", "--board", "{ws}/body_bad.yaml",
+            "--robot", "{ws}/poses.csv", "--images", "{ws}/images", "--out", "{ws}/o_he.yaml")
+        if cam not in ("missing.yaml", "cams/empty.yaml", "cams/nested.json", "cams/cx.yaml", "cams/other_size.yaml"):
+            add(f"undistort-camera-{tag}", *und, "--camera", f"{{ws}}/{cam}")
+    for name in list(ARM_EDITS) + ["empty", "binary", "nested"]:
+        add(f"arm-track-arm-file-{name}", "arm", "track", "{ws}/good.mp4", "--arm", f"{{ws}}/arms/{name}.yaml",
+            "--camera", "{ws}/cam.yaml", "--out", "{ws}/o_arm", "--no-progress")
+    for name in ["empty", "list", "nested", "binary"]:
+        add(f"markers-detect-body-{name}", *md, "{ws}/good.png", "--camera", "{ws}/cam.yaml", "--length-mm", "50",
+            "--body", f"{{ws}}/bodies/{name}.yaml", "--out", "{ws}/o_md")
+        add(f"handeye-board-{name}", "handeye", "--camera", "{ws}/cam.yaml", "--board", f"{{ws}}/bodies/{name}.yaml",
+            "--robot", "{ws}/poses.csv", "--images", "{ws}/images", "--out", "{ws}/o_he.yaml")
+    for name in MOT_CASES:
+        add(f"track-eval-mot-{name}", "track", "eval", "--data", f"{{ws}}/mot/{name}")
+    for v in ["MOT99", "", "mot", "KITTI"]:
+        add(f"track-eval-benchmark-{v or 'empty'}", "track", "eval", "--data", "{ws}/mot/gt_text", "--benchmark", v)
+    for v in ["nan", "inf", "abc"]:
+        add(f"track-eval-min-conf-{v}", "track", "eval", "--data", "{ws}/mot/gt_text", "--min-conf", v)
+    # Numbers of the layouts of `markers generate`.
+    for flag in ["--cols", "--rows"]:
+        for v in BAD_COUNTS:
+            add(f"markers-generate-grid{flag}-{v}", *mg, "--out", "{ws}/o_grid.pdf", "--layout", "grid", "--cols", "3",
+                "--rows", "2", "--separation-mm", "10", flag, v)
+    for v in BAD_NUMBERS:
+        add(f"markers-generate-grid-separation-{v or 'empty'}", *mg, "--out", "{ws}/o_grid.pdf", "--layout", "grid",
+            "--cols", "3", "--rows", "2", "--separation-mm", v)
+        add(f"markers-generate-charuco-square-{v or 'empty'}", *mg, "--out", "{ws}/o_ch.pdf", "--layout", "charuco",
+            "--cols", "5", "--rows", "7", "--square-mm", v, "--length-mm", "15")
+        add(f"markers-generate-cube-{v or 'empty'}", *mg, "--out", "{ws}/o_cube.pdf", "--layout", "cube",
+            "--ids", "0-5", "--cube-mm", v)
+    for v in BAD_NUMBERS:
+        add(f"calibrate-marker-mm-{v or 'empty'}", *cal, "--square-mm", "25", "--pattern", "charuco", "--squares",
+            "5x7", "--marker-mm", v)
+    for v in ["-3", "1.5", "abc", "nan"]:  # 0 is valid: no trail
+        add(f"track-run-trail-{v}", *tr, "--model", "hog", "--trail", v)
+        add(f"bench-markers-crowd-views-{v}", "bench", "markers", "--views", "1", "--no-tracking", "--no-ambiguity",
+            "--no-video-speed", "--no-real-photos", "--crowd-views", v)
+        add(f"bench-markers-video-frames-{v}", "bench", "markers", "--views", "1", "--no-tracking", "--no-ambiguity",
+            "--no-crowd", "--no-real-photos", "--video-frames", v)
+    # Outputs of earlier runs, for the commands not covered above.
+    add("markers-generate-previous-png", *mg, "--out", "{ws}/good.png")
+    add("undistort-previous-images", "undistort", "{ws}/images", "--camera", "{ws}/cam.yaml", "--out", "{ws}/prev_und")
+    add("track-run-previous", "track", "run", "{ws}/good.mp4", "--model", "hog", "--out", "{ws}/prev_track",
+        "--no-progress")
+    add("arm-track-previous", "arm", "track", "{ws}/good.mp4", "--arm", str(data_path("desktop_4dof")), "--camera",
+        "{ws}/cam.yaml", "--out", "{ws}/prev_arm", "--no-progress")
+    add("arm-demo-previous", "arm", "demo", "--out", "{ws}/prev_armdemo", "--duration", "0.2", "--no-progress")
+    add("bench-stream-out-previous", "bench", "stream", "--messages", "10", "--stalled", "1", "--out",
+        "{ws}/prev_table.md")
+    for v in ["0", "-1", "abc"]:
+        add(f"bench-stream-messages-{v}", "bench", "stream", "--messages", v)
+    add("arm-track-tcp-host-without-token", *at, "--arm", str(data_path("desktop_4dof")), "--camera", "{ws}/cam.yaml",
+        "--tcp", "0", "--tcp-host", "0.0.0.0")
     add("unknown-command", "fly")
     add("unknown-option", "demo", "--warp-speed")
     return cases
@@ -271,7 +397,7 @@ def _snapshot(root: Path) -> dict[str, str]:
 
 
 def test_the_table_is_large():
-    assert len(CASES) >= 200
+    assert len(CASES) >= 400
     assert len({name for name, _ in CASES}) == len(CASES)
 
 

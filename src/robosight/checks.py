@@ -82,6 +82,7 @@ NUMBERS: dict[str, NumberCheck] = {
     "duration_s": NumberCheck(lo=0.0, lo_open=True, hi=600.0, unit="s"),
     "imgsz": NumberCheck(lo=32, hi=8192, integer=True, unit="px"),
     "dpi": NumberCheck(lo=10.0, hi=2400.0, unit="dpi"),
+    "margin_mm": NumberCheck(lo=0.0, hi=1000.0, unit="mm"),
     # MOTChallenge data (track/mot.py, track/evaluate.py)
     "seq_length": NumberCheck(lo=1, hi=1_000_000, integer=True, unit="frames"),  # one list item per frame
     # a threshold on det.txt scores: any finite number (DPM's MOT16/17 scores are not in [0, 1]);

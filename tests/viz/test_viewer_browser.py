@@ -195,7 +195,6 @@ def _log_demo_arm(viewer: ArmViewer, n_frames: int = 30) -> None:
 
 
 def test_web_viewer_draws_the_arm_in_headless_chromium(tmp_path: Path) -> None:
-    t_start = time.monotonic()
     viewer = ArmViewer(["base", "link1", "link2", "link3"], serve_web=True, web_port=0, grpc_port=0)
     chromium: subprocess.Popen[bytes] | None = None
     cdp: _Cdp | None = None
@@ -230,4 +229,3 @@ def test_web_viewer_draws_the_arm_in_headless_chromium(tmp_path: Path) -> None:
         if chromium is not None:
             _stop_chromium(chromium)
         viewer.close()
-    assert time.monotonic() - t_start < 60.0

@@ -28,7 +28,9 @@ def arm_track(
     out: Annotated[Path, typer.Option("--out", help="Output folder (arm.jsonl, annotated video).")] = Path("robosight-arm"),
     viewer: Annotated[bool, typer.Option("--viewer/--no-viewer", help="Serve the live 3-D viewer (rerun web viewer on 127.0.0.1).")] = False,
     rrd: Annotated[Optional[Path], typer.Option("--rrd", help="Record the 3-D viewer's data to this .rrd file (image every 10th frame without --viewer).")] = None,
-    tcp: Annotated[Optional[int], typer.Option("--tcp", help="Stream joint angles as NDJSON on this TCP port (127.0.0.1).")] = None,
+    tcp: Annotated[Optional[int], typer.Option("--tcp", help="Stream joint angles as NDJSON on this TCP port (127.0.0.1 unless --tcp-host).")] = None,
+    tcp_host: Annotated[str, typer.Option("--tcp-host", help="Address the joint stream binds; anything but loopback needs --token.")] = "127.0.0.1",
+    token: Annotated[Optional[str], typer.Option("--token", envvar="ROBOSIGHT_STREAM_TOKEN", help="Shared secret (16-256 printable characters) clients must send first; needed off loopback.")] = None,
     max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
     overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
@@ -89,9 +91,9 @@ def arm_track(
         if tcp is not None:
             from robosight.io.joint_stream import JointStreamServer
 
-            server = JointStreamServer("127.0.0.1", tcp)
+            server = JointStreamServer(tcp_host, tcp, token=token)
             sinks.append(JointStreamSink(server))
-            typer.echo(f"joint stream: tcp://127.0.0.1:{server.port} (NDJSON)")
+            typer.echo(f"joint stream: tcp://{tcp_host}:{server.port} (NDJSON" + (", token required)" if token else ")"))
     except BaseException:
         for s in sinks:
             getattr(s, "discard", s.close)()  # nothing was processed: nothing may replace a file

@@ -176,3 +176,23 @@ def bench_arm(
     if out is not None:
         atomic_write(out, text, overwrite)
         typer.echo(f"wrote {out}")
+
+
+@bench_app.command("stream")
+def bench_stream(
+    messages: Annotated[int, typer.Option("--messages", help="Messages sent to each server (>= 10).")] = 2000,
+    stalled: Annotated[int, typer.Option("--stalled", help="Clients that connect and never read (1-63).")] = 8,
+    payload_bytes: Annotated[int, typer.Option("--payload-bytes", help="Padding per message, bytes (0-500000).")] = 20_000,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this Markdown file.")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+) -> None:
+    """Joint-stream send time with stalled clients against a server without them (same run, loopback)."""
+    from robosight.bench.joint_stream import format_joint_stream_report, run_joint_stream_bench
+
+    if out is not None:
+        check_writable(out, overwrite)
+    text = format_joint_stream_report(run_joint_stream_bench(messages, stalled, payload_bytes))
+    typer.echo(text)
+    if out is not None:
+        atomic_write(out, text, overwrite)
+        typer.echo(f"wrote {out}")

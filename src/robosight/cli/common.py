@@ -167,6 +167,10 @@ FLAGS: dict[str, str] = {
     "dictionary": "--dict",
     "full_frame_every": "--full-frame-every",
     "sequences": "--sequences",
+    "token": "--token",
+    "margin_mm": "--margin-mm",
+    "length_mm": "--length-mm",
+    "dpi": "--dpi",
 }
 
 
@@ -180,6 +184,9 @@ def user_message(exc: BaseException) -> str:
     field = getattr(exc, "field", None)
     if field in FLAGS and text.startswith(f"{field}:") and not getattr(exc, "path", None):
         text = FLAGS[field] + text[len(field):]
+    first = text.split(" ", 1)[0]
+    if first in FLAGS and not getattr(exc, "path", None):  # "margin_mm must be ..."
+        text = FLAGS[first] + text[len(first):]
     for name, flag in FLAGS.items():
         text = re.sub(rf"\b(pass |with |use )?{name}=True\b", lambda m: (m.group(1) or "") + flag, text)
     return text

@@ -122,6 +122,7 @@ def markers_generate(
     separation_mm: Annotated[Optional[float], typer.Option("--separation-mm", help="grid: gap between markers.")] = None,
     square_mm: Annotated[Optional[float], typer.Option("--square-mm", help="charuco: chessboard square side.")] = None,
     cube_mm: Annotated[Optional[float], typer.Option("--cube-mm", help="cube: edge length of the cube.")] = None,
+    margin_mm: Annotated[float, typer.Option("--margin-mm", help="Blank border of the page, millimetres.")] = 10.0,
     overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Write printable markers at exact physical size (print at 100 %)."""
@@ -130,6 +131,7 @@ def markers_generate(
 
     check_flag("--length-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm")
     check_flag("--dpi", dpi, "dpi")
+    check_flag("--margin-mm", margin_mm, "margin_mm")
     page_spec: object = page
     if "x" in page.lower() and page.lower() not in ("a4", "a3", "a5", "letter", "legal"):
         try:
@@ -139,5 +141,6 @@ def markers_generate(
         page_spec = (w, h)
     extra = {k: v for k, v in dict(cols=cols, rows=rows, separation_mm=separation_mm, square_mm=square_mm,
                                    cube_mm=cube_mm).items() if v is not None}
-    paths = generate(dictionary, ids, length_mm, out, page=page_spec, dpi=dpi, layout=layout, overwrite=overwrite, **extra)  # type: ignore[arg-type]
+    paths = generate(dictionary, ids, length_mm, out, page=page_spec, dpi=dpi, layout=layout, margin_mm=margin_mm,
+                     overwrite=overwrite, **extra)  # type: ignore[arg-type]
     typer.echo("wrote " + ", ".join(str(p) for p in paths))

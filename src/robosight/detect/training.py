@@ -416,7 +416,7 @@ def voc_to_yolo(
         n_degenerate += int(np.count_nonzero(~valid))
         n_clipped += int(np.count_nonzero(clipped))
         n_boxes += int(np.count_nonzero(valid))
-        label_path.write_text(_label_text(cls[valid], cxcywh[valid], d), encoding="utf-8")
+        atomic_write(label_path, _label_text(cls[valid], cxcywh[valid], d), overwrite=True)  # fresh folder
         files.append(label_path)
     return ConversionReport(
         class_names=tuple(names),
@@ -576,7 +576,7 @@ def coco_to_yolo(
     out.mkdir(parents=True, exist_ok=True)
     for i, label_path in enumerate(label_paths):
         sel = keep[starts[i] : starts[i + 1]]
-        label_path.write_text(_label_text(cls[sel], cxcywh[sel], d), encoding="utf-8")
+        atomic_write(label_path, _label_text(cls[sel], cxcywh[sel], d), overwrite=True)  # fresh folder
     return ConversionReport(
         class_names=class_names,
         label_files=tuple(label_paths),
@@ -702,7 +702,7 @@ def split_dataset(
         _place(p, out / "images" / split / p.name, link)
         dst_label = out / "labels" / split / f"{p.stem}.txt"
         if p.name in no_label:
-            dst_label.write_text("", encoding="utf-8")
+            atomic_write(dst_label, "", overwrite=True)
         else:
             shutil.copyfile(labels_dir / f"{p.stem}.txt", dst_label)
     return SplitReport(

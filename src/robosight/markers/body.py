@@ -50,12 +50,17 @@ import yaml
 from numpy.typing import ArrayLike, NDArray
 
 from robosight.errors import FileFormatError, InputError
-from robosight.yamlio import load_yaml_mapping, read_text_file
+from robosight.files import atomic_write
 from robosight.geometry import Transform
-from robosight.markers.dictionary import DICTIONARY_NAMES, dictionary_size, get_dictionary
+from robosight.markers.dictionary import (
+    DICTIONARY_NAMES,
+    dictionary_size,
+    get_dictionary,
+)
 from robosight.markers.pose import (
     marker_object_points,
 )
+from robosight.yamlio import load_yaml_mapping, read_text_file
 
 #: The newest body-file format version this code reads, and the one it writes.
 FORMAT_VERSION = 1
@@ -332,7 +337,7 @@ def load_body(path: str | Path) -> MarkerBody:
     return body_from_fields(p, load_yaml_mapping(p, text, "body"))
 
 
-def save_body(body: MarkerBody, path: str | Path, rotation: RotationField = "rpy_deg") -> Path:
+def save_body(body: MarkerBody, path: str | Path, rotation: RotationField = "rpy_deg", overwrite: bool = False) -> Path:
     """Write ``body`` to ``path`` as a YAML body file (replacing it); return the path.
 
     ``rotation`` picks how marker orientations are written: ``"rpy_deg"`` (readable) or ``"quat_xyzw"``.
@@ -377,7 +382,7 @@ def save_body(body: MarkerBody, path: str | Path, rotation: RotationField = "rpy
         + yaml.dump(data, Dumper=_FlowListDumper, sort_keys=False, default_flow_style=None)
     )
     try:
-        p.write_text(text, encoding="utf-8")
+        atomic_write(p, text, overwrite)  # an existing file is refused unless overwrite
     except OSError as exc:
         raise InputError(f"cannot write body file {p}: {exc.strerror or exc}") from None
     return p

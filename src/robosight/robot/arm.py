@@ -56,6 +56,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from robosight.checks import check_number
 from robosight.errors import FileFormatError, InputError, ParameterError, require_int
+from robosight.files import atomic_write
 from robosight.geometry import Transform
 from robosight.markers.body import MarkerBody, body_from_fields, load_body
 from robosight.markers.dictionary import canonical_name, dictionary_size
@@ -635,7 +636,7 @@ def arm_to_fields(arm: ArmDescription) -> dict[str, Any]:
     return data
 
 
-def save_arm(arm: ArmDescription, path: str | Path, header: str = "") -> Path:
+def save_arm(arm: ArmDescription, path: str | Path, header: str = "", overwrite: bool = False) -> Path:
     """Write ``arm`` as an arm file (angles in radians, inline bodies); return the path.
 
     Raises :class:`InputError` when ``arm`` is not an :class:`ArmDescription`, the directory does not
@@ -654,7 +655,7 @@ def save_arm(arm: ArmDescription, path: str | Path, header: str = "") -> Path:
         + yaml.dump(arm_to_fields(arm), Dumper=_FlowListDumper, sort_keys=False, default_flow_style=None, width=120)
     )
     try:
-        p.write_text(text, encoding="utf-8")
+        atomic_write(p, text, overwrite)  # an existing file is refused unless overwrite
     except OSError as exc:
         raise InputError(f"cannot write arm file {p}: {exc.strerror or exc}") from None
     return p
