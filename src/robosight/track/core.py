@@ -20,7 +20,7 @@ from robosight.errors import InputError, ParameterError
 from robosight.track.association import Match, iou_matrix, linear_assignment
 
 _EMPTY = np.zeros(0, dtype=np.intp)
-from robosight.track.kalman import COV_BLOCKS, BoxKalman, Parametrization
+from robosight.track.kalman import COV_BLOCKS, BoxKalman, Parametrization, nsa_noise_scale
 
 TENTATIVE = 0
 CONFIRMED = 1
@@ -54,7 +54,10 @@ class TrackerConfig:
     - ``parametrization``, ``std_weight_position``, ``std_weight_velocity``: the :class:`BoxKalman`;
     - ``cmc``: camera-motion compensation method for
       :class:`robosight.track.cmc.CameraMotionEstimator` (e.g. ``"sparse_flow"``), used when
-      ``update`` is given the frame; ``None`` for none.
+      ``update`` is given the frame; ``None`` for none;
+    - ``nsa_kalman``: scale each matched detection's measurement noise by its confidence
+      (:func:`robosight.track.kalman.nsa_noise_scale`, StrongSORT's NSA Kalman), so confident boxes pull
+      the track harder.
 
     A subclass lists its fields that must lie in [0, 1] in ``_UNIT_FIELDS``.
     """
@@ -69,6 +72,7 @@ class TrackerConfig:
     std_weight_position: float = 1.0 / 20
     std_weight_velocity: float = 1.0 / 160
     cmc: str | None = None
+    nsa_kalman: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.max_age, bool) or not isinstance(self.max_age, int) or self.max_age < 0:
@@ -83,6 +87,8 @@ class TrackerConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) <= 1.0:
                 raise ParameterError(name, f"must be a number in [0, 1], got {value!r}")
+        if not isinstance(self.nsa_kalman, bool):
+            raise ParameterError("nsa_kalman", f"must be True or False, got {self.nsa_kalman!r}")
         if self.cmc is not None and self.cmc not in ("sparse_flow", "orb"):
             raise ParameterError("cmc", f"must be None, 'sparse_flow' or 'orb', got {self.cmc!r}")
 
@@ -328,15 +334,16 @@ class _BaseTracker(ABC):
         b = dets.boxes[det]
         self._before_update(trk, b)
         cov = t.cov
+        scale = nsa_noise_scale(dets.scores[det]) if self.config.nsa_kalman else None
         if self.config.cmc is None and cov.flags.c_contiguous:
             # Without camera-motion warps every covariance is zero outside its 2×2 blocks: update those
             # entries only (the same bits as the full update, a third of the NumPy calls).
             flat = cov.reshape(-1, 64)  # a view (contiguous)
             at = (trk[:, None], COV_BLOCKS)
-            m, blocks = self._kf._update_blocks(t.mean[trk], flat[at], self._kf._measure(b))
+            m, blocks = self._kf._update_blocks(t.mean[trk], flat[at], self._kf._measure(b), scale)
             flat[at] = blocks
         else:
-            m, c = self._kf._update_rows(t.mean[trk], cov[trk], b)  # the gathered rows are copies
+            m, c = self._kf._update_rows(t.mean[trk], cov[trk], b, scale)  # the gathered rows are copies
             cov[trk] = c
         t.mean[trk] = m
         if self._uses_streak:

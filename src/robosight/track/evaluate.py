@@ -401,7 +401,8 @@ def score_mot(
     warnings = [w for s in seqs for w in check_ground_truth(s, gts[s.name], protocol)]
     scores = _score(trackeval, seqs, gts, checked, protocol, name)
     return MOTScores(per_sequence=scores.per_sequence, combined=scores.combined, name=name, benchmark=protocol,
-                     protocol=why, warnings=tuple(warnings + _empty_track_warnings(seqs, checked)))
+                     protocol=why, warnings=tuple(warnings + _empty_track_warnings(seqs, checked)),
+                     extra=scores.extra)
 
 
 def _empty_track_warnings(seqs: Sequence[MOTSequence], tracks: Mapping[str, Sequence[Detections]]) -> list[str]:
@@ -498,8 +499,29 @@ def _score(
             raw, _ = evaluator.evaluate([dataset], metrics)
     res = raw["MotChallenge2DBox"][name]
     per_seq = {s.name: _row(res[s.name]["pedestrian"]) for s in sequences}
+    counts = {s.name: {m: res[s.name]["pedestrian"][m] for m in _RAW_METRICS} for s in sequences}
     return MOTScores(per_sequence=per_seq, combined=_row(res["COMBINED_SEQ"]["pedestrian"]), name=name,
-                     benchmark=benchmark)
+                     benchmark=benchmark, extra={"trackeval": counts})
+
+
+_RAW_METRICS = ("HOTA", "CLEAR", "Identity")
+
+
+def combine_scores(counts: Mapping[str, Mapping[str, Any]]) -> dict[str, float]:
+    """The combined :data:`METRICS` of several scored sequences from their TrackEval per-sequence results
+    (``MOTScores.extra["trackeval"][sequence]``, as :func:`score_mot` returns them; they may come from
+    different scoring runs, e.g. each sequence scored with another tracker setting). The same figures as
+    scoring those sequences' tracks together: TrackEval combines sequences by summing their counts.
+    Raises :class:`InputError` for no sequences, :class:`MissingDependencyError` without trackeval."""
+    if not counts:
+        raise InputError("combine_scores needs at least one sequence's results")
+    trackeval = _trackeval()
+    metrics = {"HOTA": trackeval.metrics.HOTA, "CLEAR": trackeval.metrics.CLEAR,
+               "Identity": trackeval.metrics.Identity}
+    with contextlib.redirect_stdout(io.StringIO()):
+        combined = {m: cls({"THRESHOLD": 0.5, "PRINT_CONFIG": False}).combine_sequences(
+            {k: dict(v[m]) for k, v in counts.items()}) for m, cls in metrics.items()}
+    return _row(combined)
 
 
 def _row(r: dict[str, Any]) -> dict[str, float]:

@@ -105,11 +105,12 @@ class BoxKalman:
         return z
 
     def _update_rows(
-        self, m: NDArray[np.float64], p: NDArray[np.float64], boxes_xyxy: NDArray[np.float64]
+        self, m: NDArray[np.float64], p: NDArray[np.float64], boxes_xyxy: NDArray[np.float64],
+        noise_scale: NDArray[np.float64] | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """:meth:`update` for the trackers: ``m``, ``p`` are their own copies (written into), ``boxes_xyxy``
         (T, 4) float64 with T >= 1 (no checks)."""
-        return self._update_inplace(m, p, self._measure(boxes_xyxy))
+        return self._update_inplace(m, p, self._measure(boxes_xyxy), noise_scale)
 
     def to_xyxy(self, mean: ArrayLike) -> NDArray[np.float64]:
         """Boxes (T, 4) xyxy of states (T, 8) (or measurements (T, 4)); widths and heights below 0 are
@@ -199,17 +200,24 @@ class BoxKalman:
         return s
 
     def update(
-        self, mean: ArrayLike, cov: ArrayLike, boxes_xyxy: ArrayLike
+        self, mean: ArrayLike, cov: ArrayLike, boxes_xyxy: ArrayLike, noise_scale: ArrayLike | None = None
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """States (T, 8), (T, 8, 8) corrected by one measured box (T, 4) xyxy per track."""
+        """States (T, 8), (T, 8, 8) corrected by one measured box (T, 4) xyxy per track. ``noise_scale``
+        (T,) > 0, if given, multiplies each box's measurement noise variance (e.g. ``1 - confidence``,
+        :func:`nsa_noise_scale`: StrongSORT's NSA Kalman)."""
         m = np.asarray(mean, dtype=np.float64)
         p = np.asarray(cov, dtype=np.float64)
         z = self.to_measurement(boxes_xyxy)
         if z.shape[0] != m.shape[0]:
             raise InputError(f"update needs one box per track: {m.shape[0]} tracks, {z.shape[0]} boxes")
+        scale = None
+        if noise_scale is not None:
+            scale = np.asarray(noise_scale, dtype=np.float64).reshape(-1)
+            if scale.shape[0] != m.shape[0] or not np.all(scale > 0) or not np.all(np.isfinite(scale)):
+                raise InputError(f"noise_scale must be {m.shape[0]} finite numbers > 0")
         if m.shape[0] == 0:
             return m.reshape(0, 8).copy(), p.reshape(0, 8, 8).copy()
-        return self._update_z(m, p, z)
+        return self._update_inplace(m.copy(), p.copy(), z, scale)
 
     def _update_z(
         self, m: NDArray[np.float64], p: NDArray[np.float64], z: NDArray[np.float64]
@@ -217,7 +225,8 @@ class BoxKalman:
         return self._update_inplace(m.copy(), p.copy(), z)
 
     def _update_blocks(
-        self, m: NDArray[np.float64], blocks: NDArray[np.float64], z: NDArray[np.float64]
+        self, m: NDArray[np.float64], blocks: NDArray[np.float64], z: NDArray[np.float64],
+        noise_scale: NDArray[np.float64] | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """:meth:`update` of states whose covariance is zero outside the :data:`COV_BLOCKS` (as every
         tracker's is without camera-motion compensation): ``m`` (T, 8) (the caller's copy, written into),
@@ -230,6 +239,8 @@ class BoxKalman:
         var = self._variances(m, self._w_measure)
         if self._xyah:
             var[:, 2] = 1e-1**2
+        if noise_scale is not None:
+            var *= noise_scale[:, None]
         k = m.shape[0]
         b = blocks.reshape(k, 4, 4)  # [:, 0] = P_ii, [:, 1] = P_i,i+4, [:, 2] = P_i+4,i, [:, 3] = P_i+4,i+4
         col = b[:, 0::2]  # column i of P within its block: (P_ii, P_i+4,i)
@@ -246,7 +257,8 @@ class BoxKalman:
         return m, new.reshape(k, 16)
 
     def _update_inplace(
-        self, m: NDArray[np.float64], p: NDArray[np.float64], z: NDArray[np.float64]
+        self, m: NDArray[np.float64], p: NDArray[np.float64], z: NDArray[np.float64],
+        noise_scale: NDArray[np.float64] | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """:meth:`update` of measurements ``z`` (T, 4), writing into ``m`` (T, 8) and ``p`` (T, 8, 8),
         which must be the caller's own copies (the trackers pass rows they gathered from their table).
@@ -257,6 +269,8 @@ class BoxKalman:
         var = self._variances(m, self._w_measure)
         if self._xyah:
             var[:, 2] = 1e-1**2
+        if noise_scale is not None:
+            var *= noise_scale[:, None]
         for i in range(4):
             col = p[:, :, i]  # P H_i^T (T, 8); by symmetry also H_i P. A view: the outer product below
             # is evaluated in full before p is written.
@@ -264,3 +278,15 @@ class BoxKalman:
             m += gain * (z[:, i] - m[:, i])[:, None]
             p -= gain[:, :, None] * col[:, None, :]
         return m, 0.5 * (p + p.transpose(0, 2, 1))
+
+
+NSA_MIN_SCALE = 0.05
+"""The least :func:`nsa_noise_scale`: a detection of confidence 1 still has a twentieth of the usual
+measurement noise variance (zero noise would make the filter trust it absolutely)."""
+
+
+def nsa_noise_scale(confidence: ArrayLike) -> NDArray[np.float64]:
+    """StrongSORT's NSA Kalman measurement-noise factor for detections of ``confidence`` (K,): the noise
+    variance times ``1 - confidence`` (Du et al. 2023, eq. 1), at least :data:`NSA_MIN_SCALE`."""
+    c = np.asarray(confidence, dtype=np.float64)
+    return np.maximum(1.0 - c, NSA_MIN_SCALE)

@@ -152,7 +152,7 @@ def run_marker_bench(
             grays.append(gray)
             truths.append((truth, blur))
         names = list(local)
-        shift = k % len(names)  # rotate the order each view: no method always runs first (cold caches)
+        shift = k % len(names) if names else 0  # rotate the order each view: no method always runs first
         for name in names[shift:] + names[:shift]:
             detect = local[name]
             t0 = time.perf_counter()
