@@ -201,7 +201,8 @@ def test_cli_appends_every_new_table_to_the_text_and_the_out_file(tmp_path, caps
         assert needle in text
     if CHARUCO.is_dir():
         assert "# Real photos" in text
-    assert out.read_text().strip() == text.strip()
+    assert text.strip().endswith(f"wrote {out}")
+    assert out.read_text().strip() == text.strip().removesuffix(f"wrote {out}").strip()
 
 
 def test_cli_notes_absent_real_photos_instead_of_failing(tmp_path, monkeypatch, capsys):

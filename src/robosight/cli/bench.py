@@ -8,8 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from robosight.cli.app import bench_app
-from robosight.cli.common import OVERWRITE_HELP, check_sequence
-from robosight.files import atomic_write, check_writable
+from robosight.cli.common import OVERWRITE_HELP, check_out, check_sequence, print_table
 
 
 @bench_app.command("markers")
@@ -56,8 +55,7 @@ def bench_markers(
     if not 0.0 <= motion_blur_share <= 1.0:
         raise InputError(f"--motion-blur-share must be within 0-1, got {motion_blur_share:g}")
     # Every input is checked before the (minutes-long) run, so a bad --out or --real fails at once.
-    if out is not None:
-        check_writable(out, overwrite)
+    check_out(out, overwrite)  # before the run, not after it
     real_folder: Optional[Path] = None
     note = ""
     if real_photos:
@@ -86,9 +84,7 @@ def bench_markers(
         text += "\n" + format_tracking_report(run_tracking_bench(n_frames=tracking_frames, seed=seed))
     if ambiguity:
         text += "\n" + format_ambiguity_report(run_ambiguity_bench(n_frames=ambiguity_frames))
-    typer.echo(text)
-    if out is not None:
-        atomic_write(out, text, overwrite)
+    print_table(text, out, overwrite)
 
 
 
@@ -114,14 +110,10 @@ def bench_detect(
     if not image:
         shared = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "real" / "images"
         image = sorted(shared.glob("*.jpg")) if shared.is_dir() else None
-    if out is not None:
-        check_writable(out, overwrite)  # before the run, not after it
+    check_out(out, overwrite)  # before the run, not after it
     text = format_detect_report(run_detect_bench(model, image, runs=runs, warmup=warmup, threads=threads,
                                                  conf=conf, iou=iou, compare=compare))
-    typer.echo(text)
-    if out is not None:
-        atomic_write(out, text, overwrite)
-        typer.echo(f"wrote {out}")
+    print_table(text, out, overwrite)
 
 
 
@@ -141,15 +133,11 @@ def bench_track(
     from robosight.bench.track import format_track_report, run_track_bench
 
     scene_list = [s.strip().lower() for s in scenes.split(",") if s.strip()]
-    if out is not None:
-        check_writable(out, overwrite)  # before the run, not after it
+    check_out(out, overwrite)  # before the run, not after it
     text = format_track_report(run_track_bench(scene_list, frames=frames, repeats=repeats,
                                                only=[k.strip().lower() for k in only.split(",") if k.strip()] if only else None,
                                                mot_dir=mot_dir, accuracy=accuracy, seed=seed))
-    typer.echo(text)
-    if out is not None:
-        atomic_write(out, text, overwrite)
-        typer.echo(f"wrote {out}")
+    print_table(text, out, overwrite)
 
 
 
@@ -169,13 +157,9 @@ def bench_arm(
     check_sequence(duration, fps, max_fps=120.0)
     if threads < 1:
         raise InputError(f"--threads must be >= 1, got {threads}")
-    if out is not None:
-        check_writable(out, overwrite)  # before the run, not after it
+    check_out(out, overwrite)  # before the run, not after it
     text = format_arm_report(run_arm_bench(duration_s=duration, fps=fps, seed=seed, threads=threads))
-    typer.echo(text)
-    if out is not None:
-        atomic_write(out, text, overwrite)
-        typer.echo(f"wrote {out}")
+    print_table(text, out, overwrite)
 
 
 @bench_app.command("stream")
@@ -187,12 +171,11 @@ def bench_stream(
     overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Joint-stream send time with stalled clients against a server without them (same run, loopback)."""
-    from robosight.bench.joint_stream import format_joint_stream_report, run_joint_stream_bench
+    from robosight.bench.joint_stream import (
+        format_joint_stream_report,
+        run_joint_stream_bench,
+    )
 
-    if out is not None:
-        check_writable(out, overwrite)
+    check_out(out, overwrite)  # before the run, not after it
     text = format_joint_stream_report(run_joint_stream_bench(messages, stalled, payload_bytes))
-    typer.echo(text)
-    if out is not None:
-        atomic_write(out, text, overwrite)
-        typer.echo(f"wrote {out}")
+    print_table(text, out, overwrite)

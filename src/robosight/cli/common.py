@@ -31,8 +31,7 @@ def first_image(source: Path):
 
     from robosight.errors import FrameError, InputError
     from robosight.files import is_regular_file
-    from robosight.imagefile import read_image
-    from robosight.imagefile import IMAGE_SUFFIXES, VIDEO_SUFFIXES
+    from robosight.imagefile import IMAGE_SUFFIXES, VIDEO_SUFFIXES, read_image
 
     files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if source.is_dir() else [source]
     for first in files:
@@ -226,6 +225,25 @@ def check_sequence(duration: float, fps: float, max_fps: float) -> None:
         raise InputError(f"--fps {getattr(exc, 'problem', exc)}") from None
     if duration * fps < 1:
         raise InputError(f"--duration {duration:g} s at --fps {fps:g} is less than one frame")
+
+
+def check_out(out: Path | None, overwrite: bool) -> None:
+    """Before a (long) run: the ``--out`` table file can be written (refused if it exists without
+    ``--overwrite``)."""
+    from robosight.files import check_writable
+
+    if out is not None:
+        check_writable(out, overwrite)
+
+
+def print_table(text: str, out: Path | None, overwrite: bool) -> None:
+    """Print a report and, with ``--out``, write it there atomically."""
+    from robosight.files import atomic_write
+
+    typer.echo(text)
+    if out is not None:
+        atomic_write(out, text if text.endswith("\n") else text + "\n", overwrite)
+        typer.echo(f"wrote {out}")
 
 
 # ---- how a run ends -----------------------------------------------------------------------------------

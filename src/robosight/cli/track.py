@@ -11,8 +11,10 @@ from robosight.cli.app import track_app
 from robosight.cli.common import (
     OVERWRITE_HELP,
     check_flag,
+    check_out,
     finish_run,
     make_tracker_factory,
+    print_table,
     split_classes,
 )
 
@@ -106,11 +108,9 @@ def track_eval(
 ) -> None:
     """Track the sequences' public detections and score them with TrackEval: HOTA, MOTA, IDF1, IDSW per sequence and combined."""
     from robosight.errors import MissingDependencyError
-    from robosight.files import atomic_write, check_writable
     from robosight.track.evaluate import evaluate_mot
 
-    if out is not None:
-        check_writable(out, overwrite)
+    check_out(out, overwrite)  # before the run, not after it
     if min_conf is not None:
         check_flag("--min-conf", min_conf, "mot_min_confidence")
     make_tracker = make_tracker_factory(tracker)
@@ -123,7 +123,4 @@ def track_eval(
                           name=tracker.strip().lower())
     text = (scores.table(("HOTA", "MOTA", "IDF1", "IDSW", "DetA", "AssA"))
             + f"\n\n{tracker.strip().lower()}: {scores.frames} frames, tracker-only {scores.fps:,.0f} fps")
-    typer.echo(text)
-    if out is not None:
-        atomic_write(out, text + "\n", overwrite)
-        typer.echo(f"wrote {out}")
+    print_table(text, out, overwrite)
