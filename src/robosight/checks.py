@@ -74,6 +74,7 @@ NUMBERS: dict[str, NumberCheck] = {
     "views": COUNT,
     "frames": COUNT,
     "full_frame_every": COUNT,
+    "threads": NumberCheck(lo=1, hi=256, integer=True),
     # detection
     "confidence": NumberCheck(lo=0.0, hi=1.0),
     "min_confidence": NumberCheck(lo=0.0, hi=1.0),

@@ -12,7 +12,9 @@ import threading
 import typer
 
 # Importing a command module registers its commands; this order is the order of `robosight --help`.
-from robosight.cli import arm, bench, calib, demo, detect, markers, track  # noqa: F401, I001
+# isort: off
+from robosight.cli import demo, markers, detect, track, arm, calib, run, bench  # noqa: F401
+# isort: on
 from robosight.cli.app import EXIT_USER_ERROR, app
 from robosight.cli.common import user_message
 from robosight.errors import RobosightError

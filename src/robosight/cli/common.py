@@ -86,26 +86,11 @@ TRACKER_CHOICES = ("botsort", "bytetrack", "sort", "ocsort")
 def make_tracker_factory(name: str, cmc: bool = False):
     """A zero-argument factory of fresh trackers for a CLI tracker name (see TRACKER_CHOICES)."""
     from robosight.errors import InputError
-    from robosight.track import (
-        OCSORT,
-        SORT,
-        BoTSORT,
-        BoTSORTConfig,
-        ByteTrack,
-        ByteTrackConfig,
-        OCSORTConfig,
-        SORTConfig,
-    )
+    from robosight.track.factory import make_tracker
 
-    kinds = {"botsort": (BoTSORT, BoTSORTConfig), "bytetrack": (ByteTrack, ByteTrackConfig),
-             "sort": (SORT, SORTConfig), "ocsort": (OCSORT, OCSORTConfig)}
-    key = name.strip().lower()
-    if key not in kinds:
+    if name.strip().lower() not in TRACKER_CHOICES:
         raise InputError(f"--tracker must be one of {', '.join(TRACKER_CHOICES)}, got '{name}'")
-    cls, cfg_cls = kinds[key]
-    config = cfg_cls(cmc="sparse_flow" if cmc else None)
-    return lambda: cls(config)
-
+    return lambda: make_tracker(name, cmc)
 
 
 def print_arm_table(title: str, rows) -> None:
@@ -244,6 +229,53 @@ def print_table(text: str, out: Path | None, overwrite: bool) -> None:
     if out is not None:
         atomic_write(out, text if text.endswith("\n") else text + "\n", overwrite)
         typer.echo(f"wrote {out}")
+
+
+# ---- pipeline commands: flags -> robosight.apps.compose config ----------------------------------------
+
+
+def source_config(source: str, camera, width, height, fps, max_frames, duration):
+    """The :class:`~robosight.apps.compose.SourceConfig` of a command's input flags (validated)."""
+    from robosight.apps.compose import SourceConfig
+
+    if max_frames is not None:
+        check_flag("--max-frames", max_frames, "max_frames")
+    if duration is not None:
+        check_flag("--duration", duration, "duration_s")
+    for flag, value, name in (("--width", width, "width"), ("--height", height, "height"), ("--fps", fps, "fps")):
+        if value is not None:
+            check_flag(flag, value, name)
+    if (width or height or fps) and not source.startswith("camera:"):
+        from robosight.errors import InputError
+
+        raise InputError("--width, --height and --fps are for live cameras (camera:N); a file has its own")
+    return SourceConfig(input=source, camera=camera, width=width, height=height, fps=fps, max_frames=max_frames,
+                        duration_s=duration)
+
+
+def output_sinks(src_cfg, out: Path, records_name: str, tag: str) -> list:
+    """The sinks every pipeline command writes into ``--out``: the JSONL records and the annotated video
+    (for a video file or a live camera: ``STEM{tag}.mp4``) or images (``NAME{tag}.png`` per input)."""
+    from robosight.apps.compose import ImagesSinkConfig, RecordsSinkConfig, VideoSinkConfig
+    from robosight.errors import InputError
+    from robosight.imagefile import VIDEO_SUFFIXES
+
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a folder")
+    live = src_cfg.input.startswith("camera:")
+    path = Path(src_cfg.input)
+    video = live or path.suffix.lower() in VIDEO_SUFFIXES
+    stem = "camera" + "".join(c for c in src_cfg.input.split(":", 1)[1] if c.isalnum()) if live else path.stem
+    annotated = (VideoSinkConfig(path=out / f"{stem}{tag}.mp4") if video
+                 else ImagesSinkConfig(folder=out, suffix=f"{tag}.png"))
+    return [RecordsSinkConfig(path=out / records_name), annotated]
+
+
+def run_and_report(config, out: Path, progress: bool, description: str):
+    """Run a pipeline config (see :func:`robosight.apps.compose.run_config`)."""
+    from robosight.apps.compose import run_config
+
+    return run_config(config, progress=progress, description=description)
 
 
 # ---- how a run ends -----------------------------------------------------------------------------------

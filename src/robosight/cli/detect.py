@@ -12,14 +12,16 @@ from robosight.cli.common import (
     OVERWRITE_HELP,
     check_flag,
     finish_run,
-    load_camera_for,
+    output_sinks,
+    run_and_report,
+    source_config,
     split_classes,
 )
 
 
 @app.command()
 def detect(
-    source: Annotated[Path, typer.Argument(help="An image, a folder of images, or a video file.")],
+    source: Annotated[str, typer.Argument(help="An image, a folder of images, a video file, or a live camera camera:0.")],
     model: Annotated[str, typer.Option("--model", help="An .onnx file (YOLO/YOLOX), an ultralytics .pt, 'hog', or 'color:red,green'.")],
     out: Annotated[Path, typer.Option("--out", help="Output folder (annotated images or video, detections.jsonl).")] = Path("robosight-detect"),
     imgsz: Annotated[Optional[int], typer.Option("--imgsz", help="Network input size for models with a dynamic input.")] = None,
@@ -33,28 +35,25 @@ def detect(
     camera: Annotated[Optional[Path], typer.Option("--camera", help="Camera model file; needed for 3-D positions.")] = None,
     object_width_m: Annotated[Optional[float], typer.Option("--object-width-m", help="Without depth: known object width (m) for monocular distance.")] = None,
     handeye: Annotated[Optional[Path], typer.Option("--handeye", help="Eye-to-hand result YAML (T_base_cam): adds positions in the robot base frame.")] = None,
+    width: Annotated[Optional[int], typer.Option("--width", help="Live camera: frame width to ask for.")] = None,
+    height: Annotated[Optional[int], typer.Option("--height", help="Live camera: frame height to ask for.")] = None,
+    fps: Annotated[Optional[float], typer.Option("--fps", help="Live camera: frame rate to ask for.")] = None,
+    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")] = None,
+    duration: Annotated[Optional[float], typer.Option("--duration", help="Stop after this many seconds of source time.")] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
     overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    print_config: Annotated[bool, typer.Option("--print-config", help="Print the pipeline YAML of this command (for robosight run) and exit.")] = False,
 ) -> None:
     """Detect objects (boxes, classes, scores, masks) and, with depth or a known width, their 3-D positions."""
-    from collections import Counter
-
-    from robosight.detect.factory import make_detector
-    from robosight.detect.stage import DepthLocateStage, DetectStage, WidthLocateStage
+    from robosight.apps.compose import DetectStageConfig, LocateStageConfig, PipelineConfig
     from robosight.errors import InputError
-    from robosight.io import JsonlSink, VideoSink, open_source
-    from robosight.io.sinks import ImageFolderSink, detection_record
-    from robosight.pipeline import run_pipeline
-    from robosight.viz import annotate_detections
 
-    if not source.exists():
-        raise InputError(f"input not found: {source}")
-    if threads < 1:
-        raise InputError(f"--threads must be >= 1, got {threads}")
     if (depth is not None or object_width_m is not None or handeye is not None) and camera is None:
         raise InputError("3-D positions (--depth, --object-width-m, --handeye) need --camera")
     if depth is not None and object_width_m is not None:
         raise InputError("give either --depth or --object-width-m, not both")
+    if handeye is not None and depth is None and object_width_m is None:
+        raise InputError("--handeye adds base-frame positions to 3-D positions: give --depth or --object-width-m too")
     if object_width_m is not None:
         check_flag("--object-width-m", object_width_m, "object_width_m", unit="m")
     if depth_scale is not None:
@@ -65,56 +64,27 @@ def detect(
         check_flag("--iou", iou, "iou_threshold")
     if imgsz is not None:
         check_flag("--imgsz", imgsz, "imgsz")
-    detector = make_detector(model, imgsz=imgsz, conf=conf, iou=iou, classes=split_classes(classes),
-                             threads=threads, names=names)
-    cam = load_camera_for(camera, source) if camera is not None else None
-    T_base_cam = None
-    if handeye is not None:
-        from robosight.calib.handeye import load_hand_eye
-
-        he = load_hand_eye(handeye)
-        if he.setup != "eye_to_hand":
-            raise InputError(f"{handeye}: --handeye needs an eye_to_hand result (T_base_cam), got {he.setup}")
-        T_base_cam = he.transform
-    src = open_source(source, cam)
-    from robosight.io import VideoSource
-
-    is_video = isinstance(src, VideoSource)
-    stages: list = [DetectStage(detector)]
-    lookup = None
-    if depth is not None:
-        from robosight.io.depth import DepthLookup
-
-        lookup = DepthLookup(depth, depth_scale)
-        stages.append(DepthLocateStage(cam, lookup, T_base_cam=T_base_cam))  # type: ignore[arg-type]
-    elif object_width_m is not None:
-        stages.append(WidthLocateStage(cam, object_width_m, T_base_cam=T_base_cam))  # type: ignore[arg-type]
-
-    counts: Counter = Counter()
-
-    class _Count:
-        def write(self, frame, result):
-            det = result.extras.get("detections")
-            if det is not None:
-                counts.update(det.names)
-
-        def close(self):
-            pass
-
-    header = {"format": "robosight.detections", "units": {"t": "s", "xyxy_px": "px", "position_cam_m": "m"},
-              "model": str(model), "class_names": list(detector.class_names),
-              "camera_file": str(camera) if camera else None}
-    sinks = [JsonlSink(out / "detections.jsonl", detection_record, header=header, overwrite=overwrite),
-             VideoSink(out / f"{source.stem}_detections.mp4", getattr(src, "fps", 0) or 30.0, annotate_detections,
-                       overwrite=overwrite) if is_video
-             else ImageFolderSink(out, annotate_detections, "_detections.png", getattr(src, "paths", None), overwrite)]
-    stats = run_pipeline(src, stages, [*sinks, _Count()], progress=progress, description="detect")  # type: ignore[list-item]
-    found = ", ".join(f"{k}×{v}" for k, v in counts.most_common()) or "none"
+    check_flag("--threads", threads, "threads")
+    src_cfg = source_config(source, camera, width, height, fps, max_frames, duration)
+    stages: list = [DetectStageConfig(model=model, imgsz=imgsz, conf=conf, iou=iou, classes=split_classes(classes),
+                                      names=names, threads=threads)]
+    if depth is not None or object_width_m is not None:
+        stages.append(LocateStageConfig(depth=depth, depth_scale_m=depth_scale, object_width_m=object_width_m,
+                                        handeye=handeye))
+    config = PipelineConfig(source=src_cfg, stages=stages,
+                            sinks=output_sinks(src_cfg, out, "detections.jsonl", "_detections"), overwrite=overwrite)
+    if print_config:
+        typer.echo(config.to_yaml(), nl=False)
+        return
+    summary = run_and_report(config, out, progress, "detect")
+    stats = summary.stats
+    found = ", ".join(f"{k}×{v}" for k, v in summary.tally.objects.most_common()) or "none"
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
                + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); objects {found}")
+    lookup = summary.pipeline.extras.get("depth_lookup")
     if lookup is not None and lookup.missing:
         typer.echo(f"warning: {lookup.missing} frame(s) had no matching depth image (no 3-D positions there)")
-    finish_run(stats, sinks, source, out)
+    finish_run(stats, summary.pipeline.sinks, source, out)
 
 
 @train_app.command("prepare")

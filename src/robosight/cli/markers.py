@@ -8,12 +8,19 @@ from typing import Annotated, Optional
 import typer
 
 from robosight.cli.app import markers_app
-from robosight.cli.common import OVERWRITE_HELP, check_flag, finish_run, open_input
+from robosight.cli.common import (
+    OVERWRITE_HELP,
+    check_flag,
+    finish_run,
+    output_sinks,
+    run_and_report,
+    source_config,
+)
 
 
 @markers_app.command("detect")
 def markers_detect(
-    source: Annotated[Path, typer.Argument(help="An image, a folder of images, or a video file.")],
+    source: Annotated[str, typer.Argument(help="An image, a folder of images, a video file, or a live camera camera:0 / camera:/dev/video2.")],
     camera: Annotated[Optional[Path], typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON). With --length-mm: poses; without both: ids and corners only.")] = None,
     length_mm: Annotated[Optional[float], typer.Option("--length-mm", help="Marker side (black square), millimetres; needs --camera.")] = None,
     dictionary: Annotated[str, typer.Option("--dict", help="Dictionary name, e.g. 6x6_250, apriltag_36h11, or a .yml file.")] = "6x6_250",
@@ -21,24 +28,19 @@ def markers_detect(
     video_mode: Annotated[bool, typer.Option("--video-mode/--no-video-mode", help="For videos: ROI tracking and temporal disambiguation.")] = True,
     smooth: Annotated[bool, typer.Option("--smooth/--no-smooth", help="For videos: SE(3) smoothing of each marker's pose.")] = False,
     body: Annotated[Optional[list[Path]], typer.Option("--body", help="Rigid marker body YAML (repeatable): adds T_cam_body; needs --camera.")] = None,
+    width: Annotated[Optional[int], typer.Option("--width", help="Live camera: frame width to ask for (default: the camera file's).")] = None,
+    height: Annotated[Optional[int], typer.Option("--height", help="Live camera: frame height to ask for.")] = None,
+    fps: Annotated[Optional[float], typer.Option("--fps", help="Live camera: frame rate to ask for.")] = None,
+    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")] = None,
+    duration: Annotated[Optional[float], typer.Option("--duration", help="Stop after this many seconds of source time.")] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
     overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    print_config: Annotated[bool, typer.Option("--print-config", help="Print the pipeline YAML of this command (for robosight run) and exit.")] = False,
 ) -> None:
-    """Detect markers (ids and corners) in images or a video; with --camera and --length-mm also their
-    6-DoF poses (T_cam_marker). Every printed marker is reported, also several copies of one id."""
-    from collections import Counter
-
+    """Detect markers (ids and corners) in images, a video or a live camera; with --camera and --length-mm
+    also their 6-DoF poses (T_cam_marker). Every printed marker is reported, also several copies of one id."""
+    from robosight.apps.compose import MarkersStageConfig, PipelineConfig
     from robosight.errors import InputError
-    from robosight.io import JsonlSink, VideoSink
-    from robosight.io.sinks import ImageFolderSink
-    from robosight.markers import MarkerDetector, load_body
-    from robosight.markers.stage import (
-        BodyPoseStage,
-        MarkerDetectStage,
-        MarkerPoseStage,
-    )
-    from robosight.pipeline import run_pipeline
-    from robosight.viz import annotate_markers
 
     def warn(message: str) -> None:
         typer.echo(f"warning: {message}", err=True)
@@ -63,49 +65,26 @@ def markers_detect(
                  "(a 50 mm marker is --length-mm 50); going on")
     if smooth and length_m is None:
         warn("--smooth smooths poses: it has no effect without --camera and --length-mm")
-    detector = MarkerDetector(dictionary)
-    bodies = [load_body(b) for b in body or []]
-    src, cam, is_video = open_input(source, camera)
-    video = is_video and video_mode
-    stages: list = ([MarkerPoseStage(detector, length_m, cam, video=video, smooth=is_video and smooth)]
-                    if length_m is not None else [MarkerDetectStage(detector, cam, video=video)])
-    if bodies:
-        stages.append(BodyPoseStage(bodies, cam))
-
-    def annotate(f, r):
-        return annotate_markers(f, r, length_m)
-
-    counts: Counter = Counter()
-    body_counts: Counter = Counter()
-    undecoded = 0
-
-    class _Count:
-        def write(self, frame, result):
-            nonlocal undecoded
-            if result.markers is not None:
-                counts.update(result.markers.ids.tolist())  # every row: copies of one id count twice
-                undecoded += result.markers.undecoded
-            body_counts.update(b.body_name for b in result.body_poses)
-
-        def close(self):
-            pass
-
-    header = {"dictionary": dictionary, "poses": length_m is not None, "marker_length_m": length_m,
-              "camera_file": str(camera) if camera is not None else None}
-    # Every output is checked (and refused if it exists without --overwrite) before the first frame.
-    sinks = [JsonlSink(out / "poses.jsonl", header=header, overwrite=overwrite),
-             VideoSink(out / f"{source.stem}_markers.mp4", getattr(src, "fps", 0) or 30.0, annotate, overwrite=overwrite)
-             if is_video else ImageFolderSink(out, annotate, "_markers.png", getattr(src, "paths", None), overwrite)]
-    stats = run_pipeline(src, stages, [*sinks, _Count()], progress=progress, description="markers")  # type: ignore[list-item]
-    ids = ", ".join(f"{k}×{v}" for k, v in sorted(counts.items())) or "none"
+    src_cfg = source_config(source, camera, width, height, fps, max_frames, duration)
+    stage = MarkersStageConfig(dictionary=dictionary, marker_length_m=length_m, video_mode=video_mode, smooth=smooth,
+                               bodies=list(body or []))
+    config = PipelineConfig(source=src_cfg, stages=[stage],
+                            sinks=output_sinks(src_cfg, out, "poses.jsonl", "_markers"), overwrite=overwrite)
+    if print_config:
+        typer.echo(config.to_yaml(), nl=False)
+        return
+    summary = run_and_report(config, out, progress, "markers")
+    tally = summary.tally
+    stats = summary.stats
+    ids = ", ".join(f"{k}×{v}" for k, v in sorted(tally.markers.items())) or "none"
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
                + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); markers {ids}"
-               + (f"; bodies {', '.join(f'{k}×{v}' for k, v in sorted(body_counts.items())) or 'none'}" if body else "")
+               + (f"; bodies {', '.join(f'{k}×{v}' for k, v in sorted(tally.bodies.items())) or 'none'}" if body else "")
                + ("" if length_m is not None else " (ids and corners only: no --camera/--length-mm)"))
-    if stats.frames_processed and not counts and undecoded:
-        warn(f"no {dictionary} marker found, but {undecoded} square candidate(s) with a marker-like border did "
+    if stats.frames_processed and not tally.markers and tally.undecoded:
+        warn(f"no {dictionary} marker found, but {tally.undecoded} square candidate(s) with a marker-like border did "
              f"not decode: is --dict {dictionary} the dictionary of your markers?")
-    finish_run(stats, sinks, source, out)
+    finish_run(stats, summary.pipeline.sinks, source, out)
 
 
 @markers_app.command("generate")

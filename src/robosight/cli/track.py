@@ -14,14 +14,17 @@ from robosight.cli.common import (
     check_out,
     finish_run,
     make_tracker_factory,
+    output_sinks,
     print_table,
+    run_and_report,
+    source_config,
     split_classes,
 )
 
 
 @track_app.command("run")
 def track_run(
-    source: Annotated[Path, typer.Argument(help="A video file, or a folder of images in sequence order.")],
+    source: Annotated[str, typer.Argument(help="A video file, a folder of images in sequence order, or a live camera camera:0.")],
     model: Annotated[str, typer.Option("--model", help="An .onnx file (YOLO/YOLOX), an ultralytics .pt, 'hog', or 'color:red,green'.")],
     tracker: Annotated[str, typer.Option("--tracker", help="botsort (default), bytetrack, sort or ocsort.")] = "botsort",
     cmc: Annotated[bool, typer.Option("--cmc/--no-cmc", help="Camera-motion compensation (sparse optical flow, ~2 ms/frame): use it when the camera moves.")] = False,
@@ -30,70 +33,40 @@ def track_run(
     imgsz: Annotated[Optional[int], typer.Option("--imgsz", help="Network input size for models with a dynamic input.")] = None,
     out: Annotated[Path, typer.Option("--out", help="Output folder (annotated video or images, tracks.jsonl).")] = Path("robosight-track"),
     trail: Annotated[int, typer.Option("--trail", help="Frames of trail drawn behind each track (0: none).")] = 30,
+    width: Annotated[Optional[int], typer.Option("--width", help="Live camera: frame width to ask for.")] = None,
+    height: Annotated[Optional[int], typer.Option("--height", help="Live camera: frame height to ask for.")] = None,
+    fps: Annotated[Optional[float], typer.Option("--fps", help="Live camera: frame rate to ask for.")] = None,
+    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")] = None,
+    duration: Annotated[Optional[float], typer.Option("--duration", help="Stop after this many seconds of source time.")] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
     overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    print_config: Annotated[bool, typer.Option("--print-config", help="Print the pipeline YAML of this command (for robosight run) and exit.")] = False,
 ) -> None:
     """Detect and track objects: an annotated video (or images) with track ids and trails, and JSONL records."""
-    from collections import deque
-
-    from robosight.detect.factory import make_detector
-    from robosight.detect.stage import DetectStage
+    from robosight.apps.compose import DetectStageConfig, PipelineConfig, TrackStageConfig
     from robosight.errors import InputError
-    from robosight.io import JsonlSink, VideoSink, VideoSource, open_source
-    from robosight.io.sinks import ImageFolderSink, detection_record
-    from robosight.pipeline import run_pipeline
-    from robosight.track.stage import TrackStage
-    from robosight.viz.draw import draw_tracks
 
-    if not source.exists():
-        raise InputError(f"input not found: {source}")
     if trail < 0:
         raise InputError(f"--trail must be >= 0 frames, got {trail}")
     if conf is not None:
         check_flag("--conf", conf, "confidence")
     if imgsz is not None:
         check_flag("--imgsz", imgsz, "imgsz")
-    make_tracker = make_tracker_factory(tracker, cmc)
-    detector = make_detector(model, imgsz=imgsz, conf=conf, classes=split_classes(classes))
-    src = open_source(source)
-    is_video = isinstance(src, VideoSource)
-    trails: dict[int, deque] = {}
-    last_seen: dict[int, int] = {}
-    ids_seen: set[int] = set()
-    step = [0]
-
-    def annotate(frame, result):
-        det = result.extras["detections"]
-        step[0] += 1
-        if det.tracker_id is not None and trail > 0:
-            centres = (det.xyxy[:, :2] + det.xyxy[:, 2:]) / 2
-            for tid, (x, y) in zip(det.tracker_id.tolist(), centres.tolist()):
-                trails.setdefault(tid, deque(maxlen=trail)).append((x, y))
-                last_seen[tid] = step[0]
-            for tid in [t for t, s in last_seen.items() if step[0] - s >= trail]:
-                del trails[tid], last_seen[tid]
-        return draw_tracks(frame.image.copy(), det, {k: list(v) for k, v in trails.items()})
-
-    class _Count:
-        def write(self, frame, result):
-            det = result.extras["detections"]
-            if det.tracker_id is not None:
-                ids_seen.update(det.tracker_id.tolist())
-
-        def close(self):
-            pass
-
-    header = {"format": "robosight.detections", "units": {"t": "s", "xyxy_px": "px"}, "model": str(model),
-              "class_names": list(detector.class_names), "tracker": tracker.strip().lower(), "cmc": cmc}
-    sinks = [JsonlSink(out / "tracks.jsonl", detection_record, header=header, overwrite=overwrite),
-             VideoSink(out / f"{source.stem}_tracks.mp4", getattr(src, "fps", 0) or 30.0, annotate, overwrite=overwrite)
-             if is_video else ImageFolderSink(out, annotate, "_tracks.png", getattr(src, "paths", None), overwrite)]
-    stats = run_pipeline(src, [DetectStage(detector), TrackStage(make_tracker())],  # type: ignore[list-item]
-                         [*sinks, _Count()], progress=progress, description="track")  # type: ignore[list-item]
+    make_tracker_factory(tracker, cmc)  # checks the name
+    src_cfg = source_config(source, None, width, height, fps, max_frames, duration)
+    stages = [DetectStageConfig(model=model, imgsz=imgsz, conf=conf, classes=split_classes(classes)),
+              TrackStageConfig(tracker=tracker.strip().lower(), cmc=cmc, trail=trail)]  # type: ignore[arg-type]
+    config = PipelineConfig(source=src_cfg, stages=stages, sinks=output_sinks(src_cfg, out, "tracks.jsonl", "_tracks"),
+                            overwrite=overwrite)
+    if print_config:
+        typer.echo(config.to_yaml(), nl=False)
+        return
+    summary = run_and_report(config, out, progress, "track")
+    stats = summary.stats
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
-               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); tracks {len(ids_seen)}; "
+               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); tracks {len(summary.tally.track_ids)}; "
                f"tracker {stats.stage_time_s.get('track', 0.0) * 1e3 / max(stats.frames_processed, 1):.2f} ms/frame")
-    finish_run(stats, sinks, source, out)
+    finish_run(stats, summary.pipeline.sinks, source, out)
 
 
 @track_app.command("eval")

@@ -1,0 +1,45 @@
+"""`robosight run pipeline.yaml`: any pipeline from a config file (see :mod:`robosight.apps.compose`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from robosight.cli.app import app
+from robosight.cli.common import OVERWRITE_HELP, finish_run
+
+
+@app.command("run")
+def run(
+    config: Annotated[Path, typer.Argument(help="Pipeline YAML: source, stages, sinks (print one with --print-config on markers detect, detect or track run).")],
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="Override a value, e.g. --set stages[0].conf=0.4 or --set source.input=camera:0 (repeatable).")] = None,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Validate the config and print the pipeline's graph; run nothing.")] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+) -> None:
+    """Run the pipeline a YAML file describes: the same code path as the pipeline commands."""
+    from robosight.apps.compose import describe_graph, load_config, run_config
+
+    cfg = load_config(config, set_ or [])
+    if overwrite:
+        cfg = cfg.model_copy(update={"overwrite": True})
+    if dry_run:
+        typer.echo(describe_graph(cfg))
+        return
+    summary = run_config(cfg, progress=progress, description=config.stem)
+    stats = summary.stats
+    tally = summary.tally
+    found = []
+    if tally.markers:
+        found.append("markers " + ", ".join(f"{k}×{v}" for k, v in sorted(tally.markers.items())))
+    if tally.objects:
+        found.append("objects " + ", ".join(f"{k}×{v}" for k, v in tally.objects.most_common()))
+    if tally.track_ids:
+        found.append(f"tracks {len(tally.track_ids)}")
+    typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
+               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + ")"
+               + ("; " + "; ".join(found) if found else ""))
+    folders = [getattr(s, "folder", None) or getattr(s, "path", Path(".")).parent for s in summary.pipeline.sinks]
+    finish_run(stats, summary.pipeline.sinks, cfg.source.input, folders[0] if folders else Path("."))
