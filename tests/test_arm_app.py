@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from robosight.apps.arm import ARM_KEY, ArmTrackStage, JointStreamSink, arm_record, run_arm_demo
+from robosight.apps.arm import ArmTrackStage, JointStreamSink, arm_record, run_arm_demo
 from robosight.frames import Frame, Result
 from robosight.pipeline import run_pipeline
 from robosight.robot import desktop_4dof
@@ -65,7 +65,7 @@ def test_frames_without_arm_markers_are_counted_and_hold_every_joint():
 
     class Collect:
         def write(self, frame, result):
-            records.append((arm_record(frame, result), result.extras[ARM_KEY]))
+            records.append((arm_record(frame, result), result.arm))
 
         def close(self):
             pass
@@ -104,7 +104,7 @@ def occluded_run():
         result = Result()
         frame = Frame(image, truth.t, i, scene.camera)
         stage(frame, result)
-        out.append((truth, result.extras[ARM_KEY], arm_record(frame, result)))
+        out.append((truth, result.arm, arm_record(frame, result)))
     return arm, stage, out
 
 
@@ -137,7 +137,7 @@ def test_held_joints_are_not_scored_as_estimates(occluded_run):
     scorer = ArmScorer(arm)
     for truth, est, _ in out:
         result = Result()
-        result.extras[ARM_KEY] = est
+        result.arm = est
         scorer.write(Frame(np.zeros((2, 2, 3), np.uint8), truth.t, truth.index, truth=truth), result)
     assert scorer.frames_without_estimate == 1  # frame 1: nothing estimated
     assert np.isnan(scorer.q_est[2][0]) and np.isfinite(scorer.q_est[2][1:]).all()
@@ -165,7 +165,7 @@ def test_one_marker_per_link_estimates_every_joint_in_image_mode():
         assert len(keep) == 5
         result = Result()
         stage(Frame(_paint_over(image, truth, set(keep.values())), truth.t, i, scene.camera), result)
-        est = result.extras[ARM_KEY]
+        est = result.arm
         assert est.marker_ids == tuple(sorted(keep.values())) and not est.held.any()
         assert np.degrees(np.abs(est.q - truth.q_true)).max() < 1.0
 
@@ -179,7 +179,7 @@ def test_image_mode_has_nothing_to_hold():
     result = Result()
     base_only = _paint_over(image, truth, set(arm.markers_on("base")))
     stage(Frame(base_only, 0.1, 1, scene.camera), result)
-    est = result.extras[ARM_KEY]
+    est = result.arm
     assert est.held.all() and np.isnan(est.q).all() and est.T_base_links is None  # unrelated images
     assert arm_record(Frame(base_only, 0.1, 1, scene.camera), result)["arm"]["q_rad"] == [None] * 4
 
@@ -224,7 +224,7 @@ def test_nan_and_degenerate_corners_are_set_aside_not_fatal(method):
                          detector=_Corrupting(arm.dictionary, _nan_and_collinear))
     result = Result()
     some(frame, result)
-    est = result.extras[ARM_KEY]
+    est = result.arm
     det = result.markers
     assert est.rejected_ids == tuple(sorted(int(i) for i in det.ids)[:2])
     assert set(est.rejected_ids) <= set(arm.markers_on("base")) and not set(est.rejected_ids) & set(est.marker_ids)
@@ -235,7 +235,7 @@ def test_nan_and_degenerate_corners_are_set_aside_not_fatal(method):
                           detector=_Corrupting(arm.dictionary, _all_nan))
     result = Result()
     every(frame, result)
-    est = result.extras[ARM_KEY]
+    est = result.arm
     assert est.held.all() and est.n_markers == 0 and len(est.rejected_ids) == len(result.markers)
     assert every.frames_failed == 1 and every.frames_without_markers == 0
 
@@ -297,7 +297,7 @@ def test_stage_result_carries_poses_in_named_frames():
     image, truth = scene.render(1)
     result = Result()
     ArmTrackStage(arm, scene.camera)(Frame(image, 0.1, 1, scene.camera), result)
-    est = result.extras[ARM_KEY]
+    est = result.arm
     assert est.T_cam_base.to_frame == "cam" and est.T_cam_base.from_frame == "base"
     assert np.linalg.norm(est.T_cam_base.translation - truth.T_cam_base.translation) < 0.01
     assert np.degrees(np.abs(est.q - truth.q_true)).max() < 1.0

@@ -41,6 +41,7 @@ class Tag:
     """A stage that records the frame's mean grey level; can fail or send SIGINT at given frames."""
 
     name = "tag"
+    slots = ("level",)
 
     def __init__(self, fail_at=(), sigint_at=None, crash_at=None):
         self.fail_at, self.sigint_at, self.crash_at = set(fail_at), sigint_at, crash_at
@@ -52,11 +53,11 @@ class Tag:
             raise RuntimeError("bug")
         if frame.index == self.sigint_at:
             os.kill(os.getpid(), signal.SIGINT)
-        result.extras["level"] = float(frame.image.mean())
+        result.slots["level"] = float(frame.image.mean())
 
 
 def _record(frame, result):
-    return {"index": frame.index, "t": frame.t, "level": result.extras["level"]}
+    return {"index": frame.index, "t": frame.t, "level": result.slots["level"]}
 
 
 def _video_frames(path):
@@ -125,3 +126,18 @@ def test_max_frames_and_stage_timing(tmp_path):
     assert stats.frames_read == 5 and stats.frames_processed == 5
     assert set(stats.stage_time_s) == {"tag"} and stats.stage_time_s["tag"] > 0
     assert stats.pipeline_fps > 0
+
+
+def test_reading_a_result_slot_no_stage_declared_is_an_error_not_none(tmp_path):
+    from robosight.frames import UndeclaredSlotError
+
+    seen = []
+
+    class Reader:
+        def write(self, frame, result):
+            seen.append(result.slots.get("level"))  # declared by Tag: fine
+            result.slots.get("levle")  # a typo: must not read back as None
+
+    with pytest.raises(UndeclaredSlotError, match="levle"):
+        run_pipeline(Frames(3), [Tag()], [Reader()])
+    assert len(seen) == 1 and seen[0] is not None

@@ -14,8 +14,11 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from robosight.errors import RobosightError
+
 if TYPE_CHECKING:
     from robosight.camera import CameraModel
+    from robosight.detect.detections import Detections
     from robosight.markers.body_pose import BodyPose
     from robosight.markers.detect import MarkerDetections
     from robosight.markers.pose import MarkerPose
@@ -41,14 +44,73 @@ class Frame:
     error: str = ""
 
 
+class UndeclaredSlotError(RobosightError, KeyError):
+    """A stage or sink read a :class:`Result` slot that no stage of the pipeline declares (a typo, or a
+    stage missing from the pipeline)."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class Slots:
+    """Named values a stage adds beside the typed fields of :class:`Result` (``detect_times_ms``,
+    ``depth_missing``). A stage declares the slots it may write in its ``slots`` attribute; the runner
+    declares them all before the first frame. Reading a declared slot that this frame did not fill gives
+    None; reading a name nobody declared is an :class:`UndeclaredSlotError` (never a silent None).
+    Writing declares the name (so stages also work when called outside a runner)."""
+
+    def __init__(self, declared: Any = ()) -> None:
+        self._declared: set[str] = set(declared)
+        self._values: dict[str, Any] = {}
+
+    def declare(self, *names: str) -> None:
+        self._declared.update(names)
+
+    @property
+    def declared(self) -> frozenset[str]:
+        return frozenset(self._declared)
+
+    def _check(self, name: str) -> None:
+        if name not in self._declared:
+            known = ", ".join(sorted(self._declared)) or "none"
+            raise UndeclaredSlotError(f"no stage of this pipeline declares the result slot {name!r} (declared: {known})")
+
+    def __setitem__(self, name: str, value: Any) -> None:
+        self._declared.add(name)
+        self._values[name] = value
+
+    def __getitem__(self, name: str) -> Any:
+        self._check(name)
+        return self._values.get(name)
+
+    def get(self, name: str, default: Any = None) -> Any:
+        self._check(name)
+        return self._values.get(name, default)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._values
+
+    def __repr__(self) -> str:
+        return f"Slots({self._values!r})"
+
+
 @dataclass
 class Result:
-    """What the stages found in one frame. Each stage fills the fields it owns."""
+    """What the stages found in one frame, in typed fields; each stage fills the ones it owns.
+
+    ``markers`` (:class:`~robosight.markers.detect.MarkerDetections`), ``marker_poses``, ``body_poses``;
+    ``detections`` (:class:`~robosight.detect.Detections`: the detector's boxes, with ``tracker_id``
+    after a track stage, with 3-D data columns after a locate stage) and ``detections_raw`` (the
+    detections before tracking); ``arm`` (an :class:`robosight.apps.arm.ArmFrameResult`); ``slots`` for
+    anything else a stage declares (see :class:`Slots`)."""
 
     markers: MarkerDetections | None = None
     marker_poses: list[MarkerPose] = field(default_factory=list)
     body_poses: list[BodyPose] = field(default_factory=list)
-    extras: dict[str, Any] = field(default_factory=dict)
+    detections: Detections | None = None
+    detections_raw: Detections | None = None
+    arm: Any = None
+    slots: Slots = field(default_factory=Slots)
 
 
 @runtime_checkable

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from robosight.errors import FrameError
-from robosight.frames import Frame, Result, Sink, Source, Stage
+from robosight.frames import Frame, Result, Sink, Slots, Source, Stage
 
 __all__ = ["Frame", "Result", "RunStats", "Sink", "Source", "Stage", "Terminated", "run_pipeline"]
 
@@ -127,6 +127,7 @@ def run_pipeline(
     all sinks are closed on return, on error and on Ctrl-C.
     """
     stats = RunStats(stage_time_s={s.name: 0.0 for s in stages})
+    declared = {name for s in stages for name in getattr(s, "slots", ())}  # what sinks may read
     total = max_frames
     if total is None:
         try:
@@ -152,7 +153,7 @@ def run_pipeline(
                     break
                 stats.frames_read += 1
                 reason = _check_image(frame)
-                result = Result()
+                result = Result(slots=Slots(declared))
                 if reason is None:
                     for stage in stages:
                         t0 = time.perf_counter()

@@ -59,3 +59,16 @@ def read_text_file(path: str | Path, what: str) -> tuple[Path, str]:
         return p, p.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read {what} {p}: {exc}") from None
+
+
+class FlowListDumper(yaml.SafeDumper):
+    """A YAML dumper for robosight's files: lists of numbers inline (``[0.0, 0.0, 0.03]``), everything
+    else in block style."""
+
+
+FlowListDumper.add_representer(
+    list,
+    lambda dumper, data: dumper.represent_sequence(
+        "tag:yaml.org,2002:seq", data, flow_style=all(isinstance(v, (int, float)) for v in data)
+    ),
+)

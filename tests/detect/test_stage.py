@@ -38,7 +38,7 @@ def test_depth_stage_adds_positions_grasp_axes_and_base_frame():
     res = Result()
     DetectStage(TruthDetector(truth))(f, res)
     DepthLocateStage(CAMERA, lambda _: frame.depth, T_base_cam=T_base_cam)(f, res)
-    det = res.extras["detections"]
+    det = res.detections
     pos = det.data["position_cam"][0]
     truth_point = frame.surface_cam[0]
     assert np.linalg.norm(pos - truth_point) < 0.01 * np.linalg.norm(truth_point)
@@ -54,7 +54,7 @@ def test_missing_depth_is_reported_not_fatal():
     res = Result()
     DetectStage(TruthDetector(Detections(np.array([[10, 10, 50, 50]]), [0.9], [0])))(f, res)
     DepthLocateStage(CAMERA, lambda _: None)(f, res)
-    assert res.extras["depth_missing"] and "position_cam" not in res.extras["detections"].data
+    assert res.slots["depth_missing"] and "position_cam" not in res.detections.data
 
 
 def test_width_stage_pinhole_distance():
@@ -62,6 +62,6 @@ def test_width_stage_pinhole_distance():
     cam = CAMERA.__class__.from_intrinsics(600.0, 600.0, 319.5, 239.5, 640, 480)
     det = Detections(np.array([[260.0, 200.0, 380.0, 280.0]]), [0.9], [0])
     f = Frame(np.zeros((480, 640, 3), np.uint8), 0.0, 0, cam)
-    res = Result(extras={"detections": det})
+    res = Result(detections=det)
     WidthLocateStage(cam, 0.3)(f, res)
-    np.testing.assert_allclose(res.extras["detections"].data["position_cam"][0], [0.0, 0.0, 1.5], atol=1e-9)
+    np.testing.assert_allclose(res.detections.data["position_cam"][0], [0.0, 0.0, 1.5], atol=1e-9)

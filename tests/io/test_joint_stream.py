@@ -45,7 +45,7 @@ from robosight.io.joint_stream import (
     token_line,
 )
 
-WAIT_S = 2.0
+WAIT_S = 10.0  # an upper bound for waits on a loaded 2-core CI machine, never a measured time
 NAMES = ["q1", "q2", "q3"]
 
 
@@ -663,7 +663,7 @@ def test_a_weak_token_is_refused() -> None:
 
 def test_a_server_with_a_token_streams_only_to_clients_that_send_it(caplog: pytest.LogCaptureFixture) -> None:
     # handshake_timeout_s: long enough that a receiver starved of CPU still sends its line in time.
-    with JointStreamServer(token=TOKEN, handshake_timeout_s=1.0) as srv:
+    with JointStreamServer(token=TOKEN, handshake_timeout_s=4.0) as srv:
         assert srv.requires_token
         srv.send(_msg(0))
         with JointStreamReceiver("127.0.0.1", srv.port, token=TOKEN) as good, \

@@ -164,8 +164,18 @@ class TrackStageConfig(_Model):
         return v
 
 
+class ArmStageConfig(_Model):
+    """A robot arm's joint angles from the markers on its links (``arm``: the arm YAML; needs
+    ``source.camera``); ``method``: ``fit`` (whole-arm fit), ``relative`` (per-link poses) or ``both``."""
+
+    type: Literal["arm"] = "arm"
+    arm: Path
+    method: Literal["fit", "relative", "both"] = "fit"
+
+
 StageConfig = Annotated[
-    Union[MarkersStageConfig, DetectStageConfig, LocateStageConfig, TrackStageConfig], Field(discriminator="type")
+    Union[MarkersStageConfig, DetectStageConfig, LocateStageConfig, TrackStageConfig, ArmStageConfig],
+    Field(discriminator="type"),
 ]
 
 
@@ -191,7 +201,37 @@ class ImagesSinkConfig(_Model):
     suffix: str = ".png"
 
 
-SinkConfig = Annotated[Union[RecordsSinkConfig, VideoSinkConfig, ImagesSinkConfig], Field(discriminator="type")]
+class ViewerSinkConfig(_Model):
+    """The live 3-D viewer of an arm (rerun): ``serve`` its web viewer on 127.0.0.1 and/or record to
+    ``rrd``; the camera image every ``image_every``-th frame."""
+
+    type: Literal["viewer"] = "viewer"
+    serve: bool = False
+    rrd: Path | None = None
+    image_every: int = 10
+
+
+class JointStreamSinkConfig(_Model):
+    """Joint angles as NDJSON over TCP (:mod:`robosight.io.joint_stream`); ``port`` 0 picks a free one;
+    any ``host`` but loopback needs ``token``."""
+
+    type: Literal["joint_stream"] = "joint_stream"
+    port: int = 0
+    host: str = "127.0.0.1"
+    token: str | None = None
+
+    @field_validator("port")
+    @classmethod
+    def _port(cls, v: int) -> int:
+        if not 0 <= v <= 65535:
+            raise ValueError("must be a port number 0..65535")
+        return v
+
+
+SinkConfig = Annotated[
+    Union[RecordsSinkConfig, VideoSinkConfig, ImagesSinkConfig, ViewerSinkConfig, JointStreamSinkConfig],
+    Field(discriminator="type"),
+]
 
 
 class PipelineConfig(_Model):
@@ -207,8 +247,12 @@ class PipelineConfig(_Model):
         kinds = [s.type for s in self.stages]
         if not kinds:
             raise ValueError("a pipeline needs at least one stage")
-        if "markers" in kinds and len(kinds) > 1:
-            raise ValueError("markers runs alone (its records are robosight.poses; detections are another format)")
+        for alone in ("markers", "arm"):
+            if alone in kinds and len(kinds) > 1:
+                raise ValueError(f"{alone} runs alone (each pipeline writes one record format)")
+        arm_sinks = {s.type for s in self.sinks} & {"viewer", "joint_stream"}
+        if arm_sinks and "arm" not in kinds:
+            raise ValueError(f"{', '.join(sorted(arm_sinks))} sinks need an arm stage")
         for k, kind in enumerate(kinds):
             if kind in ("locate", "track") and "detect" not in kinds[:k]:
                 raise ValueError(f"stages[{k}] ({kind}) needs a detect stage before it")
@@ -241,7 +285,7 @@ def config_from_data(data: Any, where: str = "config") -> PipelineConfig:
         raise FileFormatError(where, loc or None, f"{msg}{shown}") from None
 
 
-_UNION_TAGS = {"markers", "detect", "locate", "track", "records", "video", "images"}
+_UNION_TAGS = {"markers", "detect", "locate", "track", "arm", "records", "video", "images", "viewer", "joint_stream"}
 
 
 def load_config(path: str | Path, overrides: Iterable[str] = ()) -> PipelineConfig:
@@ -329,7 +373,7 @@ class Tally:
             self.markers.update(result.markers.ids.tolist())
             self.undecoded += result.markers.undecoded
         self.bodies.update(b.body_name for b in result.body_poses)
-        det = result.extras.get("detections")
+        det = result.detections
         if det is not None:
             self.objects.update(det.names)
             if det.tracker_id is not None:
@@ -391,7 +435,7 @@ def build_pipeline(config: PipelineConfig) -> Pipeline:
     src, cam, is_video = open_config_source(config.source)
     try:
         stages, record, header, annotate, extras = _stages(config, cam, is_video, detectors)
-        sinks = _sinks(config, src, record, header, annotate)
+        sinks = _sinks(config, src, record, header, annotate, cam, extras)
     except BaseException:
         src.close()
         raise
@@ -459,6 +503,22 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
                 stages.append(DepthLocateStage(cam, lookup, T_base_cam=T_base_cam))
             else:
                 stages.append(WidthLocateStage(cam, s.object_width_m, T_base_cam=T_base_cam))  # type: ignore[arg-type]
+        elif isinstance(s, ArmStageConfig):
+            from robosight.apps.arm import ArmTrackStage, arm_record
+            from robosight.robot import load_arm
+            from robosight.viz.draw import annotate_arm
+
+            if cam is None:
+                raise InputError(f"stages[{k}] (arm) needs source.camera: joint angles need a camera model")
+            arm = load_arm(s.arm)
+            stage = ArmTrackStage(arm, cam, method=s.method, video=is_video)
+            stages.append(stage)
+            extras["arm"] = arm
+            extras["arm_stage"] = stage
+            record, annotate = arm_record, annotate_arm
+            header = {"format": "robosight.arm_track", "arm": arm.name, "arm_file": str(s.arm),
+                      "camera_file": camera_file, "method": s.method, "joint_names": list(stage.joint_names),
+                      "units": {"t": "s", "q_rad": "rad", "q_deg": "deg", "xyz_m": "m"}}
         elif isinstance(s, TrackStageConfig):
             from robosight.track.stage import TrackStage
             from robosight.track.factory import make_tracker
@@ -486,7 +546,7 @@ class TrailAnnotator:
     def __call__(self, frame: Frame, result: Result):
         from robosight.viz.draw import draw_tracks
 
-        det = result.extras["detections"]
+        det = result.detections
         self._step += 1
         if det.tracker_id is not None and self.trail > 0:
             centres = (det.xyxy[:, :2] + det.xyxy[:, 2:]) / 2
@@ -498,19 +558,43 @@ class TrailAnnotator:
         return draw_tracks(frame.image.copy(), det, {k: list(v) for k, v in self._trails.items()})
 
 
-def _sinks(config: PipelineConfig, src: Any, record: Callable, header: dict, annotate: Callable | None) -> list[Any]:
+def _sinks(config: PipelineConfig, src: Any, record: Callable, header: dict, annotate: Callable | None,
+           cam: Any, extras: dict[str, Any]) -> list[Any]:
     from robosight.io import JsonlSink, VideoSink
     from robosight.io.sinks import ImageFolderSink
 
     sinks: list[Any] = []
-    for s in config.sinks:
-        if isinstance(s, RecordsSinkConfig):
-            sinks.append(JsonlSink(s.path, record, header=header, overwrite=config.overwrite))
-        elif isinstance(s, VideoSinkConfig):
-            fps = s.fps or getattr(src, "fps", 0) or 30.0
-            sinks.append(VideoSink(s.path, fps, annotate, overwrite=config.overwrite))
-        else:
-            sinks.append(ImageFolderSink(s.folder, annotate, s.suffix, getattr(src, "paths", None), config.overwrite))
+    try:
+        for s in config.sinks:
+            if isinstance(s, RecordsSinkConfig):
+                sinks.append(JsonlSink(s.path, record, header=header, overwrite=config.overwrite))
+            elif isinstance(s, VideoSinkConfig):
+                fps = s.fps or getattr(src, "fps", 0) or 30.0
+                sinks.append(VideoSink(s.path, fps, annotate, overwrite=config.overwrite))
+            elif isinstance(s, ImagesSinkConfig):
+                sinks.append(ImageFolderSink(s.folder, annotate, s.suffix, getattr(src, "paths", None), config.overwrite))
+            elif isinstance(s, ViewerSinkConfig):
+                from robosight.apps.arm import ArmViewerSink
+                from robosight.viz.viewer import ArmViewer
+
+                v = ArmViewer(extras["arm"].link_names, recording_path=s.rrd, serve_web=s.serve,
+                              web_port=0 if s.serve else 9090, grpc_port=0 if s.serve else None,
+                              camera_matrix=cam.K, keep_serving=s.serve)
+                extras.setdefault("viewers", []).append(v)
+                sinks.append(ArmViewerSink(v, image_every=s.image_every))
+            else:
+                from robosight.apps.arm import JointStreamSink
+                from robosight.io.joint_stream import JointStreamServer
+
+                server = JointStreamServer(s.host, s.port, token=s.token)
+                extras["joint_stream"] = server
+                sinks.append(JointStreamSink(server))
+    except BaseException:
+        for sink in sinks:
+            getattr(sink, "discard", sink.close)()  # nothing ran: nothing may replace a file
+        for v in extras.get("viewers", []):
+            v.shutdown()
+        raise
     return sinks
 
 

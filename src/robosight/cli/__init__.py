@@ -13,12 +13,14 @@ import typer
 
 # Importing a command module registers its commands; this order is the order of `robosight --help`.
 # isort: off
-from robosight.cli import demo, markers, detect, track, arm, calib, run, bench  # noqa: F401
+from robosight.cli import demo, markers, detect, track, arm, calib, run, bench, records  # noqa: F401
 # isort: on
 from robosight.cli.app import EXIT_USER_ERROR, app
 from robosight.cli.common import user_message
 from robosight.errors import RobosightError
 from robosight.pipeline import raise_on_sigterm
+
+app.add_typer(records.records_app, name="records")
 
 __all__ = ["app", "main"]
 

@@ -13,15 +13,16 @@ from robosight.cli.common import (
     check_flag,
     check_sequence,
     finish_run,
-    open_input,
+    output_sinks,
     print_arm_table,
     serve_until_interrupted,
+    source_config,
 )
 
 
 @arm_app.command("track")
 def arm_track(
-    source: Annotated[str, typer.Argument(help="A video file, a folder of images, or a camera index (0, 1, ...).")],
+    source: Annotated[str, typer.Argument(help="A video file, a folder of images, or a live camera (camera:0, or just 0).")],
     arm_file: Annotated[Path, typer.Option("--arm", help="Arm description YAML (DH table + marker mounts).")],
     camera: Annotated[Path, typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON).")],
     method: Annotated[str, typer.Option("--method", help="fit (joint fit, default), relative (per-link poses) or both.")] = "fit",
@@ -34,74 +35,46 @@ def arm_track(
     max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
     overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    print_config: Annotated[bool, typer.Option("--print-config", help="Print the pipeline YAML of this command (for robosight run) and exit.")] = False,
 ) -> None:
     """Track an arm's joints from its markers: arm.jsonl (q, T_cam_base, end effector, quality) + annotated video."""
-    from robosight.apps.arm import (
-        METHODS,
-        ArmTrackStage,
-        ArmViewerSink,
-        JointStreamSink,
-        arm_record,
+    from robosight.apps.compose import (
+        ArmStageConfig,
+        JointStreamSinkConfig,
+        PipelineConfig,
+        ViewerSinkConfig,
+        build_pipeline,
     )
     from robosight.errors import InputError
-    from robosight.io import JsonlSink, VideoSink
-    from robosight.io.sinks import ImageFolderSink
     from robosight.pipeline import run_pipeline
-    from robosight.robot import load_arm
-    from robosight.viz.draw import annotate_arm
 
-    if method not in METHODS:
-        raise InputError(f"--method must be one of {', '.join(METHODS)}, got '{method}'")
+    if method not in ("fit", "relative", "both"):
+        raise InputError(f"--method must be one of fit, relative, both, got '{method}'")
     if tcp is not None and not 0 <= tcp <= 65535:
         raise InputError(f"--tcp must be a port number 0..65535, got {tcp}")
-    if max_frames is not None:
-        check_flag("--max-frames", max_frames, "max_frames")
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out} exists and is not a folder")
-    arm = load_arm(arm_file)
-    if source.isdigit():
-        from robosight.camera import load_camera
-        from robosight.io import CameraSource
-
-        cam = load_camera(camera)
-        src = CameraSource(int(source), cam, width=cam.width, height=cam.height)
-        is_video, stem = True, f"camera{source}"
-    else:
-        src, cam, is_video = open_input(Path(source), camera)
-        stem = Path(source).stem
-    sinks: list = []
-    viewers: list = []
-    try:
-        stage = ArmTrackStage(arm, cam, method=method, video=is_video)
-        header = {"format": "robosight.arm_track", "arm": arm.name, "arm_file": str(arm_file),
-                  "camera_file": str(camera), "method": method, "joint_names": list(stage.joint_names),
-                  "units": {"t": "s", "q_rad": "rad", "q_deg": "deg", "xyz_m": "m"}}
-        sinks.append(JsonlSink(out / "arm.jsonl", arm_record, header=header, overwrite=overwrite))
-        sinks.append(VideoSink(out / f"{stem}_arm.mp4", getattr(src, "fps", 0) or 30.0, annotate_arm, overwrite=overwrite)
-                     if is_video else ImageFolderSink(out, annotate_arm, "_arm.png", getattr(src, "paths", None), overwrite))
-        if viewer or rrd is not None:
-            from robosight.viz.viewer import ArmViewer
-
-            v = ArmViewer(arm.link_names, recording_path=rrd, serve_web=viewer, web_port=0 if viewer else 9090,
-                          grpc_port=0 if viewer else None, camera_matrix=cam.K, keep_serving=viewer)
-            sinks.append(ArmViewerSink(v, image_every=1 if viewer else 10))
-            viewers.append(v)
-            if v.web_url:
-                typer.echo(f"viewer: {v.web_url}")
-        if tcp is not None:
-            from robosight.io.joint_stream import JointStreamServer
-
-            server = JointStreamServer(tcp_host, tcp, token=token)
-            sinks.append(JointStreamSink(server))
-            typer.echo(f"joint stream: tcp://{tcp_host}:{server.port} (NDJSON" + (", token required)" if token else ")"))
-    except BaseException:
-        for s in sinks:
-            getattr(s, "discard", s.close)()  # nothing was processed: nothing may replace a file
-        for v in viewers:
-            v.shutdown()
-        src.close()
-        raise
-    stats = run_pipeline(src, [stage], sinks, max_frames=max_frames, progress=progress, description="arm")
+    src_cfg = source_config(f"camera:{source}" if source.isdigit() else source, camera, None, None, None, max_frames,
+                            None)
+    sinks = output_sinks(src_cfg, out, "arm.jsonl", "_arm")
+    if viewer or rrd is not None:
+        sinks.append(ViewerSinkConfig(serve=viewer, rrd=rrd, image_every=1 if viewer else 10))
+    if tcp is not None:
+        sinks.append(JointStreamSinkConfig(port=tcp, host=tcp_host, token=token))
+    config = PipelineConfig(source=src_cfg, stages=[ArmStageConfig(arm=arm_file, method=method)],  # type: ignore[arg-type]
+                            sinks=sinks, overwrite=overwrite)
+    if print_config:
+        typer.echo(config.to_yaml(), nl=False)
+        return
+    pipe = build_pipeline(config)
+    viewers = pipe.extras.get("viewers", [])
+    for v in viewers:
+        if v.web_url:
+            typer.echo(f"viewer: {v.web_url}")
+    server = pipe.extras.get("joint_stream")
+    if server is not None:
+        typer.echo(f"joint stream: tcp://{tcp_host}:{server.port} (NDJSON" + (", token required)" if token else ")"))
+    stage = pipe.extras["arm_stage"]
+    stats = run_pipeline(pipe.source, pipe.stages, pipe.sinks, max_frames=max_frames, progress=progress,
+                         description="arm")
     fitted = stats.frames_processed - stage.frames_without_markers - stage.frames_failed
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
                + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "")
@@ -110,7 +83,7 @@ def arm_track(
     if rrd is not None and rrd.exists():
         typer.echo(f"recording {rrd}")
     try:
-        finish_run(stats, sinks, source, out)
+        finish_run(stats, pipe.sinks, source, out)
     except typer.Exit:
         for v in viewers:
             v.shutdown()  # the viewer's child process must not outlive an interrupted or failed run

@@ -179,3 +179,17 @@ def bench_stream(
     check_out(out, overwrite)  # before the run, not after it
     text = format_joint_stream_report(run_joint_stream_bench(messages, stalled, payload_bytes))
     print_table(text, out, overwrite)
+
+
+@bench_app.command("run")
+def bench_run(
+    frames: Annotated[int, typer.Option("--frames", help="Rendered frames per run (>= 5).")] = 60,
+    repeats: Annotated[int, typer.Option("--repeats", help="Runs of each path, alternating.")] = 5,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this Markdown file.")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+) -> None:
+    """Per-frame cost of the config path (robosight run) against the direct API, same run."""
+    from robosight.bench.compose import format_compose_report, run_compose_bench
+
+    check_out(out, overwrite)
+    print_table(format_compose_report(run_compose_bench(frames, repeats)), out, overwrite)

@@ -1,7 +1,7 @@
 """Pipeline stages for detection: run a :class:`Detector`, then (optionally) put each box in 3-D.
 
-Stages write ``result.extras["detections"]`` (a :class:`Detections`); the 3-D stages add its
-``position_cam`` (and ``position_base``) data columns.
+Stages write ``result.detections`` (a :class:`Detections`); the 3-D stages add its ``position_cam`` (and
+``position_base``) data columns.
 """
 
 from __future__ import annotations
@@ -18,14 +18,12 @@ from robosight.errors import FrameError
 from robosight.frames import Frame, Result
 from robosight.geometry import Transform
 
-KEY = "detections"
-
-
 class DetectStage:
-    """Runs ``detector`` on each frame; stage times of backends that report them go to
-    ``result.extras["detect_times_ms"]``."""
+    """Runs ``detector`` on each frame into ``result.detections``; stage times of backends that report
+    them go to the ``detect_times_ms`` slot."""
 
     name = "detect"
+    slots = ("detect_times_ms",)
 
     def __init__(self, detector: Detector) -> None:
         self.detector = detector
@@ -33,10 +31,10 @@ class DetectStage:
     def __call__(self, frame: Frame, result: Result) -> None:
         if frame.image is None:
             raise FrameError("no image")
-        result.extras[KEY] = self.detector(frame.image)
+        result.detections = self.detector(frame.image)
         times = getattr(self.detector, "last_times", None)
         if times is not None:
-            result.extras["detect_times_ms"] = times
+            result.slots["detect_times_ms"] = times
 
 
 class DepthLocateStage:
@@ -45,6 +43,7 @@ class DepthLocateStage:
     Detections with masks also get ``grasp_axis_cam``, the unit long axis of the visible surface."""
 
     name = "locate (depth)"
+    slots = ("depth_missing",)  # True on a frame that had no depth image
 
     def __init__(
         self,
@@ -61,17 +60,17 @@ class DepthLocateStage:
     def __call__(self, frame: Frame, result: Result) -> None:
         from robosight.detect.locate import locate_in_depth
 
-        det: Detections | None = result.extras.get(KEY)
+        det: Detections | None = result.detections
         if det is None:
             return
         depth = self.depth_for(frame)
         if depth is None:
-            result.extras["depth_missing"] = True
+            result.slots["depth_missing"] = True
             return
         located = locate_in_depth(det, depth, self.camera, T_base_cam=self.T_base_cam, depth_scale=self.depth_scale)
         if located.mask is not None and len(located):
             located = located.with_data(grasp_axis_cam=self._grasp_axes(located, depth))
-        result.extras[KEY] = located
+        result.detections = located
 
     def _grasp_axes(self, det: Detections, depth: NDArray[np.generic]) -> NDArray[np.float64]:
         """(N, 3) unit long axis of each masked object (NaN where too few points): a grasp direction."""
@@ -101,11 +100,11 @@ class WidthLocateStage:
     def __call__(self, frame: Frame, result: Result) -> None:
         from robosight.detect.locate import locate_from_width
 
-        det: Detections | None = result.extras.get(KEY)
+        det: Detections | None = result.detections
         if det is None:
             return
         located = locate_from_width(det, self.camera, self.object_width_m)
         if self.T_base_cam is not None and len(located):
             pos = located.data["position_cam"]
             located = located.with_data(position_base=self.T_base_cam.apply(pos))
-        result.extras[KEY] = located
+        result.detections = located

@@ -1,11 +1,30 @@
 """Sources (video file, image folder, camera, synthetic scene), sinks (JSONL, video) and the JSONL record
-formats with their reader (:mod:`robosight.io.records`)."""
+formats with their reader (:mod:`robosight.io.records`: :func:`read_records`)."""
 
-from robosight.io.records import FORMATS, POSES, RecordFormat, RecordHeader, read_pose_records
+from robosight.io.records import (
+    ARM_TRACK,
+    DETECTIONS,
+    FORMATS,
+    POSES,
+    RecordFormat,
+    RecordHeader,
+    RecordReader,
+    TruncatedRecordWarning,
+    read_pose_records,
+    read_records,
+)
 from robosight.io.sinks import ImageFolderSink, JsonlSink, VideoSink, pose_record
-from robosight.io.sources import CameraSource, ImageFolderSource, SyntheticSource, VideoSource, open_source
+from robosight.io.sources import (
+    CameraSource,
+    ImageFolderSource,
+    SyntheticSource,
+    VideoSource,
+    open_source,
+)
 
 __all__ = [
+    "ARM_TRACK",
+    "DETECTIONS",
     "FORMATS",
     "POSES",
     "CameraSource",
@@ -14,10 +33,13 @@ __all__ = [
     "JsonlSink",
     "RecordFormat",
     "RecordHeader",
+    "RecordReader",
     "SyntheticSource",
+    "TruncatedRecordWarning",
     "VideoSink",
     "VideoSource",
     "open_source",
     "pose_record",
     "read_pose_records",
+    "read_records",
 ]

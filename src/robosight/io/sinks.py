@@ -295,12 +295,12 @@ class ImageFolderSink:
 
 
 def detection_record(frame: Frame, result: Result) -> dict[str, Any]:
-    """The JSONL record of one frame's detections (``result.extras["detections"]``): ``t`` (s),
+    """The JSONL record of one frame's detections (``result.detections``): ``t`` (s),
     ``index``, and a list of objects with ``class_id``, ``class_name``, ``confidence``, ``xyxy_px``
     (box edges, image pixels), ``tracker_id`` when tracked, and ``position_cam_m`` / ``position_base_m``
     (metres, ``null`` where depth had no valid reading) when 3-D positions were computed, and
     ``grasp_axis_cam`` (unit vector, camera frame) for masked objects with depth."""
-    det = result.extras.get("detections")
+    det = result.detections
     objects: list[dict[str, Any]] = []
     if det is not None:
         names = det.names

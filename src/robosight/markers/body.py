@@ -60,7 +60,7 @@ from robosight.markers.dictionary import (
 from robosight.markers.pose import (
     marker_object_points,
 )
-from robosight.yamlio import load_yaml_mapping, read_text_file
+from robosight.yamlio import FlowListDumper, load_yaml_mapping, read_text_file
 
 #: The newest body-file format version this code reads, and the one it writes.
 FORMAT_VERSION = 1
@@ -379,7 +379,7 @@ def save_body(body: MarkerBody, path: str | Path, rotation: RotationField = "rpy
     text = (
         "# robosight marker body: T_body_marker per marker (xyz_m metres; rpy_deg intrinsic Z-Y-X degrees\n"
         "# or quat_xyzw), marker frame x right / y up as printed / z out of the face; length_m = black square.\n"
-        + yaml.dump(data, Dumper=_FlowListDumper, sort_keys=False, default_flow_style=None)
+        + yaml.dump(data, Dumper=FlowListDumper, sort_keys=False, default_flow_style=None)
     )
     try:
         atomic_write(p, text, overwrite)  # an existing file is refused unless overwrite
@@ -388,16 +388,6 @@ def save_body(body: MarkerBody, path: str | Path, rotation: RotationField = "rpy
     return p
 
 
-class _FlowListDumper(yaml.SafeDumper):
-    """Lists of numbers inline (``[0.0, 0.0, 0.03]``), mappings in block style."""
-
-
-_FlowListDumper.add_representer(
-    list,
-    lambda dumper, data: dumper.represent_sequence(
-        "tag:yaml.org,2002:seq", data, flow_style=all(isinstance(v, (int, float)) for v in data)
-    ),
-)
 
 
 def _tidy(v: float) -> float:

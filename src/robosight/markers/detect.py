@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from robosight.camera import CameraModel
 from robosight.errors import InputError
-from robosight.markers.dictionary import get_dictionary
+from robosight.markers.dictionary import DictionaryLike, canonical_name, get_dictionary
 from robosight.markers.decode import count_marker_like, decode_candidates, screen_candidates, white_bit_range
 from robosight.markers.align import align_markers
 from robosight.markers.refine import edge_width_px, offset_sides, refine_corners_edges
@@ -123,12 +123,12 @@ class MarkerDetector:
     recovers what the other windows would have found (``robosight bench markers``).
     """
 
-    def __init__(self, dictionary: str = "6x6_250", corner_refinement: CornerRefinement = "edges") -> None:
+    def __init__(self, dictionary: DictionaryLike = "6x6_250", corner_refinement: CornerRefinement = "edges") -> None:
         if corner_refinement not in _REFINE:
             raise InputError(
                 f"unknown corner_refinement '{corner_refinement}' (valid: {', '.join(_REFINE)})"
             )
-        self.dictionary = dictionary
+        self.dictionary = canonical_name(dictionary)  # cv2.aruco.DICT_6X6_250 -> "6x6_250"
         self.corner_refinement = corner_refinement
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = _REFINE[corner_refinement]

@@ -1,9 +1,19 @@
-"""Marker dictionaries by name: ``6x6_250``, ``apriltag_36h11``, ``aruco_original``, ``aruco_mip_36h12``…"""
+"""Marker dictionaries by name: ``6x6_250``, ``apriltag_36h11``, ``aruco_original``, ``aruco_mip_36h12``…
+
+Wherever a dictionary is asked for, three spellings are accepted: our name (``"6x6_250"``, any case),
+OpenCV's constant name (``"DICT_6X6_250"``), or OpenCV's integer constant itself
+(``cv2.aruco.DICT_6X6_250``, i.e. ``10``); plus a path to a custom dictionary file (.yml/.yaml/.json/.xml).
+
+>>> import cv2
+>>> canonical_name(cv2.aruco.DICT_APRILTAG_36h11), canonical_name("DICT_4X4_50")
+('apriltag_36h11', '4x4_50')
+"""
 
 from __future__ import annotations
 
-from functools import lru_cache
-
+import numbers
+import os
+from functools import cache
 from pathlib import Path
 
 import cv2
@@ -32,11 +42,38 @@ _TABLE = _build_table()
 #: Every dictionary name robosight accepts.
 DICTIONARY_NAMES: tuple[str, ...] = tuple(_TABLE)
 
+#: OpenCV's predefined dictionary constant (``cv2.aruco.DICT_*``) -> our name. OpenCV spells some twice
+#: (``DICT_APRILTAG_36H11`` and ``DICT_APRILTAG_36h11`` are both 20); the value is what counts.
+OPENCV_CONSTANTS: dict[int, str] = {int(constant): name for name, (constant, _) in _TABLE.items()}
+
+#: A dictionary as callers may give it: a name (ours or OpenCV's), a file path, or a ``cv2.aruco.DICT_*``.
+DictionaryLike = str | int | os.PathLike[str]
+
+
+def _as_name(dictionary: object) -> str:
+    """``dictionary`` as a string: an OpenCV ``DICT_*`` integer becomes our name; a string or path is
+    returned as given (a predefined name or a file name, resolved by the caller)."""
+    if isinstance(dictionary, str):
+        return dictionary
+    if isinstance(dictionary, os.PathLike):
+        return os.fspath(dictionary)  # a dictionary file
+    if isinstance(dictionary, numbers.Integral) and not isinstance(dictionary, bool):
+        name = OPENCV_CONSTANTS.get(int(dictionary))
+        if name is None:
+            raise InputError(
+                f"unknown OpenCV marker dictionary constant {int(dictionary)}: cv2.aruco.DICT_* constants are "
+                f"{min(OPENCV_CONSTANTS)}-{max(OPENCV_CONSTANTS)}; names: {', '.join(DICTIONARY_NAMES)}"
+            )
+        return name
+    raise InputError(
+        f"a marker dictionary is a name (e.g. '6x6_250'), a dictionary file or a cv2.aruco.DICT_* constant, "
+        f"got {type(dictionary).__name__} {dictionary!r}"
+    )
+
 
 def _canonical(name: str) -> str:
     key = name.strip().lower().replace("-", "_")
-    if key.startswith("dict_"):
-        key = key[5:]
+    key = key.removeprefix("dict_")
     if key not in _TABLE:
         raise InputError(f"unknown marker dictionary '{name}'; valid names: {', '.join(DICTIONARY_NAMES)}")
     return key
@@ -78,28 +115,41 @@ def _min_distance(d: cv2.aruco.Dictionary) -> int:
     return best
 
 
-def canonical_name(name: str) -> str:
-    """The canonical spelling of a predefined dictionary name (``DICT_6X6_250`` -> ``6x6_250``); a
-    dictionary file name is returned as given."""
-    return name if _is_file_name(name) else _canonical(name)
+def canonical_name(name: DictionaryLike) -> str:
+    """The canonical spelling of a predefined dictionary (``DICT_6X6_250`` or ``cv2.aruco.DICT_6X6_250``
+    -> ``6x6_250``); a dictionary file name is returned as given. :class:`InputError` on an unknown name
+    or constant, or on anything that is neither a string nor an integer."""
+    text = _as_name(name)
+    return text if _is_file_name(text) else _canonical(text)
 
 
-@lru_cache(maxsize=None)
-def get_dictionary(name: str) -> cv2.aruco.Dictionary:
-    """The OpenCV dictionary called ``name`` (case-insensitive; ``DICT_6X6_250`` also accepted), or a
-    custom one read from an OpenCV dictionary file when ``name`` ends in .yml/.yaml/.json/.xml."""
+def get_dictionary(name: DictionaryLike) -> cv2.aruco.Dictionary:
+    """The OpenCV dictionary called ``name`` (case-insensitive; ``DICT_6X6_250`` and the integer
+    ``cv2.aruco.DICT_6X6_250`` also accepted), or a custom one read from an OpenCV dictionary file when
+    ``name`` ends in .yml/.yaml/.json/.xml. Every spelling of one dictionary returns the same object.
+
+    >>> import cv2
+    >>> get_dictionary(cv2.aruco.DICT_6X6_250) is get_dictionary("6x6_250")
+    True
+    """
+    return _dictionary(canonical_name(name))
+
+
+@cache
+def _dictionary(name: str) -> cv2.aruco.Dictionary:
     if _is_file_name(name):
         return _read_dictionary_file(name)
-    return cv2.aruco.getPredefinedDictionary(_TABLE[_canonical(name)][0])
+    return cv2.aruco.getPredefinedDictionary(_TABLE[name][0])
 
 
-def marker_bits(name: str) -> int:
+def marker_bits(name: DictionaryLike) -> int:
     """Data bits per side of a marker of dictionary ``name`` (6 for ``6x6_250``), without the border."""
-    if _is_file_name(name):
-        return int(get_dictionary(name).markerSize)
-    return _TABLE[_canonical(name)][1]
+    key = canonical_name(name)
+    if _is_file_name(key):
+        return int(get_dictionary(key).markerSize)
+    return _TABLE[key][1]
 
 
-def dictionary_size(name: str) -> int:
+def dictionary_size(name: DictionaryLike) -> int:
     """How many marker IDs dictionary ``name`` holds."""
     return int(get_dictionary(name).bytesList.shape[0])

@@ -19,10 +19,12 @@ API summary (frames ``T_a_b`` map frame ``b`` into ``a``; metres and radians; ``
         ``.T_link_marker(id)``, ``.marker_length_m(id)``, ``.marker_corners_in_link(id) -> (4, 3)``
         (TL, TR, BR, BL; marker frame x right, y up, z out), ``.marker_corners_in_base(q, ids=None)``,
         ``.fk(q)`` / ``.fk_end(q)`` (with ``joint_zero_offsets`` added), ``.replace(**fields)``.
-    ``load_arm(path, require_markers=True) -> ArmDescription``, ``save_arm(arm, path) -> Path``
+``robosight.robot.arm_file`` (the arm YAML format; its names are also importable from ``robosight.robot.arm``)
+    ``load_arm(path, require_markers=True) -> ArmDescription``, ``save_arm(arm, path) -> Path``, ``arm_to_fields(arm)``
 ``robosight.robot.library``
     ``desktop_4dof()``, ``ur5e()``, ``puma560()``, ``data_path(name) -> Path`` (shipped YAML), ``ARM_NAMES``.
-``robosight.robot.estimate``
+``robosight.robot.estimate`` (method (a) in ``robot.relative``, marker screening in ``robot.observations``,
+projection in ``robot.projection``; every name below is also importable from ``robosight.robot.estimate``)
     ``link_poses_from_markers(arm, marker_poses) -> dict[link, T_cam_link]``
     ``joints_from_link_poses(arm, T_cam_link, T_cam_base=None) -> JointEstimate(q, valid, method)``
     ``project_arm_markers(arm, camera, q, T_cam_base, visible_only=True) -> {id: (4, 2) px}``
@@ -40,7 +42,8 @@ API summary (frames ``T_a_b`` map frame ``b`` into ``a``; metres and radians; ``
     on the last link is in ``fixed_markers`` (otherwise that link's mounts absorb it exactly).
 """
 
-from robosight.robot.arm import ArmDescription, BodyMount, MarkerMount, load_arm, save_arm
+from robosight.robot.arm import ArmDescription, BodyMount, MarkerMount
+from robosight.robot.arm_file import load_arm, save_arm
 from robosight.robot.calibrate import CalibrationResult, calibrate_mounts
 from robosight.robot.dh import DHChain, DHLink
 from robosight.robot.estimate import (

@@ -12,32 +12,47 @@ Frames: ``T_cam_link`` is link frame -> camera frame; link frames are the DH fra
 :mod:`robosight.robot.dh`; ``q`` are joint readings (see :mod:`robosight.robot.arm` for the zero offsets).
 Pixels are distorted pixels of the given :class:`~robosight.camera.CameraModel`.
 
-Bad observations never fail a frame: :func:`screen_observations` sets aside markers whose corners are not
-finite, lie far outside the image or span no area (collinear or coincident corners), and names them; the
-fit uses the rest. A joint the remaining markers do not constrain is *held* at its previous value and
-flagged (``ArmFit.observable`` / ``ArmFit.held``).
+Bad observations never fail a frame: :func:`screen_observations` (:mod:`robosight.robot.observations`) sets
+aside markers whose corners are not finite, lie far outside the image or span no area (collinear or
+coincident corners), and names them; the fit uses the rest. A joint the remaining markers do not constrain is
+*held* at its previous value and flagged (``ArmFit.observable`` / ``ArmFit.held``).
+
+Method (a) lives in :mod:`robosight.robot.relative`, the marker screening in
+:mod:`robosight.robot.observations` and the camera projection in :mod:`robosight.robot.projection`; their
+public names are importable from here too.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
 from robosight.camera import CameraModel
 from robosight.errors import InputError
 from robosight.geometry import Transform
-from robosight.markers.detect import MarkerDetections
-from robosight.markers.pose import MarkerPose, solve_marker_pose
 from robosight.robot.arm import ArmDescription
 from robosight.robot.dh import BASE_LINK
+from robosight.robot.observations import (
+    MAX_OUTSIDE_IMAGE,
+    MIN_QUAD_AREA_PX2,
+    marker_poses_from_observations,
+    observations_from_detections,
+    quad_problem,
+    screen_observations,
+)
+from robosight.robot.projection import project_arm_markers, project_with_jacobian
+from robosight.robot.relative import (
+    JointEstimate,
+    joint_from_relative_pose,
+    joints_from_link_poses,
+    link_poses_from_markers,
+)
 
 #: Lower bound (pixels) on the corner noise behind :attr:`ArmFit.q_cov` (as the body pose does): perfect
 #: synthetic data would otherwise claim zero uncertainty.
@@ -53,254 +68,9 @@ OUTLIER_FACTOR = 4.0
 # held (at its previous value, see ArmFit.q) and flagged, and the rest solved again.
 MAX_JOINT_STD_RAD = 0.1
 
-#: A marker whose corner quad spans less than this many square pixels is set aside: its corners are
-#: collinear or coincide, so no pose and no useful residual direction can come from it.
-MIN_QUAD_AREA_PX2 = 1.0
-#: Corners further outside the image than this many image widths / heights are set aside: no detector
-#: reports them, and projecting far outside the lens model's valid range is meaningless.
-MAX_OUTSIDE_IMAGE = 1.0
-
-
 class ArmNotVisibleError(InputError):
     """No usable marker of the arm is among the observations (or none gives a start pose): there is
     nothing to fit. A tracker holds every joint for that frame (see :class:`ArmFit`)."""
-
-
-# ===================================================================================================
-# (a) relative joint angles from link poses
-# ===================================================================================================
-@dataclass(frozen=True)
-class JointEstimate:
-    """Joint readings ``q`` (n,) (radians / metres), ``valid`` (n,) which of them could be computed, and
-    the ``method`` that made them. Invalid entries are NaN."""
-
-    q: NDArray[np.float64]
-    valid: NDArray[np.bool_]
-    method: str = "relative"
-
-
-def _rotation_mean(rotations: list[NDArray[np.float64]]) -> NDArray[np.float64]:
-    if len(rotations) == 1:
-        return rotations[0]
-    return Rotation.from_matrix(np.array(rotations)).mean().as_matrix()
-
-
-def link_poses_from_markers(arm: ArmDescription, marker_poses: Sequence[MarkerPose]) -> dict[str, Transform]:
-    """``T_cam_link`` for every link with at least one marker in ``marker_poses``.
-
-    Each marker gives ``T_cam_marker @ T_link_marker^-1``; a link's candidates are averaged (chordal
-    rotation mean, mean translation). For a marker whose IPPE solutions are ``ambiguous``, the solution
-    whose link rotation agrees best with the link's unambiguous markers is used (with none, the better
-    one). Poses of ids not on the arm are ignored; so is a second pose of the same id.
-    """
-    by_link: dict[int, list[tuple[MarkerPose, NDArray[np.float64]]]] = {}
-    seen: set[int] = set()
-    for mp in marker_poses:
-        if not isinstance(mp, MarkerPose):
-            raise InputError(f"marker_poses must be MarkerPose objects, got {type(mp).__name__}")
-        mid = int(mp.marker_id)
-        if mid in seen or not arm.has_marker(mid):
-            continue
-        seen.add(mid)
-        inv = np.asarray(arm.T_link_marker(mid).inverse().matrix, dtype=np.float64)
-        by_link.setdefault(arm.marker_link_indices[arm._row(mid)], []).append((mp, inv))
-    out: dict[str, Transform] = {}
-    for li, items in sorted(by_link.items()):
-        firm = [mp.T_cam_marker.matrix @ inv for mp, inv in items if not (mp.ambiguous and mp.alternative is not None)]
-        ref = _rotation_mean([m[:3, :3] for m in firm]) if firm else None
-        cands = []
-        for mp, inv in items:
-            best = mp.T_cam_marker.matrix @ inv
-            if mp.ambiguous and mp.alternative is not None:
-                if ref is None:
-                    ref = best[:3, :3]
-                alt = mp.alternative.matrix @ inv
-                if np.trace(ref.T @ alt[:3, :3]) > np.trace(ref.T @ best[:3, :3]):
-                    best = alt
-            cands.append(best)
-        R = _rotation_mean([c[:3, :3] for c in cands])
-        t = np.mean([c[:3, 3] for c in cands], axis=0)
-        name = arm.link_names[li]
-        out[name] = Transform.from_rt(R, t, "cam", name)
-    return out
-
-
-def _wrap_into(q: float, lo: float, hi: float) -> float:
-    """``q`` moved by whole turns to lie in ``[lo, hi]`` if it can, else next to the limits' centre."""
-    centre = 0.5 * (lo + hi)
-    q = centre + math.remainder(q - centre, 2 * math.pi)
-    for cand in (q, q - 2 * math.pi, q + 2 * math.pi):
-        if lo <= cand <= hi:
-            return cand
-    return q
-
-
-def joint_from_relative_pose(arm: ArmDescription, joint: int, T_prev_link: NDArray[np.float64]) -> float:
-    """Joint reading ``q_joint`` (``joint`` 0-based) from ``T_{i-1,i}`` (4, 4): the pose of link ``i``
-    in link ``i-1``, measured. The rotation is projected on the joint axis (least-squares angle:
-    standard ``N = R Rx(alpha)^T``, modified ``N = Rx(alpha)^T R``, ``theta = atan2(N10 - N01, N00 + N11)``);
-    a prismatic joint reads its slide from the translation along that axis."""
-    link = arm.chain.links[joint]
-    ca, sa = math.cos(link.alpha), math.sin(link.alpha)
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
-    R, t = T_prev_link[:3, :3], T_prev_link[:3, 3]
-    off = float(arm.joint_zero_offsets[joint])
-    if link.joint_type == "prismatic":
-        dz = t[2] if arm.chain.convention == "standard" else (rx.T @ t)[2]
-        return float(dz - link.d - off)
-    N = R @ rx.T if arm.chain.convention == "standard" else rx.T @ R
-    theta = math.atan2(N[1, 0] - N[0, 1], N[0, 0] + N[1, 1])
-    return _wrap_into(theta - link.theta_offset - off, link.q_min, link.q_max)
-
-
-def joints_from_link_poses(
-    arm: ArmDescription, T_cam_link: Mapping[str, Transform], T_cam_base: Transform | None = None
-) -> JointEstimate:
-    """Method (a): joint readings from link poses in the camera frame (``T_cam_link[name]``).
-
-    Joint ``i`` (1-based) is computed exactly when the poses of link ``i-1`` and link ``i`` are both
-    given, from ``T_{i-1,i} = T_cam_link[i-1]^-1 @ T_cam_link[i]``; link 0 is ``"base"``, which may come
-    from ``T_cam_link["base"]`` (base markers) or from ``T_cam_base``. No other joint is involved, so a
-    hidden link only costs the joints on either side of it; the camera pose is never needed. Exact
-    for exact poses; with noisy poses the rotation is projected on the joint axis (least squares).
-    """
-    poses = dict(T_cam_link)
-    if BASE_LINK not in poses and T_cam_base is not None:
-        poses[BASE_LINK] = T_cam_base
-    n = arm.n_joints
-    q = np.full(n, np.nan)
-    valid = np.zeros(n, dtype=bool)
-    names = arm.link_names
-    for j in range(n):
-        a, b = poses.get(names[j]), poses.get(names[j + 1])
-        if a is None or b is None:
-            continue
-        rel = np.linalg.inv(a.matrix) @ b.matrix
-        q[j] = joint_from_relative_pose(arm, j, rel)
-        valid[j] = True
-    return JointEstimate(q, valid, "relative")
-
-
-# ===================================================================================================
-# projection
-# ===================================================================================================
-def observations_from_detections(detections: MarkerDetections) -> dict[int, NDArray[np.float64]]:
-    """``{marker_id: corners (4, 2)}`` from detections; an id detected more than once is left out (one of
-    the two is a misdetection and there is no telling which)."""
-    ids = [int(i) for i in detections.ids]
-    return {i: np.asarray(c, dtype=np.float64) for i, c in zip(ids, detections.corners) if ids.count(i) == 1}
-
-
-def quad_problem(corners: NDArray[np.float64], width: int, height: int) -> str | None:
-    """Why corner quad ``corners`` (4, 2) (distorted pixels of a ``width`` x ``height`` image) cannot be
-    used, or ``None`` when it can: non-finite corners, corners more than :data:`MAX_OUTSIDE_IMAGE` image
-    sizes outside the image, or an area below :data:`MIN_QUAD_AREA_PX2` (collinear / coincident corners)."""
-    if not np.all(np.isfinite(corners)):
-        return "corners are not finite"
-    u, v = corners[:, 0], corners[:, 1]
-    if (np.abs(u - 0.5 * width) > (0.5 + MAX_OUTSIDE_IMAGE) * width).any() or (
-            np.abs(v - 0.5 * height) > (0.5 + MAX_OUTSIDE_IMAGE) * height).any():
-        return "corners lie far outside the image"
-    area = 0.5 * abs(float(np.dot(u, np.roll(v, -1)) - np.dot(v, np.roll(u, -1))))  # shoelace
-    if not area >= MIN_QUAD_AREA_PX2:
-        return f"corners span {area:.2g} px^2 (collinear or coincident)"
-    return None
-
-
-def screen_observations(
-    arm: ArmDescription, camera: CameraModel, observations: Mapping[int, ArrayLike]
-) -> tuple[dict[int, NDArray[np.float64]], dict[int, str]]:
-    """Split ``observations`` ``{marker_id: corners (4, 2) px}`` into the usable ones (float64 copies) and
-    ``{marker_id: why}`` for the arm markers set aside by :func:`quad_problem`. Ids not on the arm are
-    dropped silently (they belong to other objects). Raises :class:`InputError` when ``observations`` is
-    not a mapping or a corner array does not hold 4 (u, v) points: that is a caller's bug, not bad data."""
-    if not isinstance(observations, Mapping):
-        raise InputError("observations must be a mapping {marker_id: corners (4, 2)}")
-    usable: dict[int, NDArray[np.float64]] = {}
-    rejected: dict[int, str] = {}
-    for k, v in observations.items():
-        mid = int(k)
-        if not arm.has_marker(mid):
-            continue
-        c = np.array(v, dtype=np.float64).reshape(-1, 2)
-        if c.shape != (4, 2):
-            raise InputError(f"marker {mid}: corners must be 4 (u, v) points, got shape {np.shape(v)}")
-        why = quad_problem(c, camera.width, camera.height)
-        if why is None:
-            usable[mid] = c
-        else:
-            rejected[mid] = why
-    return usable, rejected
-
-
-def marker_poses_from_observations(
-    arm: ArmDescription, camera: CameraModel, observations: Mapping[int, NDArray[np.float64]]
-) -> list[MarkerPose]:
-    """Per-marker IPPE poses (:func:`~robosight.markers.solve_marker_pose`) of screened ``observations``;
-    a marker with no finite pose is left out (OpenCV's solvers can also assert on near-degenerate quads:
-    that too only costs the marker)."""
-    poses = []
-    for mid, c in observations.items():
-        try:
-            poses.append(solve_marker_pose(c, arm.marker_length_m(mid), camera, mid))
-        except (InputError, cv2.error):
-            continue
-    return poses
-
-
-def project_with_jacobian(camera: CameraModel, points: NDArray[np.float64], rvec: NDArray[np.float64],
-                          tvec: NDArray[np.float64], jac: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-    """Project base-frame points (N, 3) through ``T_cam_base = (rvec, tvec)``; optionally the Jacobian
-    (2N, 6) of the interleaved pixels w.r.t. ``(rvec, tvec)``."""
-    if camera.model == "fisheye":
-        uv, J = cv2.fisheye.projectPoints(points.reshape(-1, 1, 3), rvec, tvec, camera.K, camera.dist)
-        return np.asarray(uv, dtype=np.float64).reshape(-1, 2), (np.asarray(J[:, 8:14], dtype=np.float64) if jac else None)
-    dist = camera.dist if camera.dist.size else np.zeros(4)
-    uv, J = cv2.projectPoints(points, rvec, tvec, camera.K, dist)
-    return np.asarray(uv, dtype=np.float64).reshape(-1, 2), (np.asarray(J[:, 0:6], dtype=np.float64) if jac else None)
-
-
-def project_arm_markers(
-    arm: ArmDescription,
-    camera: CameraModel,
-    q: ArrayLike,
-    T_cam_base: Transform,
-    ids: ArrayLike | None = None,
-    visible_only: bool = True,
-    max_view_angle_rad: float = math.radians(75.0),
-    margin_px: float = 2.0,
-) -> dict[int, NDArray[np.float64]]:
-    """Distorted corner pixels ``{id: (4, 2)}`` (TL, TR, BR, BL) of the arm's markers at joints ``q``.
-
-    With ``visible_only`` a marker is kept only if it is in front of the camera, seen within
-    ``max_view_angle_rad`` of face-on, and all corners are inside the image by ``margin_px``; links do
-    not occlude each other here. This is the synthetic-observation model the tests use.
-    """
-    ids_arr = arm.marker_ids if ids is None else np.asarray(ids, dtype=np.int64).reshape(-1)
-    if len(ids_arr) == 0:
-        return {}
-    P = arm.marker_corners_in_base(q, ids_arr)  # (M, 4, 3)
-    Tm = T_cam_base.matrix
-    Pc = P @ Tm[:3, :3].T + Tm[:3, 3]
-    keep = np.ones(len(ids_arr), dtype=bool)
-    if visible_only:
-        centre = Pc.mean(axis=1)
-        normal = np.cross(Pc[:, 1] - Pc[:, 0], Pc[:, 3] - Pc[:, 0])  # TR-TL x BL-TL = -z: points into the face
-        cosang = np.einsum("ij,ij->i", normal, centre) / (
-            np.linalg.norm(normal, axis=1) * np.linalg.norm(centre, axis=1))
-        keep &= (Pc[..., 2] > 1e-3).all(axis=1) & (cosang > math.cos(max_view_angle_rad))
-    out: dict[int, NDArray[np.float64]] = {}
-    if not keep.any():
-        return out
-    uv = camera.project(Pc[keep].reshape(-1, 3)).reshape(-1, 4, 2)
-    for mid, c in zip(ids_arr[keep], uv):
-        if visible_only and not (
-            (c[:, 0] >= margin_px - 0.5).all() and (c[:, 0] <= camera.width - 0.5 - margin_px).all()
-            and (c[:, 1] >= margin_px - 0.5).all() and (c[:, 1] <= camera.height - 0.5 - margin_px).all()
-        ):
-            continue
-        out[int(mid)] = c
-    return out
 
 
 # ===================================================================================================
@@ -643,3 +413,26 @@ def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+__all__ = [
+    "COVARIANCE_SIGMA_FLOOR_PX",
+    "MAX_JOINT_STD_RAD",
+    "MAX_OUTSIDE_IMAGE",
+    "MIN_JACOBIAN_PX",
+    "MIN_QUAD_AREA_PX2",
+    "OUTLIER_FACTOR",
+    "ArmFit",
+    "ArmFitter",
+    "ArmNotVisibleError",
+    "JointEstimate",
+    "joint_from_relative_pose",
+    "joints_from_link_poses",
+    "link_poses_from_markers",
+    "marker_poses_from_observations",
+    "observations_from_detections",
+    "project_arm_markers",
+    "project_with_jacobian",
+    "quad_problem",
+    "screen_observations",
+]

@@ -134,7 +134,7 @@ def annotate_detections(frame: Frame, result: Result) -> NDArray[np.uint8]:
     if frame.image is None:
         raise InputError("cannot annotate a frame without an image")
     img = frame.image.copy()
-    det = result.extras.get("detections")
+    det = result.detections
     if det is None or len(det) == 0:
         return img
     names = det.names
@@ -189,14 +189,14 @@ def draw_tracks(
 def annotate_arm(frame: Frame, result: Result, axis_length_m: float = 0.05) -> NDArray[np.uint8]:
     """A copy of the frame with the arm's markers, its skeleton (joint origins projected through the
     camera at the estimated ``T_cam_base``), the base and end-effector axes and each joint angle (degrees;
-    ``?`` for a joint this frame's markers do not constrain), from ``result.extras["arm"]`` (an
+    ``?`` for a joint this frame's markers do not constrain), from ``result.arm`` (an
     :class:`~robosight.apps.arm.ArmFrameResult`, read by attribute; ``None`` = no arm markers seen)."""
     if frame.image is None:
         raise InputError("cannot annotate a frame without an image")
     img = frame.image.copy()
     if result.markers is not None and len(result.markers):
         draw_marker_outlines(img, result.markers.corners, result.markers.ids)
-    arm = result.extras.get("arm")
+    arm = result.arm
     camera = frame.camera
     if arm is None:
         _text(img, f"t {frame.t:6.2f} s  frame {frame.index}  no arm markers", (8, 18), _RED)
