@@ -164,6 +164,13 @@ class TrackStageConfig(_Model):
         return v
 
 
+class UndistortStageConfig(_Model):
+    """Resample each frame into the ideal pinhole camera of ``source.camera`` (same K, no distortion):
+    what the ``video`` and ``images`` sinks then write. No records."""
+
+    type: Literal["undistort"] = "undistort"
+
+
 class ArmStageConfig(_Model):
     """A robot arm's joint angles from the markers on its links (``arm``: the arm YAML; needs
     ``source.camera``); ``method``: ``fit`` (whole-arm fit), ``relative`` (per-link poses) or ``both``."""
@@ -174,7 +181,8 @@ class ArmStageConfig(_Model):
 
 
 StageConfig = Annotated[
-    Union[MarkersStageConfig, DetectStageConfig, LocateStageConfig, TrackStageConfig, ArmStageConfig],
+    Union[MarkersStageConfig, DetectStageConfig, LocateStageConfig, TrackStageConfig, ArmStageConfig,
+          UndistortStageConfig],
     Field(discriminator="type"),
 ]
 
@@ -247,7 +255,7 @@ class PipelineConfig(_Model):
         kinds = [s.type for s in self.stages]
         if not kinds:
             raise ValueError("a pipeline needs at least one stage")
-        for alone in ("markers", "arm"):
+        for alone in ("markers", "arm", "undistort"):
             if alone in kinds and len(kinds) > 1:
                 raise ValueError(f"{alone} runs alone (each pipeline writes one record format)")
         arm_sinks = {s.type for s in self.sinks} & {"viewer", "joint_stream"}
@@ -285,7 +293,7 @@ def config_from_data(data: Any, where: str = "config") -> PipelineConfig:
         raise FileFormatError(where, loc or None, f"{msg}{shown}") from None
 
 
-_UNION_TAGS = {"markers", "detect", "locate", "track", "arm", "records", "video", "images", "viewer", "joint_stream"}
+_UNION_TAGS = {"markers", "detect", "locate", "track", "arm", "undistort", "records", "video", "images", "viewer", "joint_stream"}
 
 
 def load_config(path: str | Path, overrides: Iterable[str] = ()) -> PipelineConfig:
@@ -503,6 +511,11 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
                 stages.append(DepthLocateStage(cam, lookup, T_base_cam=T_base_cam))
             else:
                 stages.append(WidthLocateStage(cam, s.object_width_m, T_base_cam=T_base_cam))  # type: ignore[arg-type]
+        elif isinstance(s, UndistortStageConfig):
+            if cam is None:
+                raise InputError(f"stages[{k}] (undistort) needs source.camera: the lens to remove")
+            camera_model = cam
+            annotate = lambda f, r, c=camera_model: c.undistort_image(f.image)  # noqa: E731
         elif isinstance(s, ArmStageConfig):
             from robosight.apps.arm import ArmTrackStage, arm_record
             from robosight.robot import load_arm
@@ -567,6 +580,8 @@ def _sinks(config: PipelineConfig, src: Any, record: Callable, header: dict, ann
     try:
         for s in config.sinks:
             if isinstance(s, RecordsSinkConfig):
+                if any(isinstance(st, UndistortStageConfig) for st in config.stages):
+                    raise InputError("an undistort pipeline writes images or video, no records")
                 sinks.append(JsonlSink(s.path, record, header=header, overwrite=config.overwrite))
             elif isinstance(s, VideoSinkConfig):
                 fps = s.fps or getattr(src, "fps", 0) or 30.0

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from robosight.cli.app import app
-from robosight.cli.common import OVERWRITE_HELP, check_flag, finish_run, open_input
+from robosight.cli.common import OVERWRITE_HELP, check_flag, finish_run, output_sinks, source_config
 
 
 @app.command()
@@ -71,26 +71,25 @@ def calibrate(
 
 @app.command()
 def undistort(
-    source: Annotated[Path, typer.Argument(help="An image, a folder of images, or a video.")],
+    source: Annotated[str, typer.Argument(help="An image, a folder of images, a video, or a live camera camera:0.")],
     camera: Annotated[Path, typer.Option("--camera", help="Camera model file.")],
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("robosight-undistorted"),
     overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    print_config: Annotated[bool, typer.Option("--print-config", help="Print the pipeline YAML of this command (for robosight run) and exit.")] = False,
 ) -> None:
     """Resample images or a video into the ideal pinhole camera (same K, no distortion)."""
-    from robosight.frames import Frame, Result
-    from robosight.io import ImageFolderSink, VideoSink
-    from robosight.pipeline import run_pipeline
+    from robosight.apps.compose import PipelineConfig, UndistortStageConfig, run_config
 
-    src, cam, is_video = open_input(source, camera)
-
-    def fix(frame: Frame, result: Result):
-        return cam.undistort_image(frame.image)
-
-    sink = (VideoSink(out / f"{source.stem}_undistorted.mp4", getattr(src, "fps", 0) or 30.0, fix, overwrite=overwrite)
-            if is_video else ImageFolderSink(out, fix, "_undistorted.png", getattr(src, "paths", None), overwrite))
-    stats = run_pipeline(src, [], [sink])  # type: ignore[arg-type]
+    src_cfg = source_config(source, camera, None, None, None, None, None)
+    config = PipelineConfig(source=src_cfg, stages=[UndistortStageConfig()],
+                            sinks=output_sinks(src_cfg, out, "", "_undistorted")[1:], overwrite=overwrite)
+    if print_config:
+        typer.echo(config.to_yaml(), nl=False)
+        return
+    summary = run_config(config)
+    stats = summary.stats
     typer.echo(f"undistorted {stats.frames_processed} frames (skipped {stats.frames_skipped})")
-    finish_run(stats, [sink], source, out)
+    finish_run(stats, summary.pipeline.sinks, source, out)
 
 
 @app.command()
