@@ -58,7 +58,7 @@ def _run_example(name: str, overrides: list[str]) -> int:
 
 def test_every_example_config_is_valid():
     names = sorted(p.name for p in EXAMPLES.glob("*.yaml"))
-    assert names == ["detect_track_3d.yaml", "hsv_blobs.yaml", "markers_webcam.yaml"]
+    assert names == ["arm_tracker.yaml", "detect_track_3d.yaml", "hsv_blobs.yaml", "markers_webcam.yaml"]
     for name in names:
         assert isinstance(load_config(EXAMPLES / name), PipelineConfig)
 
@@ -143,3 +143,29 @@ def test_dry_run_prints_the_graph_and_writes_nothing(inputs, tmp_path, capsys):
     assert not (tmp_path / "o").exists()
     assert main(["run", str(cfg), "--set", "stages[5].model=x"]) == 2
     assert "stages" in capsys.readouterr().err
+
+
+def test_arm_tracker_example_fits_the_joints_of_a_rendered_arm(tmp_path):
+    from robosight.robot import data_path, desktop_4dof
+    from robosight.synth.arm import ArmScene
+
+    scene = ArmScene(desktop_4dof(), duration_s=0.6, fps=10.0, seed=2)
+    save_camera(scene.camera, tmp_path / "cam.yaml")
+    writer = cv2.VideoWriter(str(tmp_path / "arm.mp4"), cv2.VideoWriter.fourcc(*"mp4v"), 10.0, scene.camera.size)
+    truth = []
+    for i in range(scene.n_frames):
+        image, t = scene.render(i)
+        writer.write(image)
+        truth.append(t.q_true)
+    writer.release()
+    out = tmp_path / "arm"
+    code = _run_example("arm_tracker.yaml", [f"source.input={tmp_path / 'arm.mp4'}", f"source.camera={tmp_path / 'cam.yaml'}",
+                                             f"stages[0].arm={data_path('desktop_4dof')}",
+                                             f"sinks[0].path={out / 'arm.jsonl'}", f"sinks[1].path={out / 'arm_arm.mp4'}"])
+    assert code == 0
+    recs = _records(out / "arm.jsonl")[1:]
+    assert len(recs) == scene.n_frames
+    q = np.array([[np.nan if v is None else v for v in r["arm"]["q_rad"]] for r in recs], float)
+    ok = np.isfinite(q).all(axis=1)
+    assert ok.sum() >= scene.n_frames - 1
+    assert np.degrees(np.abs(q[ok] - np.array(truth)[ok])).max() < 3.0
