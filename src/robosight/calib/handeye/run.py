@@ -1,0 +1,172 @@
+"""End to end: a robot pose file plus images of the board (or target poses) -> :class:`HandEyeResult`,
+optionally written to a result file."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight.calib.handeye.poses import LengthUnit, RotationFormat, load_robot_poses
+from robosight.calib.handeye.result_file import save_hand_eye
+from robosight.calib.handeye.results import HandEyeResult, Setup, TargetObservations
+from robosight.calib.handeye.solve import MIN_POSES, solve_hand_eye
+from robosight.camera import CameraModel
+from robosight.errors import FrameError, InputError
+from robosight.files import check_writable
+from robosight.geometry import Transform
+from robosight.imagefile import read_image
+
+
+# ===================================================================================================
+# End to end: pose file + images (or target poses) -> result file
+# ===================================================================================================
+def _charuco_from_spec(spec: Mapping[str, Any]) -> cv2.aruco.CharucoBoard:
+    from robosight.markers import get_dictionary
+
+    try:
+        cols, rows = (int(v) for v in spec["squares"])
+        square = float(spec["square_length_m"])
+        marker = float(spec["marker_length_m"])
+        dictionary = str(spec["dictionary"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(
+            "a ChArUco spec needs {type: charuco, squares: [cols, rows], square_length_m, marker_length_m, "
+            f"dictionary}}: {exc}"
+        ) from None
+    if not (cols >= 2 and rows >= 2 and 0 < marker < square):
+        raise InputError("ChArUco spec: need squares >= 2x2 and 0 < marker_length_m < square_length_m")
+    return cv2.aruco.CharucoBoard((cols, rows), square, marker, get_dictionary(dictionary))
+
+
+def _detect_board(image: NDArray, board: Any, camera: CameraModel):
+    """(T_cam_target, object points (N, 3), image points (N, 2)) or None if the board is not found."""
+    from robosight.markers import (
+        MarkerBody,
+        MarkerDetector,
+        solve_body_pose,
+        solve_charuco_pose,
+    )
+
+    if isinstance(board, MarkerBody):
+        det = MarkerDetector(board.dictionary)(image, camera)
+        pose = solve_body_pose(det, board, camera)
+        if pose is None:
+            return None
+        idx = np.asarray(pose.detection_indices)[np.asarray(pose.inlier_mask, dtype=bool)]
+        obj = board.object_points(det.ids[idx]).reshape(-1, 3)
+        img = det.corners[idx].reshape(-1, 2)
+        return pose.T_cam_body, obj, img
+    pose = solve_charuco_pose(image, board, camera)
+    if pose is None:
+        return None
+    params = cv2.aruco.CharucoParameters()
+    if camera.model == "pinhole":
+        params.cameraMatrix = camera.K
+        params.distCoeffs = camera.dist if camera.dist.size else np.zeros(4)
+    gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    ch_corners, ch_ids, _, _ = cv2.aruco.CharucoDetector(board, params).detectBoard(gray)
+    ids = np.asarray(ch_ids).reshape(-1)
+    obj = np.asarray(board.getChessboardCorners(), dtype=np.float64)[ids]
+    return pose.T_cam_body, obj, np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2)
+
+
+def run_hand_eye(
+    robot_poses_path: str | Path,
+    target_poses: Sequence[Transform] | None = None,
+    images: Sequence[str | Path | NDArray[np.uint8]] | None = None,
+    board: Any = None,
+    camera: CameraModel | None = None,
+    setup: Setup = "eye_in_hand",
+    method: str = "all",
+    out_path: str | Path | None = None,
+    unit: LengthUnit | None = None,
+    rotation: RotationFormat | None = None,
+    refine: bool = True,
+    overwrite: bool = False,
+) -> HandEyeResult:
+    """Calibrate from a robot pose file and either ``target_poses`` (``T_cam_target`` per robot pose) or
+    ``images`` of ``board`` seen by ``camera``; write the result to ``out_path`` if given.
+
+    ``board``: a :class:`~robosight.markers.MarkerBody` (e.g. :func:`~robosight.markers.grid_board_body`),
+    a ``cv2.aruco.CharucoBoard``, or a ChArUco spec ``{type: charuco, squares: [cols, rows],
+    square_length_m, marker_length_m, dictionary}``. Images are paired with robot poses by file name when
+    the pose file has a ``name``/``image`` column, otherwise by order. An image in which the board is not
+    found is skipped (with its pose) and reported. With images and ``refine``, the corner observations
+    drive the joint reprojection refinement.
+
+    Returns the :class:`HandEyeResult`; skipped pairs are listed in ``result.skipped`` and
+    ``result.warnings``. Raises :class:`InputError` when neither or
+    both of ``target_poses`` and ``images`` are given, counts differ ("12 robot poses but 11 images"), an
+    image cannot be read, images come without a board or camera, the dictionary is unknown, or fewer
+    than 3 pairs remain.
+    """
+    if out_path is not None:
+        check_writable(out_path, overwrite)  # before any work: a result is never lost at the end
+    robot = load_robot_poses(robot_poses_path, unit=unit, rotation=rotation)
+    if (target_poses is None) == (images is None):
+        raise InputError("give either target_poses (T_cam_target per robot pose) or images of the board, not both")
+    notes: list[str] = []
+    if target_poses is not None:
+        if len(target_poses) != len(robot):
+            raise InputError(f"{len(robot)} robot poses but {len(target_poses)} target poses")
+        result = solve_hand_eye(list(robot.transforms), list(target_poses), setup=setup, method=method)
+        result = replace(result, pose_names=robot.names)
+    else:
+        images = list(images) if images is not None else []
+        if len(images) != len(robot):
+            raise InputError(f"{len(robot)} robot poses but {len(images)} images")
+        if board is None or camera is None:
+            raise InputError("detecting the board in images needs board= and camera=")
+        if isinstance(board, Mapping):
+            board = _charuco_from_spec(board)
+        from robosight.markers import MarkerBody
+
+        if not isinstance(board, (MarkerBody, cv2.aruco.CharucoBoard)):
+            raise InputError(f"board must be a MarkerBody, a cv2.aruco.CharucoBoard or a ChArUco spec, got {type(board).__name__}")
+        order = list(range(len(robot)))
+        if all(n is not None for n in robot.names) and all(isinstance(im, (str, Path)) for im in images):
+            by_name = {Path(str(im)).name: k for k, im in enumerate(images)}
+            missing = [n for n in robot.names if Path(str(n)).name not in by_name]
+            if missing:
+                raise InputError(f"robot poses name images that were not given: {missing[:5]}")
+            order = [by_name[Path(str(n)).name] for n in robot.names]
+        poses, tgt, objs, imgs = [], [], [], []
+        kept_names: list[str | None] = []
+        for i, k in enumerate(order):
+            src = images[k]
+            label = str(src) if isinstance(src, (str, Path)) else f"image {k}"
+            if isinstance(src, (str, Path)):
+                try:
+                    arr = read_image(src)
+                except FrameError as exc:
+                    raise InputError(str(exc)) from None
+            else:
+                arr = np.asarray(src)
+            found = _detect_board(arr, board, camera)
+            if found is None:
+                notes.append(f"pose {i} ({label}): board not found, pair skipped")
+                continue
+            T, o, p = found
+            poses.append(robot.transforms[i])
+            kept_names.append(robot.names[i])
+            tgt.append(Transform(T.matrix, "cam", "target"))
+            objs.append(o)
+            imgs.append(p)
+        if len(poses) < MIN_POSES:
+            raise InputError(
+                f"the board was found in only {len(poses)} of {len(images)} images; hand-eye needs at least {MIN_POSES}"
+            )
+        obs = TargetObservations(camera, tuple(objs), tuple(imgs)) if refine else None
+        result = solve_hand_eye(poses, tgt, setup=setup, method=method, refine=obs)
+        result = replace(
+            result, warnings=result.warnings + tuple(notes), skipped=tuple(notes), pose_names=tuple(kept_names)
+        )
+    if out_path is not None:
+        save_hand_eye(result, out_path, overwrite)
+    return result
