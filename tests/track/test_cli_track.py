@@ -156,3 +156,17 @@ def test_bench_track_cli_writes_markdown(tmp_path, capsys):
     text = out.read_text()
     assert "| robosight BoT-SORT (default) |" in text and "| robosight SORT |" in text
     assert text.strip() == _without_wrote_line(capsys.readouterr().out, out)
+
+
+def test_track_eval_offline_fills_gaps_and_scores_higher_on_real_data(tmp_path, capsys):
+    if not (MOT15 / "TUD-Stadtmitte").is_dir():
+        pytest.skip("MOT15-train not in ../shared/data/mot")
+
+    def hota(args):
+        assert main(["track", "eval", "--data", str(MOT15), "--sequences", "TUD-Campus,TUD-Stadtmitte", *args]) == 0
+        line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("COMBINED"))
+        return float(line.split()[1])
+
+    online, offline = hota([]), hota(["--offline"])
+    assert offline > online + 1.0  # gap interpolation + GSI on recorded data (2.7 HOTA here)
+    assert main(["track", "eval", "--data", str(MOT15), "--offline", "--smooth", "spline"]) == 2

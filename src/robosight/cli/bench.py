@@ -193,3 +193,19 @@ def bench_run(
 
     check_out(out, overwrite)
     print_table(format_compose_report(run_compose_bench(frames, repeats)), out, overwrite)
+
+
+@bench_app.command("track-cv")
+def bench_track_cv(
+    mot_dir: Annotated[Optional[Path], typer.Option("--mot-dir", help="MOT15-train folder (default ../shared/data/mot/MOT15-train).")] = None,
+    workers: Annotated[int, typer.Option("--workers", help="Processes scoring configurations.")] = 2,
+    cache_dir: Annotated[Optional[Path], typer.Option("--cache-dir", help="Cache of per-sequence scores (clear it when the tracker changes).")] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+) -> None:
+    """Leave-one-sequence-out cross-validation of the tracker's settings on MOT15-train, with the offline
+    mode and ablations (minutes: 96 configurations x 11 sequences)."""
+    from robosight.bench.track_cv import format_track_cv_report, run_track_cv
+
+    check_out(out, overwrite)
+    print_table(format_track_cv_report(run_track_cv(mot_dir, workers=workers, cache_dir=cache_dir)), out, overwrite)

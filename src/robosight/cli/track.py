@@ -76,6 +76,9 @@ def track_eval(
     sequences: Annotated[Optional[str], typer.Option("--sequences", help="Comma-separated sequence names (default: all).")] = None,
     benchmark: Annotated[Optional[str], typer.Option("--benchmark", help="Scoring protocol: auto (from the ground truth's columns), MOT15, MOT16, MOT17 or MOT20 (any case).")] = None,
     min_conf: Annotated[Optional[float], typer.Option("--min-conf", help="Drop detections below this score first.")] = None,
+    offline: Annotated[bool, typer.Option("--offline/--online", help="Recorded data: fill each track's gaps (and smooth) after tracking.")] = False,
+    smooth: Annotated[str, typer.Option("--smooth", help="Offline: gsi (Gaussian-smoothed interpolation) or linear.")] = "gsi",
+    max_gap: Annotated[int, typer.Option("--max-gap", help="Offline: longest gap filled, frames.")] = 20,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this file.")] = None,
     overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
@@ -92,7 +95,19 @@ def track_eval(
     except ImportError:
         raise MissingDependencyError("trackeval", extra="eval", purpose="Scoring trackers with HOTA / MOTA / IDF1") from None
     names = [s.strip() for s in sequences.split(",") if s.strip()] if sequences else None
-    scores = evaluate_mot(data, make_tracker, names, benchmark=benchmark, min_confidence=min_conf,
+    postprocess = None
+    if offline:
+        import functools
+
+        from robosight.errors import InputError
+        from robosight.track.offline import interpolate_tracks
+
+        if smooth not in ("gsi", "linear"):
+            raise InputError(f"--smooth must be gsi or linear, got '{smooth}'")
+        if max_gap < 1:
+            raise InputError(f"--max-gap must be >= 1 frame, got {max_gap}")
+        postprocess = functools.partial(interpolate_tracks, max_gap=max_gap, smooth=10.0 if smooth == "gsi" else None)
+    scores = evaluate_mot(data, make_tracker, names, benchmark=benchmark, min_confidence=min_conf, postprocess=postprocess,
                           name=tracker.strip().lower())
     text = (scores.table(("HOTA", "MOTA", "IDF1", "IDSW", "DetA", "AssA"))
             + f"\n\n{tracker.strip().lower()}: {scores.frames} frames, tracker-only {scores.fps:,.0f} fps")

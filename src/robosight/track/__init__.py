@@ -1,5 +1,6 @@
 """Multi-object tracking: a batched constant-velocity box Kalman filter, association, the SORT, ByteTrack
-BoT-SORT and OC-SORT trackers (per-track state in arrays, one ID counter per tracker instance), MOTChallenge file
+BoT-SORT and OC-SORT trackers (per-track state in arrays, one ID counter per tracker instance), offline gap
+interpolation and smoothing of a recorded tracker output (:func:`interpolate_tracks`), MOTChallenge file
 reading and TrackEval scoring (:mod:`robosight.track.evaluate`, optional ``eval`` extra).
 
 Every tracker's ``update(detections, frame=None)`` returns a new :class:`~robosight.detect.Detections`
@@ -12,6 +13,7 @@ from robosight.track.bytetrack import ByteTrack, ByteTrackConfig
 from robosight.track.core import CONFIRMED, LOST, TENTATIVE, TrackerConfig
 from robosight.track.kalman import BoxKalman
 from robosight.track.ocsort import OCSORT, OCSORTConfig
+from robosight.track.offline import interpolate_tracks
 from robosight.track.sort import SORT, SORTConfig
 
 DefaultTracker = BoTSORT
@@ -31,4 +33,5 @@ __all__ = [
     "OCSORTConfig",
     "SORTConfig",
     "TrackerConfig",
+    "interpolate_tracks",
 ]

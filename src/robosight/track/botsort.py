@@ -7,6 +7,12 @@ This is robosight's default tracker. Its one departure from BoT-SORT's published
 ``min_hits=3`` (BoT-SORT confirms on the second match): on MOT15-train with the public detections that
 trades a little detection recall for far fewer short false tracks and ID switches (HOTA 38.9 against
 38.2, IDF1 51.6 against 50.9 with ``min_hits=2``).
+
+Leave-one-sequence-out cross-validation over 96 settings (:mod:`robosight.bench.track_cv`,
+``docs/bench/track.md``) confirms every setting but one: all eleven folds chose ``new_track_threshold`` 0.8
+(in-sample HOTA 39.05 against 38.94, held out 38.74). It is not adopted: the gain is within the
+per-sequence noise and 0.8 loses recall on every synthetic scene (births wait for very confident
+detections, which suits MOT15's detector only).
 """
 
 from __future__ import annotations

@@ -329,12 +329,16 @@ def evaluate_mot(
     benchmark: str | None = None,
     min_confidence: float | None = None,
     name: str = "tracker",
+    postprocess: Callable[[list[Detections]], list[Detections]] | None = None,
 ) -> MOTScores:
     """Run a fresh ``tracker_factory()`` over each sequence's ``det/det.txt`` (all of ``data_dir``'s
     sequences, or those named; sequences one folder down, as in ``MOT17/train``, are found) and score the
     output against ``gt/gt.txt`` with TrackEval. ``benchmark``: see :func:`choose_protocol` (None:
     chosen from the ground truth's columns). ``min_confidence`` (any finite score) drops detections
-    before tracking.
+    before tracking. ``postprocess``, if given, maps each sequence's tracker output (one Detections per
+    frame) to the tracks scored, e.g. offline gap interpolation
+    (``functools.partial(robosight.track.offline.interpolate_tracks, smooth=10.0)``); its time is not
+    in ``tracker_seconds``.
 
     Everything is validated before any tracker runs. Raises :class:`MissingDependencyError` without
     trackeval; :class:`InputError` for a missing folder or sequence, a bad parameter, a ``benchmark``
@@ -348,6 +352,8 @@ def evaluate_mot(
     name = check_tracker_name(name)
     if not callable(tracker_factory):
         raise InputError(f"tracker_factory must be a callable that returns a new tracker, got {tracker_factory!r}")
+    if postprocess is not None and not callable(postprocess):
+        raise InputError(f"postprocess must be None or a callable on a list of Detections, got {postprocess!r}")
     trackeval = _trackeval()
     seqs = list_sequences(data_dir, sequences)
     gts = _ground_truth(seqs)
@@ -359,6 +365,8 @@ def evaluate_mot(
     frames = 0
     for seq in seqs:
         out, dt = run_tracker(tracker_factory(), dets[seq.name])
+        if postprocess is not None:
+            out = list(postprocess(out))
         results[seq.name] = check_tracks(seq, out)
         seconds += dt
         frames += len(out)
@@ -366,6 +374,7 @@ def evaluate_mot(
     return MOTScores(
         per_sequence=scores.per_sequence,
         combined=scores.combined,
+        extra=scores.extra,
         frames=frames,
         tracker_seconds=seconds,
         name=name,

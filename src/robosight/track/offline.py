@@ -1,0 +1,247 @@
+"""Offline post-processing of a recorded tracker output: filling the frames a track coasted through
+(linear gap interpolation) and Gaussian smoothing of each track's boxes (StrongSORT's GSI, Du et al. 2023).
+
+These work on the whole output of a tracker, a list with one :class:`~robosight.detect.Detections` per
+frame (each with ``tracker_id``), so they need the future and are for recorded data only. They are pure:
+the input is not modified, a new list is returned.
+
+An online tracker outputs a track only in the frames where a detection was matched to it; when the track
+is matched again after a few missed frames, those frames are holes in the track. Filling them back in
+(with boxes on the straight line between the boxes either side) recovers detections the detector missed
+(occlusions, blur), which raises detection recall and therefore HOTA and IDF1.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight.detect.detections import Detections
+from robosight.errors import InputError, ParameterError
+
+GSI_TAU = 10.0
+"""StrongSORT's ``tau`` for Gaussian-smoothed interpolation (the length-scale base, in frames)."""
+
+GSI_NOISE = 1e-10
+"""Noise variance of GSI's Gaussian process (relative to the kernel's unit variance): scikit-learn's
+``GaussianProcessRegressor`` default ``alpha``, which StrongSORT keeps."""
+
+
+def gsi_length_scale(n_frames: int, tau: float = GSI_TAU) -> float:
+    """StrongSORT GSI's smoothing length scale (frames) for a track spanning ``n_frames`` frames:
+    ``clip(tau * log(tau**3 / n_frames), 1 / tau, tau**2)``: short tracks are smoothed more, tracks of
+    ``tau**3`` frames or more barely at all."""
+    return float(np.clip(tau * np.log(tau**3 / max(n_frames, 1)), 1.0 / tau, tau**2))
+
+
+def interpolate_tracks(
+    frames_of_detections: Sequence[Detections],
+    max_gap: int = 20,
+    smooth: float | None = None,
+) -> list[Detections]:
+    """A tracker's per-frame output with the holes of each track filled, optionally smoothed.
+
+    - ``frames_of_detections``: one :class:`Detections` per frame, in order, each with ``tracker_id``
+      (one row per track id and frame at most), as a tracker's ``update`` returns them.
+    - ``max_gap``: the longest hole filled, in missing frames (>= 0; 0 fills nothing). A track unseen for
+      more than ``max_gap`` frames is left with its hole: no box is invented there, nor before a track's
+      first or after its last frame.
+    - ``smooth``: ``None`` for linear interpolation only; a number ``tau`` > 0 (StrongSORT uses 10, see
+      :data:`GSI_TAU`) also smooths each track's boxes over time after the interpolation, as StrongSORT's
+      GSI does: each box coordinate is replaced by a Gaussian-process regression's posterior mean over
+      the track's frames (RBF kernel with GSI's length scale :func:`gsi_length_scale` of the track's
+      length, noise :data:`GSI_NOISE`): wiggles faster than the length scale are removed, short tracks
+      are smoothed more than long ones. The segments of a track split by an unfilled hole are smoothed
+      separately.
+
+    Returns a new list of the same length. Each frame has the input's rows first, in their order (their
+    boxes smoothed if ``smooth``), then the filled-in rows in order of ``tracker_id``. Rows carry
+    ``xyxy`` (float32), ``confidence`` (filled rows: interpolated between the two ends), ``class_id``
+    (filled rows: the earlier end's), ``tracker_id``, ``data["input_index"]`` (the input's value for
+    input rows when it has one, else the row's position in its input frame; -1 for filled rows) and
+    ``data["interpolated"]`` (bool). Masks and other data columns are dropped (they cannot be
+    interpolated); ``class_names`` are kept.
+
+    Raises :class:`InputError` for a frame that is not a Detections, lacks ``tracker_id`` or has one id
+    twice, and :class:`ParameterError` for a bad ``max_gap`` or ``smooth``.
+
+    >>> import numpy as np
+    >>> from robosight.detect import Detections
+    >>> box = lambda x: Detections(np.array([[x, 0, x + 10, 20]], np.float32), np.ones(1, np.float32),
+    ...                            np.zeros(1, np.int32), tracker_id=np.array([7]))
+    >>> out = interpolate_tracks([box(0), Detections.empty(), box(20)], max_gap=5)
+    >>> out[1].xyxy.tolist(), out[1].tracker_id.tolist()
+    ([[10.0, 0.0, 20.0, 20.0]], [7])
+    """
+    if isinstance(max_gap, bool) or not isinstance(max_gap, (int, np.integer)) or max_gap < 0:
+        raise ParameterError("max_gap", f"must be an integer >= 0, got {max_gap!r}")
+    if smooth is not None and (isinstance(smooth, bool) or not isinstance(smooth, (int, float))
+                               or not np.isfinite(smooth) or smooth <= 0):
+        raise ParameterError("smooth", f"must be None or a number > 0, got {smooth!r}")
+    frames = list(frames_of_detections)
+    frame_idx, ids, boxes, conf, cls, in_index = _gather(frames)
+    n_frames = len(frames)
+    out_xyxy = boxes.copy()
+    new_f: list[NDArray[np.int64]] = []
+    new_id: list[NDArray[np.int64]] = []
+    new_box: list[NDArray[np.float64]] = []
+    new_conf: list[NDArray[np.float64]] = []
+    new_cls: list[NDArray[np.int64]] = []
+    if ids.size:
+        order = np.lexsort((frame_idx, ids))
+        ids_s, f_s = ids[order], frame_idx[order]
+        starts = np.flatnonzero(np.r_[True, ids_s[1:] != ids_s[:-1]])
+        ends = np.r_[starts[1:], ids_s.size]
+        for a, b in zip(starts.tolist(), ends.tolist()):
+            rows = order[a:b]
+            f = f_s[a:b]
+            gaps = np.diff(f) - 1
+            fill = (gaps >= 1) & (gaps <= max_gap)
+            # The track's frames after filling, split into segments at the holes left open.
+            seg_breaks = np.flatnonzero(gaps > max_gap) + 1
+            filled_f, filled_box, filled_conf, filled_cls = _fill(f, boxes[rows], conf[rows], cls[rows], gaps, fill)
+            if smooth is not None:
+                all_f = np.concatenate([f, filled_f])
+                all_box = np.concatenate([boxes[rows], filled_box])
+                srt = np.argsort(all_f, kind="stable")
+                sm = np.empty_like(all_box)
+                seg_of_obs = np.searchsorted(f[seg_breaks] if seg_breaks.size else np.zeros(0, f.dtype),
+                                             all_f[srt], side="right")
+                for s in np.unique(seg_of_obs).tolist():
+                    sel = srt[seg_of_obs == s]
+                    sm[sel] = _smooth_segment(all_f[sel].astype(np.float64), all_box[sel], float(smooth))
+                out_xyxy[rows] = sm[: f.size]
+                filled_box = sm[f.size:]
+            if filled_f.size:
+                new_f.append(filled_f)
+                new_id.append(np.full(filled_f.size, ids_s[a], np.int64))
+                new_box.append(filled_box)
+                new_conf.append(filled_conf)
+                new_cls.append(filled_cls)
+    return _assemble(frames, n_frames, frame_idx, ids, out_xyxy, conf, cls, in_index,
+                     new_f, new_id, new_box, new_conf, new_cls)
+
+
+def _gather(frames: Sequence[Detections]) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64],
+                                                    NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+    """All rows of all frames as flat arrays: frame index (from 0), id, xyxy, confidence, class, input
+    index."""
+    fi, ids, boxes, conf, cls, idx = [], [], [], [], [], []
+    for i, d in enumerate(frames):
+        if not isinstance(d, Detections):
+            raise InputError(f"frame {i}: expected a Detections, got {type(d).__name__}")
+        if len(d) == 0:
+            continue
+        if d.tracker_id is None:
+            raise InputError(f"frame {i}: detections without tracker_id (give a tracker's output)")
+        tid = np.asarray(d.tracker_id, np.int64)
+        if np.unique(tid).size != tid.size:
+            raise InputError(f"frame {i}: a tracker_id appears twice")
+        fi.append(np.full(len(d), i, np.int64))
+        ids.append(tid)
+        boxes.append(d.xyxy.astype(np.float64))
+        conf.append(d.confidence.astype(np.float64))
+        cls.append(d.class_id.astype(np.int64))
+        given = d.data.get("input_index")
+        idx.append(np.asarray(given, np.int64) if given is not None else np.arange(len(d), dtype=np.int64))
+    if not fi:
+        z = np.zeros(0, np.int64)
+        return z, z, np.zeros((0, 4)), np.zeros(0), z, z
+    return (np.concatenate(fi), np.concatenate(ids), np.concatenate(boxes), np.concatenate(conf),
+            np.concatenate(cls), np.concatenate(idx))
+
+
+def _fill(
+    f: NDArray[np.int64],
+    box: NDArray[np.float64],
+    conf: NDArray[np.float64],
+    cls: NDArray[np.int64],
+    gaps: NDArray[np.int64],
+    fill: NDArray[np.bool_],
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """Linear interpolation over the holes ``fill`` marks (one track, frames ``f`` in order): the filled
+    frames, boxes, confidences and classes."""
+    left = np.flatnonzero(fill)
+    if left.size == 0:
+        return np.zeros(0, np.int64), np.zeros((0, 4)), np.zeros(0), np.zeros(0, np.int64)
+    counts = gaps[left]
+    which = np.repeat(left, counts)  # the hole's left end, per filled frame
+    step = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + 1  # 1..gap per hole
+    span = (f[which + 1] - f[which]).astype(np.float64)
+    w = (step / span)[:, None]
+    boxes = box[which] * (1 - w) + box[which + 1] * w
+    confs = conf[which] * (1 - w[:, 0]) + conf[which + 1] * w[:, 0]
+    return f[which] + step, boxes, confs, cls[which]
+
+
+def _smooth_segment(t: NDArray[np.float64], box: NDArray[np.float64], tau: float) -> NDArray[np.float64]:
+    """GSI's smoothing of one track segment: the posterior mean, at the frames ``t`` (K,), of a Gaussian
+    process regression of ``box`` (K, 4) (each coordinate centred on its mean) with an RBF kernel of
+    length :func:`gsi_length_scale` of the segment's span and noise variance :data:`GSI_NOISE` (the
+    default of the scikit-learn regressor StrongSORT uses). Through the kernel's eigenvectors
+    (``K (K + noise I)^-1 y``), so an ill-conditioned kernel is handled exactly: components of the track
+    that vary faster than the length scale allows, those with eigenvalues far below the noise, are
+    removed; the rest is kept."""
+    k = t.size
+    if k < 3:
+        return box.copy()
+    scale = gsi_length_scale(int(t[-1] - t[0] + 1), tau)
+    if scale <= 0.5:
+        # The kernel is diagonally dominant (its least eigenvalue above 0.7), so the posterior mean is the
+        # data to within 1e-10 of it: skip the eigendecomposition (long tracks, up to thousands of frames).
+        return box.copy()
+    d = t[None, :] - t[:, None]
+    kern = np.exp(-0.5 * (d / scale) ** 2)
+    lam, vec = np.linalg.eigh(kern)
+    lam = np.maximum(lam, 0.0)
+    mean = box.mean(0)
+    fit = vec @ ((lam / (lam + GSI_NOISE))[:, None] * (vec.T @ (box - mean))) + mean
+    # Keep boxes valid (x2 >= x1, y2 >= y1) whatever the fit did.
+    fit[:, 2] = np.maximum(fit[:, 2], fit[:, 0])
+    fit[:, 3] = np.maximum(fit[:, 3], fit[:, 1])
+    return fit
+
+
+def _assemble(
+    frames: Sequence[Detections],
+    n_frames: int,
+    frame_idx: NDArray[np.int64],
+    ids: NDArray[np.int64],
+    xyxy: NDArray[np.float64],
+    conf: NDArray[np.float64],
+    cls: NDArray[np.int64],
+    in_index: NDArray[np.int64],
+    new_f: list[NDArray[np.int64]],
+    new_id: list[NDArray[np.int64]],
+    new_box: list[NDArray[np.float64]],
+    new_conf: list[NDArray[np.float64]],
+    new_cls: list[NDArray[np.int64]],
+) -> list[Detections]:
+    """One Detections per frame: the input rows (in their order), then the filled rows by id."""
+    nf = np.concatenate(new_f) if new_f else np.zeros(0, np.int64)
+    all_f = np.concatenate([frame_idx, nf])
+    all_id = np.concatenate([ids, *new_id]) if new_id else ids
+    all_box = np.concatenate([xyxy, *new_box]) if new_box else xyxy
+    all_conf = np.concatenate([conf, *new_conf]) if new_conf else conf
+    all_cls = np.concatenate([cls, *new_cls]) if new_cls else cls
+    all_idx = np.concatenate([in_index, np.full(nf.size, -1, np.int64)])
+    interp = np.concatenate([np.zeros(frame_idx.size, bool), np.ones(nf.size, bool)])
+    # Input rows keep their order (position in the flat array); filled rows follow, by id.
+    key2 = np.where(interp, all_id, np.arange(all_f.size))
+    order = np.lexsort((key2, interp, all_f))
+    bounds = np.searchsorted(all_f[order], np.arange(n_frames + 1))
+    out: list[Detections] = []
+    for i in range(n_frames):
+        r = order[bounds[i]:bounds[i + 1]]
+        names = frames[i].class_names if i < len(frames) else ()
+        out.append(Detections(
+            xyxy=all_box[r].astype(np.float32),
+            confidence=all_conf[r].astype(np.float32),
+            class_id=all_cls[r].astype(np.int32),
+            tracker_id=all_id[r],
+            data={"input_index": all_idx[r], "interpolated": interp[r]},
+            class_names=names,
+        ))
+    return out
