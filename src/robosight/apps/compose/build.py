@@ -1,0 +1,336 @@
+"""Building and running a pipeline from its config: the source, the stages, the sinks."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from robosight.apps.compose.camera import load_camera_for
+from robosight.apps.compose.config import (
+    ArmStageConfig,
+    DetectStageConfig,
+    ImagesSinkConfig,
+    LocateStageConfig,
+    MarkersStageConfig,
+    PipelineConfig,
+    RecordsSinkConfig,
+    SourceConfig,
+    TrackStageConfig,
+    UndistortStageConfig,
+    VideoSinkConfig,
+    ViewerSinkConfig,
+)
+from robosight.errors import InputError
+from robosight.frames import Frame, Result
+
+
+@dataclass
+class Tally:
+    """A sink counting what a run found: marker ids (every row), bodies, detection class names, track
+    ids, and square candidates that did not decode (the wrong-dictionary hint)."""
+
+    markers: Counter = field(default_factory=Counter)
+    bodies: Counter = field(default_factory=Counter)
+    objects: Counter = field(default_factory=Counter)
+    track_ids: set = field(default_factory=set)
+    undecoded: int = 0
+
+    def write(self, frame: Frame, result: Result) -> None:
+        if result.markers is not None:
+            self.markers.update(result.markers.ids.tolist())
+            self.undecoded += result.markers.undecoded
+        self.bodies.update(b.body_name for b in result.body_poses)
+        det = result.detections
+        if det is not None:
+            self.objects.update(det.names)
+            if det.tracker_id is not None:
+                self.track_ids.update(det.tracker_id.tolist())
+
+    def close(self) -> None:
+        pass
+
+
+@dataclass
+class Pipeline:
+    """What :func:`build_pipeline` made: ready for :func:`robosight.pipeline.run_pipeline`."""
+
+    config: PipelineConfig
+    source: Any
+    stages: list[Any]
+    sinks: list[Any]
+    tally: Tally
+    camera: Any = None
+    is_video: bool = False
+    extras: dict[str, Any] = field(default_factory=dict)  # e.g. the depth lookup (its miss count)
+
+    def close(self) -> None:
+        """Release what was opened without running (sinks write nothing; the source is closed)."""
+        for s in self.sinks:
+            getattr(s, "discard", getattr(s, "close", lambda: None))()
+        self.source.close()
+
+
+def open_config_source(cfg: SourceConfig) -> tuple[Any, Any, bool]:
+    """(source, camera model or None, is_video) for a source config."""
+    from robosight.camera import load_camera
+    from robosight.io import CameraSource, VideoSource, open_source
+
+    if cfg.is_live:
+        device_text = cfg.input.split(":", 1)[1]
+        device: int | str = int(device_text) if device_text.isdigit() else device_text
+        cam = load_camera(cfg.camera) if cfg.camera is not None else None
+        width = cfg.width or (cam.width if cam is not None else None)
+        height = cfg.height or (cam.height if cam is not None else None)
+        return CameraSource(device, cam, width=width, height=height, fps=cfg.fps), cam, True
+    path = Path(cfg.input)
+    if not path.exists():
+        raise InputError(f"input not found: {path}")
+    cam = load_camera_for(cfg.camera, path) if cfg.camera is not None else None
+    src = open_source(path, cam)
+    return src, cam, isinstance(src, VideoSource)
+
+
+def build_pipeline(config: PipelineConfig) -> Pipeline:
+    """Open the source and make the stages and sinks of ``config``; every output is checked (and an
+    existing one refused unless ``config.overwrite``) before anything runs."""
+    from robosight.detect.factory import make_detector
+
+    # Models first: a bad model is named before the input is opened (and before any camera check).
+    detectors = {k: make_detector(s.model, imgsz=s.imgsz, conf=s.conf, iou=s.iou, classes=s.classes,
+                                  threads=s.threads, names=s.names)
+                 for k, s in enumerate(config.stages) if isinstance(s, DetectStageConfig)}
+    src, cam, is_video = open_config_source(config.source)
+    try:
+        stages, record, header, annotate, extras = _stages(config, cam, is_video, detectors)
+        sinks = _sinks(config, src, record, header, annotate, cam, extras)
+    except BaseException:
+        src.close()
+        raise
+    tally = Tally()
+    return Pipeline(config, src, stages, sinks, tally, cam, is_video, extras)
+
+
+def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[int, Any]):
+    from robosight.io.sinks import detection_record, pose_record
+
+    stages: list[Any] = []
+    record: Callable = pose_record
+    header: dict[str, Any] = {}
+    annotate: Callable | None = None
+    extras: dict[str, Any] = {}
+    camera_file = str(config.source.camera) if config.source.camera is not None else None
+    for k, s in enumerate(config.stages):
+        if isinstance(s, MarkersStageConfig):
+            from robosight.markers import MarkerDetector, load_body
+            from robosight.markers.stage import (
+                BodyPoseStage,
+                MarkerDetectStage,
+                MarkerPoseStage,
+            )
+            from robosight.viz import annotate_markers
+
+            if s.marker_length_m is not None and cam is None:
+                raise InputError(f"stages[{k}].marker_length_m needs source.camera (a camera model) to solve poses")
+            if s.bodies and (cam is None or s.marker_length_m is None):
+                raise InputError(f"stages[{k}].bodies needs source.camera and marker_length_m")
+            detector = MarkerDetector(s.dictionary)
+            bodies = [load_body(b) for b in s.bodies]
+            video = is_video and s.video_mode
+            stages.append(MarkerPoseStage(detector, s.marker_length_m, cam, video=video, smooth=is_video and s.smooth)
+                          if s.marker_length_m is not None else MarkerDetectStage(detector, cam, video=video))
+            if bodies:
+                stages.append(BodyPoseStage(bodies, cam))
+            length = s.marker_length_m
+            annotate = lambda f, r, length=length: annotate_markers(f, r, length)  # noqa: E731
+            header = {"dictionary": s.dictionary, "poses": length is not None, "marker_length_m": length,
+                      "camera_file": camera_file}
+        elif isinstance(s, DetectStageConfig):
+            from robosight.detect.stage import DetectStage
+            from robosight.viz import annotate_detections
+
+            detector = detectors[k]
+            stages.append(DetectStage(detector))
+            record, annotate = detection_record, annotate_detections
+            header = {"format": "robosight.detections", "units": {"t": "s", "xyxy_px": "px", "position_cam_m": "m"},
+                      "model": str(s.model), "class_names": list(detector.class_names), "camera_file": camera_file}
+        elif isinstance(s, LocateStageConfig):
+            from robosight.detect.stage import DepthLocateStage, WidthLocateStage
+
+            if cam is None:
+                raise InputError(f"stages[{k}] (locate) needs source.camera: 3-D positions need a camera model")
+            T_base_cam = None
+            if s.handeye is not None:
+                from robosight.calib.handeye import load_hand_eye
+
+                he = load_hand_eye(s.handeye)
+                if he.setup != "eye_to_hand":
+                    raise InputError(f"{s.handeye}: handeye needs an eye_to_hand result (T_base_cam), got {he.setup}")
+                T_base_cam = he.transform
+            if s.depth is not None:
+                from robosight.io.depth import DepthLookup
+
+                lookup = DepthLookup(s.depth, s.depth_scale_m)
+                extras["depth_lookup"] = lookup
+                stages.append(DepthLocateStage(cam, lookup, T_base_cam=T_base_cam))
+            else:
+                stages.append(WidthLocateStage(cam, s.object_width_m, T_base_cam=T_base_cam))  # type: ignore[arg-type]
+        elif isinstance(s, UndistortStageConfig):
+            if cam is None:
+                raise InputError(f"stages[{k}] (undistort) needs source.camera: the lens to remove")
+            camera_model = cam
+            annotate = lambda f, r, c=camera_model: c.undistort_image(f.image)  # noqa: E731
+        elif isinstance(s, ArmStageConfig):
+            from robosight.apps.arm import ArmTrackStage, arm_record
+            from robosight.robot import load_arm
+            from robosight.viz.draw import annotate_arm
+
+            if cam is None:
+                raise InputError(f"stages[{k}] (arm) needs source.camera: joint angles need a camera model")
+            arm = load_arm(s.arm)
+            stage = ArmTrackStage(arm, cam, method=s.method, video=is_video)
+            stages.append(stage)
+            extras["arm"] = arm
+            extras["arm_stage"] = stage
+            record, annotate = arm_record, annotate_arm
+            header = {"format": "robosight.arm_track", "arm": arm.name, "arm_file": str(s.arm),
+                      "camera_file": camera_file, "method": s.method, "joint_names": list(stage.joint_names),
+                      "units": {"t": "s", "q_rad": "rad", "q_deg": "deg", "xyz_m": "m"}}
+        elif isinstance(s, TrackStageConfig):
+            from robosight.track.factory import make_tracker
+            from robosight.track.stage import TrackStage
+
+            stages.append(TrackStage(make_tracker(s.tracker, cmc=s.cmc)))
+            annotate = TrailAnnotator(s.trail)
+            header = {"format": "robosight.detections", "units": {"t": "s", "xyxy_px": "px"},
+                      "model": header.get("model"), "class_names": header.get("class_names"),
+                      "tracker": s.tracker, "cmc": s.cmc}
+    return stages, record, header, annotate, extras
+
+
+class TrailAnnotator:
+    """Draws tracked boxes with a trail of each track's last ``trail`` centres (stateful: one per video)."""
+
+    def __init__(self, trail: int) -> None:
+        from collections import deque
+
+        self.trail = int(trail)
+        self._trails: dict[int, deque] = {}
+        self._last_seen: dict[int, int] = {}
+        self._step = 0
+        self._deque = deque
+
+    def __call__(self, frame: Frame, result: Result):
+        from robosight.viz.draw import draw_tracks
+
+        det = result.detections
+        self._step += 1
+        if det.tracker_id is not None and self.trail > 0:
+            centres = (det.xyxy[:, :2] + det.xyxy[:, 2:]) / 2
+            for tid, (x, y) in zip(det.tracker_id.tolist(), centres.tolist()):
+                self._trails.setdefault(tid, self._deque(maxlen=self.trail)).append((x, y))
+                self._last_seen[tid] = self._step
+            for tid in [t for t, s in self._last_seen.items() if self._step - s >= self.trail]:
+                del self._trails[tid], self._last_seen[tid]
+        return draw_tracks(frame.image.copy(), det, {k: list(v) for k, v in self._trails.items()})
+
+
+def _sinks(config: PipelineConfig, src: Any, record: Callable, header: dict, annotate: Callable | None,
+           cam: Any, extras: dict[str, Any]) -> list[Any]:
+    from robosight.io import JsonlSink, VideoSink
+    from robosight.io.sinks import ImageFolderSink
+
+    sinks: list[Any] = []
+    try:
+        for s in config.sinks:
+            if isinstance(s, RecordsSinkConfig):
+                if any(isinstance(st, UndistortStageConfig) for st in config.stages):
+                    raise InputError("an undistort pipeline writes images or video, no records")
+                sinks.append(JsonlSink(s.path, record, header=header, overwrite=config.overwrite))
+            elif isinstance(s, VideoSinkConfig):
+                fps = s.fps or getattr(src, "fps", 0) or 30.0
+                sinks.append(VideoSink(s.path, fps, annotate, overwrite=config.overwrite))
+            elif isinstance(s, ImagesSinkConfig):
+                sinks.append(ImageFolderSink(s.folder, annotate, s.suffix, getattr(src, "paths", None), config.overwrite))
+            elif isinstance(s, ViewerSinkConfig):
+                from robosight.apps.arm import ArmViewerSink
+                from robosight.viz.viewer import ArmViewer
+
+                v = ArmViewer(extras["arm"].link_names, recording_path=s.rrd, serve_web=s.serve,
+                              web_port=0 if s.serve else 9090, grpc_port=0 if s.serve else None,
+                              camera_matrix=cam.K, keep_serving=s.serve)
+                extras.setdefault("viewers", []).append(v)
+                sinks.append(ArmViewerSink(v, image_every=s.image_every))
+            else:
+                from robosight.apps.arm import JointStreamSink
+                from robosight.io.joint_stream import JointStreamServer
+
+                server = JointStreamServer(s.host, s.port, token=s.token)
+                extras["joint_stream"] = server
+                sinks.append(JointStreamSink(server))
+    except BaseException:
+        for sink in sinks:
+            getattr(sink, "discard", sink.close)()  # nothing ran: nothing may replace a file
+        for v in extras.get("viewers", []):
+            v.shutdown()
+        raise
+    return sinks
+
+
+def frames_within(source: Iterable[Frame], duration_s: float | None) -> Iterator[Frame]:
+    """The frames of ``source`` until ``duration_s`` seconds of source time have passed (all if None)."""
+    t0 = None
+    for frame in source:
+        if duration_s is not None:
+            t0 = frame.t if t0 is None else t0
+            if frame.t - t0 >= duration_s:
+                return
+        yield frame
+
+
+@dataclass
+class RunSummary:
+    """What :func:`run_config` did: the runner's stats, the pipeline (its sinks know what they wrote)
+    and the tally of what was found."""
+
+    stats: Any
+    pipeline: Pipeline
+
+    @property
+    def tally(self) -> Tally:
+        return self.pipeline.tally
+
+
+def run_config(config: PipelineConfig, progress: bool = False, description: str = "frames") -> RunSummary:
+    """Build and run ``config``; the source and every sink are closed on every exit path."""
+    from robosight.pipeline import run_pipeline
+
+    pipe = build_pipeline(config)
+    source: Any = pipe.source
+    if config.source.duration_s is not None:
+        source = _Limited(pipe.source, config.source.duration_s)
+    stats = run_pipeline(source, pipe.stages, [*pipe.sinks, pipe.tally], max_frames=config.source.max_frames,
+                         progress=progress, description=description)
+    return RunSummary(stats, pipe)
+
+
+class _Limited:
+    """A source stopped after a duration of its own time (``len`` and ``close`` pass through)."""
+
+    def __init__(self, source: Any, duration_s: float) -> None:
+        self.source = source
+        self.duration_s = duration_s
+        self.camera = getattr(source, "camera", None)
+        self.fps = getattr(source, "fps", 0.0)
+
+    def __iter__(self) -> Iterator[Frame]:
+        return frames_within(self.source, self.duration_s)
+
+    def __len__(self) -> int:
+        return len(self.source)
+
+    def close(self) -> None:
+        self.source.close()
+

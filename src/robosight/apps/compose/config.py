@@ -1,0 +1,343 @@
+"""The pipeline config: pydantic models of a source, stages and sinks, validated when made; YAML in and out."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from robosight.checks import check_number
+from robosight.errors import FileFormatError, InputError, RobosightError
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _number(name: str, value: Any, check: str | None = None) -> Any:
+    if value is None:
+        return None
+    try:
+        return check_number(check or name, value)
+    except RobosightError as exc:
+        raise ValueError(getattr(exc, "problem", str(exc))) from None
+
+
+class SourceConfig(_Model):
+    """Where frames come from. ``input``: an image, a folder of images, a video file, or a live camera
+    ``camera:N`` / ``camera:/dev/videoN`` (then ``width``, ``height``, ``fps`` ask the device for a mode).
+    ``camera``: a camera model file (checked against the input's image size). ``max_frames`` and
+    ``duration_s`` stop a run (live ones included) after that many frames or seconds of source time."""
+
+    input: str
+    camera: Path | None = None
+    width: int | None = None
+    height: int | None = None
+    fps: float | None = None
+    max_frames: int | None = None
+    duration_s: float | None = None
+
+    @field_validator("width", "height", "max_frames", "fps", "duration_s")
+    @classmethod
+    def _numbers(cls, v: Any, info: Any) -> Any:
+        return _number(info.field_name, v)
+
+    @property
+    def is_live(self) -> bool:
+        return self.input.startswith("camera:")
+
+
+class MarkersStageConfig(_Model):
+    """Fiducial markers; poses when ``marker_length_m`` is given (needs ``source.camera``)."""
+
+    type: Literal["markers"] = "markers"
+    dictionary: str = "6x6_250"
+    marker_length_m: float | None = None
+    video_mode: bool = True
+    smooth: bool = False
+    bodies: list[Path] = Field(default_factory=list)
+
+    @field_validator("marker_length_m")
+    @classmethod
+    def _length(cls, v: Any) -> Any:
+        return _number("marker_length_m", v)
+
+
+class DetectStageConfig(_Model):
+    """An object detector (``model``: .onnx, .pt, ``hog``, ``color:red,green``)."""
+
+    type: Literal["detect"] = "detect"
+    model: str
+    imgsz: int | None = None
+    conf: float | None = None
+    iou: float | None = None
+    classes: list[str] | None = None
+    names: Path | None = None
+    threads: int = 1
+
+    @field_validator("imgsz")
+    @classmethod
+    def _imgsz(cls, v: Any) -> Any:
+        return _number("imgsz", v)
+
+    @field_validator("conf")
+    @classmethod
+    def _conf(cls, v: Any) -> Any:
+        return _number("confidence", v)
+
+    @field_validator("iou")
+    @classmethod
+    def _iou(cls, v: Any) -> Any:
+        return _number("iou_threshold", v)
+
+    @field_validator("threads")
+    @classmethod
+    def _threads(cls, v: Any) -> Any:
+        return _number("threads", v)
+
+
+class LocateStageConfig(_Model):
+    """3-D positions of the detections: from registered ``depth`` images (a file or folder) or, without
+    depth, from a known ``object_width_m``; ``handeye`` (an eye-to-hand result) adds the robot base frame."""
+
+    type: Literal["locate"] = "locate"
+    depth: Path | None = None
+    depth_scale_m: float | None = None
+    object_width_m: float | None = None
+    handeye: Path | None = None
+
+    @field_validator("depth_scale_m", "object_width_m")
+    @classmethod
+    def _numbers(cls, v: Any, info: Any) -> Any:
+        return _number(info.field_name, v)
+
+    @model_validator(mode="after")
+    def _one_way(self) -> LocateStageConfig:
+        if (self.depth is None) == (self.object_width_m is None):
+            raise ValueError("give either depth or object_width_m")
+        return self
+
+
+class TrackStageConfig(_Model):
+    """Persistent ids for the detections (``botsort``, ``bytetrack``, ``sort``, ``ocsort``); ``cmc``:
+    camera-motion compensation; ``trail``: frames of trail drawn in annotated outputs."""
+
+    type: Literal["track"] = "track"
+    tracker: Literal["botsort", "bytetrack", "sort", "ocsort"] = "botsort"
+    cmc: bool = False
+    trail: int = 30
+
+    @field_validator("trail")
+    @classmethod
+    def _trail(cls, v: int) -> int:
+        if v < 0:
+            raise ValueError("must be >= 0 frames")
+        return v
+
+
+class UndistortStageConfig(_Model):
+    """Resample each frame into the ideal pinhole camera of ``source.camera`` (same K, no distortion):
+    what the ``video`` and ``images`` sinks then write. No records."""
+
+    type: Literal["undistort"] = "undistort"
+
+
+class ArmStageConfig(_Model):
+    """A robot arm's joint angles from the markers on its links (``arm``: the arm YAML; needs
+    ``source.camera``); ``method``: ``fit`` (whole-arm fit), ``relative`` (per-link poses) or ``both``."""
+
+    type: Literal["arm"] = "arm"
+    arm: Path
+    method: Literal["fit", "relative", "both"] = "fit"
+
+
+StageConfig = Annotated[
+    Union[MarkersStageConfig, DetectStageConfig, LocateStageConfig, TrackStageConfig, ArmStageConfig,
+          UndistortStageConfig],
+    Field(discriminator="type"),
+]
+
+
+class RecordsSinkConfig(_Model):
+    type: Literal["records"] = "records"
+    path: Path
+
+
+class VideoSinkConfig(_Model):
+    type: Literal["video"] = "video"
+    path: Path
+    fps: float | None = None  # default: the source's, else 30
+
+    @field_validator("fps")
+    @classmethod
+    def _fps(cls, v: Any) -> Any:
+        return _number("fps", v)
+
+
+class ImagesSinkConfig(_Model):
+    type: Literal["images"] = "images"
+    folder: Path
+    suffix: str = ".png"
+
+
+class ViewerSinkConfig(_Model):
+    """The live 3-D viewer of an arm (rerun): ``serve`` its web viewer on 127.0.0.1 and/or record to
+    ``rrd``; the camera image every ``image_every``-th frame."""
+
+    type: Literal["viewer"] = "viewer"
+    serve: bool = False
+    rrd: Path | None = None
+    image_every: int = 10
+
+
+class JointStreamSinkConfig(_Model):
+    """Joint angles as NDJSON over TCP (:mod:`robosight.io.joint_stream`); ``port`` 0 picks a free one;
+    any ``host`` but loopback needs ``token``."""
+
+    type: Literal["joint_stream"] = "joint_stream"
+    port: int = 0
+    host: str = "127.0.0.1"
+    token: str | None = None
+
+    @field_validator("port")
+    @classmethod
+    def _port(cls, v: int) -> int:
+        if not 0 <= v <= 65535:
+            raise ValueError("must be a port number 0..65535")
+        return v
+
+
+SinkConfig = Annotated[
+    Union[RecordsSinkConfig, VideoSinkConfig, ImagesSinkConfig, ViewerSinkConfig, JointStreamSinkConfig],
+    Field(discriminator="type"),
+]
+
+
+class PipelineConfig(_Model):
+    """A whole job: one source, stages in order, sinks. ``overwrite``: replace existing outputs."""
+
+    source: SourceConfig
+    stages: list[StageConfig]
+    sinks: list[SinkConfig] = Field(default_factory=list)
+    overwrite: bool = False
+
+    @model_validator(mode="after")
+    def _order(self) -> PipelineConfig:
+        kinds = [s.type for s in self.stages]
+        if not kinds:
+            raise ValueError("a pipeline needs at least one stage")
+        for alone in ("markers", "arm", "undistort"):
+            if alone in kinds and len(kinds) > 1:
+                raise ValueError(f"{alone} runs alone (each pipeline writes one record format)")
+        arm_sinks = {s.type for s in self.sinks} & {"viewer", "joint_stream"}
+        if arm_sinks and "arm" not in kinds:
+            raise ValueError(f"{', '.join(sorted(arm_sinks))} sinks need an arm stage")
+        for k, kind in enumerate(kinds):
+            if kind in ("locate", "track") and "detect" not in kinds[:k]:
+                raise ValueError(f"stages[{k}] ({kind}) needs a detect stage before it")
+        return self
+
+    def to_yaml(self) -> str:
+        """The YAML that reproduces this config (defaults left out)."""
+        import yaml
+
+        data = self.model_dump(mode="json", exclude_defaults=True)
+        data["stages"] = [{"type": s.type, **s.model_dump(mode="json", exclude_defaults=True)} for s in self.stages]
+        data["sinks"] = [{"type": s.type, **s.model_dump(mode="json", exclude_defaults=True)} for s in self.sinks]
+        return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110)
+
+
+def config_from_data(data: Any, where: str = "config") -> PipelineConfig:
+    """Validate a parsed YAML/JSON mapping; :class:`FileFormatError` naming the path of the bad value
+    (``stages[2].model``) on the first error."""
+    if not isinstance(data, dict):
+        raise FileFormatError(where, None, f"a pipeline config is a mapping with source, stages and sinks, got {type(data).__name__}")
+    try:
+        return PipelineConfig.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in err["loc"] if p not in _UNION_TAGS).lstrip(".")
+        msg = err["msg"].removeprefix("Value error, ")
+        value = err.get("input")
+        shown = (f" (got {value!r})" if value is not None and not isinstance(value, (dict, list)) and "got " not in msg
+                 else "")
+        raise FileFormatError(where, loc or None, f"{msg}{shown}") from None
+
+
+_UNION_TAGS = {"markers", "detect", "locate", "track", "arm", "undistort", "records", "video", "images", "viewer", "joint_stream"}
+
+
+def load_config(path: str | Path, overrides: Iterable[str] = ()) -> PipelineConfig:
+    """A pipeline config from a YAML file, with ``key=value`` overrides (``stages[0].conf=0.4``,
+    ``source.input=other.mp4``; values are YAML)."""
+    from robosight.files import regular_file
+    from robosight.yamlio import read_text_file
+
+    p = regular_file(path, "pipeline config")
+    import yaml
+
+    try:
+        data = yaml.safe_load(read_text_file(p, "pipeline config")[1])
+    except yaml.YAMLError as exc:
+        raise FileFormatError(p, None, f"not valid YAML: {str(exc).splitlines()[0]}") from None
+    for item in overrides:
+        _apply_override(data, item)
+    return config_from_data(data, str(p))
+
+
+def _apply_override(data: Any, item: str) -> None:
+    import re
+
+    import yaml
+
+    if "=" not in item:
+        raise InputError(f"an override looks like key=value (e.g. stages[0].conf=0.4), got {item!r}")
+    key, text = item.split("=", 1)
+    parts = [int(p) if p.isdigit() else p for p in re.split(r"\.|\[|\]", key) if p]
+    if not parts or not isinstance(data, dict):
+        raise InputError(f"cannot set {key!r}")
+    node = data
+    for part, nxt in zip(parts[:-1], parts[1:]):
+        try:
+            node = node[part]
+        except (KeyError, IndexError, TypeError):
+            if isinstance(part, str) and isinstance(node, dict):
+                node[part] = [] if isinstance(nxt, int) else {}
+                node = node[part]
+            else:
+                raise InputError(f"cannot set {key!r}: {part!r} does not exist") from None
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        value = text
+    last = parts[-1]
+    try:
+        node[last] = value
+    except (IndexError, TypeError):
+        raise InputError(f"cannot set {key!r}: {last!r} does not exist") from None
+
+
+def describe_graph(config: PipelineConfig) -> str:
+    """The pipeline as text, one line per node: source, stages, sinks (``robosight run --dry-run``)."""
+    src = config.source
+    lines = [f"source  {src.input}" + (f"  camera {src.camera}" if src.camera else "")
+             + (f"  max {src.max_frames} frames" if src.max_frames else "")
+             + (f"  max {src.duration_s:g} s" if src.duration_s else "")]
+    for k, s in enumerate(config.stages):
+        params = ", ".join(f"{a}={v}" for a, v in s.model_dump(mode="json", exclude_defaults=True).items() if a != "type")
+        lines.append(f"  -> stages[{k}] {s.type}" + (f" ({params})" if params else ""))
+    for k, s in enumerate(config.sinks):
+        target = getattr(s, "path", None) or getattr(s, "folder", None)
+        lines.append(f"  => sinks[{k}] {s.type} {target}")
+    lines.append("existing outputs: " + ("replaced (overwrite)" if config.overwrite else "refused"))
+    return "\n".join(lines)
+
