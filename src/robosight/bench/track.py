@@ -21,9 +21,7 @@ from __future__ import annotations
 
 import gc
 import time
-import warnings
-from abc import ABC, abstractmethod
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,6 +29,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from robosight.bench.track_runners import (  # noqa: F401
+    BYTETRACK_PEERS,
+    LABELS,
+    OURS,
+    PEERS,
+    TRACKER_KEYS,
+    Runner,
+    make_runners,
+)
 from robosight.detect.detections import Detections
 from robosight.environment import environment
 from robosight.errors import InputError
@@ -41,170 +48,6 @@ MOT15_DIR = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mo
 SCENES = ("mot15", "10", "50", "200", "panning")
 """Scene names for ``scenes=``: MOT15-train, synthetic scenes with that many objects per frame, and the
 panning-camera CMC scene."""
-
-OURS = ("sort", "bytetrack", "botsort", "ocsort")
-PEERS = ("sv-bytetrack", "trackers-bytetrack", "trackers-sort", "trackers-botsort", "trackers-ocsort")
-TRACKER_KEYS = OURS + PEERS
-"""Tracker keys for ``only=``."""
-
-_LABELS = {
-    "sort": "robosight SORT",
-    "bytetrack": "robosight ByteTrack",
-    "botsort": "robosight BoT-SORT (default)",
-    "ocsort": "robosight OC-SORT",
-    "sv-bytetrack": "supervision ByteTrack",
-    "trackers-bytetrack": "trackers ByteTrack",
-    "trackers-sort": "trackers SORT",
-    "trackers-botsort": "trackers BoT-SORT (no CMC)",
-    "trackers-ocsort": "trackers OC-SORT",
-}
-_BYTETRACK_PEERS = ("sv-bytetrack", "trackers-bytetrack")
-
-
-# --- adapters ---------------------------------------------------------------------------------------------
-
-
-class _Runner(ABC):
-    """One tracker family behind one interface: ``prepare`` converts a scene's frames (outside the timed
-    loop), ``make`` builds a fresh tracker, ``step`` is the timed call, ``ids`` reads (truth id, track id)
-    pairs and ``to_detections`` our container back from an output."""
-
-    key: str
-
-    def prepare(self, frames: Sequence[Detections], with_truth: bool) -> list[Any]:
-        return list(frames) if with_truth else [_strip(d) for d in frames]
-
-    @abstractmethod
-    def make(self) -> Any:
-        """A fresh tracker."""
-
-    def step(self, tracker: Any, frame: Any) -> Any:
-        return tracker.update(frame)
-
-    def pairs(self, out: Any) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """(truth ids, tracker ids) of the tracked rows of an output (the input carried ``truth_id``)."""
-        return np.asarray(out.data["truth_id"], np.int64), np.asarray(out.tracker_id, np.int64)
-
-    def to_detections(self, out: Any) -> Detections:
-        return out  # type: ignore[no-any-return]
-
-
-def _strip(d: Detections) -> Detections:
-    return Detections(xyxy=d.xyxy, confidence=d.confidence, class_id=d.class_id)
-
-
-class _Ours(_Runner):
-    def __init__(self, key: str) -> None:
-        from robosight.track import OCSORT, SORT, BoTSORT, ByteTrack
-
-        self.key = key
-        self._cls = {"sort": SORT, "bytetrack": ByteTrack, "botsort": BoTSORT, "ocsort": OCSORT}[key]
-
-    def make(self) -> Any:
-        return self._cls()
-
-
-class _Peer(_Runner):
-    """supervision / trackers: ``sv.Detections`` in and out; rows with ``tracker_id`` -1 are untracked."""
-
-    def __init__(self, key: str, sv: Any, factory: Callable[[], Any], method: str = "update") -> None:
-        self.key = key
-        self._sv = sv
-        self._factory = factory
-        self._method = method
-
-    def prepare(self, frames: Sequence[Detections], with_truth: bool) -> list[Any]:
-        out = []
-        for d in frames:
-            data = {"truth_id": np.asarray(d.data["truth_id"])} if with_truth and "truth_id" in d.data else {}
-            out.append(self._sv.Detections(xyxy=d.xyxy.astype(np.float32), confidence=d.confidence,
-                                           class_id=d.class_id.astype(int), data=data))
-        return out
-
-    def make(self) -> Any:
-        return self._factory()
-
-    def step(self, tracker: Any, frame: Any) -> Any:
-        return getattr(tracker, self._method)(frame)
-
-    def _tracked(self, out: Any) -> NDArray[np.bool_]:
-        tid = out.tracker_id
-        if tid is None:
-            return np.zeros(len(out), bool)
-        return np.asarray(tid) >= 0
-
-    def pairs(self, out: Any) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        keep = self._tracked(out)
-        if not keep.any():
-            return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        return (np.asarray(out.data["truth_id"], np.int64)[keep], np.asarray(out.tracker_id, np.int64)[keep])
-
-    def to_detections(self, out: Any) -> Detections:
-        keep = self._tracked(out)
-        n = int(keep.sum())
-        if n == 0:
-            return Detections(xyxy=np.zeros((0, 4), np.float32), confidence=np.zeros(0, np.float32),
-                              class_id=np.zeros(0, np.int32), tracker_id=np.zeros(0, np.int64))
-        conf = out.confidence if out.confidence is not None else np.ones(len(out), np.float32)
-        return Detections(
-            xyxy=np.asarray(out.xyxy, np.float32)[keep],
-            confidence=np.asarray(conf, np.float32)[keep],
-            class_id=np.zeros(n, np.int32),
-            tracker_id=np.asarray(out.tracker_id, np.int64)[keep] + 1,  # MOT ids from 1
-        )
-
-
-def _peer_runners(keys: Sequence[str], notes: list[str]) -> list[_Runner]:
-    wanted = [k for k in keys if k in PEERS]
-    if not wanted:
-        return []
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            import supervision as sv
-    except ImportError:
-        notes.append("supervision and trackers not compared: supervision is not installed "
-                     "(pip install supervision trackers)")
-        return []
-    runners: list[_Runner] = []
-    if "sv-bytetrack" in wanted:
-        if hasattr(sv, "ByteTrack"):
-            def make_sv() -> Any:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")  # deprecated since supervision 0.28
-                    return sv.ByteTrack()
-
-            runners.append(_Peer("sv-bytetrack", sv, make_sv, "update_with_detections"))
-        else:
-            notes.append(f"supervision {sv.__version__} has no ByteTrack (removed in 0.31; it lives in "
-                         "'trackers' now): not compared")
-    tkeys = [k for k in wanted if k.startswith("trackers-")]
-    if tkeys:
-        try:
-            import trackers
-        except ImportError:
-            notes.append("Roboflow trackers not compared: not installed (pip install trackers)")
-            return runners
-        factories: dict[str, Callable[[], Any]] = {
-            "trackers-bytetrack": lambda: trackers.ByteTrackTracker(),
-            "trackers-sort": lambda: trackers.SORTTracker(),
-            "trackers-botsort": lambda: trackers.BoTSORTTracker(enable_cmc=False),
-            "trackers-ocsort": lambda: trackers.OCSORTTracker(),
-        }
-        for k in tkeys:
-            runners.append(_Peer(k, sv, factories[k]))
-    return runners
-
-
-def make_runners(only: Sequence[str] | None, notes: list[str]) -> list[_Runner]:
-    """Runners for the tracker keys in ``only`` (default all, see :data:`TRACKER_KEYS`); peers that are not
-    installed are left out with a note. :class:`InputError` for an unknown key."""
-    keys = list(only) if only else list(TRACKER_KEYS)
-    bad = [k for k in keys if k not in TRACKER_KEYS]
-    if bad:
-        raise InputError(f"unknown tracker(s) {', '.join(bad)}; choose from: {', '.join(TRACKER_KEYS)}")
-    ours: list[_Runner] = [_Ours(k) for k in keys if k in OURS]
-    return ours + _peer_runners(keys, notes)
 
 
 # --- results ----------------------------------------------------------------------------------------------
@@ -222,7 +65,7 @@ class TrackerTiming:
 
     @property
     def label(self) -> str:
-        return _LABELS[self.key]
+        return LABELS[self.key]
 
     @property
     def fps(self) -> float:
@@ -251,7 +94,7 @@ class SceneResult:
     repeats: int
 
     def fastest_peer_bytetrack(self) -> TrackerTiming | None:
-        peers = [t for t in self.timings if t.key in _BYTETRACK_PEERS and t.pass_fps]
+        peers = [t for t in self.timings if t.key in BYTETRACK_PEERS and t.pass_fps]
         return max(peers, key=lambda t: t.fps) if peers else None
 
 
@@ -362,7 +205,7 @@ def id_switches(pairs: Sequence[tuple[ArrayLike, ArrayLike | None]]) -> int:
 # --- running ----------------------------------------------------------------------------------------------
 
 
-def _timed_pass(runner: _Runner, sequences: Sequence[Sequence[Any]], record: list[float]) -> float:
+def _timed_pass(runner: Runner, sequences: Sequence[Sequence[Any]], record: list[float]) -> float:
     """One pass over all sequences (a fresh tracker each); appends frame times (ms); returns fps."""
     clock = time.perf_counter
     total = 0.0
@@ -382,7 +225,7 @@ def _timed_pass(runner: _Runner, sequences: Sequence[Sequence[Any]], record: lis
 
 
 def _run_scene(
-    runners: Sequence[_Runner],
+    runners: Sequence[Runner],
     sequences: Sequence[Sequence[Detections]],
     repeats: int,
     warmup: int,
@@ -400,7 +243,7 @@ def _run_scene(
     return [timings[r.key] for r in runners]
 
 
-def _truth_pass(runner: _Runner, sequences: Sequence[Sequence[Detections]]) -> list[list[Any]]:
+def _truth_pass(runner: Runner, sequences: Sequence[Sequence[Detections]]) -> list[list[Any]]:
     outs = []
     for seq in sequences:
         tracker = runner.make()
@@ -408,7 +251,7 @@ def _truth_pass(runner: _Runner, sequences: Sequence[Sequence[Detections]]) -> l
     return outs
 
 
-def bench_synthetic(runners: Sequence[_Runner], n_objects: int, n_frames: int, repeats: int,
+def bench_synthetic(runners: Sequence[Runner], n_objects: int, n_frames: int, repeats: int,
                     warmup: int = 30, seed: int = 0) -> SceneResult:
     frames, desc = synthetic_frames(n_objects, n_frames, seed)
     timings = _run_scene(runners, [frames], repeats, warmup)
@@ -419,7 +262,7 @@ def bench_synthetic(runners: Sequence[_Runner], n_objects: int, n_frames: int, r
     return SceneResult(str(n_objects), desc, len(frames), dpf, timings, repeats)
 
 
-def bench_mot15(runners: Sequence[_Runner], data_dir: Path, repeats: int, warmup: int = 100,
+def bench_mot15(runners: Sequence[Runner], data_dir: Path, repeats: int, warmup: int = 100,
                 accuracy: bool = True, notes: list[str] | None = None) -> SceneResult:
     from robosight.track.mot import list_sequences
 
