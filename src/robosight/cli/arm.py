@@ -9,7 +9,10 @@ import typer
 
 from robosight.cli.app import arm_app
 from robosight.cli.common import (
-    OVERWRITE_HELP,
+    MaxFrames,
+    Overwrite,
+    PrintConfig,
+    Progress,
     check_flag,
     check_sequence,
     finish_run,
@@ -32,10 +35,10 @@ def arm_track(
     tcp: Annotated[Optional[int], typer.Option("--tcp", help="Stream joint angles as NDJSON on this TCP port (127.0.0.1 unless --tcp-host).")] = None,
     tcp_host: Annotated[str, typer.Option("--tcp-host", help="Address the joint stream binds; anything but loopback needs --token.")] = "127.0.0.1",
     token: Annotated[Optional[str], typer.Option("--token", envvar="ROBOSIGHT_STREAM_TOKEN", help="Shared secret (16-256 printable characters) clients must send first; needed off loopback.")] = None,
-    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")] = None,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
-    print_config: Annotated[bool, typer.Option("--print-config", help="Print the pipeline YAML of this command (for robosight run) and exit.")] = False,
+    max_frames: MaxFrames = None,
+    progress: Progress = True,
+    overwrite: Overwrite = False,
+    print_config: PrintConfig = False,
 ) -> None:
     """Track an arm's joints from its markers: arm.jsonl (q, T_cam_base, end effector, quality) + annotated video."""
     from robosight.apps.compose import (
@@ -101,8 +104,8 @@ def arm_demo(
     viewer: Annotated[bool, typer.Option("--viewer/--no-viewer", help="Serve the live 3-D viewer (rerun web viewer on 127.0.0.1).")] = False,
     rrd: Annotated[Optional[Path], typer.Option("--rrd", help="Record the 3-D viewer's data to this .rrd file.")] = None,
     video: Annotated[bool, typer.Option("--video/--no-video", help="Write the annotated MP4.")] = True,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    progress: Progress = True,
+    overwrite: Overwrite = False,
 ) -> None:
     """Track a synthetic 4-DoF arm (5 cm markers, camera 1 m) and print joint-angle accuracy vs truth."""
     from robosight.apps.arm import METHODS, run_arm_demo

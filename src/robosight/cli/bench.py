@@ -8,7 +8,13 @@ from typing import Annotated, Optional
 import typer
 
 from robosight.cli.app import bench_app
-from robosight.cli.common import OVERWRITE_HELP, check_out, check_sequence, print_table
+from robosight.cli.common import (
+    OVERWRITE_HELP,
+    Overwrite,
+    check_out,
+    check_sequence,
+    print_table,
+)
 
 
 @bench_app.command("markers")
@@ -99,7 +105,7 @@ def bench_detect(
     iou: Annotated[Optional[float], typer.Option("--iou")] = None,
     compare: Annotated[bool, typer.Option("--compare/--no-compare", help="Also run ultralytics predict (when installed).")] = True,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Detector latency per stage and end to end vs ultralytics predict on the same model, and box agreement."""
     from robosight.bench.detect import format_detect_report, run_detect_bench
@@ -127,7 +133,7 @@ def bench_track(
     accuracy: Annotated[bool, typer.Option("--accuracy/--no-accuracy", help="Score MOT15 with TrackEval (when installed).")] = True,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the synthetic scenes.")] = 0,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Tracker-only speed vs supervision / Roboflow trackers (same run), MOT15 accuracy, ID switches, and CMC on a panning camera."""
     from robosight.bench.track import format_track_report, run_track_bench
@@ -148,7 +154,7 @@ def bench_arm(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the noise.")] = 0,
     threads: Annotated[int, typer.Option("--threads", help="OpenCV threads while timing.")] = 1,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Joint-angle error per joint (median, p95, max; degrees) vs truth and fps: joint fit vs per-link poses."""
     from robosight.bench.arm import format_arm_report, run_arm_bench
@@ -168,7 +174,7 @@ def bench_stream(
     stalled: Annotated[int, typer.Option("--stalled", help="Clients that connect and never read (1-63).")] = 8,
     payload_bytes: Annotated[int, typer.Option("--payload-bytes", help="Padding per message, bytes (0-500000).")] = 20_000,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this Markdown file.")] = None,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Joint-stream send time with stalled clients against a server without them (same run, loopback)."""
     from robosight.bench.joint_stream import (
@@ -186,7 +192,7 @@ def bench_run(
     frames: Annotated[int, typer.Option("--frames", help="Rendered frames per run (>= 5).")] = 60,
     repeats: Annotated[int, typer.Option("--repeats", help="Runs of each path, alternating.")] = 5,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this Markdown file.")] = None,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Per-frame cost of the config path (robosight run) against the direct API, same run."""
     from robosight.bench.compose import format_compose_report, run_compose_bench
@@ -201,7 +207,7 @@ def bench_track_cv(
     workers: Annotated[int, typer.Option("--workers", help="Processes scoring configurations.")] = 2,
     cache_dir: Annotated[Optional[Path], typer.Option("--cache-dir", help="Cache of per-sequence scores (clear it when the tracker changes).")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Leave-one-sequence-out cross-validation of the tracker's settings on MOT15-train, with the offline
     mode and ablations (minutes: 96 configurations x 11 sequences)."""

@@ -8,7 +8,14 @@ from typing import Annotated, Optional
 import typer
 
 from robosight.cli.app import app
-from robosight.cli.common import OVERWRITE_HELP, check_flag, finish_run, output_sinks, source_config
+from robosight.cli.common import (
+    Overwrite,
+    PrintConfig,
+    check_flag,
+    finish_run,
+    output_sinks,
+    source_config,
+)
 
 
 @app.command()
@@ -30,7 +37,7 @@ def calibrate(
     reject_outliers: Annotated[bool, typer.Option("--reject-outliers/--keep-outliers", help="Drop outlier views and re-solve.")] = False,
     flavour: Annotated[str, typer.Option("--flavour", help="Camera file flavour: opencv, ros or json.")] = "opencv",
     report: Annotated[Optional[Path], typer.Option("--report", help="Folder for report.md, coverage.png, view_errors.png.")] = None,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Calibrate camera intrinsics from chessboard or ChArUco views, with an honest error report."""
     from robosight.calib import run_calibration
@@ -74,8 +81,8 @@ def undistort(
     source: Annotated[str, typer.Argument(help="An image, a folder of images, a video, or a live camera camera:0.")],
     camera: Annotated[Path, typer.Option("--camera", help="Camera model file.")],
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("robosight-undistorted"),
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
-    print_config: Annotated[bool, typer.Option("--print-config", help="Print the pipeline YAML of this command (for robosight run) and exit.")] = False,
+    overwrite: Overwrite = False,
+    print_config: PrintConfig = False,
 ) -> None:
     """Resample images or a video into the ideal pinhole camera (same K, no distortion)."""
     from robosight.apps.compose import PipelineConfig, UndistortStageConfig, run_config
@@ -103,7 +110,7 @@ def handeye(
     method: Annotated[str, typer.Option("--method", help="all, tsai, park, horaud, andreff, daniilidis, shah, li.")] = "all",
     unit: Annotated[Optional[str], typer.Option("--unit", help="Robot pose length unit: m or mm.")] = None,
     rotation: Annotated[Optional[str], typer.Option("--rotation", help="quat_xyzw, rotvec, rpy_deg or rpy_rad.")] = None,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Hand-eye calibration (AX = XB) from robot poses and images of a board, with per-pose residuals."""
     from robosight.calib import run_hand_eye

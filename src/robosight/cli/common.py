@@ -4,7 +4,7 @@ that name flags, and how a run ends (exit codes, the files written)."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import Annotated, Optional
 
 import typer
 
@@ -64,6 +64,16 @@ def serve_until_interrupted(viewers: list) -> None:
 
 
 OVERWRITE_HELP = "Replace existing output files (without it, a command refuses before doing any work)."
+
+# Options every pipeline command takes (one declaration each).
+LiveWidth = Annotated[Optional[int], typer.Option("--width", help="Live camera: frame width to ask for.")]
+LiveHeight = Annotated[Optional[int], typer.Option("--height", help="Live camera: frame height to ask for.")]
+LiveFps = Annotated[Optional[float], typer.Option("--fps", help="Live camera: frame rate to ask for.")]
+MaxFrames = Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")]
+Duration = Annotated[Optional[float], typer.Option("--duration", help="Stop after this many seconds of source time.")]
+Progress = Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")]
+Overwrite = Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)]
+PrintConfig = Annotated[bool, typer.Option("--print-config", help="Print the pipeline YAML of this command (for robosight run) and exit.")]
 
 
 # ---- messages: API parameter names -> this CLI's flags (the library never names flags) ---------------
@@ -191,7 +201,11 @@ def source_config(source: str, camera, width, height, fps, max_frames, duration)
 def output_sinks(src_cfg, out: Path, records_name: str, tag: str) -> list:
     """The sinks every pipeline command writes into ``--out``: the JSONL records and the annotated video
     (for a video file or a live camera: ``STEM{tag}.mp4``) or images (``NAME{tag}.png`` per input)."""
-    from robosight.apps.compose import ImagesSinkConfig, RecordsSinkConfig, VideoSinkConfig
+    from robosight.apps.compose import (
+        ImagesSinkConfig,
+        RecordsSinkConfig,
+        VideoSinkConfig,
+    )
     from robosight.errors import InputError
     from robosight.imagefile import VIDEO_SUFFIXES
 

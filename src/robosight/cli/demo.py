@@ -8,7 +8,12 @@ from typing import TYPE_CHECKING, Annotated, cast
 import typer
 
 from robosight.cli.app import app
-from robosight.cli.common import OVERWRITE_HELP, check_flag, check_sequence
+from robosight.cli.common import (
+    Overwrite,
+    Progress,
+    check_flag,
+    check_sequence,
+)
 
 if TYPE_CHECKING:
     from robosight.markers.detect import CornerRefinement
@@ -23,7 +28,7 @@ def demo(
     fps: Annotated[float, typer.Option("--fps", help="Frames per second of the scene (0 < fps <= 240).")] = 30.0,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the scene's noise and motion.")] = 0,
     video: Annotated[bool, typer.Option("--video/--no-video", help="Write the annotated MP4.")] = True,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+    progress: Progress = True,
     corners: Annotated[
         str,
         typer.Option("--corners", help="Corner method: edges (robosight), or OpenCV's none, subpix, contour, apriltag."),
@@ -31,7 +36,7 @@ def demo(
     video_mode: Annotated[
         bool, typer.Option("--video-mode/--no-video-mode", help="Track regions and resolve pose ambiguity over time.")
     ] = True,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Render a synthetic marker scene with ground truth, run the pose pipeline on it, report accuracy."""
     from rich import box

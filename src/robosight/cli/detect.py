@@ -9,7 +9,14 @@ import typer
 
 from robosight.cli.app import app, train_app
 from robosight.cli.common import (
-    OVERWRITE_HELP,
+    Duration,
+    LiveFps,
+    LiveHeight,
+    LiveWidth,
+    MaxFrames,
+    Overwrite,
+    PrintConfig,
+    Progress,
     check_flag,
     finish_run,
     output_sinks,
@@ -35,17 +42,21 @@ def detect(
     camera: Annotated[Optional[Path], typer.Option("--camera", help="Camera model file; needed for 3-D positions.")] = None,
     object_width_m: Annotated[Optional[float], typer.Option("--object-width-m", help="Without depth: known object width (m) for monocular distance.")] = None,
     handeye: Annotated[Optional[Path], typer.Option("--handeye", help="Eye-to-hand result YAML (T_base_cam): adds positions in the robot base frame.")] = None,
-    width: Annotated[Optional[int], typer.Option("--width", help="Live camera: frame width to ask for.")] = None,
-    height: Annotated[Optional[int], typer.Option("--height", help="Live camera: frame height to ask for.")] = None,
-    fps: Annotated[Optional[float], typer.Option("--fps", help="Live camera: frame rate to ask for.")] = None,
-    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")] = None,
-    duration: Annotated[Optional[float], typer.Option("--duration", help="Stop after this many seconds of source time.")] = None,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
-    print_config: Annotated[bool, typer.Option("--print-config", help="Print the pipeline YAML of this command (for robosight run) and exit.")] = False,
+    width: LiveWidth = None,
+    height: LiveHeight = None,
+    fps: LiveFps = None,
+    max_frames: MaxFrames = None,
+    duration: Duration = None,
+    progress: Progress = True,
+    overwrite: Overwrite = False,
+    print_config: PrintConfig = False,
 ) -> None:
     """Detect objects (boxes, classes, scores, masks) and, with depth or a known width, their 3-D positions."""
-    from robosight.apps.compose import DetectStageConfig, LocateStageConfig, PipelineConfig
+    from robosight.apps.compose import (
+        DetectStageConfig,
+        LocateStageConfig,
+        PipelineConfig,
+    )
     from robosight.errors import InputError
 
     if (depth is not None or object_width_m is not None or handeye is not None) and camera is None:

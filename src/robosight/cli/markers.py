@@ -9,7 +9,14 @@ import typer
 
 from robosight.cli.app import markers_app
 from robosight.cli.common import (
-    OVERWRITE_HELP,
+    Duration,
+    LiveFps,
+    LiveHeight,
+    LiveWidth,
+    MaxFrames,
+    Overwrite,
+    PrintConfig,
+    Progress,
     check_flag,
     finish_run,
     output_sinks,
@@ -28,14 +35,14 @@ def markers_detect(
     video_mode: Annotated[bool, typer.Option("--video-mode/--no-video-mode", help="For videos: ROI tracking and temporal disambiguation.")] = True,
     smooth: Annotated[bool, typer.Option("--smooth/--no-smooth", help="For videos: SE(3) smoothing of each marker's pose.")] = False,
     body: Annotated[Optional[list[Path]], typer.Option("--body", help="Rigid marker body YAML (repeatable): adds T_cam_body; needs --camera.")] = None,
-    width: Annotated[Optional[int], typer.Option("--width", help="Live camera: frame width to ask for (default: the camera file's).")] = None,
-    height: Annotated[Optional[int], typer.Option("--height", help="Live camera: frame height to ask for.")] = None,
-    fps: Annotated[Optional[float], typer.Option("--fps", help="Live camera: frame rate to ask for.")] = None,
-    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")] = None,
-    duration: Annotated[Optional[float], typer.Option("--duration", help="Stop after this many seconds of source time.")] = None,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
-    print_config: Annotated[bool, typer.Option("--print-config", help="Print the pipeline YAML of this command (for robosight run) and exit.")] = False,
+    width: LiveWidth = None,
+    height: LiveHeight = None,
+    fps: LiveFps = None,
+    max_frames: MaxFrames = None,
+    duration: Duration = None,
+    progress: Progress = True,
+    overwrite: Overwrite = False,
+    print_config: PrintConfig = False,
 ) -> None:
     """Detect markers (ids and corners) in images, a video or a live camera; with --camera and --length-mm
     also their 6-DoF poses (T_cam_marker). Every printed marker is reported, also several copies of one id."""
@@ -102,7 +109,7 @@ def markers_generate(
     square_mm: Annotated[Optional[float], typer.Option("--square-mm", help="charuco: chessboard square side.")] = None,
     cube_mm: Annotated[Optional[float], typer.Option("--cube-mm", help="cube: edge length of the cube.")] = None,
     margin_mm: Annotated[float, typer.Option("--margin-mm", help="Blank border of the page, millimetres.")] = 10.0,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Write printable markers at exact physical size (print at 100 %)."""
     from robosight.errors import InputError

@@ -8,7 +8,11 @@ from typing import Annotated, Optional
 import typer
 
 from robosight.cli.app import app
-from robosight.cli.common import OVERWRITE_HELP, finish_run
+from robosight.cli.common import (
+    Overwrite,
+    Progress,
+    finish_run,
+)
 
 
 @app.command("run")
@@ -16,8 +20,8 @@ def run(
     config: Annotated[Path, typer.Argument(help="Pipeline YAML: source, stages, sinks (print one with --print-config on markers detect, detect or track run).")],
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="Override a value, e.g. --set stages[0].conf=0.4 or --set source.input=camera:0 (repeatable).")] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Validate the config and print the pipeline's graph; run nothing.")] = False,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+    overwrite: Overwrite = False,
+    progress: Progress = True,
 ) -> None:
     """Run the pipeline a YAML file describes: the same code path as the pipeline commands."""
     from robosight.apps.compose import describe_graph, load_config, run_config

@@ -9,7 +9,14 @@ import typer
 
 from robosight.cli.app import track_app
 from robosight.cli.common import (
-    OVERWRITE_HELP,
+    Duration,
+    LiveFps,
+    LiveHeight,
+    LiveWidth,
+    MaxFrames,
+    Overwrite,
+    PrintConfig,
+    Progress,
     check_flag,
     check_out,
     finish_run,
@@ -33,17 +40,21 @@ def track_run(
     imgsz: Annotated[Optional[int], typer.Option("--imgsz", help="Network input size for models with a dynamic input.")] = None,
     out: Annotated[Path, typer.Option("--out", help="Output folder (annotated video or images, tracks.jsonl).")] = Path("robosight-track"),
     trail: Annotated[int, typer.Option("--trail", help="Frames of trail drawn behind each track (0: none).")] = 30,
-    width: Annotated[Optional[int], typer.Option("--width", help="Live camera: frame width to ask for.")] = None,
-    height: Annotated[Optional[int], typer.Option("--height", help="Live camera: frame height to ask for.")] = None,
-    fps: Annotated[Optional[float], typer.Option("--fps", help="Live camera: frame rate to ask for.")] = None,
-    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after this many frames.")] = None,
-    duration: Annotated[Optional[float], typer.Option("--duration", help="Stop after this many seconds of source time.")] = None,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
-    print_config: Annotated[bool, typer.Option("--print-config", help="Print the pipeline YAML of this command (for robosight run) and exit.")] = False,
+    width: LiveWidth = None,
+    height: LiveHeight = None,
+    fps: LiveFps = None,
+    max_frames: MaxFrames = None,
+    duration: Duration = None,
+    progress: Progress = True,
+    overwrite: Overwrite = False,
+    print_config: PrintConfig = False,
 ) -> None:
     """Detect and track objects: an annotated video (or images) with track ids and trails, and JSONL records."""
-    from robosight.apps.compose import DetectStageConfig, PipelineConfig, TrackStageConfig
+    from robosight.apps.compose import (
+        DetectStageConfig,
+        PipelineConfig,
+        TrackStageConfig,
+    )
     from robosight.errors import InputError
 
     if trail < 0:
@@ -80,7 +91,7 @@ def track_eval(
     smooth: Annotated[str, typer.Option("--smooth", help="Offline: gsi (Gaussian-smoothed interpolation) or linear.")] = "gsi",
     max_gap: Annotated[int, typer.Option("--max-gap", help="Offline: longest gap filled, frames.")] = 20,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this file.")] = None,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Track the sequences' public detections and score them with TrackEval: HOTA, MOTA, IDF1, IDSW per sequence and combined."""
     from robosight.errors import MissingDependencyError
