@@ -27,6 +27,8 @@ class ComposeBenchReport:
     repeats: int
     direct_ms: list[float] = field(default_factory=list)  # per frame, one entry per repeat
     config_ms: list[float] = field(default_factory=list)
+    stage_ms: float = 0.0  # the config runs' stage time per frame (median over repeats)
+    added_us: float = 0.0  # per frame, the work only the config path adds (its counting sink), median
     environment: dict[str, str] = field(default_factory=dict)
 
 
@@ -70,12 +72,17 @@ def run_compose_bench(n_frames: int = 60, repeats: int = 5, seed: int = 0) -> Co
                      VideoSink(out / "in_markers.mp4", src.fps or 30.0, lambda f, r: annotate_markers(f, r, 0.05))]
             run_pipeline(src, [stage], sinks)
 
+        stage_ms: list[float] = []
+        added_us: list[float] = []
+
         def config(out: Path) -> None:
             cfg = PipelineConfig(source=SourceConfig(input=str(d / "in.mp4"), camera=d / "cam.yaml"),
                                  stages=[MarkersStageConfig(marker_length_m=0.05)],
                                  sinks=[RecordsSinkConfig(path=out / "poses.jsonl"),
                                         VideoSinkConfig(path=out / "in_markers.mp4")])
-            run_config(cfg)
+            summary = run_config(cfg)
+            stage_ms.append(1000 * summary.stats.processing_time_s / max(summary.stats.frames_processed, 1))
+            added_us.append(_tally_cost_us(summary))
 
         direct(d / "warm")  # first-call costs (compiled kernels, codec) belong to neither path
         for k in range(repeats):
@@ -85,7 +92,26 @@ def run_compose_bench(n_frames: int = 60, repeats: int = 5, seed: int = 0) -> Co
                 fn(d / f"{name}{k}")
                 ms = 1000 * (time.perf_counter() - t0) / n_frames
                 (rep.direct_ms if name == "direct" else rep.config_ms).append(ms)
+    rep.stage_ms = float(np.median(stage_ms))
+    rep.added_us = float(np.median(added_us))
     return rep
+
+
+def _tally_cost_us(summary) -> float:
+    """Microseconds per frame of the one per-frame step the config path adds (its :class:`Tally` sink),
+    timed on a frame result like the run's (the last frame's markers), many times."""
+    from robosight.apps.compose import Tally
+    from robosight.frames import Frame, Result
+    from robosight.markers import MarkerDetections
+
+    rows = MarkerDetections(np.array([7, 9], np.int32), np.zeros((2, 4, 2)), 0)
+    frame, result = Frame(None, 0.0, 0), Result(markers=rows)
+    tally = Tally()
+    n = 2000
+    t0 = time.perf_counter()
+    for _ in range(n):
+        tally.write(frame, result)
+    return 1e6 * (time.perf_counter() - t0) / n
 
 
 def format_compose_report(rep: ComposeBenchReport) -> str:
@@ -104,7 +130,11 @@ def format_compose_report(rep: ComposeBenchReport) -> str:
         f"| config (`run_config(PipelineConfig)`) | {c:.2f} | {', '.join(f'{x:.2f}' for x in rep.config_ms)} | "
         f"{c / d:.3f} |",
         "",
-        "Per frame of a whole run, building and closing included (the config path also opens the camera file and "
+        f"Per frame, the only step the config path adds is its counting sink (`Tally.write`): {rep.added_us:.1f} µs, "
+        f"{100 * rep.added_us / 1000 / rep.stage_ms:.3f} % of the frame's stage time ({rep.stage_ms:.2f} ms); "
+        "that figure is robust to machine load, the whole-run ratio above is not.",
+        "",
+        "Whole-run times are per frame of a run, building and closing included (the config path also opens the camera file and "
         "checks it against the video's first frame).",
         "",
         "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()),
