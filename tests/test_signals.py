@@ -67,7 +67,7 @@ def test_a_signal_stops_the_run_cleanly_with_its_exit_code(tmp_path, signum, cod
     assert proc.returncode == code, stderr
     assert "interrupted after" in stderr and "Traceback" not in stderr
     records = _records(out / "poses.jsonl")
-    assert "header" in records[0] and len(records) > 5
+    assert "header" in records[0] and len(records) >= 5  # header + the 4 frames seen before the signal, or more
     frames = len(records) - 1
     assert _video_frames(out / "demo.mp4") == frames  # finalised: plays, one frame per record
     assert not list(out.glob(".*")), "no temporary file is left after a clean shutdown"
