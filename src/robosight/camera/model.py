@@ -150,7 +150,8 @@ class CameraModel:
 
     __hash__ = object.__hash__
 
-    def _dist_for_cv(self) -> NDArray[np.float64]:
+    def dist_for_opencv(self) -> NDArray[np.float64]:
+        """The distortion coefficients as OpenCV's pinhole functions take them (``zeros(4)`` for none)."""
         return self.dist if self.dist.size else np.zeros(4)
 
     # ----- projection ----------------------------------------------------------------------------
@@ -168,7 +169,7 @@ class CameraModel:
         if self.model == "fisheye":
             uv, _ = cv2.fisheye.projectPoints(p.reshape(-1, 1, 3), zero, zero, self.K, self.dist)
         else:
-            uv, _ = cv2.projectPoints(p, zero, zero, self.K, self._dist_for_cv())
+            uv, _ = cv2.projectPoints(p, zero, zero, self.K, self.dist_for_opencv())
         return uv.reshape(-1, 2).astype(np.float64)
 
     def normalize(self, uv: ArrayLike) -> NDArray[np.float64]:
@@ -181,7 +182,7 @@ class CameraModel:
             xy = cv2.fisheye.undistortPoints(q.reshape(-1, 1, 2), self.K, self.dist, criteria=crit)
         else:
             xy = cv2.undistortPoints(
-                q.reshape(-1, 1, 2), self.K, self._dist_for_cv(), criteria=_UNDISTORT_CRITERIA
+                q.reshape(-1, 1, 2), self.K, self.dist_for_opencv(), criteria=_UNDISTORT_CRITERIA
             )
         return xy.reshape(-1, 2).astype(np.float64)
 
@@ -223,7 +224,7 @@ class CameraModel:
                 )
             else:
                 maps = cv2.initUndistortRectifyMap(
-                    self.K, self._dist_for_cv(), np.eye(3), k, self.size, cv2.CV_32FC1
+                    self.K, self.dist_for_opencv(), np.eye(3), k, self.size, cv2.CV_32FC1
                 )
             self._maps[key] = maps
         return cv2.remap(image, maps[0], maps[1], interpolation, borderMode=cv2.BORDER_CONSTANT)
@@ -249,7 +250,7 @@ class CameraModel:
         q = _points2(uv)
         if self.model == "fisheye":
             return self.undistort_points(q), np.zeros(4)
-        return q, self._dist_for_cv()
+        return q, self.dist_for_opencv()
 
     def normalize_fast(self, uv: ArrayLike) -> NDArray[np.float64]:
         """:meth:`normalize` by bilinear lookup in :meth:`normalized_grid` (exact at pixel centres; for
@@ -333,7 +334,7 @@ class CameraModel:
         if self.model == "fisheye":
             uv, _ = cv2.fisheye.projectPoints(p, zero, zero, self.K, self.dist)
         else:
-            uv, _ = cv2.projectPoints(p, zero, zero, self.K, self._dist_for_cv())
+            uv, _ = cv2.projectPoints(p, zero, zero, self.K, self.dist_for_opencv())
         return uv.reshape(-1, 2).astype(np.float64)
 
 

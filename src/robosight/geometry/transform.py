@@ -78,6 +78,12 @@ class Transform:
 
     # ----- constructors -------------------------------------------------------------------------
     @classmethod
+    def of_rigid(cls, matrix: ArrayLike, to_frame: str | None = None, from_frame: str | None = None) -> Transform:
+        """From a 4x4 matrix the caller knows is rigid (a product of rigid transforms, e.g. forward
+        kinematics): the orthonormality check is skipped, finiteness and shape are still checked."""
+        return cls(np.asarray(matrix, dtype=np.float64), to_frame, from_frame, _validated=True)
+
+    @classmethod
     def identity(cls, to_frame: str | None = None, from_frame: str | None = None) -> Transform:
         return cls(np.eye(4), to_frame, from_frame, _validated=True)
 

@@ -128,7 +128,7 @@ class MarkerBody:
                     f"marker {mid}: transform is T_{T.to_frame}_{T.from_frame}, expected "
                     f"T_{self.name}_{frame} (marker frame -> body frame)"
                 )
-            clean[mid] = (Transform(T.matrix, self.name, frame, _validated=True), length)
+            clean[mid] = (Transform.of_rigid(T.matrix, self.name, frame), length)
         object.__setattr__(self, "dictionary", canonical)
         object.__setattr__(self, "markers", MappingProxyType(clean))
         ids = np.array(list(clean), dtype=np.int64)

@@ -195,7 +195,9 @@ class ArmDescription:
         """Corners of each marker in :attr:`marker_ids` in its link frame, (M, 4, 3) metres, TL TR BR BL."""
         return self._corners
 
-    def _row(self, marker_id: int) -> int:
+    def marker_row(self, marker_id: int) -> int:
+        """The row of ``marker_id`` in the arm's marker arrays (mounts in id order); :class:`InputError`
+        for a marker the arm does not carry."""
         k = int(np.searchsorted(self._ids, int(marker_id)))
         if k >= len(self._ids) or self._ids[k] != int(marker_id):
             raise InputError(f"marker {marker_id} is not mounted on arm '{self.name}'")
@@ -212,19 +214,19 @@ class ArmDescription:
 
     def link_of(self, marker_id: int) -> str:
         """Name of the link marker ``marker_id`` is fixed to; :class:`InputError` if not on the arm."""
-        return self.link_names[self._link_idx[self._row(marker_id)]]
+        return self.link_names[self._link_idx[self.marker_row(marker_id)]]
 
     def marker_length_m(self, marker_id: int) -> float:
-        return float(self._lengths[self._row(marker_id)])
+        return float(self._lengths[self.marker_row(marker_id)])
 
     def T_link_marker(self, marker_id: int) -> Transform:
         """Pose of marker ``marker_id`` in its link frame (``T_{link}_marker_{id}``)."""
-        k = self._row(marker_id)
+        k = self.marker_row(marker_id)
         return Transform(self._T_link_marker[k], self.link_names[self._link_idx[k]], f"marker_{marker_id}")
 
     def marker_corners_in_link(self, marker_id: int) -> NDArray[np.float64]:
         """Corners (4, 3) of marker ``marker_id`` in its link frame, metres, TL, TR, BR, BL."""
-        return self._corners[self._row(marker_id)].copy()
+        return self._corners[self.marker_row(marker_id)].copy()
 
     def unmarked_links(self) -> tuple[str, ...]:
         """Moving links (1..n) that carry no marker and are not listed in ``allow_unmarked``."""
@@ -244,7 +246,7 @@ class ArmDescription:
 
     def marker_corners_in_base(self, q: ArrayLike, ids: ArrayLike | None = None) -> NDArray[np.float64]:
         """Corners (..., M, 4, 3) in the base frame of markers ``ids`` (default all, sorted) at ``q`` (..., n)."""
-        rows = slice(None) if ids is None else np.array([self._row(int(i)) for i in np.ravel(ids)], dtype=np.intp)
+        rows = slice(None) if ids is None else np.array([self.marker_row(int(i)) for i in np.ravel(ids)], dtype=np.intp)
         T = self.fk(q)[..., self._link_idx[rows], :, :]
         c = self._corners[rows]
         return np.einsum("...mij,mkj->...mki", T[..., :3, :3], c) + T[..., None, :3, 3]

@@ -251,9 +251,11 @@ class DHChain:
         of frame ``i`` in the modified one); ``points`` lie on the axis (that frame's origin). A revolute
         joint turns positively about its direction (right hand); a prismatic one slides along it.
         """
-        return self._axes_from_fk(self.fk(q))
+        return self.axes_from_fk(self.fk(q))
 
-    def _axes_from_fk(self, T: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def axes_from_fk(self, T: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Joint origins and unit axes (each (..., n, 3), base frame) from the link transforms ``T``
+        (..., n+1, 4, 4) that :meth:`fk` returned (so a caller that has them skips a second FK)."""
         frames = T[..., :-1, :, :] if self.convention == "standard" else T[..., 1:, :, :]
         return frames[..., :3, 3], frames[..., :3, 2]
 
@@ -263,7 +265,7 @@ class DHChain:
         frame's origin."""
         T = self.fk(q)
         p_end = (T[..., -1, :, :] @ self.T_last_end.matrix)[..., :3, 3]
-        o, z = self._axes_from_fk(T)
+        o, z = self.axes_from_fk(T)
         rev = ~self._prismatic
         lin = np.where(rev[:, None], np.cross(z, p_end[..., None, :] - o), z)
         ang = np.where(rev[:, None], z, 0.0)

@@ -125,7 +125,7 @@ class ArmFit:
         if name not in self.link_names:
             raise InputError(f"no link '{name}' (links: {', '.join(self.link_names)})")
         m = self.T_cam_base.matrix @ self.T_base_link[self.link_names.index(name)]
-        return Transform(m, "cam", name, _validated=True)
+        return Transform.of_rigid(m, "cam", name)
 
 
 class ArmFitter:
@@ -198,7 +198,7 @@ class ArmFitter:
             raise ArmNotVisibleError(f"no usable marker of arm '{self.arm.name}' is among the observations{why}")
         ids = np.array(sorted(obs), dtype=np.int64)
         uv = np.concatenate([obs[int(i)] for i in ids])  # (4M, 2)
-        rows = np.array([self.arm._row(int(i)) for i in ids], dtype=np.intp)
+        rows = np.array([self.arm.marker_row(int(i)) for i in ids], dtype=np.intp)
         n = self.arm.n_joints
         fixed = self.T_cam_base_fixed
         starts: list[tuple[NDArray[np.float64], Transform]] = []
@@ -314,7 +314,7 @@ class ArmFitter:
             if not want_jac:
                 return r, None
             assert Jp is not None
-            o, z = chain._axes_from_fk(T)  # (n, 3) each
+            o, z = chain.axes_from_fk(T)  # (n, 3) each
             R = cv2.Rodrigues(rvec)[0]
             Jt = Jp[:, 3:6].reshape(-1, 2, 3)  # d uv / d p_cam per point
             zf, of = z[free], o[free]
@@ -401,7 +401,7 @@ class ArmFitter:
         per = np.sqrt(np.mean(r.reshape(-1, 8) ** 2, axis=1))
         return ArmFit(
             q=q, q_cov=q_cov, q_std=q_std, observable=observable, T_cam_base=T_cam_base,
-            T_cam_end=Transform(T_end, "cam", "end", _validated=True), T_base_link=T_base_link,
+            T_cam_end=Transform.of_rigid(T_end, "cam", "end"), T_base_link=T_base_link,
             rms_px=float(np.sqrt(ss / m)), per_marker_rms_px={int(i): float(e) for i, e in zip(ids, per)},
             n_markers=len(ids), marker_ids=tuple(int(i) for i in ids), nfev=nfev, success=success,
             warm_started=False, link_names=arm.link_names,

@@ -58,7 +58,7 @@ def link_poses_from_markers(arm: ArmDescription, marker_poses: Sequence[MarkerPo
             continue
         seen.add(mid)
         inv = np.asarray(arm.T_link_marker(mid).inverse().matrix, dtype=np.float64)
-        by_link.setdefault(arm.marker_link_indices[arm._row(mid)], []).append((mp, inv))
+        by_link.setdefault(arm.marker_link_indices[arm.marker_row(mid)], []).append((mp, inv))
     out: dict[str, Transform] = {}
     for li, items in sorted(by_link.items()):
         firm = [mp.T_cam_marker.matrix @ inv for mp, inv in items if not (mp.ambiguous and mp.alternative is not None)]

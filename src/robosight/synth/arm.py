@@ -470,7 +470,7 @@ class ArmScene:
             centre, normal = T[:3, 3], T[:3, 2]
             if normal @ centre >= -1e-9:  # facing away (or edge-on)
                 continue
-            out.append(Placement(card.target, Transform(T, "cam", card.target.name, _validated=True)))
+            out.append(Placement(card.target, Transform.of_rigid(T, "cam", card.target.name)))
             cards.append(card)
             if card.link_index in occluded_idx:
                 Tl = T_cl[card.link_index]

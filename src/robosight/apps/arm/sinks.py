@@ -18,7 +18,7 @@ from robosight.geometry import Transform
 def _pose_fields(T: NDArray[np.float64] | None, prefix: str) -> dict[str, Any]:
     if T is None:
         return {prefix: None}
-    t = Transform(T, _validated=True)
+    t = Transform.of_rigid(T)
     return {prefix: np.round(T, 9).tolist(), f"{prefix}_xyz_m": np.round(t.translation, 9).tolist(),
             f"{prefix}_quat_xyzw": np.round(t.as_quaternion(), 9).tolist()}
 

@@ -194,7 +194,7 @@ class ArmTrackStage:
         if np.all(np.isfinite(q)):
             T_bl = arm.fk(q)
             if T_cam_base is not None:
-                T_end = Transform(T_cam_base.matrix @ arm.fk_end(q), "cam", "end", _validated=True)
+                T_end = Transform.of_rigid(T_cam_base.matrix @ arm.fk_end(q), "cam", "end")
         return ArmFrameResult(
             q=q, q_std=np.where(estimated, q_std, np.nan), observable=estimated.copy(), T_cam_base=T_cam_base,
             T_cam_end=T_end, T_base_links=T_bl, method=self.method, n_markers=len(marker_ids),

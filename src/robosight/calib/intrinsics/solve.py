@@ -388,7 +388,7 @@ def _pnp(o: Observation, camera: CameraModel):
         xy = camera.normalize(o.image_points)
         ok, rv, tv = cv2.solvePnP(o.object_points, xy, np.eye(3), None, flags=cv2.SOLVEPNP_IPPE)
     else:
-        ok, rv, tv = cv2.solvePnP(o.object_points, o.image_points, camera.K, camera._dist_for_cv(),
+        ok, rv, tv = cv2.solvePnP(o.object_points, o.image_points, camera.K, camera.dist_for_opencv(),
                                   flags=cv2.SOLVEPNP_IPPE)
     if not ok:
         return np.zeros(3), np.array([0.0, 0.0, 1.0])
