@@ -313,22 +313,16 @@ def test_importing_robosight_imports_no_opencv_numpy_or_scipy_until_a_quick_func
 
 
 # ----- the README's Python quickstart, run as written ----------------------------------------------------
-README_QUICKSTART = """\
-import numpy as np
-import robosight
+def _readme_quickstart() -> str:
+    """The code block under "## Python quickstart" in README.md: the README itself is what runs."""
+    from pathlib import Path
 
-camera = robosight.load_camera("camera.yaml")  # OpenCV, ROS camera_info or JSON calibration
-found = robosight.detect_markers("frame.png", "6x6_250", camera)  # or cv2.aruco.DICT_6X6_250
-print(f"{len(found)} markers, ids {found.ids.tolist()}")
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Python quickstart", 1)[1]
+    return section.split("```python\n", 1)[1].split("```", 1)[0]
 
-np.set_printoptions(precision=4, suppress=True)
-for pose in robosight.marker_poses("frame.png", camera, marker_length_m=0.05, dictionary="6x6_250"):
-    T = pose.T_cam_marker  # marker frame -> camera frame (x right, y down, z forward), metres
-    print(f"marker {pose.marker_id}: {pose.distance_m:.3f} m away, "
-          f"reprojection error {pose.reprojection_error_px:.2f} px, ambiguous={pose.ambiguous}")
-    print("T_cam_marker =")
-    print(T.matrix)  # 4x4; also T.translation, T.rotation, T.as_quaternion(), pose.rpy_deg
-"""
+
+README_QUICKSTART = _readme_quickstart()
 
 
 def test_the_readme_quickstart_runs_and_prints_the_rendered_poses(tmp_path, monkeypatch):
