@@ -16,7 +16,7 @@ $(CORE): pyproject.toml
 	touch $(CORE)
 
 $(STAMP): pyproject.toml $(CORE)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test,eval,viewer,fast]'
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test,eval,viewer,fast,stream,video,ros,dds]'
 	# TrackEval without its declared opencv-python (see the `eval` extra in pyproject.toml).
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps 'trackeval>=1.3,<2'
 	touch $(STAMP)

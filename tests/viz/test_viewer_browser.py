@@ -7,18 +7,9 @@ web-font links fail fast instead of reaching out. Skipped without Chromium, reru
 
 from __future__ import annotations
 
-import contextlib
-import http.client
-import itertools
-import json
-import os
-import shutil
-import signal
-import socket
 import subprocess
 import time
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
@@ -27,72 +18,23 @@ import pytest
 pytest.importorskip("rerun", reason="rerun-sdk not installed (pip install 'robosight[viewer]')")
 websocket = pytest.importorskip("websocket", reason="websocket-client not installed (test extra)")
 
+from browser import (  # noqa: E402
+    CHROMIUM,
+    HOST,
+    Cdp,
+    free_port,
+    page_ws_url,
+    start_chromium,
+    stop_chromium,
+)
+
 from robosight.viz.viewer import SKELETON_RGB, ArmViewer  # noqa: E402
 
-CHROMIUM = next(
-    (p for p in (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")) if p), None
-)
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="no chromium on PATH (apt-get install chromium)")
 
-HOST = "127.0.0.1"
 LOAD_TIMEOUT_S = 35.0  # the viewer's wasm needs ~5-10 s to start on SwiftShader
 MIN_ARM_PIXELS = 150
 MIN_IMAGE_PIXELS = 2000
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind((HOST, 0))
-        return int(s.getsockname()[1])
-
-
-def _http_json(port: int, path: str) -> Any:
-    conn = http.client.HTTPConnection(HOST, port, timeout=2.0)
-    try:
-        conn.request("GET", path)
-        return json.loads(conn.getresponse().read())
-    finally:
-        conn.close()
-
-
-class _Cdp:
-    """A minimal Chrome DevTools Protocol client: send a command, wait for its reply (events skipped)."""
-
-    def __init__(self, ws_url: str) -> None:
-        self._ws = websocket.create_connection(ws_url, timeout=10.0, suppress_origin=True)
-        self._ids = itertools.count(1)
-
-    def call(self, method: str, **params: Any) -> dict[str, Any]:
-        msg_id = next(self._ids)
-        self._ws.send(json.dumps({"id": msg_id, "method": method, "params": params}))
-        deadline = time.monotonic() + 15.0
-        while time.monotonic() < deadline:
-            reply = json.loads(self._ws.recv())
-            if reply.get("id") == msg_id:
-                if "error" in reply:
-                    raise RuntimeError(f"CDP {method}: {reply['error']}")
-                return dict(reply.get("result", {}))
-        raise TimeoutError(f"CDP {method}: no reply")
-
-    def screenshot(self) -> np.ndarray:
-        import base64
-
-        deadline = time.monotonic() + 5.0
-        while True:  # right after a navigation the page can be briefly "not attached"
-            try:
-                data = base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"])
-                break
-            except RuntimeError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.1)
-        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-        assert img is not None, "Chromium returned an undecodable screenshot"
-        return img
-
-    def close(self) -> None:
-        with contextlib.suppress(Exception):
-            self._ws.close()
 
 
 IMAGE_BGR = (0, 190, 0)  # the camera picture: pure green, a colour the viewer's own UI never uses
@@ -120,60 +62,6 @@ def _drawn(img_bgr: np.ndarray) -> bool:
     return _arm_pixels(img_bgr) >= MIN_ARM_PIXELS and _image_pixels(img_bgr) >= MIN_IMAGE_PIXELS
 
 
-def _start_chromium(profile: Path, debug_port: int) -> subprocess.Popen[bytes]:
-    assert CHROMIUM is not None
-    args = [
-        CHROMIUM,
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--enable-unsafe-swiftshader",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--no-first-run",
-        "--disable-sync",
-        "--disable-extensions",
-        "--disable-dev-shm-usage",
-        f"--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE {HOST}",
-        "--window-size=1280,800",
-        f"--user-data-dir={profile}",
-        f"--remote-debugging-address={HOST}",
-        f"--remote-debugging-port={debug_port}",
-        "about:blank",
-    ]
-    return subprocess.Popen(
-        args,
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,  # its own process group, so its helpers go down with it
-    )
-
-
-def _stop_chromium(proc: subprocess.Popen[bytes]) -> None:
-    with contextlib.suppress(ProcessLookupError):
-        os.killpg(proc.pid, signal.SIGTERM)
-    try:
-        proc.wait(timeout=5.0)
-    except subprocess.TimeoutExpired:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=5.0)
-
-
-def _page_ws_url(debug_port: int, proc: subprocess.Popen[bytes]) -> str:
-    deadline = time.monotonic() + 15.0
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise RuntimeError(f"chromium exited with code {proc.returncode}")
-        with contextlib.suppress(OSError, ValueError, http.client.HTTPException):
-            pages = [t for t in _http_json(debug_port, "/json/list") if t.get("type") == "page"]
-            if pages:
-                return str(pages[0]["webSocketDebuggerUrl"])
-        time.sleep(0.2)
-    raise TimeoutError("chromium's DevTools endpoint did not come up in 15 s")
-
-
 def _log_demo_arm(viewer: ArmViewer, n_frames: int = 30) -> None:
     image = np.full((120, 160, 3), IMAGE_BGR, np.uint8)
     for i in range(n_frames):
@@ -197,13 +85,13 @@ def _log_demo_arm(viewer: ArmViewer, n_frames: int = 30) -> None:
 def test_web_viewer_draws_the_arm_in_headless_chromium(tmp_path: Path) -> None:
     viewer = ArmViewer(["base", "link1", "link2", "link3"], serve_web=True, web_port=0, grpc_port=0)
     chromium: subprocess.Popen[bytes] | None = None
-    cdp: _Cdp | None = None
+    cdp: Cdp | None = None
     try:
         assert viewer.web_url is not None and viewer.web_url.startswith(f"http://{HOST}:")
         _log_demo_arm(viewer)
-        debug_port = _free_port()
-        chromium = _start_chromium(tmp_path / "profile", debug_port)
-        cdp = _Cdp(_page_ws_url(debug_port, chromium))
+        debug_port = free_port()
+        chromium = start_chromium(tmp_path / "profile", debug_port)
+        cdp = Cdp(page_ws_url(debug_port, chromium))
         cdp.call("Page.enable")
         cdp.call("Page.navigate", url=viewer.web_url)
         early = cdp.screenshot()  # the page as it starts: the viewer's wasm takes seconds to load
@@ -227,5 +115,5 @@ def test_web_viewer_draws_the_arm_in_headless_chromium(tmp_path: Path) -> None:
         if cdp is not None:
             cdp.close()
         if chromium is not None:
-            _stop_chromium(chromium)
+            stop_chromium(chromium)
         viewer.close()
