@@ -323,3 +323,13 @@ def test_a_malformed_line_in_the_middle_is_an_error_naming_it(real_record_files,
                      else "\n".join(lines[:2]).encode() + b"\n\xff\xfe\n" + "\n".join(lines[3:]).encode() + b"\n")
     with pytest.raises(FileFormatError, match="line 3 is not"):
         list(read_records(path))
+
+
+def test_a_version_1_detections_file_reads_as_version_2(tmp_path):
+    path = tmp_path / "old.jsonl"
+    _write(path, [{"header": {"format": "robosight.detections", "format_version": 1, "tracker": "sort"}},
+                  {"t": 0.5, "index": 3, "objects": [{"class_id": 0, "class_name": "cup", "confidence": 0.9,
+                                                      "xyxy_px": [1, 2, 3, 4], "tracker_id": 7}]}])
+    reader = read_records(path)
+    (rec,) = list(reader)
+    assert reader.version == 1 and rec.objects[0].tracker_id == 7 and rec.objects[0].interpolated is None

@@ -124,4 +124,7 @@ def test_other_formats_written_by_the_sink_keep_their_own_name_and_version(tmp_p
     sink.write(Frame(None, 0.0, 0), Result())  # a sink that got no frame writes no file
     sink.close()
     meta = json.loads(path.read_text().splitlines()[0])["header"]
-    assert meta == {"format": "robosight.detections", "format_version": 1, "units": {"t": "s"}}
+    from robosight.io.records import DETECTIONS
+
+    assert DETECTIONS.version == 2  # v2 added the optional `interpolated` (offline tracking)
+    assert meta == {"format": "robosight.detections", "format_version": 2, "units": {"t": "s"}}

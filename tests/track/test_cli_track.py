@@ -15,9 +15,10 @@ from robosight.synth.boxes import BoxScene
 MOT15 = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mot" / "MOT15-train"
 
 
-def red_box_video(path: Path, n_frames: int = 30) -> list[np.ndarray]:
+def red_box_video(path: Path, n_frames: int = 30, hidden: tuple[int, range] | None = None) -> list[np.ndarray]:
     """A BoxScene render (textured background, slow camera pan) with its 3 objects painted pure red, as an
-    MP4 (seed 0: the objects stay apart, so no two red blobs merge); returns the truth boxes per frame."""
+    MP4 (seed 0: the objects stay apart, so no two red blobs merge); returns the truth boxes per frame.
+    ``hidden=(k, frames)`` leaves object ``k`` unpainted in those frames (the detector misses it)."""
     scene = BoxScene(3, n_frames, seed=0, boundary="bounce", speed_px=(2.0, 4.0), width_px=(40.0, 60.0),
                      height_px=(60.0, 90.0), camera_velocity_px=(1.0, 0.0))
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), 15.0, (640, 480))
@@ -30,8 +31,9 @@ def red_box_video(path: Path, n_frames: int = 30) -> list[np.ndarray]:
         hsv[..., 1] = hsv[..., 1] // 4  # desaturate the background so only the objects are red
         img = np.asarray(cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR), np.uint8)
         boxes = np.round(f.xyxy).astype(int)
-        for x1, y1, x2, y2 in boxes:
-            img[y1:y2, x1:x2] = (0, 0, 230)
+        for k, (x1, y1, x2, y2) in enumerate(boxes):
+            if hidden is None or k != hidden[0] or i not in hidden[1]:
+                img[y1:y2, x1:x2] = (0, 0, 230)
         truth.append(boxes.astype(float))
         writer.write(img)
     writer.release()
@@ -79,6 +81,49 @@ def test_track_run_gives_each_object_one_stable_id(tmp_path, capsys, tracker):
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 30
     cap.release()
     assert "tracks 3" in capsys.readouterr().out
+
+
+def _boxes_of(recs: list[dict], truth: list[np.ndarray], k: int) -> dict[int, dict]:
+    """Frame index -> the record object matching truth object ``k`` (IoU > 0.5), where there is one."""
+    found = {}
+    for rec, boxes in zip(recs, truth):
+        for obj in rec["objects"]:
+            if _iou(obj["xyxy_px"], boxes[k]) > 0.5:
+                found[rec["index"]] = obj
+    return found
+
+
+def test_track_run_offline_fills_the_frames_the_detector_missed(tmp_path, capsys):
+    video = tmp_path / "boxes.mp4"
+    gap = range(12, 16)
+    truth = red_box_video(video, hidden=(0, gap))
+    online, offline = tmp_path / "online", tmp_path / "offline"
+    assert main(["track", "run", str(video), "--model", "color:red", "--out", str(online), "--no-progress"]) == 0
+    assert main(["track", "run", str(video), "--model", "color:red", "--offline", "--smooth", "linear",
+                 "--max-gap", "8", "--out", str(offline), "--no-progress"]) == 0
+    _, on = records(online / "tracks.jsonl")
+    header, off = records(offline / "tracks.jsonl")
+    assert header["offline"] is True and header["max_gap"] == 8 and header["smooth"] == "linear"
+    assert header["format_version"] == 2
+    seen_on, seen_off = _boxes_of(on, truth, 0), _boxes_of(off, truth, 0)
+    assert not set(gap) & set(seen_on)  # online: the hidden frames have no box of object 0
+    assert set(gap) <= set(seen_off)  # offline: every one filled, on the true box (IoU > 0.5)
+    assert all(seen_off[i]["interpolated"] for i in gap)
+    assert not any(o["interpolated"] for i, o in seen_off.items() if i not in gap)
+    assert len({o["tracker_id"] for o in seen_off.values()}) == 1  # one track through the gap
+    assert len(off) == 30
+    cap = cv2.VideoCapture(str(offline / "boxes_tracks.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 30
+    cap.release()
+    from robosight.io.records import read_records
+
+    recs_read = list(read_records(offline / "tracks.jsonl"))  # valid against the schema
+    assert len(recs_read) == 30 and sum(o.interpolated for r in recs_read for o in r.objects) >= len(gap)
+
+
+def test_track_run_offline_refuses_a_live_camera(capsys):
+    assert main(["track", "run", "camera:0", "--model", "color:red", "--offline", "--no-progress"]) == 2
+    assert "offline tracking needs recorded data" in capsys.readouterr().err
 
 
 def test_track_run_on_images_with_cmc_writes_annotated_images(tmp_path):

@@ -28,6 +28,22 @@ from robosight.cli.common import (
     split_classes,
 )
 
+Offline = Annotated[bool, typer.Option("--offline/--online", help="Recorded data: track the whole recording, then fill each track's gaps (and smooth) before writing.")]
+Smooth = Annotated[str, typer.Option("--smooth", help="Offline: gsi (Gaussian-smoothed interpolation) or linear.")]
+MaxGap = Annotated[int, typer.Option("--max-gap", help="Offline: longest gap filled, frames.")]
+
+
+def check_offline_flags(smooth: str, max_gap: int) -> str:
+    """The --smooth name, lower-case; InputError for a bad --smooth or --max-gap."""
+    from robosight.errors import InputError
+
+    name = smooth.strip().lower()
+    if name not in ("gsi", "linear"):
+        raise InputError(f"--smooth must be gsi or linear, got '{smooth}'")
+    if max_gap < 1:
+        raise InputError(f"--max-gap must be >= 1 frame, got {max_gap}")
+    return name
+
 
 @track_app.command("run")
 def track_run(
@@ -40,6 +56,9 @@ def track_run(
     imgsz: Annotated[Optional[int], typer.Option("--imgsz", help="Network input size for models with a dynamic input.")] = None,
     out: Annotated[Path, typer.Option("--out", help="Output folder (annotated video or images, tracks.jsonl).")] = Path("robosight-track"),
     trail: Annotated[int, typer.Option("--trail", help="Frames of trail drawn behind each track (0: none).")] = 30,
+    offline: Offline = False,
+    smooth: Smooth = "gsi",
+    max_gap: MaxGap = 20,
     width: LiveWidth = None,
     height: LiveHeight = None,
     fps: LiveFps = None,
@@ -64,9 +83,11 @@ def track_run(
     if imgsz is not None:
         check_flag("--imgsz", imgsz, "imgsz")
     make_tracker_factory(tracker, cmc)  # checks the name
+    smooth = check_offline_flags(smooth, max_gap)
     src_cfg = source_config(source, None, width, height, fps, max_frames, duration)
     stages = [DetectStageConfig(model=model, imgsz=imgsz, conf=conf, classes=split_classes(classes)),
-              TrackStageConfig(tracker=tracker.strip().lower(), cmc=cmc, trail=trail)]  # type: ignore[arg-type]
+              TrackStageConfig(tracker=tracker.strip().lower(), cmc=cmc, trail=trail, offline=offline,
+                               max_gap=max_gap, smooth=smooth)]  # type: ignore[arg-type]
     config = PipelineConfig(source=src_cfg, stages=stages, sinks=output_sinks(src_cfg, out, "tracks.jsonl", "_tracks"),
                             overwrite=overwrite)
     if print_config:
@@ -87,9 +108,9 @@ def track_eval(
     sequences: Annotated[Optional[str], typer.Option("--sequences", help="Comma-separated sequence names (default: all).")] = None,
     benchmark: Annotated[Optional[str], typer.Option("--benchmark", help="Scoring protocol: auto (from the ground truth's columns), MOT15, MOT16, MOT17 or MOT20 (any case).")] = None,
     min_conf: Annotated[Optional[float], typer.Option("--min-conf", help="Drop detections below this score first.")] = None,
-    offline: Annotated[bool, typer.Option("--offline/--online", help="Recorded data: fill each track's gaps (and smooth) after tracking.")] = False,
-    smooth: Annotated[str, typer.Option("--smooth", help="Offline: gsi (Gaussian-smoothed interpolation) or linear.")] = "gsi",
-    max_gap: Annotated[int, typer.Option("--max-gap", help="Offline: longest gap filled, frames.")] = 20,
+    offline: Offline = False,
+    smooth: Smooth = "gsi",
+    max_gap: MaxGap = 20,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this file.")] = None,
     overwrite: Overwrite = False,
 ) -> None:
@@ -110,14 +131,10 @@ def track_eval(
     if offline:
         import functools
 
-        from robosight.errors import InputError
-        from robosight.track.offline import interpolate_tracks
+        from robosight.track.offline import GSI_TAU, interpolate_tracks
 
-        if smooth not in ("gsi", "linear"):
-            raise InputError(f"--smooth must be gsi or linear, got '{smooth}'")
-        if max_gap < 1:
-            raise InputError(f"--max-gap must be >= 1 frame, got {max_gap}")
-        postprocess = functools.partial(interpolate_tracks, max_gap=max_gap, smooth=10.0 if smooth == "gsi" else None)
+        smooth = check_offline_flags(smooth, max_gap)
+        postprocess = functools.partial(interpolate_tracks, max_gap=max_gap, smooth=GSI_TAU if smooth == "gsi" else None)
     scores = evaluate_mot(data, make_tracker, names, benchmark=benchmark, min_confidence=min_conf, postprocess=postprocess,
                           name=tracker.strip().lower())
     text = (scores.table(("HOTA", "MOTA", "IDF1", "IDSW", "DetA", "AssA"))

@@ -29,10 +29,19 @@ from robosight.files import (
 )
 from robosight.frames import Frame, Result
 from robosight.io.records import FORMATS, POSES
+from robosight.io.video_writer import (
+    VideoWriter,
+    fps_fraction,
+    open_video_writer,
+    resolve_codec,
+)
 from robosight.markers.stage import poses_by_row
 
 if TYPE_CHECKING:
     from robosight.markers.pose import MarkerPose
+
+#: The codec each ``fourcc`` of :class:`VideoSink` stands for.
+_FOURCC_CODECS = {"mp4v": "mp4v", "avc1": "h264", "h264": "h264"}
 
 #: The version of ``robosight.poses`` files this code writes (see :mod:`robosight.io.records`).
 JSONL_FORMAT_VERSION = POSES.version
@@ -163,9 +172,16 @@ class JsonlSink:
 class VideoSink:
     """Writes frames (optionally annotated by ``annotate(frame, result) -> image``) to a video file.
 
-    MP4 (``mp4v``) by default; the writer opens at the first frame, with that frame's size, on a hidden
-    temporary file that becomes ``path`` on :meth:`close` (after the container is finalised, so the file
-    is playable also after Ctrl-C or SIGTERM). ``overwrite`` as for :class:`JsonlSink`.
+    ``codec`` (:mod:`robosight.io.video_writer`): ``"auto"`` (default) writes H.264 that browsers play
+    when PyAV is installed (``robosight[video]``) and ``path`` ends in ``.mp4``/``.m4v``/``.mov``/``.mkv``,
+    else OpenCV's ``mp4v``; ``"h264"`` (:class:`~robosight.errors.MissingDependencyError` here, before
+    the run, without PyAV) or ``"mp4v"``. :attr:`codec` says which one is used (``"h264"`` or
+    ``"mp4v"``). ``fourcc`` is the older way to choose: ``"mp4v"``, or ``"avc1"``/``"h264"`` for H.264.
+
+    The writer opens at the first frame, with that frame's size (later frames of another size are
+    resized to it; odd sizes get one black row/column), on a hidden temporary file with ``path``'s
+    suffix that becomes ``path`` on :meth:`close` (after the container is finalised, so the file is
+    playable also after Ctrl-C or SIGTERM). ``overwrite`` as for :class:`JsonlSink`.
     """
 
     def __init__(
@@ -173,19 +189,22 @@ class VideoSink:
         path: str | Path,
         fps: float,
         annotate: Callable[[Frame, Result], NDArray[np.uint8]] | None = None,
-        fourcc: str = "mp4v",
+        fourcc: str | None = None,
         overwrite: bool = False,
+        codec: str = "auto",
     ) -> None:
-        if not (fps > 0 and np.isfinite(fps)):
-            raise InputError("video fps must be positive")
+        self.fps = float(fps_fraction(fps))
+        if fourcc is not None and codec == "auto":
+            codec = _FOURCC_CODECS.get(fourcc.lower(), "")
+            if not codec:
+                raise InputError(f"unsupported video fourcc {fourcc!r}: use codec 'h264' or 'mp4v'")
         self.path = check_writable(path, overwrite, make_parents=True)
+        #: The codec this sink writes: ``"h264"`` or ``"mp4v"``.
+        self.codec = resolve_codec(self.path, codec)
         self.overwrite = overwrite
-        self.fps = float(fps)
         self._annotate = annotate
-        self._fourcc = fourcc
-        self._writer: cv2.VideoWriter | None = None
+        self._writer: VideoWriter | None = None
         self._tmp: Path | None = None
-        self._size: tuple[int, int] | None = None
         self.count = 0
         self.written: list[Path] = []
 
@@ -193,23 +212,28 @@ class VideoSink:
         if frame.image is None:
             return
         image = self._annotate(frame, result) if self._annotate else frame.image
-        h, w = image.shape[:2]
         if self._writer is None:
-            self._tmp = temp_sibling(self.path, self.overwrite)
-            self._writer = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter.fourcc(*self._fourcc), self.fps, (w, h))
-            if not self._writer.isOpened():
+            self._tmp = temp_sibling(self.path, self.overwrite)  # keeps the suffix: the writers go by it
+            h, w = image.shape[:2]
+            try:
+                self._writer = open_video_writer(self._tmp, self.fps, (w, h), self.codec)
+            except BaseException:
                 self.discard()
-                raise InputError(f"cannot write video {self.path} with codec {self._fourcc}")
-            self._size = (w, h)
-        self._writer.write(image if (w, h) == self._size else cv2.resize(image, self._size))
+                raise
+        self._writer.write(image)
         self.count += 1
 
     def close(self) -> None:
         """Finalise the container and move it into place (nothing is written if no frame came)."""
         writer, tmp = self._writer, self._tmp
         self._writer = self._tmp = None
-        if writer is not None:
-            writer.release()
+        try:
+            if writer is not None:
+                writer.close()
+        except BaseException:
+            if tmp is not None:
+                tmp.unlink(missing_ok=True)
+            raise
         if tmp is not None:
             if self.count:
                 publish(tmp, self.path, self.overwrite)
@@ -220,10 +244,12 @@ class VideoSink:
     def discard(self) -> None:
         writer, tmp = self._writer, self._tmp
         self._writer = self._tmp = None
-        if writer is not None:
-            writer.release()
-        if tmp is not None:
-            tmp.unlink(missing_ok=True)
+        try:
+            if writer is not None:
+                writer.close()
+        finally:
+            if tmp is not None:
+                tmp.unlink(missing_ok=True)
 
 
 def output_names(inputs: list[Path], suffix: str) -> dict[str, str]:
@@ -299,7 +325,8 @@ def detection_record(frame: Frame, result: Result) -> dict[str, Any]:
     ``index``, and a list of objects with ``class_id``, ``class_name``, ``confidence``, ``xyxy_px``
     (box edges, image pixels), ``tracker_id`` when tracked, and ``position_cam_m`` / ``position_base_m``
     (metres, ``null`` where depth had no valid reading) when 3-D positions were computed, and
-    ``grasp_axis_cam`` (unit vector, camera frame) for masked objects with depth."""
+    ``grasp_axis_cam`` (unit vector, camera frame) for masked objects with depth; ``interpolated``
+    (offline tracking: true for a box filled into a track's gap, false for a tracked detection)."""
     det = result.detections
     objects: list[dict[str, Any]] = []
     if det is not None:
@@ -307,6 +334,7 @@ def detection_record(frame: Frame, result: Result) -> dict[str, Any]:
         pos_cam = det.data.get("position_cam")
         pos_base = det.data.get("position_base")
         axis = det.data.get("grasp_axis_cam")
+        filled = det.data.get("interpolated")
         for i in range(len(det)):
             obj: dict[str, Any] = {
                 "class_id": int(det.class_id[i]),
@@ -316,6 +344,8 @@ def detection_record(frame: Frame, result: Result) -> dict[str, Any]:
             }
             if det.tracker_id is not None:
                 obj["tracker_id"] = int(det.tracker_id[i])
+            if filled is not None:
+                obj["interpolated"] = bool(filled[i])
             for key, arr in (("position_cam_m", pos_cam), ("position_base_m", pos_base), ("grasp_axis_cam", axis)):
                 if arr is not None:
                     p = np.asarray(arr[i], dtype=np.float64)

@@ -207,6 +207,8 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
             header = {"format": "robosight.detections", "units": {"t": "s", "xyxy_px": "px"},
                       "model": header.get("model"), "class_names": header.get("class_names"),
                       "tracker": s.tracker, "cmc": s.cmc}
+            if s.offline:
+                header.update(offline=True, max_gap=s.max_gap, smooth=s.smooth)
     return stages, record, header, annotate, extras
 
 
@@ -305,15 +307,21 @@ class RunSummary:
 
 def run_config(config: PipelineConfig, progress: bool = False, description: str = "frames") -> RunSummary:
     """Build and run ``config``; the source and every sink are closed on every exit path."""
+    from robosight.apps.compose.offline import offline_track_stage, run_offline
     from robosight.pipeline import run_pipeline
 
+    track = offline_track_stage(config)
+    if track is not None:
+        return run_offline(config, track, progress, description)  # type: ignore[no-any-return]
     pipe = build_pipeline(config)
-    source: Any = pipe.source
-    if config.source.duration_s is not None:
-        source = _Limited(pipe.source, config.source.duration_s)
-    stats = run_pipeline(source, pipe.stages, [*pipe.sinks, pipe.tally], max_frames=config.source.max_frames,
-                         progress=progress, description=description)
+    stats = run_pipeline(limited(pipe.source, config.source.duration_s), pipe.stages, [*pipe.sinks, pipe.tally],
+                         max_frames=config.source.max_frames, progress=progress, description=description)
     return RunSummary(stats, pipe)
+
+
+def limited(source: Any, duration_s: float | None) -> Any:
+    """``source``, or a view of it that stops after ``duration_s`` seconds of its own time."""
+    return source if duration_s is None else _Limited(source, duration_s)
 
 
 class _Limited:

@@ -129,18 +129,31 @@ class LocateStageConfig(_Model):
 
 class TrackStageConfig(_Model):
     """Persistent ids for the detections (``botsort``, ``bytetrack``, ``sort``, ``ocsort``); ``cmc``:
-    camera-motion compensation; ``trail``: frames of trail drawn in annotated outputs."""
+    camera-motion compensation; ``trail``: frames of trail drawn in annotated outputs. ``offline``
+    (recorded data only): track the whole recording first, then fill each track's gaps of at most
+    ``max_gap`` frames and, with ``smooth: gsi``, smooth its boxes (StrongSORT's GSI; ``linear``: gap
+    filling only) before anything is written (:mod:`robosight.apps.compose.offline`)."""
 
     type: Literal["track"] = "track"
     tracker: Literal["botsort", "bytetrack", "sort", "ocsort"] = "botsort"
     cmc: bool = False
     trail: int = 30
+    offline: bool = False
+    max_gap: int = 20
+    smooth: Literal["gsi", "linear"] = "gsi"
 
     @field_validator("trail")
     @classmethod
     def _trail(cls, v: int) -> int:
         if v < 0:
             raise ValueError("must be >= 0 frames")
+        return v
+
+    @field_validator("max_gap")
+    @classmethod
+    def _max_gap(cls, v: int) -> int:
+        if v < 1:
+            raise ValueError("must be >= 1 frame")
         return v
 
 
