@@ -117,7 +117,7 @@ def user_message(exc: BaseException) -> str:
     if first in FLAGS and not getattr(exc, "path", None):  # "margin_mm must be ..."
         text = FLAGS[first] + text[len(first):]
     for name, flag in FLAGS.items():
-        text = re.sub(rf"\b(pass |with |use )?{name}=True\b", lambda m: (m.group(1) or "") + flag, text)
+        text = re.sub(rf"\b(pass |with |use )?{name}=True\b", lambda m: (m.group(1) or "") + flag, text)  # noqa: B023 (re.sub calls it at once)
     return text
 
 
@@ -254,6 +254,8 @@ def finish_run(stats, sinks, source, out: Path) -> None:
     message = describe_written(sinks, out)
     if message:
         typer.echo(message)
+    if any(getattr(s, "codec", None) == "mp4v" and getattr(s, "written", None) for s in sinks):
+        typer.echo("video: mp4v, which browsers do not play (pip install 'robosight[video]' for H.264)")
     if stats.interrupted:
         signum = int(stats.signal or 2)
         name = "SIGTERM" if signum == 15 else "Ctrl-C" if signum == 2 else f"signal {signum}"

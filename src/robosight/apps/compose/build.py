@@ -113,7 +113,7 @@ def build_pipeline(config: PipelineConfig) -> Pipeline:
     return Pipeline(config, src, stages, sinks, tally, cam, is_video, extras)
 
 
-def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[int, Any]):
+def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[int, Any]):  # noqa: C901
     from robosight.io.sinks import detection_record, pose_record
 
     stages: list[Any] = []
@@ -228,6 +228,7 @@ class TrailAnnotator:
         from robosight.viz.draw import draw_tracks
 
         det = result.detections
+        assert det is not None  # drawn after the track stage
         self._step += 1
         if det.tracker_id is not None and self.trail > 0:
             centres = (det.xyxy[:, :2] + det.xyxy[:, 2:]) / 2
@@ -236,6 +237,7 @@ class TrailAnnotator:
                 self._last_seen[tid] = self._step
             for tid in [t for t, s in self._last_seen.items() if self._step - s >= self.trail]:
                 del self._trails[tid], self._last_seen[tid]
+        assert frame.image is not None
         return draw_tracks(frame.image.copy(), det, {k: list(v) for k, v in self._trails.items()})
 
 
@@ -253,7 +255,7 @@ def _sinks(config: PipelineConfig, src: Any, record: Callable, header: dict, ann
                 sinks.append(JsonlSink(s.path, record, header=header, overwrite=config.overwrite))
             elif isinstance(s, VideoSinkConfig):
                 fps = s.fps or getattr(src, "fps", 0) or 30.0
-                sinks.append(VideoSink(s.path, fps, annotate, overwrite=config.overwrite))
+                sinks.append(VideoSink(s.path, fps, annotate, overwrite=config.overwrite, codec=s.codec))
             elif isinstance(s, ImagesSinkConfig):
                 sinks.append(ImageFolderSink(s.folder, annotate, s.suffix, getattr(src, "paths", None), config.overwrite))
             elif isinstance(s, ViewerSinkConfig):

@@ -186,9 +186,13 @@ class RecordsSinkConfig(_Model):
 
 
 class VideoSinkConfig(_Model):
+    """An annotated video. ``codec``: ``auto`` (H.264 that browsers play when the ``video`` extra is
+    installed, else mp4v), ``h264`` or ``mp4v``; ``fps``: default the source's, else 30."""
+
     type: Literal["video"] = "video"
     path: Path
-    fps: float | None = None  # default: the source's, else 30
+    fps: float | None = None
+    codec: Literal["auto", "h264", "mp4v"] = "auto"
 
     @field_validator("fps")
     @classmethod
@@ -348,9 +352,9 @@ def describe_graph(config: PipelineConfig) -> str:
     for k, s in enumerate(config.stages):
         params = ", ".join(f"{a}={v}" for a, v in s.model_dump(mode="json", exclude_defaults=True).items() if a != "type")
         lines.append(f"  -> stages[{k}] {s.type}" + (f" ({params})" if params else ""))
-    for k, s in enumerate(config.sinks):
-        target = getattr(s, "path", None) or getattr(s, "folder", None)
-        lines.append(f"  => sinks[{k}] {s.type} {target}")
+    for k, sink in enumerate(config.sinks):
+        target = getattr(sink, "path", None) or getattr(sink, "folder", None)
+        lines.append(f"  => sinks[{k}] {sink.type} {target}")
     lines.append("existing outputs: " + ("replaced (overwrite)" if config.overwrite else "refused"))
     return "\n".join(lines)
 
