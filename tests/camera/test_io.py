@@ -109,7 +109,19 @@ def test_ros_file_has_camera_info_layout_and_ros_model_name(
     assert data["distortion_coefficients"]["cols"] == camera.dist.size
     assert data["rectification_matrix"]["data"] == np.eye(3).ravel().tolist()
     p = np.array(data["projection_matrix"]["data"]).reshape(3, 4)
-    assert np.array_equal(p[:, :3], camera.K) and not p[:, 3].any()
+    # P is the rectified image's camera (ROS's camera_calibration: OpenCV's new camera matrix, alpha 0);
+    # it equals K only without distortion.
+    expected = camera.K if not np.any(camera.dist) else _opencv_new_camera_matrix(camera)
+    assert np.allclose(p[:, :3], expected, rtol=1e-9, atol=1e-9) and not p[:, 3].any()
+
+
+def _opencv_new_camera_matrix(camera) -> np.ndarray:
+    import cv2
+
+    if camera.model == "fisheye":
+        return cv2.fisheye.estimateNewCameraMatrixForUndistortRectify(
+            camera.K, camera.dist.reshape(-1)[:4], camera.size, np.eye(3), balance=0.0)
+    return cv2.getOptimalNewCameraMatrix(camera.K, camera.dist, camera.size, 0.0)[0]
 
 
 def test_real_opencv_charuco_calibration_loads() -> None:

@@ -158,6 +158,29 @@ def save_camera(
 
 
 # ----- writing ---------------------------------------------------------------------------------------
+def rectified_camera_matrix(camera: CameraModel) -> NDArray[np.float64]:
+    """The 3x3 camera matrix ``K'`` of the rectified (undistorted) image, pixels: what a ROS
+    ``CameraInfo`` carries as ``P = [K' | 0]`` for a monocular camera.
+
+    Chosen as ROS' ``camera_calibration`` chooses it (``alpha = 0``: every pixel of the rectified image is
+    valid, none black): :func:`cv2.getOptimalNewCameraMatrix` for the pinhole model,
+    :func:`cv2.fisheye.estimateNewCameraMatrixForUndistortRectify` (``balance = 0``, ``R = I``) for the
+    fisheye model. A camera without distortion gives ``K`` itself (exactly).
+    """
+    if not camera.has_distortion:
+        return np.array(camera.K, dtype=np.float64)
+    K = np.ascontiguousarray(camera.K, dtype=np.float64)
+    if camera.model == "fisheye":
+        new_k = cv2.fisheye.estimateNewCameraMatrixForUndistortRectify(
+            K, camera.dist.reshape(4, 1), camera.size, np.eye(3), balance=0.0
+        )
+    else:
+        new_k, _ = cv2.getOptimalNewCameraMatrix(K, camera.dist_for_opencv(), camera.size, 0.0)
+    out = np.array(new_k, dtype=np.float64).reshape(3, 3)
+    out[2] = [0.0, 0.0, 1.0]
+    return out
+
+
 def _opencv_text(camera: CameraModel) -> str:
     fs = cv2.FileStorage(
         ".yml", cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY | cv2.FILE_STORAGE_FORMAT_YAML
@@ -180,9 +203,10 @@ def _ros_text(camera: CameraModel, camera_name: str) -> str:
         model = "equidistant"
     else:
         model = "plumb_bob" if camera.dist.size <= 5 else "rational_polynomial"
-    # A monocular camera: no rectification (R = I) and P = [K | 0]. ROS consumers use K and D for raw
-    # images and P only for rectified ones; we do not invent a new camera matrix for P.
-    p = np.hstack([camera.K, np.zeros((3, 1))])
+    # A monocular camera: no rectification (R = I) and P = [K' | 0], K' the camera matrix of the
+    # rectified image (see rectified_camera_matrix). ROS consumers use K and D for raw images and P for
+    # rectified ones (image_proc, image_geometry's rectifyImage and project3dToPixel).
+    p = np.hstack([rectified_camera_matrix(camera), np.zeros((3, 1))])
     doc = {
         "robosight_format_version": FORMAT_VERSION,
         "units": dict(UNITS),

@@ -7,6 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from robosight import __version__
+from robosight.cli.bag import bag_app
 
 app = typer.Typer(
     name="robosight",
@@ -51,3 +52,4 @@ app.add_typer(track_app, name="track")
 arm_app = typer.Typer(help="Robot arms: joint angles from markers on the links (track a video or camera, synthetic demo).",
                       no_args_is_help=True)
 app.add_typer(arm_app, name="arm")
+app.add_typer(bag_app, name="bag")
