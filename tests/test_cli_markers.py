@@ -11,9 +11,9 @@ import pytest
 
 from robosight.camera import save_camera
 from robosight.cli import main
+from robosight.geometry import Transform
 from robosight.synth import Imaging, Placement, Renderer, marker_target
 from robosight.synth.scenes import cluttered_background, demo_camera, facing_rotation
-from robosight.geometry import Transform
 
 
 @pytest.fixture(scope="module")

@@ -155,7 +155,7 @@ def _replace_matrix_entry(text: str, index: int, value: str) -> str:
     return head + "camera_matrix" + tail[:start] + ", ".join(data) + tail[end:]
 
 
-def _cases() -> list[tuple[str, list[str]]]:
+def _cases() -> list[tuple[str, list[str]]]:  # noqa: C901
     """(id, argv with {ws} placeholders)."""
     cases: list[tuple[str, list[str]]] = []
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import cast
 
 import cv2
 import numpy as np
@@ -149,7 +150,7 @@ def _decode_unchanged(data: bytes, name: str) -> NDArray[np.uint8]:
         image = image[:, :, 0]
     if image.ndim == 3 and image.shape[2] not in (3, 4):
         raise FrameError(f"{name}: an image with {image.shape[2]} channels; expected grey, BGR or BGRA")
-    return image
+    return cast(NDArray[np.uint8], image)  # uint8: checked above
 
 
 def _opaque(image: NDArray[np.uint8], name: str) -> NDArray[np.uint8]:

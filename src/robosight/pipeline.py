@@ -112,7 +112,7 @@ class _StopFlag:
         self._previous.clear()
 
 
-def run_pipeline(
+def run_pipeline(  # noqa: C901
     source: Source | Iterable[Frame],
     stages: Sequence[Stage],
     sinks: Sequence[Sink] = (),

@@ -392,7 +392,7 @@ def test_runner_detects_the_board_in_images_pairs_them_by_name_and_skips_empty_o
     with pytest.raises(InputError, match="10 robot poses but 9 images"):
         run_hand_eye(poses, images=paths[:9], board=body, camera=CAMERA)
     blank = [np.full((480, 640, 3), 90, np.uint8)] * 10
-    no_names = _write(tmp_path, "plain.csv", "\n".join(["x,y,z,qx,qy,qz,qw"] + [l.split(",", 1)[1] for l in lines[1:]]) + "\n")
+    no_names = _write(tmp_path, "plain.csv", "\n".join(["x,y,z,qx,qy,qz,qw"] + [line.split(",", 1)[1] for line in lines[1:]]) + "\n")
     with pytest.raises(InputError, match="found in only 0 of 10 images"):
         run_hand_eye(no_names, images=blank, board=body, camera=CAMERA)
     spec = {"type": "charuco", "squares": [5, 4], "square_length_m": 0.04, "marker_length_m": 0.03, "dictionary": "9x9_1"}

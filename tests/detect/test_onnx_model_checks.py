@@ -16,7 +16,7 @@ from robosight.errors import FileFormatError, FrameError, InputError
 
 pytest.importorskip("onnxruntime", reason="ONNX tests need onnxruntime (pip install 'robosight[onnx]')")
 onnx = pytest.importorskip("onnx", reason="building test models needs the 'onnx' package")
-from onnx import TensorProto, helper, numpy_helper
+from onnx import TensorProto, helper, numpy_helper  # noqa: E402 (after the importorskip guards)
 
 
 def graph_model(path: Path, nodes, inputs, outputs, inits=()) -> Path:  # type: ignore[no-untyped-def]

@@ -389,7 +389,10 @@ def test_chaining_with_an_unnamed_side_is_allowed_and_keeps_the_outer_names(left
 
 
 # ----- validation ----------------------------------------------------------------------------------
-def _matrix(rotation=np.eye(3), translation=(0.0, 0.0, 0.0), bottom=(0.0, 0.0, 0.0, 1.0)) -> np.ndarray:
+_EYE3 = np.eye(3)  # read-only default of _matrix (evaluated once, as a default argument would be)
+
+
+def _matrix(rotation=_EYE3, translation=(0.0, 0.0, 0.0), bottom=(0.0, 0.0, 0.0, 1.0)) -> np.ndarray:
     m = np.eye(4)
     m[:3, :3] = rotation
     m[:3, 3] = translation

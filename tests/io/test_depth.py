@@ -1,8 +1,13 @@
 """Depth image files: units, scale, no-reading values and refused formats."""
 
-import numpy as np, cv2, pytest
-from robosight.io.depth import read_depth
+import cv2
+import numpy as np
+import pytest
+
 from robosight.errors import FileFormatError
+from robosight.io.depth import read_depth
+
+
 def test_depth_files(tmp_path):
     d = np.array([[1000, 0], [2500, 65535]], np.uint16)
     cv2.imwrite(str(tmp_path / "d.png"), d)

@@ -10,9 +10,9 @@ import cv2
 import numpy as np
 import pytest
 
+from robosight.errors import InputError
 from robosight.files import OutputExistsError, atomic_write, check_writable, regular_file
 from robosight.frames import Frame, Result
-from robosight.errors import InputError
 from robosight.io.sinks import ImageFolderSink, JsonlSink, VideoSink, output_names
 
 

@@ -48,7 +48,7 @@ def run_compose_bench(n_frames: int = 60, repeats: int = 5, seed: int = 0) -> Co
     from robosight.io import JsonlSink, SyntheticSource, VideoSink, VideoSource
     from robosight.markers import MarkerDetector
     from robosight.markers.stage import MarkerPoseStage
-    from robosight.pipeline import run_pipeline
+    from robosight.pipeline import Sink, run_pipeline
     from robosight.synth import demo_scene
     from robosight.viz import annotate_markers
 
@@ -61,6 +61,7 @@ def run_compose_bench(n_frames: int = 60, repeats: int = 5, seed: int = 0) -> Co
         save_camera(scene.camera, d / "cam.yaml")
         writer = cv2.VideoWriter(str(d / "in.mp4"), cv2.VideoWriter.fourcc(*"mp4v"), 30.0, scene.camera.size)
         for frame in SyntheticSource(scene, n_frames):
+            assert frame.image is not None  # synthetic frames carry their image
             writer.write(frame.image)
         writer.release()
 
@@ -68,8 +69,10 @@ def run_compose_bench(n_frames: int = 60, repeats: int = 5, seed: int = 0) -> Co
             src = VideoSource(d / "in.mp4", scene.camera)
             stage = MarkerPoseStage(MarkerDetector("6x6_250"), 0.05, scene.camera, video=True)
             header = {"dictionary": "6x6_250", "poses": True, "marker_length_m": 0.05, "camera_file": str(d / "cam.yaml")}
-            sinks = [JsonlSink(out / "poses.jsonl", header=header),
-                     VideoSink(out / "in_markers.mp4", src.fps or 30.0, lambda f, r: annotate_markers(f, r, 0.05))]
+            sinks: list[Sink] = [
+                JsonlSink(out / "poses.jsonl", header=header),
+                VideoSink(out / "in_markers.mp4", src.fps or 30.0, lambda f, r: annotate_markers(f, r, 0.05)),
+            ]
             run_pipeline(src, [stage], sinks)
 
         stage_ms: list[float] = []

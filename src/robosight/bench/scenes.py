@@ -186,6 +186,7 @@ def _crowd_placements(
             tilt = rng.uniform(0.0, max_tilt_rad)
             # The long side is about f L / z; the foreshortened one about cos(tilt) of it.
             side = rng.uniform(min(max(lo / max(np.cos(tilt), 1e-3), lo), hi), hi)
+            assert target.marker_length_m is not None  # marker targets
             dist = camera.fx * float(target.marker_length_m) / side * float(np.sqrt(1 + x * x + y * y))
             T = random_marker_pose(rng, dist, tilt, (float(x), float(y)))
             corners = camera.project(T.apply(target.keypoints_m))

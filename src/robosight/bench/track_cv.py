@@ -176,7 +176,7 @@ def grid_configs(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
     return [dict(zip(names, values)) for values in product(*(grid[n] for n in names))]
 
 
-def run_track_cv(
+def run_track_cv(  # noqa: C901
     data_dir: str | Path | None = None,
     grid: Mapping[str, Sequence[Any]] | None = None,
     *,
@@ -286,7 +286,7 @@ def run_track_cv(
 
     synth: list[dict[str, Any]] = []
     if synthetic:
-        cands = {"current default": {}}
+        cands: dict[str, Mapping[str, Any]] = {"current default": {}}
         if asdict(_config(configs[most])) != default_full:
             cands[f"most often chosen (#{most})"] = configs[most]
         for name, over in ablations.items():

@@ -215,7 +215,9 @@ def _cv_errors(result) -> NDArray[np.uint8]:
     rms = np.array([v.rms_px for v in views])
     ymax = float(max(rms.max(), result.rms_px) * 1.15) or 1.0
     step = _nice_step(ymax / 5)
-    y_of = lambda val: round(top + plot_h - val / ymax * plot_h)
+    def y_of(val):
+        return round(top + plot_h - val / ymax * plot_h)
+
     for k in range(int(ymax / step) + 1):
         y = y_of(k * step)
         cv2.line(canvas, (left, y), (width - right, y), (225, 225, 225), 1)

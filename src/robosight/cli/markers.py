@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Optional, cast
 
 import typer
 
@@ -113,12 +113,12 @@ def markers_generate(
 ) -> None:
     """Write printable markers at exact physical size (print at 100 %)."""
     from robosight.errors import InputError
-    from robosight.markers.generate import generate
+    from robosight.markers.generate import LayoutName, PageSpec, generate
 
     check_flag("--length-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm")
     check_flag("--dpi", dpi, "dpi")
     check_flag("--margin-mm", margin_mm, "margin_mm")
-    page_spec: object = page
+    page_spec: PageSpec = page
     if "x" in page.lower() and page.lower() not in ("a4", "a3", "a5", "letter", "legal"):
         try:
             w, h = (float(v) for v in page.lower().split("x"))
@@ -127,6 +127,7 @@ def markers_generate(
         page_spec = (w, h)
     extra = {k: v for k, v in dict(cols=cols, rows=rows, separation_mm=separation_mm, square_mm=square_mm,
                                    cube_mm=cube_mm).items() if v is not None}
-    paths = generate(dictionary, ids, length_mm, out, page=page_spec, dpi=dpi, layout=layout, margin_mm=margin_mm,
-                     overwrite=overwrite, **extra)  # type: ignore[arg-type]
+    # generate() checks the layout name (InputError for others); the ignore is for **extra (ints and floats).
+    paths = generate(dictionary, ids, length_mm, out, page=page_spec, dpi=dpi, layout=cast(LayoutName, layout),
+                     margin_mm=margin_mm, overwrite=overwrite, **extra)  # type: ignore[arg-type]
     typer.echo("wrote " + ", ".join(str(p) for p in paths))

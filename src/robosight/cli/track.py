@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Literal, Optional, cast
 
 import typer
 
@@ -31,6 +31,9 @@ from robosight.cli.common import (
 Offline = Annotated[bool, typer.Option("--offline/--online", help="Recorded data: track the whole recording, then fill each track's gaps (and smooth) before writing.")]
 Smooth = Annotated[str, typer.Option("--smooth", help="Offline: gsi (Gaussian-smoothed interpolation) or linear.")]
 MaxGap = Annotated[int, typer.Option("--max-gap", help="Offline: longest gap filled, frames.")]
+# The names TrackStageConfig takes (checked by make_tracker_factory / check_offline_flags before use).
+_TrackerName = Literal["botsort", "bytetrack", "sort", "ocsort"]
+_SmoothName = Literal["gsi", "linear"]
 
 
 def check_offline_flags(smooth: str, max_gap: int) -> str:
@@ -72,6 +75,7 @@ def track_run(
     from robosight.apps.compose import (
         DetectStageConfig,
         PipelineConfig,
+        StageConfig,
         TrackStageConfig,
     )
     from robosight.errors import InputError
@@ -85,9 +89,10 @@ def track_run(
     make_tracker_factory(tracker, cmc)  # checks the name
     smooth = check_offline_flags(smooth, max_gap)
     src_cfg = source_config(source, None, width, height, fps, max_frames, duration)
-    stages = [DetectStageConfig(model=model, imgsz=imgsz, conf=conf, classes=split_classes(classes)),
-              TrackStageConfig(tracker=tracker.strip().lower(), cmc=cmc, trail=trail, offline=offline,
-                               max_gap=max_gap, smooth=smooth)]  # type: ignore[arg-type]
+    stages: list[StageConfig] = [
+        DetectStageConfig(model=model, imgsz=imgsz, conf=conf, classes=split_classes(classes)),
+        TrackStageConfig(tracker=cast(_TrackerName, tracker.strip().lower()), cmc=cmc, trail=trail, offline=offline,
+                         max_gap=max_gap, smooth=cast(_SmoothName, smooth))]
     config = PipelineConfig(source=src_cfg, stages=stages, sinks=output_sinks(src_cfg, out, "tracks.jsonl", "_tracks"),
                             overwrite=overwrite)
     if print_config:

@@ -18,6 +18,7 @@ from robosight.errors import FrameError
 from robosight.frames import Frame, Result
 from robosight.geometry import Transform
 
+
 class DetectStage:
     """Runs ``detector`` on each frame into ``result.detections``; stage times of backends that report
     them go to the ``detect_times_ms`` slot."""

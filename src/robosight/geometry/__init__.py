@@ -22,7 +22,7 @@ Conventions
 """
 
 from robosight.geometry.rays import depth_to_points, pixels_to_rays, rays_to_pixels
-from robosight.geometry.transform import Transform, rpy_to_matrix, matrix_to_rpy
+from robosight.geometry.transform import Transform, matrix_to_rpy, rpy_to_matrix
 
 __all__ = [
     "Transform",

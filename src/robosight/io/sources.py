@@ -19,7 +19,6 @@ from robosight.frames import Frame
 from robosight.imagefile import IMAGE_SUFFIXES, VIDEO_SUFFIXES, read_image
 
 
-
 def _to_bgr(image):
     if image is None:
         return None

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -76,7 +76,8 @@ def blur_kernel_from_covariance(C: NDArray[np.float64]) -> NDArray[np.float32]:
     sigma = float(np.sqrt(l2))
     r = int(np.ceil(3 * sigma))
     pad = cv2.copyMakeBorder(k, r, r, r, r, cv2.BORDER_CONSTANT, value=0.0)
-    return cv2.GaussianBlur(pad, (2 * r + 1, 2 * r + 1), sigma, borderType=cv2.BORDER_CONSTANT)
+    return cast(NDArray[np.float32],
+                cv2.GaussianBlur(pad, (2 * r + 1, 2 * r + 1), sigma, borderType=cv2.BORDER_CONSTANT))
 
 
 @lru_cache(maxsize=256)
@@ -84,7 +85,7 @@ def _pattern(bits: bytes, cells: int) -> NDArray[np.float32]:
     """The pattern at ``_TEXELS`` per cell with one white quiet-zone cell and two more cells of padding."""
     img = np.frombuffer(bits, np.uint8).reshape(cells, cells).astype(np.float32) / 255.0
     pat = np.pad(img, 3, constant_values=1.0)  # quiet zone (1 cell) + 2 cells of padding
-    return np.kron(pat, np.ones((_TEXELS, _TEXELS), np.float32))
+    return cast(NDArray[np.float32], np.kron(pat, np.ones((_TEXELS, _TEXELS), np.float32)))
 
 
 @dataclass(frozen=True)
@@ -140,7 +141,8 @@ def align_markers(
         while side[k] / (cells * s) > MAX_CELL_PX and min(levels[s].shape) >= 128:
             if 2 * s not in levels:
                 h, w = levels[s].shape
-                levels[2 * s] = cv2.resize(levels[s], (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+                levels[2 * s] = cast(NDArray[np.float32],
+                                     cv2.resize(levels[s], (w // 2, h // 2), interpolation=cv2.INTER_AREA))
             s *= 2
         bits = cv2.aruco.generateImageMarker(dictionary, int(ids[k]), cells)
         fit = _fit_one(levels[s], s, c[k], ideal[k], lens, _pattern(bits.tobytes(), cells), cells, iterations)

@@ -114,6 +114,6 @@ class AmbiguityResolver:
             ))
         # Forget markers unseen for longer than max_gap (they would start over anyway): bounded memory
         # when track ids keep coming.
-        for k in [k for k, ch in self._chains.items() if frame_index - ch.frame > self.max_gap]:
-            del self._chains[k]
+        for stale in [s for s, ch in self._chains.items() if frame_index - ch.frame > self.max_gap]:
+            del self._chains[stale]
         return out

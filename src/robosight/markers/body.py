@@ -396,7 +396,7 @@ def _tidy(v: float) -> float:
     return r if abs(r - v) <= 1e-12 * max(1.0, abs(v)) else v
 
 
-def body_from_fields(path: Path, data: dict[str, Any]) -> MarkerBody:
+def body_from_fields(path: Path, data: dict[str, Any]) -> MarkerBody:  # noqa: C901
     """A :class:`MarkerBody` from the already parsed fields of a body file (``path`` names it in
     errors); also used for bodies written inline in an arm file. :class:`FileFormatError` on bad fields."""
     for key in data:

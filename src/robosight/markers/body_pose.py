@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numbers
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -217,7 +218,7 @@ def solve_charuco_pose(
     ch_ids = np.asarray(ch_ids).reshape(-1)
     if board.checkCharucoCornersCollinear(ch_ids.astype(np.int32)):
         return None
-    obj = np.asarray(board.getChessboardCorners(), dtype=np.float64)[ch_ids]
+    obj = np.asarray(board.getChessboardCorners(), dtype=np.float64)[cast(NDArray[np.intp], ch_ids)]
     img = np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2)
     poses = _planar_pnp(obj, img, camera)
     if not poses:

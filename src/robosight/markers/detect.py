@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import os
 import threading
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from collections.abc import Sequence
 from typing import Any, Literal
 
 import cv2
@@ -15,9 +15,9 @@ from numpy.typing import NDArray
 
 from robosight.camera import CameraModel
 from robosight.errors import InputError
-from robosight.markers.dictionary import DictionaryLike, canonical_name, get_dictionary
-from robosight.markers.decode import count_marker_like, decode_candidates, screen_candidates, white_bit_range
 from robosight.markers.align import align_markers
+from robosight.markers.decode import count_marker_like, decode_candidates, screen_candidates, white_bit_range
+from robosight.markers.dictionary import DictionaryLike, canonical_name, get_dictionary
 from robosight.markers.refine import edge_width_px, offset_sides, refine_corners_edges
 
 CornerRefinement = Literal["edges", "none", "subpix", "contour", "apriltag"]

@@ -95,7 +95,7 @@ class ArmDescription:
     _T_link_marker: NDArray[np.float64] = field(init=False, repr=False)
     _corners: NDArray[np.float64] = field(init=False, repr=False)
 
-    def __post_init__(self) -> None:
+    def __post_init__(self) -> None:  # noqa: C901
         if not isinstance(self.chain, DHChain):
             raise InputError("ArmDescription.chain must be a DHChain")
         canonical = canonical_name(str(self.dictionary))

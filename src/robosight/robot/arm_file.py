@@ -172,7 +172,7 @@ def _pose(path: Path, where: str, value: Any, xyz_check: str = "mount_xyz_m") ->
         raise FileFormatError(path, f"{where}.{rot[0] if rot else 'xyz_m'}", str(exc)) from None
 
 
-def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:
+def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:  # noqa: C901
     _check_keys(path, data, _TOP, "")
     fmt = _need(path, data, "format", "")
     if fmt != FORMAT:

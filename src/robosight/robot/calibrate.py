@@ -109,7 +109,7 @@ def _perturbed(T0: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.fl
     return T0 @ d
 
 
-def calibrate_mounts(
+def calibrate_mounts(  # noqa: C901
     arm: ArmDescription,
     frames: Sequence[Frame],
     camera: CameraModel,

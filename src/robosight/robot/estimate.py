@@ -264,7 +264,7 @@ class ArmFitter:
             starts.append((q_init, Transform.from_rt(m[:3, :3], m[:3, 3], "cam", BASE_LINK)))
         return starts
 
-    def _solve(self, q_start: NDArray[np.float64], T_start: Transform, ids: NDArray[np.int64],
+    def _solve(self, q_start: NDArray[np.float64], T_start: Transform, ids: NDArray[np.int64],  # noqa: C901
                rows: NDArray[np.intp], uv_obs: NDArray[np.float64],
                hold: NDArray[np.bool_] | None = None, q_prev: NDArray[np.float64] | None = None) -> ArmFit | None:
         """One fit from ``(q_start, T_start)``; joints in ``hold`` (and the unobservable ones) are held at

@@ -171,7 +171,7 @@ class ArmScene:
     _q: Trajectory | None = field(default=None, init=False, repr=False)
     _occluder: PlanarTarget | None = field(default=None, init=False, repr=False)
 
-    def __post_init__(self) -> None:
+    def __post_init__(self) -> None:  # noqa: C901
         if self.arm is None:
             self.arm = desktop_4dof()
         if not isinstance(self.arm, ArmDescription):

@@ -5,6 +5,7 @@ face overlap and the far-to-near order never paints the body over its own marker
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -195,7 +196,7 @@ def face_cards(arm: ArmDescription, box: LinkBox, stickers: dict[int, PlanarTarg
                         run = [run[0] if run else u0, u1]
                     if (covered or i == len(us) - 2) and run:
                         a0, a1 = run
-                        tgt = flat_target(f"{box.link}_body", a1 - a0, v1 - v0, level=box.level,
+                        tgt = flat_target(f"{box.link}_body", a1 - a0, cast(float, v1 - v0), level=box.level,
                                           seed=seed + len(cards))
                         T = np.eye(4)
                         T[:3, :3] = R

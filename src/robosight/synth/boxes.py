@@ -126,7 +126,7 @@ class BoxScene:
     Raises :class:`InputError` on invalid parameters.
     """
 
-    def __init__(
+    def __init__(  # noqa: C901
         self,
         n_objects: int = 10,
         n_frames: int = 200,

@@ -296,7 +296,7 @@ def _hole_mask(
 # rendering
 
 
-def render_rgbd(
+def render_rgbd(  # noqa: C901
     camera: CameraModel,
     objects: list[Cuboid] | tuple[Cuboid, ...],
     background_depth_m: float | None,

@@ -166,7 +166,7 @@ def demo_scene(duration_s: float = 10.0, fps: float = 30.0, seed: int = 0) -> Ma
     periods = [10.0, 7.0, 8.5, 6.0, 9.0]
     rng = np.random.default_rng([seed, 7])
     markers = []
-    for k, (mid, d, period) in enumerate(zip(ids, directions, periods)):
+    for mid, d, period in zip(ids, directions, periods):
         motion = MarkerMotion(
             direction=d,
             distance_range_m=(0.3, 2.0),

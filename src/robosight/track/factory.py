@@ -13,7 +13,16 @@ TRACKER_CHOICES = ("botsort", "bytetrack", "sort", "ocsort")
 def make_tracker(name: str, cmc: bool = False) -> Any:
     """A fresh tracker (one per stream) for ``name`` (case-insensitive) with its default config;
     ``cmc``: camera-motion compensation by sparse optical flow. :class:`InputError` for other names."""
-    from robosight.track import OCSORT, SORT, BoTSORT, BoTSORTConfig, ByteTrack, ByteTrackConfig, OCSORTConfig, SORTConfig
+    from robosight.track import (
+        OCSORT,
+        SORT,
+        BoTSORT,
+        BoTSORTConfig,
+        ByteTrack,
+        ByteTrackConfig,
+        OCSORTConfig,
+        SORTConfig,
+    )
 
     kinds = {"botsort": (BoTSORT, BoTSORTConfig), "bytetrack": (ByteTrack, ByteTrackConfig),
              "sort": (SORT, SORTConfig), "ocsort": (OCSORT, OCSORTConfig)}

@@ -14,6 +14,7 @@ from robosight.detect.detections import Detections
 from robosight.errors import FrameError
 from robosight.frames import Frame, Result
 
+
 class _Tracker(Protocol):
     def update(self, detections: Detections, frame: Any = None) -> Detections: ...
 

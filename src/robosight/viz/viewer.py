@@ -289,7 +289,7 @@ class ArmViewer:
             rec.log(f"joints/{name}", rr.SeriesLines(names=f"{name} (deg)"), static=True)
 
     # ----- logging ----------------------------------------------------------------------------------
-    def log_frame(
+    def log_frame(  # noqa: C901
         self,
         index: int,
         t: float,
@@ -415,7 +415,9 @@ class ArmViewer:
             self._rec.flush(timeout_sec=5.0)
         finally:
             if self.keep_serving and self._proc is not None:
-                return
+                # Keeps the web viewer up; as written it also swallows a flush error here. Kept as is:
+                # moving the return out of `finally` would change behaviour.
+                return  # noqa: B012
             try:
                 self._rec.disconnect()
             finally:

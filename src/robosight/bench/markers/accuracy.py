@@ -26,12 +26,12 @@ from robosight.bench.markers.common import (
     opencv_method,
     robosight_method,
 )
-from robosight.tables import finite_percentile, format_cell
 from robosight.bench.scenes import bench_camera, marker_views
 from robosight.camera import CameraModel
 from robosight.environment import environment
 from robosight.errors import InputError
 from robosight.markers import solve_marker_pose
+from robosight.tables import finite_percentile, format_cell
 
 
 @dataclass

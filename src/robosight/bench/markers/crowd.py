@@ -19,9 +19,9 @@ from robosight.bench.markers.common import (
     opencv_method,
     robosight_method,
 )
-from robosight.tables import format_cell
 from robosight.camera import CameraModel
 from robosight.environment import environment
+from robosight.tables import format_cell
 
 
 @dataclass

@@ -8,6 +8,7 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import cv2
 import numpy as np
@@ -61,6 +62,7 @@ def run_real_photo_bench(folder: str | Path, dictionary: str = "6x6_250", names:
         if gray is None:
             skipped.append(f"{name} ({'absent' if not path.is_file() else 'unreadable'})")
             continue
+        gray = cast(NDArray[np.uint8], gray)  # IMREAD_GRAYSCALE: 8-bit
         times: dict[str, list[float]] = {"ours": [], "opencv": []}
         found: dict[str, NDArray] = {}
         for r in range(max(1, repeats)):

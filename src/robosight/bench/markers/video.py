@@ -7,9 +7,11 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import cv2
 import numpy as np
+from numpy.typing import NDArray
 
 from robosight.bench.markers.common import (
     MARKER_LENGTH_M,
@@ -18,11 +20,11 @@ from robosight.bench.markers.common import (
     match_truth,
     opencv_method,
 )
-from robosight.tables import finite_percentile, format_cell
 from robosight.camera import CameraModel
 from robosight.environment import environment
 from robosight.errors import InputError
 from robosight.markers import MarkerDetector, solve_marker_pose
+from robosight.tables import finite_percentile, format_cell
 
 # ---- tracking mode --------------------------------------------------------------------------------------
 
@@ -172,11 +174,11 @@ def run_video_speed_bench(
 
     scenes = video_speed_scenes(n_frames, seed, dictionary, counts)
     camera = scenes[0].camera
-    frames = []  # (sequence, grey image, true markers)
+    frames: list[tuple[int, NDArray[np.uint8], list[Any]]] = []  # (sequence, grey image, true markers)
     for s, scene in enumerate(scenes):
         for i in range(scene.n_frames):
             res = scene.frame(i)[1]
-            frames.append((s, cv2.cvtColor(res.image, cv2.COLOR_BGR2GRAY),
+            frames.append((s, cast(NDArray[np.uint8], cv2.cvtColor(res.image, cv2.COLOR_BGR2GRAY)),
                            [t for t in res.truth if t.marker_id is not None]))
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)

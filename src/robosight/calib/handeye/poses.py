@@ -166,7 +166,7 @@ def _is_float(s: str) -> bool:
 _YAML_ROTATIONS = {"quat_xyzw": "quat_xyzw", "rotvec": "rotvec", "rpy": "rpy"}
 
 
-def _load_yaml_poses(p: Path, text: str, unit, rotation) -> RobotPoses:
+def _load_yaml_poses(p: Path, text: str, unit, rotation) -> RobotPoses:  # noqa: C901
     try:
         data = yaml.load(text, Loader=Yaml12SafeLoader)
     except yaml.YAMLError as exc:

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -72,11 +72,11 @@ def _detect_board(image: NDArray, board: Any, camera: CameraModel):
     gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     ch_corners, ch_ids, _, _ = cv2.aruco.CharucoDetector(board, params).detectBoard(gray)
     ids = np.asarray(ch_ids).reshape(-1)
-    obj = np.asarray(board.getChessboardCorners(), dtype=np.float64)[ids]
+    obj = np.asarray(board.getChessboardCorners(), dtype=np.float64)[cast(NDArray[np.intp], ids)]
     return pose.T_cam_body, obj, np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2)
 
 
-def run_hand_eye(
+def run_hand_eye(  # noqa: C901
     robot_poses_path: str | Path,
     target_poses: Sequence[Transform] | None = None,
     images: Sequence[str | Path | NDArray[np.uint8]] | None = None,

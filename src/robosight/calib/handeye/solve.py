@@ -58,7 +58,7 @@ _FRAMES: dict[str, tuple[tuple[str, str], tuple[str, str]]] = {
 # ===================================================================================================
 # Solving
 # ===================================================================================================
-def solve_hand_eye(
+def solve_hand_eye(  # noqa: C901
     T_base_gripper: Sequence[Transform],
     T_cam_target: Sequence[Transform],
     setup: Setup = "eye_in_hand",

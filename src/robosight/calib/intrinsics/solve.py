@@ -223,7 +223,7 @@ def _robust_outliers(rms: NDArray[np.float64], ratio: float, min_px: float, z: f
     return big & (by_ratio | by_z)
 
 
-def calibrate(
+def calibrate(  # noqa: C901
     observations: Sequence[Observation],
     image_size: tuple[int, int] | None = None,
     model: ModelName = "pinhole",

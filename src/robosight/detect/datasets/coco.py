@@ -49,7 +49,7 @@ def _coco_number(path: Path, item: dict[str, Any], key: str, field: str) -> floa
     return float(value)
 
 
-def coco_to_yolo(
+def coco_to_yolo(  # noqa: C901
     json_path: str | Path,
     out_labels_dir: str | Path,
     *,

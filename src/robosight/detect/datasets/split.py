@@ -74,7 +74,7 @@ def _place(src: Path, dst: Path, link: str) -> None:
         os.link(src, dst)
 
 
-def split_dataset(
+def split_dataset(  # noqa: C901
     images_dir: str | Path,
     labels_dir: str | Path,
     out_dir: str | Path,

@@ -111,7 +111,7 @@ def _server_error(msg: Mapping[str, Any]) -> MessageError | None:
     return None
 
 
-def validate_joint_message(msg: Any, n_joints: int | None = None) -> JointState:
+def validate_joint_message(msg: Any, n_joints: int | None = None) -> JointState:  # noqa: C901
     """Check one decoded message against the schema and return it as a :class:`JointState`.
 
     ``n_joints``: the joint count the reader expects (None: whatever ``joint_names`` announces).

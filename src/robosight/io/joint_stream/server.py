@@ -249,7 +249,7 @@ class JointStreamServer:
         except (OSError, ValueError):
             return
         for key, _ in events:
-            c: Client = key.data
+            c = key.data  # a Client (registered above)
             try:
                 data = c.sock.recv(65536, socket.MSG_DONTWAIT)
             except (BlockingIOError, InterruptedError, TimeoutError):

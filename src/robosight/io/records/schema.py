@@ -59,7 +59,8 @@ def json_schema(fmt: RecordFormat) -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of one line of a ``fmt`` file, current version."""
     line = create_model(f"{fmt.header.__name__}Line", __config__=ConfigDict(extra="forbid", strict=True),
                         header=(fmt.header, ...))
-    body = TypeAdapter(Union[line, fmt.record]).json_schema()  # noqa: UP007 (a runtime union of classes)
+    union: Any = Union[line, fmt.record]  # noqa: UP007 (a runtime union of classes)
+    body = TypeAdapter(union).json_schema()
     _tidy(body, dict(fmt.units))
     # The header model takes any version (older files are read and upgraded); this schema is one version's.
     body["$defs"][fmt.header.__name__]["properties"]["format_version"]["maximum"] = fmt.version
