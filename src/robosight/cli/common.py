@@ -211,10 +211,13 @@ def output_sinks(src_cfg, out: Path, records_name: str, tag: str) -> list:
 
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
-    live = src_cfg.input.startswith("camera:")
-    path = Path(src_cfg.input)
-    video = live or path.suffix.lower() in VIDEO_SUFFIXES
-    stem = "camera" + "".join(c for c in src_cfg.input.split(":", 1)[1] if c.isalnum()) if live else path.stem
+    kind = src_cfg.kind
+    path = Path(src_cfg.input.split(":", 1)[1] if kind == "bag" else src_cfg.input)
+    video = kind != "file" or path.suffix.lower() in VIDEO_SUFFIXES
+    if kind == "camera":
+        stem = "camera" + "".join(c for c in src_cfg.input.split(":", 1)[1] if c.isalnum())
+    else:
+        stem = {"stream": "stream", "dds": "topic"}.get(kind, path.stem)
     annotated = (VideoSinkConfig(path=out / f"{stem}{tag}.mp4") if video
                  else ImagesSinkConfig(folder=out, suffix=f"{tag}.png"))
     return [RecordsSinkConfig(path=out / records_name), annotated]

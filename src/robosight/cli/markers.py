@@ -56,10 +56,11 @@ def markers_detect(
     if camera is not None and length_mm is None:
         raise InputError("--camera needs --length-mm (the marker's black square side in mm) to solve poses; "
                          "leave both out to detect ids and corners only")
-    if length_mm is not None and camera is None:
+    own_camera = source.startswith("bag:")  # a bag carries its CameraInfo
+    if length_mm is not None and camera is None and not own_camera:
         raise InputError("--length-mm needs --camera (a camera model file) to solve poses; "
                          "leave both out to detect ids and corners only")
-    if body and camera is None:
+    if body and camera is None and not own_camera:
         raise InputError("--body needs --camera and --length-mm (a body pose needs a camera model)")
     length_m: float | None = None
     if length_mm is not None:

@@ -35,11 +35,16 @@ from robosight.apps.compose.build import (
 from robosight.apps.compose.camera import first_image, load_camera_for
 from robosight.apps.compose.config import (
     ArmStageConfig,
+    BagSinkConfig,
+    DdsSinkConfig,
     DetectStageConfig,
+    FoxgloveSinkConfig,
     ImagesSinkConfig,
     JointStreamSinkConfig,
+    LiveSinkConfig,
     LocateStageConfig,
     MarkersStageConfig,
+    McapSinkConfig,
     PipelineConfig,
     RecordsSinkConfig,
     SinkConfig,
@@ -52,10 +57,12 @@ from robosight.apps.compose.config import (
     config_from_data,
     describe_graph,
     load_config,
+    source_kind,
 )
 
 __all__ = [
-    "ArmStageConfig", "DetectStageConfig", "ImagesSinkConfig", "JointStreamSinkConfig", "LocateStageConfig",
+    "ArmStageConfig", "BagSinkConfig", "DdsSinkConfig", "FoxgloveSinkConfig", "LiveSinkConfig", "McapSinkConfig",
+    "source_kind", "DetectStageConfig", "ImagesSinkConfig", "JointStreamSinkConfig", "LocateStageConfig",
     "MarkersStageConfig", "Pipeline", "PipelineConfig", "RecordsSinkConfig", "RunSummary", "SinkConfig",
     "SourceConfig", "StageConfig", "Tally", "TrackStageConfig", "TrailAnnotator", "UndistortStageConfig",
     "VideoSinkConfig", "ViewerSinkConfig", "build_pipeline", "config_from_data", "describe_graph", "first_image",

@@ -11,8 +11,11 @@ from typing import Any
 from robosight.apps.compose.camera import load_camera_for
 from robosight.apps.compose.config import (
     ArmStageConfig,
+    BagSinkConfig,
+    DdsSinkConfig,
     DetectStageConfig,
     ImagesSinkConfig,
+    JointStreamSinkConfig,
     LocateStageConfig,
     MarkersStageConfig,
     PipelineConfig,
@@ -78,7 +81,10 @@ def open_config_source(cfg: SourceConfig) -> tuple[Any, Any, bool]:
     from robosight.camera import load_camera
     from robosight.io import CameraSource, VideoSource, open_source
 
-    if cfg.is_live:
+    kind = cfg.kind
+    if kind in ("bag", "dds", "stream"):
+        return open_network_source(cfg)
+    if kind == "camera":
         device_text = cfg.input.split(":", 1)[1]
         device: int | str = int(device_text) if device_text.isdigit() else device_text
         cam = load_camera(cfg.camera) if cfg.camera is not None else None
@@ -91,6 +97,31 @@ def open_config_source(cfg: SourceConfig) -> tuple[Any, Any, bool]:
     cam = load_camera_for(cfg.camera, path) if cfg.camera is not None else None
     src = open_source(path, cam)
     return src, cam, isinstance(src, VideoSource)
+
+
+def open_network_source(cfg: SourceConfig) -> tuple[Any, Any, bool]:
+    """(source, camera model or None, True) for a ``bag:``, ``dds:`` or stream URL input."""
+    from robosight.camera import load_camera
+
+    cam = load_camera(cfg.camera) if cfg.camera is not None else None
+    kind, rest = cfg.kind, cfg.input.split(":", 1)[1]
+    if kind == "bag":
+        from robosight.io.ros.bag_source import BagSource
+
+        if not rest:
+            raise InputError("a bag input names its path: bag:PATH")
+        src: Any = BagSource(rest, topic=cfg.topic, depth_topic=cfg.depth_topic, camera=cam)
+    elif kind == "dds":
+        from robosight.io.ros.dds import DdsImageSource
+
+        if not rest.strip("/"):
+            raise InputError("a dds input names a ROS 2 image topic: dds:/camera/image_raw")
+        src = DdsImageSource(rest, compressed=rest.rstrip("/").endswith("/compressed"), camera=cam)
+    else:
+        from robosight.io.streams.urls import open_stream_source
+
+        src = open_stream_source(cfg.input, camera=cam)
+    return src, getattr(src, "camera", None) or cam, True
 
 
 def build_pipeline(config: PipelineConfig) -> Pipeline:
@@ -267,13 +298,15 @@ def _sinks(config: PipelineConfig, src: Any, record: Callable, header: dict, ann
                               camera_matrix=cam.K, keep_serving=s.serve)
                 extras.setdefault("viewers", []).append(v)
                 sinks.append(ArmViewerSink(v, image_every=s.image_every))
-            else:
+            elif isinstance(s, JointStreamSinkConfig):
                 from robosight.apps.arm import JointStreamSink
                 from robosight.io.joint_stream import JointStreamServer
 
                 server = JointStreamServer(s.host, s.port, token=s.token)
                 extras["joint_stream"] = server
                 sinks.append(JointStreamSink(server))
+            else:
+                sinks.append(_outside_sink(s, config, record, annotate, cam, extras))
     except BaseException:
         for sink in sinks:
             getattr(sink, "discard", sink.close)()  # nothing ran: nothing may replace a file
@@ -281,6 +314,22 @@ def _sinks(config: PipelineConfig, src: Any, record: Callable, header: dict, ann
             v.shutdown()
         raise
     return sinks
+
+
+def _outside_sink(s: Any, config: PipelineConfig, record: Callable, annotate: Callable | None, cam: Any,
+                  extras: dict[str, Any]) -> Any:
+    """The sinks that talk to the outside: ROS bags, DDS topics, MCAP, Foxglove, the live view."""
+    if isinstance(s, BagSinkConfig):
+        from robosight.io.ros.bag_sink import RECORD_KINDS, RosBagSink
+
+        return RosBagSink(s.path, s.record or RECORD_KINDS, prefix=s.prefix, annotate=annotate,
+                          overwrite=config.overwrite)
+    if isinstance(s, DdsSinkConfig):
+        from robosight.io.ros.dds import DdsSink
+
+        return DdsSink(s.image_topic, s.detections_topic, domain_id=s.domain_id, loopback=s.loopback,
+                       compressed=s.compressed)
+    raise InputError(f"sink type {s.type!r} is not available in this build")
 
 
 def frames_within(source: Iterable[Frame], duration_s: float | None) -> Iterator[Frame]:

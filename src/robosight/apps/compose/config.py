@@ -32,11 +32,34 @@ def _number(name: str, value: Any, check: str | None = None) -> Any:
         raise ValueError(getattr(exc, "problem", str(exc))) from None
 
 
+#: URL schemes of network stream sources (:mod:`robosight.io.streams`).
+STREAM_SCHEMES = ("ws://", "wss://", "http://", "https://", "rtsp://", "rtsps://")
+
+
+def source_kind(text: str) -> str:
+    """What an ``input`` names: ``camera`` (``camera:N``), ``stream`` (a ws/http/rtsp URL), ``bag``
+    (``bag:PATH``), ``dds`` (``dds:/ros/topic``) or ``file`` (an image, a folder or a video)."""
+    if text.startswith("camera:"):
+        return "camera"
+    if text.startswith("bag:"):
+        return "bag"
+    if text.startswith("dds:"):
+        return "dds"
+    if text.lower().startswith(STREAM_SCHEMES):
+        return "stream"
+    return "file"
+
+
 class SourceConfig(_Model):
-    """Where frames come from. ``input``: an image, a folder of images, a video file, or a live camera
-    ``camera:N`` / ``camera:/dev/videoN`` (then ``width``, ``height``, ``fps`` ask the device for a mode).
-    ``camera``: a camera model file (checked against the input's image size). ``max_frames`` and
-    ``duration_s`` stop a run (live ones included) after that many frames or seconds of source time."""
+    """Where frames come from. ``input``: an image, a folder of images, a video file, a live camera
+    ``camera:N`` / ``camera:/dev/videoN`` (then ``width``, ``height``, ``fps`` ask the device for a mode),
+    a network stream (``ws://host:port/path`` WebSocket JPEG as ``robosight stream serve`` sends it,
+    ``http://`` MJPEG, ``rtsp://``), a ROS bag ``bag:PATH`` (``topic``: its image topic, needed when
+    it has several; ``depth_topic``: depth paired by time), or a ROS 2 image topic over DDS
+    ``dds:/camera/image_raw`` (a topic ending in ``/compressed`` is a CompressedImage).
+    ``camera``: a camera model file (checked against the input's image size; a bag's own CameraInfo is
+    used without one). ``max_frames`` and ``duration_s`` stop a run (live ones included) after that many
+    frames or seconds of source time."""
 
     input: str
     camera: Path | None = None
@@ -45,15 +68,29 @@ class SourceConfig(_Model):
     fps: float | None = None
     max_frames: int | None = None
     duration_s: float | None = None
+    topic: str | None = None
+    depth_topic: str | None = None
 
     @field_validator("width", "height", "max_frames", "fps", "duration_s")
     @classmethod
     def _numbers(cls, v: Any, info: Any) -> Any:
         return _number(info.field_name, v)
 
+    @model_validator(mode="after")
+    def _kind_fields(self) -> SourceConfig:
+        if (self.topic or self.depth_topic) and self.kind != "bag":
+            raise ValueError("topic and depth_topic are for bag: inputs")
+        return self
+
+    @property
+    def kind(self) -> str:
+        """See :func:`source_kind`."""
+        return source_kind(self.input)
+
     @property
     def is_live(self) -> bool:
-        return self.input.startswith("camera:")
+        """A camera, stream or topic: frames arrive in real time and cannot be read twice."""
+        return self.kind in ("camera", "stream", "dds")
 
 
 class MarkersStageConfig(_Model):
@@ -233,8 +270,91 @@ class JointStreamSinkConfig(_Model):
         return v
 
 
+class _ServerSinkConfig(_Model):
+    """A sink that serves clients: ``host`` (default loopback; any other address needs ``token``),
+    ``port`` (0 picks a free one, printed when the run starts)."""
+
+    host: str = "127.0.0.1"
+    port: int = 0
+    token: str | None = None
+
+    @field_validator("port")
+    @classmethod
+    def _port(cls, v: int) -> int:
+        if not 0 <= v <= 65535:
+            raise ValueError("must be a port number 0..65535")
+        return v
+
+
+class LiveSinkConfig(_ServerSinkConfig):
+    """The live view (:mod:`robosight.io.live`): a page on ``http://host:port/`` with the annotated video,
+    the latest records and the counters; ``quality``: JPEG quality of the frames sent; ``max_width``:
+    frames wider than this are downscaled for the page; ``keep_serving``: keep the page up after the run
+    until Ctrl-C."""
+
+    type: Literal["live"] = "live"
+    quality: int = 80
+    max_width: int | None = None
+    keep_serving: bool = False
+
+    @field_validator("quality")
+    @classmethod
+    def _quality(cls, v: int) -> int:
+        if not 1 <= v <= 100:
+            raise ValueError("must be a JPEG quality 1..100")
+        return v
+
+
+class FoxgloveSinkConfig(_ServerSinkConfig):
+    """Foxglove's live WebSocket server (foxglove-sdk): images, annotations, transforms and a 3-D scene
+    for the Foxglove app to connect to (``ws://host:port``)."""
+
+    type: Literal["foxglove"] = "foxglove"
+    port: int = 8765
+
+
+class BagSinkConfig(_Model):
+    """A ROS 2 bag (a folder, mcap storage) of the results: detections (vision_msgs), marker and body
+    poses, TF, the arm's JointState, the annotated image and the CameraInfo; ``record``: a subset of those
+    kinds (default all); ``prefix``: the topics' namespace."""
+
+    type: Literal["bag"] = "bag"
+    path: Path
+    record: list[str] | None = None
+    prefix: str = "/robosight"
+
+
+class McapSinkConfig(_Model):
+    """An MCAP file with Foxglove's schemas (images, annotations, transforms, a 3-D scene, the camera
+    calibration) that the Foxglove app opens."""
+
+    type: Literal["mcap"] = "mcap"
+    path: Path
+
+
+class DdsSinkConfig(_Model):
+    """ROS 2 topics over DDS without ROS installed (Cyclone DDS, loopback unless ``loopback: false``):
+    the annotated image (``compressed``: jpeg or png as a CompressedImage, else a raw Image) and the
+    detections as vision_msgs/Detection2DArray, on ROS 2 domain ``domain_id``."""
+
+    type: Literal["dds"] = "dds"
+    image_topic: str = "/robosight/image"
+    detections_topic: str = "/robosight/detections"
+    compressed: Literal["jpeg", "png"] | None = None
+    domain_id: int = 0
+    loopback: bool = True
+
+    @field_validator("domain_id")
+    @classmethod
+    def _domain(cls, v: int) -> int:
+        if not 0 <= v <= 232:
+            raise ValueError("must be a DDS domain id 0..232")
+        return v
+
+
 SinkConfig = Annotated[
-    Union[RecordsSinkConfig, VideoSinkConfig, ImagesSinkConfig, ViewerSinkConfig, JointStreamSinkConfig],
+    Union[RecordsSinkConfig, VideoSinkConfig, ImagesSinkConfig, ViewerSinkConfig, JointStreamSinkConfig,
+          LiveSinkConfig, FoxgloveSinkConfig, BagSinkConfig, McapSinkConfig, DdsSinkConfig],
     Field(discriminator="type"),
 ]
 
@@ -290,7 +410,8 @@ def config_from_data(data: Any, where: str = "config") -> PipelineConfig:
         raise FileFormatError(where, loc or None, f"{msg}{shown}") from None
 
 
-_UNION_TAGS = {"markers", "detect", "locate", "track", "arm", "undistort", "records", "video", "images", "viewer", "joint_stream"}
+_UNION_TAGS = {"markers", "detect", "locate", "track", "arm", "undistort", "records", "video", "images", "viewer",
+               "joint_stream", "live", "foxglove", "bag", "mcap", "dds"}
 
 
 def load_config(path: str | Path, overrides: Iterable[str] = ()) -> PipelineConfig:
@@ -354,7 +475,11 @@ def describe_graph(config: PipelineConfig) -> str:
         lines.append(f"  -> stages[{k}] {s.type}" + (f" ({params})" if params else ""))
     for k, sink in enumerate(config.sinks):
         target = getattr(sink, "path", None) or getattr(sink, "folder", None)
-        lines.append(f"  => sinks[{k}] {sink.type} {target}")
+        if target is None and hasattr(sink, "port"):
+            target = f"{sink.host}:{sink.port or 'free port'}"  # type: ignore[union-attr]
+        elif target is None and hasattr(sink, "image_topic"):
+            target = f"{sink.image_topic}, {sink.detections_topic}"  # type: ignore[union-attr]
+        lines.append(f"  => sinks[{k}] {sink.type} {target if target is not None else ''}".rstrip())
     lines.append("existing outputs: " + ("replaced (overwrite)" if config.overwrite else "refused"))
     return "\n".join(lines)
 
