@@ -227,7 +227,13 @@ def run_and_report(config, out: Path, progress: bool, description: str):
     """Run a pipeline config (see :func:`robosight.apps.compose.run_config`)."""
     from robosight.apps.compose import run_config
 
-    return run_config(config, progress=progress, description=description)
+    return run_config(config, progress=progress, description=description, on_ready=announce_servers)
+
+
+def announce_servers(pipe) -> None:
+    """Print the address of each server a pipeline's sinks opened (live view, Foxglove), before it runs."""
+    for name, url in pipe.extras.get("servers", []):
+        typer.echo(f"{name}: {url}")
 
 
 # ---- how a run ends -----------------------------------------------------------------------------------

@@ -11,6 +11,7 @@ from robosight.cli.app import app
 from robosight.cli.common import (
     Overwrite,
     Progress,
+    announce_servers,
     finish_run,
 )
 
@@ -32,7 +33,7 @@ def run(
     if dry_run:
         typer.echo(describe_graph(cfg))
         return
-    summary = run_config(cfg, progress=progress, description=config.stem)
+    summary = run_config(cfg, progress=progress, description=config.stem, on_ready=announce_servers)
     stats = summary.stats
     tally = summary.tally
     found = []

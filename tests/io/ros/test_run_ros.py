@@ -113,3 +113,36 @@ def test_markers_detect_on_the_real_ros1_bag_finds_marker_1(tmp_path):
     recs = [json.loads(x) for x in (out / "poses.jsonl").read_text().splitlines()[1:]]
     assert len(recs) == 1 and [m["id"] for m in recs[0]["markers"]] == [1]
     assert recs[0]["markers"][0]["xyz_m"][2] > 0.5  # in front of the camera
+
+
+def test_run_writes_a_foxglove_mcap_that_the_mcap_reader_reads(marker_bag, tmp_path):
+    make_reader = pytest.importorskip("mcap.reader").make_reader
+    bag, truth = marker_bag
+    config = tmp_path / "p.yaml"
+    config.write_text(json.dumps({"source": {"input": f"bag:{bag}"},
+                                  "stages": [{"type": "markers", "marker_length_m": 0.05}],
+                                  "sinks": [{"type": "mcap", "path": str(tmp_path / "scene.mcap")}]}))
+    assert main(["run", str(config), "--no-progress"]) == 0
+    with open(tmp_path / "scene.mcap", "rb") as f:
+        reader = make_reader(f)
+        schemas = {ch.topic: reader.get_summary().schemas[ch.schema_id].name
+                   for ch in reader.get_summary().channels.values()}
+        counts = {}
+        for _, channel, message in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    assert schemas["/tf"] == "foxglove.FrameTransforms"
+    assert schemas["/camera/image/compressed"] == "foxglove.CompressedImage"
+    assert counts["/camera/image/compressed"] == len(truth) == 6
+
+
+@pytest.mark.parametrize("sink, message", [
+    ({"type": "foxglove", "host": "0.0.0.0"}, "127.0.0.1"),
+    ({"type": "foxglove", "token": "abc"}, "takes no token"),
+])
+def test_run_refuses_a_foxglove_server_it_cannot_protect(marker_bag, tmp_path, capsys, sink, message):
+    bag, _ = marker_bag
+    config = tmp_path / "p.yaml"
+    config.write_text(json.dumps({"source": {"input": f"bag:{bag}"}, "stages": [{"type": "markers"}],
+                                  "sinks": [sink]}))
+    assert main(["run", str(config), "--no-progress"]) == 2
+    assert message in capsys.readouterr().err

@@ -14,10 +14,12 @@ from robosight.apps.compose.config import (
     BagSinkConfig,
     DdsSinkConfig,
     DetectStageConfig,
+    FoxgloveSinkConfig,
     ImagesSinkConfig,
     JointStreamSinkConfig,
     LocateStageConfig,
     MarkersStageConfig,
+    McapSinkConfig,
     PipelineConfig,
     RecordsSinkConfig,
     SourceConfig,
@@ -329,6 +331,20 @@ def _outside_sink(s: Any, config: PipelineConfig, record: Callable, annotate: Ca
 
         return DdsSink(s.image_topic, s.detections_topic, domain_id=s.domain_id, loopback=s.loopback,
                        compressed=s.compressed)
+    if isinstance(s, (McapSinkConfig, FoxgloveSinkConfig)):
+        from robosight.io.ros.foxglove_scene import SceneOptions
+        from robosight.io.ros.foxglove_sinks import FoxgloveLiveSink, FoxgloveMcapSink
+
+        lengths = [st.marker_length_m for st in config.stages if isinstance(st, MarkersStageConfig)]
+        options = SceneOptions(marker_length_m=lengths[0] if lengths else None)
+        if isinstance(s, McapSinkConfig):
+            return FoxgloveMcapSink(s.path, annotate, overwrite=config.overwrite, options=options)
+        if s.token is not None:
+            raise InputError("the foxglove sink takes no token: Foxglove's server cannot check one. Keep it on "
+                             "127.0.0.1 and reach it through an SSH tunnel (ssh -L 8765:127.0.0.1:8765 robot)")
+        sink = FoxgloveLiveSink(s.host, s.port, options=options)  # refuses any host but loopback
+        extras.setdefault("servers", []).append(("foxglove", sink.url))
+        return sink
     raise InputError(f"sink type {s.type!r} is not available in this build")
 
 
@@ -356,15 +372,24 @@ class RunSummary:
         return self.pipeline.tally
 
 
-def run_config(config: PipelineConfig, progress: bool = False, description: str = "frames") -> RunSummary:
-    """Build and run ``config``; the source and every sink are closed on every exit path."""
+def run_config(config: PipelineConfig, progress: bool = False, description: str = "frames",
+               on_ready: Callable[[Pipeline], None] | None = None) -> RunSummary:
+    """Build and run ``config``; the source and every sink are closed on every exit path. ``on_ready`` is
+    called with the built pipeline before the first frame (e.g. to print the servers' addresses, listed
+    in ``pipeline.extras["servers"]`` as ``(name, url)``)."""
     from robosight.apps.compose.offline import offline_track_stage, run_offline
     from robosight.pipeline import run_pipeline
 
     track = offline_track_stage(config)
     if track is not None:
-        return run_offline(config, track, progress, description)  # type: ignore[no-any-return]
+        return run_offline(config, track, progress, description, on_ready)  # type: ignore[no-any-return]
     pipe = build_pipeline(config)
+    if on_ready is not None:
+        try:
+            on_ready(pipe)
+        except BaseException:
+            pipe.close()
+            raise
     stats = run_pipeline(limited(pipe.source, config.source.duration_s), pipe.stages, [*pipe.sinks, pipe.tally],
                          max_frames=config.source.max_frames, progress=progress, description=description)
     return RunSummary(stats, pipe)

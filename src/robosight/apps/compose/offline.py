@@ -68,7 +68,8 @@ def offline_track_stage(config: PipelineConfig) -> TrackStageConfig | None:
     return next((s for s in config.stages if isinstance(s, TrackStageConfig) and s.offline), None)
 
 
-def run_offline(config: PipelineConfig, track: TrackStageConfig, progress: bool, description: str) -> Any:
+def run_offline(config: PipelineConfig, track: TrackStageConfig, progress: bool, description: str,
+                on_ready: Any = None) -> Any:
     """Run ``config`` in two passes (see the module docstring); a :class:`RunSummary` whose stats are the
     second pass's, with the first pass's stage times and an ``interpolate`` time added."""
     from robosight.apps.compose.build import (
@@ -86,6 +87,8 @@ def run_offline(config: PipelineConfig, track: TrackStageConfig, progress: bool,
     pipe = build_pipeline(config)  # checks every output before anything runs
     collector = TrackCollector()
     try:
+        if on_ready is not None:
+            on_ready(pipe)
         first = run_pipeline(limited(pipe.source, config.source.duration_s), pipe.stages, [collector],
                              max_frames=config.source.max_frames, progress=progress,
                              description=f"{description} (tracking)")
