@@ -9,13 +9,19 @@ import typer
 
 from robosight.cli.app import arm_app
 from robosight.cli.common import (
+    Live,
+    LiveHost,
+    LivePort,
+    LiveToken,
     MaxFrames,
     Overwrite,
     PrintConfig,
     Progress,
+    announce_servers,
     check_flag,
     check_sequence,
     finish_run,
+    live_sinks,
     output_sinks,
     print_arm_table,
     serve_until_interrupted,
@@ -39,6 +45,10 @@ def arm_track(
     progress: Progress = True,
     overwrite: Overwrite = False,
     print_config: PrintConfig = False,
+    live: Live = False,
+    live_host: LiveHost = "127.0.0.1",
+    live_port: LivePort = 0,
+    live_token: LiveToken = None,
 ) -> None:
     """Track an arm's joints from its markers: arm.jsonl (q, T_cam_base, end effector, quality) + annotated video."""
     from robosight.apps.compose import (
@@ -57,7 +67,7 @@ def arm_track(
         raise InputError(f"--tcp must be a port number 0..65535, got {tcp}")
     src_cfg = source_config(f"camera:{source}" if source.isdigit() else source, camera, None, None, None, max_frames,
                             None)
-    sinks = output_sinks(src_cfg, out, "arm.jsonl", "_arm")
+    sinks = output_sinks(src_cfg, out, "arm.jsonl", "_arm") + live_sinks(live, live_host, live_port, live_token)
     if viewer or rrd is not None:
         sinks.append(ViewerSinkConfig(serve=viewer, rrd=rrd, image_every=1 if viewer else 10))
     if tcp is not None:
@@ -68,6 +78,7 @@ def arm_track(
         typer.echo(config.to_yaml(), nl=False)
         return
     pipe = build_pipeline(config)
+    announce_servers(pipe)
     viewers = pipe.extras.get("viewers", [])
     for v in viewers:
         if v.web_url:

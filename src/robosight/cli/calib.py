@@ -9,10 +9,15 @@ import typer
 
 from robosight.cli.app import app
 from robosight.cli.common import (
+    Live,
+    LiveHost,
+    LivePort,
+    LiveToken,
     Overwrite,
     PrintConfig,
     check_flag,
     finish_run,
+    live_sinks,
     output_sinks,
     source_config,
 )
@@ -83,13 +88,17 @@ def undistort(
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("robosight-undistorted"),
     overwrite: Overwrite = False,
     print_config: PrintConfig = False,
+    live: Live = False,
+    live_host: LiveHost = "127.0.0.1",
+    live_port: LivePort = 0,
+    live_token: LiveToken = None,
 ) -> None:
     """Resample images or a video into the ideal pinhole camera (same K, no distortion)."""
     from robosight.apps.compose import PipelineConfig, UndistortStageConfig, run_config
 
     src_cfg = source_config(source, camera, None, None, None, None, None)
     config = PipelineConfig(source=src_cfg, stages=[UndistortStageConfig()],
-                            sinks=output_sinks(src_cfg, out, "", "_undistorted")[1:], overwrite=overwrite)
+                            sinks=output_sinks(src_cfg, out, "", "_undistorted")[1:] + live_sinks(live, live_host, live_port, live_token), overwrite=overwrite)
     if print_config:
         typer.echo(config.to_yaml(), nl=False)
         return

@@ -63,6 +63,23 @@ def serve_until_interrupted(viewers: list) -> None:
                 v.shutdown()
 
 
+def serve_live_until_interrupted(sinks: list) -> None:
+    """Keep the live view's page up after the run (``keep_serving``) until Ctrl-C."""
+    import time
+
+    for sink in sinks:
+        server = getattr(sink, "server", None)
+        if getattr(sink, "keep_serving", False) and server is not None and getattr(server, "running", False):
+            typer.echo(f"the live view keeps serving {sink.url}; press Ctrl-C to stop it")
+            try:
+                while True:
+                    time.sleep(0.5)
+            except KeyboardInterrupt:
+                pass
+            finally:
+                server.stop()
+
+
 OVERWRITE_HELP = "Replace existing output files (without it, a command refuses before doing any work)."
 
 # Options every pipeline command takes (one declaration each).
@@ -74,6 +91,27 @@ Duration = Annotated[Optional[float], typer.Option("--duration", help="Stop afte
 Progress = Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")]
 Overwrite = Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)]
 PrintConfig = Annotated[bool, typer.Option("--print-config", help="Print the pipeline YAML of this command (for robosight run) and exit.")]
+Live = Annotated[bool, typer.Option("--live/--no-live", help="Watch the run in a browser: serve the live view (annotated video, records, counters) on 127.0.0.1.")]
+LivePort = Annotated[int, typer.Option("--live-port", help="Live view: TCP port (0: a free one, printed).")]
+LiveHost = Annotated[str, typer.Option("--live-host", help="Live view: address to bind; any but 127.0.0.1 needs --live-token.")]
+LiveToken = Annotated[Optional[str], typer.Option("--live-token", help="Live view: a secret the page must present (?token=...).", envvar="ROBOSIGHT_LIVE_TOKEN")]
+
+
+def live_sinks(live: bool, host: str, port: int, token: str | None) -> list:
+    """The live sink config of the --live flags (an empty list without --live)."""
+    from robosight.apps.compose import LiveSinkConfig
+
+    if not live:
+        if host != "127.0.0.1" or port or token:
+            from robosight.errors import InputError
+
+            raise InputError("--live-host, --live-port and --live-token need --live")
+        return []
+    if not 0 <= port <= 65535:
+        from robosight.errors import InputError
+
+        raise InputError(f"--live-port must be a port number 0..65535, got {port}")
+    return [LiveSinkConfig(host=host, port=port, token=token)]
 
 
 # ---- messages: API parameter names -> this CLI's flags (the library never names flags) ---------------
@@ -276,3 +314,4 @@ def finish_run(stats, sinks, source, out: Path) -> None:
         print(f"robosight: error: no frame of {source} could be processed ({stats.frames_skipped} skipped"
               + (f": {reasons}" if reasons else "") + "); nothing was written", file=sys.stderr)
         raise typer.Exit(EXIT_FAILED)
+    serve_live_until_interrupted(list(sinks))

@@ -10,8 +10,12 @@ import typer
 from robosight.cli.app import app, train_app
 from robosight.cli.common import (
     Duration,
+    Live,
     LiveFps,
     LiveHeight,
+    LiveHost,
+    LivePort,
+    LiveToken,
     LiveWidth,
     MaxFrames,
     Overwrite,
@@ -19,6 +23,7 @@ from robosight.cli.common import (
     Progress,
     check_flag,
     finish_run,
+    live_sinks,
     output_sinks,
     run_and_report,
     source_config,
@@ -50,6 +55,10 @@ def detect(
     progress: Progress = True,
     overwrite: Overwrite = False,
     print_config: PrintConfig = False,
+    live: Live = False,
+    live_host: LiveHost = "127.0.0.1",
+    live_port: LivePort = 0,
+    live_token: LiveToken = None,
 ) -> None:
     """Detect objects (boxes, classes, scores, masks) and, with depth or a known width, their 3-D positions."""
     from robosight.apps.compose import (
@@ -83,7 +92,7 @@ def detect(
         stages.append(LocateStageConfig(depth=depth, depth_scale_m=depth_scale, object_width_m=object_width_m,
                                         handeye=handeye))
     config = PipelineConfig(source=src_cfg, stages=stages,
-                            sinks=output_sinks(src_cfg, out, "detections.jsonl", "_detections"), overwrite=overwrite)
+                            sinks=output_sinks(src_cfg, out, "detections.jsonl", "_detections") + live_sinks(live, live_host, live_port, live_token), overwrite=overwrite)
     if print_config:
         typer.echo(config.to_yaml(), nl=False)
         return

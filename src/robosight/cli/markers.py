@@ -10,8 +10,12 @@ import typer
 from robosight.cli.app import markers_app
 from robosight.cli.common import (
     Duration,
+    Live,
     LiveFps,
     LiveHeight,
+    LiveHost,
+    LivePort,
+    LiveToken,
     LiveWidth,
     MaxFrames,
     Overwrite,
@@ -19,6 +23,7 @@ from robosight.cli.common import (
     Progress,
     check_flag,
     finish_run,
+    live_sinks,
     output_sinks,
     run_and_report,
     source_config,
@@ -43,6 +48,10 @@ def markers_detect(
     progress: Progress = True,
     overwrite: Overwrite = False,
     print_config: PrintConfig = False,
+    live: Live = False,
+    live_host: LiveHost = "127.0.0.1",
+    live_port: LivePort = 0,
+    live_token: LiveToken = None,
 ) -> None:
     """Detect markers (ids and corners) in images, a video or a live camera; with --camera and --length-mm
     also their 6-DoF poses (T_cam_marker). Every printed marker is reported, also several copies of one id."""
@@ -77,7 +86,7 @@ def markers_detect(
     stage = MarkersStageConfig(dictionary=dictionary, marker_length_m=length_m, video_mode=video_mode, smooth=smooth,
                                bodies=list(body or []))
     config = PipelineConfig(source=src_cfg, stages=[stage],
-                            sinks=output_sinks(src_cfg, out, "poses.jsonl", "_markers"), overwrite=overwrite)
+                            sinks=output_sinks(src_cfg, out, "poses.jsonl", "_markers") + live_sinks(live, live_host, live_port, live_token), overwrite=overwrite)
     if print_config:
         typer.echo(config.to_yaml(), nl=False)
         return

@@ -10,8 +10,12 @@ import typer
 from robosight.cli.app import track_app
 from robosight.cli.common import (
     Duration,
+    Live,
     LiveFps,
     LiveHeight,
+    LiveHost,
+    LivePort,
+    LiveToken,
     LiveWidth,
     MaxFrames,
     Overwrite,
@@ -20,6 +24,7 @@ from robosight.cli.common import (
     check_flag,
     check_out,
     finish_run,
+    live_sinks,
     make_tracker_factory,
     output_sinks,
     print_table,
@@ -70,6 +75,10 @@ def track_run(
     progress: Progress = True,
     overwrite: Overwrite = False,
     print_config: PrintConfig = False,
+    live: Live = False,
+    live_host: LiveHost = "127.0.0.1",
+    live_port: LivePort = 0,
+    live_token: LiveToken = None,
 ) -> None:
     """Detect and track objects: an annotated video (or images) with track ids and trails, and JSONL records."""
     from robosight.apps.compose import (
@@ -93,7 +102,7 @@ def track_run(
         DetectStageConfig(model=model, imgsz=imgsz, conf=conf, classes=split_classes(classes)),
         TrackStageConfig(tracker=cast(_TrackerName, tracker.strip().lower()), cmc=cmc, trail=trail, offline=offline,
                          max_gap=max_gap, smooth=cast(_SmoothName, smooth))]
-    config = PipelineConfig(source=src_cfg, stages=stages, sinks=output_sinks(src_cfg, out, "tracks.jsonl", "_tracks"),
+    config = PipelineConfig(source=src_cfg, stages=stages, sinks=output_sinks(src_cfg, out, "tracks.jsonl", "_tracks") + live_sinks(live, live_host, live_port, live_token),
                             overwrite=overwrite)
     if print_config:
         typer.echo(config.to_yaml(), nl=False)

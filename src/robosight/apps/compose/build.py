@@ -17,6 +17,7 @@ from robosight.apps.compose.config import (
     FoxgloveSinkConfig,
     ImagesSinkConfig,
     JointStreamSinkConfig,
+    LiveSinkConfig,
     LocateStageConfig,
     MarkersStageConfig,
     McapSinkConfig,
@@ -331,6 +332,16 @@ def _outside_sink(s: Any, config: PipelineConfig, record: Callable, annotate: Ca
 
         return DdsSink(s.image_topic, s.detections_topic, domain_id=s.domain_id, loopback=s.loopback,
                        compressed=s.compressed)
+    if isinstance(s, LiveSinkConfig):
+        from robosight.io.live import LiveSink
+
+        # The live sink draws in its own thread, only the frames it sends: a stateful annotator (trails)
+        # must be its own instance, not the video sink's.
+        live_annotate = TrailAnnotator(annotate.trail) if isinstance(annotate, TrailAnnotator) else annotate
+        sink = LiveSink({"host": s.host, "port": s.port, "token": s.token}, record, live_annotate, s.quality,
+                        s.max_width, keep_serving=s.keep_serving)
+        extras.setdefault("servers", []).append(("live view", sink.url))
+        return sink
     if isinstance(s, (McapSinkConfig, FoxgloveSinkConfig)):
         from robosight.io.ros.foxglove_scene import SceneOptions
         from robosight.io.ros.foxglove_sinks import FoxgloveLiveSink, FoxgloveMcapSink
