@@ -370,10 +370,10 @@ def _cases() -> list[tuple[str, list[str]]]:  # noqa: C901
     add("arm-track-previous", "arm", "track", "{ws}/good.mp4", "--arm", str(data_path("desktop_4dof")), "--camera",
         "{ws}/cam.yaml", "--out", "{ws}/prev_arm", "--no-progress")
     add("arm-demo-previous", "arm", "demo", "--out", "{ws}/prev_armdemo", "--duration", "0.2", "--no-progress")
-    add("bench-stream-out-previous", "bench", "stream", "--messages", "10", "--stalled", "1", "--out",
+    add("bench-stream-out-previous", "bench", "joint-stream", "--messages", "10", "--stalled", "1", "--out",
         "{ws}/prev_table.md")
     for v in ["0", "-1", "abc"]:
-        add(f"bench-stream-messages-{v}", "bench", "stream", "--messages", v)
+        add(f"bench-stream-messages-{v}", "bench", "joint-stream", "--messages", v)
     add("arm-track-tcp-host-without-token", *at, "--arm", str(data_path("desktop_4dof")), "--camera", "{ws}/cam.yaml",
         "--tcp", "0", "--tcp-host", "0.0.0.0")
     add("unknown-command", "fly")

@@ -168,8 +168,8 @@ def bench_arm(
     print_table(text, out, overwrite)
 
 
-@bench_app.command("stream")
-def bench_stream(
+@bench_app.command("joint-stream")
+def bench_joint_stream(
     messages: Annotated[int, typer.Option("--messages", help="Messages sent to each server (>= 10).")] = 2000,
     stalled: Annotated[int, typer.Option("--stalled", help="Clients that connect and never read (1-63).")] = 8,
     payload_bytes: Annotated[int, typer.Option("--payload-bytes", help="Padding per message, bytes (0-500000).")] = 20_000,
@@ -185,6 +185,41 @@ def bench_stream(
     check_out(out, overwrite)  # before the run, not after it
     text = format_joint_stream_report(run_joint_stream_bench(messages, stalled, payload_bytes))
     print_table(text, out, overwrite)
+
+
+@bench_app.command("bag")
+def bench_bag(
+    images: Annotated[int, typer.Option("--images", help="Synthetic images per bag (>= 10).")] = 300,
+    repeat: Annotated[int, typer.Option("--repeat", help="Reads of each bag by each reader, alternating; the best counts.")] = 3,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this Markdown file.")] = None,
+    overwrite: Overwrite = False,
+) -> None:
+    """ROS bag reading: BagSource against rosbags' bare AnyReader loop on the same bags (same run)."""
+    from robosight.bench.ros import format_bag_report, run_bag_bench
+
+    check_out(out, overwrite)  # before the run, not after it
+    print_table(format_bag_report(run_bag_bench(images, repeat=repeat)), out, overwrite)
+
+
+@bench_app.command("dds")
+def bench_dds(
+    rate: Annotated[float, typer.Option("--rate", help="Paced run: images per second.")] = 30.0,
+    duration: Annotated[float, typer.Option("--duration", help="Paced run: seconds.")] = 10.0,
+    count: Annotated[int, typer.Option("--count", help="Unpaced run: images (>= 2).")] = 1000,
+    domain: Annotated[int, typer.Option("--domain", help="ROS 2 / DDS domain id of the runs (loopback only).")] = 0,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this Markdown file.")] = None,
+    overwrite: Overwrite = False,
+) -> None:
+    """640x480 sensor_msgs/Image between two processes over Cyclone DDS on loopback: latency and rate."""
+    from robosight.bench.ros import format_dds_report, run_dds_bench
+    from robosight.errors import InputError
+
+    if not (rate > 0 and duration > 0 and rate * duration <= 100_000):
+        raise InputError("--rate and --duration must be > 0 (at most 100,000 images)")
+    if not 0 <= domain <= 232:
+        raise InputError(f"--domain must be a DDS domain id 0..232, got {domain}")
+    check_out(out, overwrite)
+    print_table(format_dds_report(run_dds_bench(rate, duration, count, domain_id=domain)), out, overwrite)
 
 
 @bench_app.command("run")
