@@ -1,0 +1,183 @@
+"""``http://`` (MJPEG, ``multipart/x-mixed-replace``) and ``rtsp://`` cameras through OpenCV's FFmpeg backend,
+read by a background thread, latest frame wins, reconnecting with backoff.
+
+This OpenCV build's FFmpeg (avformat 63) has the ``http``/``https`` and ``tcp``/``udp``/``rtp`` protocols
+and the ``mpjpeg`` (multipart JPEG over HTTP), ``mjpeg`` and ``rtsp`` demuxers; MJPEG over HTTP is tested
+against a loopback server, RTSP only for a refused connection (no RTSP server here).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Iterator
+from typing import TYPE_CHECKING, Any
+
+import cv2
+
+from robosight.errors import InputError, RobosightError
+from robosight.frames import Frame
+from robosight.io.streams.latest import Backoff, LatestSlot, RateMeter, check_url, redact_url
+
+if TYPE_CHECKING:
+    from robosight.camera import CameraModel
+
+logger = logging.getLogger("robosight.io.streams")
+
+URL_SCHEMES = ("http", "https", "rtsp")
+
+
+class UrlCaptureSource:
+    """Frames of a network camera at ``url`` (``http(s)://`` MJPEG or ``rtsp://``), via
+    ``cv2.VideoCapture(url, cv2.CAP_FFMPEG)`` with ``open_timeout_s`` and ``read_timeout_s`` (seconds).
+
+    A background thread reads continuously and keeps only the latest frame (frames replaced before the
+    consumer took them are counted in ``dropped``), so the consumer always gets a fresh image and
+    FFmpeg's buffers never fill. ``t``: time.time() when the frame was read (seconds, epoch: such cameras
+    send no capture time we can read); ``index``: frames read so far, across reconnects (strictly
+    increasing, gaps = dropped frames).
+
+    A failed read ends the connection: with ``reconnect`` it is opened again after ``backoff`` delays
+    (seconds, doubling from the first to the second), and after ``give_up_after_s`` seconds without a
+    frame the stream ends, with the reason logged (logger ``robosight.io.streams``) and in
+    ``end_reason``; if no connection ever delivered a frame, iterating raises :class:`InputError`. A
+    camera has no "end of stream": a server that closes is a drop.
+    """
+
+    def __init__(
+        self,
+        url: str,
+        camera: CameraModel | None = None,
+        *,
+        open_timeout_s: float = 5.0,
+        read_timeout_s: float = 5.0,
+        reconnect: bool = True,
+        backoff: tuple[float, float] = (0.1, 2.0),
+        give_up_after_s: float = 10.0,
+    ) -> None:
+        check_url(url, URL_SCHEMES)
+        if not (open_timeout_s > 0 and read_timeout_s > 0 and give_up_after_s > 0):
+            raise InputError("open_timeout_s, read_timeout_s and give_up_after_s must be > 0")
+        self.url = url
+        self.name = redact_url(url)
+        self.camera = camera
+        self.fps = 0.0
+        self.open_timeout_s = float(open_timeout_s)
+        self.read_timeout_s = float(read_timeout_s)
+        self.reconnect = reconnect
+        self.give_up_after_s = float(give_up_after_s)
+        self._backoff = Backoff(*backoff)
+        self._slot = LatestSlot()
+        self._meter = RateMeter()
+        self._lock = threading.Lock()
+        self.received = 0
+        self.delivered = 0
+        self.connections = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._read_loop, name="url-capture", daemon=True)
+        self._thread.start()
+
+    def __iter__(self) -> Iterator[Frame]:
+        while not self._stop.is_set():
+            ok, item = self._slot.take(0.1)
+            if not ok:
+                if self._slot.finished:
+                    break
+                continue
+            image, index, t = item
+            with self._lock:
+                self.delivered += 1
+            yield Frame(image, t, index, self.camera, source=self.name)
+        if isinstance(self._slot.error, RobosightError):
+            raise self._slot.error
+
+    @property
+    def end_reason(self) -> str:
+        return self._slot.end_reason
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        """``received`` (frames read) = ``delivered`` + ``dropped`` + at most one waiting; ``reconnects``,
+        ``receive_fps`` (frames read per second, recent)."""
+        with self._lock:
+            return {"received": self.received, "delivered": self.delivered, "dropped": self._slot.dropped,
+                    "corrupt": 0, "reconnects": max(0, self.connections - 1), "receive_fps": self._meter.rate}
+
+    def close(self) -> None:
+        """Stop the reading thread (joined within the read timeout + 1 s) and end iteration."""
+        self._stop.set()
+        if self._thread is not threading.current_thread():
+            self._thread.join(self.read_timeout_s + 1.0)
+        self._slot.end("closed")
+
+    def __enter__(self) -> UrlCaptureSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ----- the reading thread --------------------------------------------------------------------------
+    def _open(self) -> cv2.VideoCapture | None:
+        params = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, int(self.open_timeout_s * 1000),
+                  cv2.CAP_PROP_READ_TIMEOUT_MSEC, int(self.read_timeout_s * 1000)]
+        cap = cv2.VideoCapture(self.url, cv2.CAP_FFMPEG, params)
+        if cap.isOpened():
+            return cap
+        cap.release()
+        return None
+
+    def _read_frames(self, cap: cv2.VideoCapture) -> bool:
+        """Read until a read fails or close(); True if at least one frame came."""
+        got = False
+        while not self._stop.is_set():
+            ok, image = cap.read()
+            if not ok or image is None:
+                break
+            if image.ndim == 2:
+                image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+            with self._lock:
+                index = self.received
+                self.received += 1
+            if not got:
+                got = True
+                with self._lock:
+                    self.connections += 1
+                self._backoff.reset()
+            self._meter.tick()
+            self._slot.put((image, index, time.time()))
+        return got
+
+    def _read_loop(self) -> None:
+        lost_at = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                cap = self._open()
+                reason = "OpenCV's FFmpeg backend could not open it"
+                if cap is not None:
+                    try:
+                        if self._read_frames(cap):
+                            lost_at = time.monotonic()
+                        reason = "no frame could be read (closed by the server, or a read timeout)"
+                    finally:
+                        cap.release()
+                if self._stop.is_set():
+                    break
+                if not self.reconnect:
+                    return self._give_up(reason, "reconnect is off")
+                if time.monotonic() - lost_at > self.give_up_after_s:
+                    return self._give_up(reason, f"gave up after {self.give_up_after_s:g} s")
+                self._stop.wait(self._backoff.next_delay())
+        except Exception as exc:  # nothing may end the thread silently
+            self._end(f"reading failed: {type(exc).__name__}: {exc}")
+        finally:
+            self._slot.end("closed")
+
+    def _give_up(self, reason: str, why: str) -> None:
+        """End the stream; an :class:`InputError` for the consumer if no frame ever came."""
+        error = InputError(f"cannot read {self.name}: {reason} ({why})") if self.connections == 0 else None
+        self._end(f"stream ended: {reason} ({why})", error)
+
+    def _end(self, reason: str, error: BaseException | None = None) -> None:
+        logger.warning("%s: %s", self.name, reason)
+        self._slot.end(reason, error)

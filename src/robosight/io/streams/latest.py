@@ -1,0 +1,135 @@
+"""What the stream sources share: a latest-wins slot between a receive thread and the consumer, backoff
+for reconnecting, a receive-rate meter, and URL helpers (tokens are never shown)."""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+import urllib.parse
+from typing import Any
+
+from robosight.errors import InputError
+
+
+class LatestSlot:
+    """Holds at most one item: :meth:`put` replaces an item not yet taken (counted in ``dropped``), so a
+    slow consumer never builds a queue. :meth:`end` marks the producer finished (with a reason and an
+    optional error for the consumer to raise); items put before it are still taken."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._item: Any = None
+        self._full = False
+        self.dropped = 0
+        self.ended = False
+        self.end_reason = ""
+        self.error: BaseException | None = None
+
+    def put(self, item: Any) -> None:
+        with self._cond:
+            if self._full:
+                self.dropped += 1
+            self._item, self._full = item, True
+            self._cond.notify_all()
+
+    def end(self, reason: str, error: BaseException | None = None) -> None:
+        with self._cond:
+            if not self.ended:
+                self.ended, self.end_reason, self.error = True, reason, error
+            self._cond.notify_all()
+
+    def take(self, timeout_s: float) -> tuple[bool, Any]:
+        """(True, item) once one is there, within ``timeout_s`` seconds; (False, None) on timeout or when
+        the producer ended and nothing is left (see :attr:`finished`)."""
+        with self._cond:
+            if not self._full and not self.ended:
+                self._cond.wait(timeout_s)
+            if not self._full:
+                return False, None
+            item, self._item, self._full = self._item, None, False
+            return True, item
+
+    @property
+    def finished(self) -> bool:
+        """The producer ended and the last item was taken."""
+        with self._cond:
+            return self.ended and not self._full
+
+
+class Backoff:
+    """Exponential reconnect delays: ``initial_s``, doubling up to ``maximum_s`` (seconds); :meth:`reset`
+    after a successful connection."""
+
+    def __init__(self, initial_s: float = 0.1, maximum_s: float = 2.0) -> None:
+        if not 0 < initial_s <= maximum_s:
+            raise InputError(f"backoff must be 0 < initial <= maximum seconds, got ({initial_s}, {maximum_s})")
+        self.initial_s = float(initial_s)
+        self.maximum_s = float(maximum_s)
+        self._next = self.initial_s
+
+    def next_delay(self) -> float:
+        delay = self._next
+        self._next = min(self.maximum_s, self._next * 2)
+        return delay
+
+    def reset(self) -> None:
+        self._next = self.initial_s
+
+
+class RateMeter:
+    """Events per second over the last ``window`` events (0.0 with fewer than two)."""
+
+    def __init__(self, window: int = 30) -> None:
+        self._times: collections.deque[float] = collections.deque(maxlen=window)
+
+    def tick(self, t: float | None = None) -> None:
+        self._times.append(time.monotonic() if t is None else t)
+
+    @property
+    def rate(self) -> float:
+        if len(self._times) < 2 or self._times[-1] <= self._times[0]:
+            return 0.0
+        return (len(self._times) - 1) / (self._times[-1] - self._times[0])
+
+
+def check_url(url: str, schemes: tuple[str, ...]) -> urllib.parse.SplitResult:
+    """The parsed ``url`` if its scheme is one of ``schemes`` and it names a host; :class:`InputError`
+    otherwise (the message shows the URL without its token)."""
+    if not isinstance(url, str):
+        raise InputError(f"a stream URL must be a string, got {type(url).__name__}")
+    try:
+        parts = urllib.parse.urlsplit(url)
+        port = parts.port  # raises ValueError for a port that is not a number or out of range
+    except ValueError as exc:
+        raise InputError(f"bad stream URL {redact_url(url)}: {exc}") from None
+    if parts.scheme.lower() not in schemes or not parts.hostname:
+        raise InputError(f"bad stream URL {redact_url(url)}: expected {' or '.join(s + '://host[:port]/path' for s in schemes)}")
+    del port
+    return parts
+
+
+def redact_url(url: str) -> str:
+    """``url`` with the value of a ``token`` query parameter and any password replaced by ``***`` (for
+    names, logs and messages)."""
+    try:
+        parts = urllib.parse.urlsplit(url)
+    except ValueError:
+        return "<unparsable URL>"
+    query = urllib.parse.parse_qsl(parts.query, keep_blank_values=True)
+    if any(k == "token" for k, _ in query):
+        query = [(k, "***" if k == "token" else v) for k, v in query]
+        parts = parts._replace(query=urllib.parse.urlencode(query, safe="*"))
+    if parts.password:
+        netloc = parts.netloc.rsplit("@", 1)[1]
+        parts = parts._replace(netloc=f"{parts.username}:***@{netloc}")
+    return urllib.parse.urlunsplit(parts)
+
+
+def query_token(target: str) -> str | None:
+    """The ``token`` query parameter of a request target (``/path?token=...``), or None."""
+    try:
+        values = urllib.parse.parse_qs(urllib.parse.urlsplit(target).query).get("token")
+    except ValueError:
+        return None
+    return values[0] if values else None
