@@ -140,27 +140,77 @@ def test_empty_batches_and_bad_input():
         kf.update(m, c, moving_boxes(0)[:1])
 
 
-@pytest.mark.parametrize("param", ["xyah", "xywh"])
-def test_trackers_fast_update_and_box_paths_equal_the_public_ones_bit_for_bit(param):
-    rng = np.random.default_rng(3)
+def textbook_update(param, mean, cov, boxes, noise_scale=None, wp=1.0 / 20):
+    """The Kalman update written out: H = [I 0], R = diag(std²) (DeepSORT's measurement noise: ``wp``
+    times the height, or the width for x and w in xywh; a fixed 0.1 for the aspect ratio in xyah),
+    K = P Hᵀ (H P Hᵀ + R)⁻¹, x + K (z - H x), P - K S Kᵀ."""
+    w, h = boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]
+    z = np.stack([boxes[:, 0] + w / 2, boxes[:, 1] + h / 2, w / h if param == "xyah" else w, h], axis=1)
+    size_w, size_h = mean[:, 2], mean[:, 3]
+    if param == "xyah":
+        std = np.stack([wp * size_h, wp * size_h, np.full_like(size_h, 0.1), wp * size_h], axis=1)
+    else:
+        std = np.stack([wp * size_w, wp * size_h, wp * size_w, wp * size_h], axis=1)
+    var = std**2 * (1.0 if noise_scale is None else noise_scale[:, None])
+    hm = np.hstack([np.eye(4), np.zeros((4, 4))])
+    s = hm @ cov @ hm.T + np.stack([np.diag(v) for v in var])
+    gain = cov @ hm.T @ np.linalg.inv(s)
+    new_mean = mean + np.einsum("tij,tj->ti", gain, z - mean[:, :4])
+    return new_mean, cov - gain @ s @ gain.transpose(0, 2, 1)
+
+
+def random_states(rng, param, n, blocks):
+    """``n`` random states with positive sizes and random symmetric positive definite covariances: full
+    8×8 ones, or (``blocks``) ones that are zero outside the COV_BLOCKS, as the trackers' are."""
+    mean = np.concatenate([rng.uniform(50, 500, (n, 2)),
+                           np.stack([rng.uniform(0.3, 1.0, n) if param == "xyah" else rng.uniform(10, 80, n),
+                                     rng.uniform(20, 150, n)], axis=1),
+                           rng.normal(0, 2, (n, 4))], axis=1)
+    a = rng.normal(0, 3, (n, 8, 8))
+    if blocks:
+        keep = np.zeros((8, 8), bool)
+        for i in range(4):
+            keep[np.ix_([i, i + 4], [i, i + 4])] = True
+        a = a * keep
+    cov = a @ a.transpose(0, 2, 1) + 0.5 * np.eye(8)
+    boxes_c = mean[:, :2] + rng.normal(0, 3, (n, 2))
+    wh = np.stack([mean[:, 2] * mean[:, 3] if param == "xyah" else mean[:, 2], mean[:, 3]], axis=1)
+    wh = wh * rng.uniform(0.9, 1.1, (n, 2))
+    return mean, cov, np.concatenate([boxes_c - wh / 2, boxes_c + wh / 2], axis=1)
+
+
+@pytest.mark.parametrize("param", PARAMS)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("nsa", [False, True])
+def test_update_equals_the_textbook_update_in_both_covariance_forms(param, seed, nsa):
+    """update against the written-out equations: full covariances (T, 8, 8) and block-structured ones
+    given in the block form (T, 16), with and without a per-box noise scale."""
+    from robosight.track.kalman import COV_BLOCKS
+
+    rng = np.random.default_rng(seed)
     kf = BoxKalman(param)
-    xy = rng.uniform(0, 500, (6, 2))
-    boxes = np.concatenate([xy, xy + rng.uniform(5, 60, (6, 2))], axis=1)
-    mean, cov = kf.predict(*kf.initiate(boxes))
-    measured = boxes + rng.normal(0, 2, boxes.shape)
-    want_m, want_p = kf.update(mean, cov, measured)
-    m, p = mean.copy(), cov.copy()
-    got_m, got_p = kf._update_rows(m, p, measured)
-    np.testing.assert_array_equal(got_m, want_m)
-    np.testing.assert_array_equal(got_p, want_p)
-    np.testing.assert_array_equal(kf._xyxy_into(want_m, np.empty((6, 4), np.float32)),
-                                  kf.to_xyxy(want_m).astype(np.float32))
+    scale = rng.uniform(0.05, 1.0, 7) if nsa else None
+    mean, cov, boxes = random_states(rng, param, 7, blocks=False)
+    want_m, want_p = textbook_update(param, mean, cov, boxes, scale)
+    got_m, got_p = kf.update(mean, cov, boxes, scale)
+    np.testing.assert_allclose(got_m, want_m, rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(got_p, want_p, rtol=1e-10, atol=1e-9)
+
+    mean, cov, boxes = random_states(rng, param, 7, blocks=True)
+    want_m, want_p = textbook_update(param, mean, cov, boxes, scale)
+    got_m, got_blocks = kf.update(mean, cov.reshape(-1, 64)[:, COV_BLOCKS], boxes, scale)
+    got_p = np.zeros((7, 64))
+    got_p[:, COV_BLOCKS] = got_blocks
+    np.testing.assert_allclose(got_m, want_m, rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(got_p.reshape(7, 8, 8), want_p, rtol=1e-10, atol=1e-9)
 
 
-@pytest.mark.parametrize("param", ["xyah", "xywh"])
-def test_block_update_equals_the_full_update_bit_for_bit_and_keeps_the_zeros(param):
-    """The trackers update only the covariance's 2×2 position/velocity blocks (COV_BLOCKS); over a history
-    of predictions and updates it gives exactly the full update's states, and the rest stays zero."""
+@pytest.mark.parametrize("param", PARAMS)
+@pytest.mark.parametrize("nsa", [False, True])
+def test_block_form_and_unchecked_update_give_the_full_updates_bits_and_keep_the_zeros(param, nsa):
+    """The trackers update only the covariance's 2×2 position/velocity blocks (COV_BLOCKS), unchecked;
+    over a history of predictions and updates that gives exactly the checked full update's states, and
+    the rest of the covariance stays zero."""
     from robosight.track.kalman import COV_BLOCKS
 
     rng = np.random.default_rng(11)
@@ -168,16 +218,51 @@ def test_block_update_equals_the_full_update_bit_for_bit_and_keeps_the_zeros(par
     xy = rng.uniform(0, 500, (5, 2))
     boxes = np.concatenate([xy, xy + rng.uniform(5, 60, (5, 2))], axis=1)
     mean, cov = kf.initiate(boxes)
-    fast_m, fast_p = mean.copy(), cov.copy()
+    fast_m, fast_p = kf.initiate(boxes, check=False)
+    np.testing.assert_array_equal(fast_m, mean)
+    np.testing.assert_array_equal(fast_p, cov)
     outside = np.ones(64, bool)
     outside[COV_BLOCKS] = False
     for _ in range(12):
         mean, cov = kf.predict(mean, cov)
         fast_m, fast_p = kf.predict(fast_m, fast_p)
         boxes = boxes + rng.normal(0, 3, boxes.shape)
-        mean, cov = kf.update(mean, cov, boxes)
+        scale = rng.uniform(0.05, 1.0, 5) if nsa else None
+        m_in, p_in = mean, cov
+        kept = m_in.copy(), p_in.copy()
+        mean, cov = kf.update(m_in, p_in, boxes, scale)
+        unchecked = kf.update(m_in, p_in, boxes, scale, check=False)
+        np.testing.assert_array_equal(m_in, kept[0])  # neither writes into its inputs
+        np.testing.assert_array_equal(p_in, kept[1])
+        np.testing.assert_array_equal(unchecked[0], mean)
+        np.testing.assert_array_equal(unchecked[1], cov)
         flat = fast_p.reshape(-1, 64)
-        fast_m, flat[:, COV_BLOCKS] = kf._update_blocks(fast_m.copy(), flat[:, COV_BLOCKS], kf.to_measurement(boxes))
+        blocks_in = flat[:, COV_BLOCKS]
+        before = blocks_in.copy(), fast_m.copy()
+        fast_m, flat[:, COV_BLOCKS] = kf.update(fast_m, blocks_in, boxes, scale, check=False)
+        np.testing.assert_array_equal(blocks_in, before[0])  # the block form does not write its inputs
         np.testing.assert_array_equal(fast_m, mean)
         np.testing.assert_array_equal(fast_p, cov)
         assert not fast_p.reshape(-1, 64)[:, outside].any()
+        checked = kf.update(before[1], before[0], boxes, scale)
+        np.testing.assert_array_equal(checked[0], mean)
+        np.testing.assert_array_equal(checked[1], flat[:, COV_BLOCKS])
+
+
+@pytest.mark.parametrize("param", PARAMS)
+def test_to_xyxy_into_an_array_equals_the_cast_boxes(param):
+    rng = np.random.default_rng(3)
+    kf = BoxKalman(param)
+    mean, cov, boxes = random_states(rng, param, 6, blocks=True)
+    mean, _ = kf.update(mean, cov, boxes)
+    out = np.empty((6, 4), np.float32)
+    assert kf.to_xyxy(mean, out=out) is out
+    np.testing.assert_array_equal(out, kf.to_xyxy(mean).astype(np.float32))
+
+
+def test_update_refuses_a_covariance_of_neither_form():
+    kf = BoxKalman()
+    mean, cov = kf.initiate(moving_boxes(0))
+    with pytest.raises(InputError, match="cov"):
+        kf.update(mean, cov.reshape(2, 64), moving_boxes(0))
+    assert kf.update(mean[:0], np.zeros((0, 16)), np.zeros((0, 4)))[1].shape == (0, 16)

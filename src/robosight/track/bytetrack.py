@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.track.association import iou_matrix
-from robosight.track.core import _EMPTY, OutputBox, _BaseTracker, _FrameDetections, _ScoreSplitConfig
+from robosight.track.core import _EMPTY, OutputBox, _BaseTracker, _FrameDetections, _ScoreSplitConfig, rows_of
 
 
 @dataclass(frozen=True)
@@ -69,26 +69,26 @@ class ByteTrack(_BaseTracker):
         # One IoU matrix for the frame (every detection × every track); each stage takes its rows and columns.
         # In float32 from the start (the detections' own boxes, the predictions cast once): the same
         # values iou_matrix would cast them to.
-        pred = self._kf._xyxy_into(t.mean, np.empty((n_trk, 4), np.float32))
-        iou = iou_matrix(self._det_xyxy32, pred)
+        pred = self._kf.to_xyxy(t.mean, out=np.empty((n_trk, 4), np.float32))
+        iou = rows_of(iou_matrix(self._det_xyxy32, pred))
         confirmed = t.confirmed
         pool = confirmed.nonzero()[0]
 
         # 1: confident detections against confirmed (tracked and lost) tracks.
-        d1, k1, high_left, pool_left = self._match_sim(dets, iou, high, pool, cfg.match_threshold, cfg.fuse_score)
+        d1, k1, high_left, pool_left = self._match(dets, high, pool, iou, cfg.match_threshold, cfg.fuse_score)
 
         # 2: weak detections against tracks that were tracked until the last frame (not lost ones).
         d2 = k2 = _EMPTY
         if low.size and pool_left.size:
             recent = pool_left[t.last_frame[pool_left] == self._frame - 1]
-            d2, k2, _, _ = self._match_sim(dets, iou, low, recent, cfg.second_match_threshold)
+            d2, k2, _, _ = self._match(dets, low, recent, iou, cfg.second_match_threshold)
 
         # 3: tentative tracks get the confident detections left over.
         d3 = k3 = _EMPTY
         if high_left.size and pool.size < n_trk:
             tentative = (~confirmed).nonzero()[0]
-            d3, k3, high_left, _ = self._match_sim(
-                dets, iou, high_left, tentative, cfg.tentative_match_threshold, cfg.fuse_score
+            d3, k3, high_left, _ = self._match(
+                dets, high_left, tentative, iou, cfg.tentative_match_threshold, cfg.fuse_score
             )
 
         new = high_left[scores[high_left] >= cfg.new_track_threshold]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal, NamedTuple
+from typing import Any, Callable, ClassVar, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,9 +18,27 @@ from numpy.typing import NDArray
 from robosight.detect.detections import Detections
 from robosight.errors import InputError, ParameterError
 from robosight.track.association import Match, iou_matrix, linear_assignment
+from robosight.track.kalman import COV_BLOCKS, BoxKalman, Parametrization, nsa_noise_scale
 
 _EMPTY = np.zeros(0, dtype=np.intp)
-from robosight.track.kalman import COV_BLOCKS, BoxKalman, Parametrization, nsa_noise_scale
+
+Similarity = Callable[[NDArray[np.intp], NDArray[np.intp]], NDArray[np.float32]]
+"""A matching stage's scores: ``similarity(det, trk)`` is a new (len(det), len(trk)) float32 array
+(higher is better) of detection rows ``det`` against track rows ``trk``; :meth:`_BaseTracker._match`
+changes it in place."""
+
+
+def iou_of_boxes(det_boxes: NDArray[np.float64], track_boxes: NDArray[np.float64]) -> Similarity:
+    """:data:`Similarity` of the IoU between ``det_boxes`` (one per detection row) and ``track_boxes``
+    (one per track row), computed for the stage's rows only."""
+    return lambda det, trk: iou_matrix(det_boxes[det], track_boxes[trk])
+
+
+def rows_of(matrix: NDArray[np.float32]) -> Similarity:
+    """:data:`Similarity` taken from ``matrix`` (every detection × every track row, e.g. the frame's IoU
+    computed once): its rows ``det`` and columns ``trk``. IoU is elementwise, so for IoU it is
+    :func:`iou_of_boxes`'s matrix bit for bit."""
+    return lambda det, trk: matrix[det[:, None], trk]
 
 TENTATIVE = 0
 CONFIRMED = 1
@@ -278,50 +296,23 @@ class _BaseTracker(ABC):
         if self.config.class_aware:
             sim *= classes[:, None] == self._t.class_id[trk][None, :]
 
-    def _match_iou(
+    def _match(
         self,
         dets: _FrameDetections,
         det: NDArray[np.intp],
-        track_boxes: NDArray[np.float64],
         trk: NDArray[np.intp],
+        similarity: Similarity,
         threshold: float,
         fuse_score: bool = False,
     ) -> Match:
-        """One IoU assignment stage: the detection rows ``det`` against ``track_boxes`` (one per table
-        row) of the track rows ``trk``, IoU weighed by confidence if ``fuse_score``, class-gated, least
-        score ``threshold``. Returns (matched detection rows, their track rows, unmatched detection rows,
-        unmatched track rows), all as rows of the full detection and track tables."""
+        """One assignment stage: the detection rows ``det`` against the track rows ``trk``, scored by
+        ``similarity(det, trk)`` (see :func:`iou_of_boxes`, :func:`rows_of`), weighed by confidence if
+        ``fuse_score``, class-gated, least score ``threshold``. Returns (matched detection rows, their
+        track rows, unmatched detection rows, unmatched track rows), all as rows of the full detection
+        and track tables."""
         if det.size == 0 or trk.size == 0:
             return _EMPTY, _EMPTY, det, trk
-        return self._assign(dets, iou_matrix(dets.boxes[det], track_boxes[trk]), det, trk, threshold, fuse_score)
-
-    def _match_sim(
-        self,
-        dets: _FrameDetections,
-        iou: NDArray[np.float32],
-        det: NDArray[np.intp],
-        trk: NDArray[np.intp],
-        threshold: float,
-        fuse_score: bool = False,
-    ) -> Match:
-        """:meth:`_match_iou` given the frame's IoU matrix ``iou`` (every detection × every track row,
-        :func:`iou_matrix` of the detections and the predicted boxes, computed once per frame): IoU is
-        elementwise, so its rows ``det`` and columns ``trk`` are the stage's matrix, bit for bit."""
-        if det.size == 0 or trk.size == 0:
-            return _EMPTY, _EMPTY, det, trk
-        return self._assign(dets, iou[det[:, None], trk], det, trk, threshold, fuse_score)
-
-    def _assign(
-        self,
-        dets: _FrameDetections,
-        sim: NDArray[np.float32],
-        det: NDArray[np.intp],
-        trk: NDArray[np.intp],
-        threshold: float,
-        fuse_score: bool,
-    ) -> Match:
-        """The shared tail of both matching stages: ``sim`` (a fresh array, changed in place) weighed by
-        confidence if ``fuse_score``, class-gated, assigned at least ``threshold``; rows mapped back."""
+        sim = similarity(det, trk)
         if fuse_score:
             sim *= dets.scores[det, None]
         if self.config.class_aware:
@@ -337,15 +328,12 @@ class _BaseTracker(ABC):
         scale = nsa_noise_scale(dets.scores[det]) if self.config.nsa_kalman else None
         if self.config.cmc is None and cov.flags.c_contiguous:
             # Without camera-motion warps every covariance is zero outside its 2×2 blocks: update those
-            # entries only (the same bits as the full update, a third of the NumPy calls).
+            # entries only (BoxKalman.update's block form: the same bits, a third of the NumPy calls).
             flat = cov.reshape(-1, 64)  # a view (contiguous)
             at = (trk[:, None], COV_BLOCKS)
-            m, blocks = self._kf._update_blocks(t.mean[trk], flat[at], self._kf._measure(b), scale)
-            flat[at] = blocks
+            t.mean[trk], flat[at] = self._kf.update(t.mean[trk], flat[at], b, scale, check=False)
         else:
-            m, c = self._kf._update_rows(t.mean[trk], cov[trk], b, scale)  # the gathered rows are copies
-            cov[trk] = c
-        t.mean[trk] = m
+            t.mean[trk], cov[trk] = self._kf.update(t.mean[trk], cov[trk], b, scale, check=False)
         if self._uses_streak:
             consecutive = t.last_frame[trk] == self._frame - 1
             t.streak[trk] = np.where(consecutive, t.streak[trk] + 1, 1)
@@ -357,10 +345,11 @@ class _BaseTracker(ABC):
         t.det_row[trk] = det
         self._after_update(trk, b)
 
-    def _before_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
+    # Optional hooks, deliberately concrete no-ops (not abstract): most trackers do not override them.
+    def _before_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:  # noqa: B027
         """Hook run on the matched tracks before their Kalman update (OC-SORT's re-update, velocity)."""
 
-    def _after_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
+    def _after_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:  # noqa: B027
         """Hook run on the matched tracks after their update, with their new boxes (OC-SORT's history)."""
 
     def _birth_fields(
@@ -372,7 +361,7 @@ class _BaseTracker(ABC):
     def _birth(self, rows: NDArray[np.intp], dets: _FrameDetections) -> None:
         boxes = dets.boxes[rows]
         k = boxes.shape[0]
-        mean, cov = self._kf._initiate_z(self._kf._measure(boxes))
+        mean, cov = self._kf.initiate(boxes, check=False)
         self._t.append(
             mean=mean,
             cov=cov,
@@ -425,7 +414,7 @@ class _BaseTracker(ABC):
         t = self._t
         idx = t.det_row[rows]
         if self.config.output_box == "filtered":
-            xyxy = self._kf._xyxy_into(t.mean[rows], np.empty((rows.shape[0], 4), np.float32))
+            xyxy = self._kf.to_xyxy(t.mean[rows], out=np.empty((rows.shape[0], 4), np.float32))
         else:
             xyxy = detections.xyxy[idx]
         data = {k: v[idx] for k, v in detections.data.items()}

@@ -13,7 +13,7 @@ frame.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal, TypeVar, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from robosight.errors import InputError
 
 Parametrization = Literal["xyah", "xywh"]
+_Out = TypeVar("_Out", bound="NDArray[Any]")
 
 _F = np.eye(8)
 _F[:4, 4:] = np.eye(4)
@@ -31,6 +32,13 @@ entry ``i`` (0..3) with its velocity ``i + 4``, as 4 × 4 entries: ``(i, i)``, `
 ``(i + 4, i)``, ``(i + 4, i + 4)`` for ``i`` = 0..3. A covariance that is zero outside these blocks stays so
 under :meth:`BoxKalman.initiate`, ``predict`` and ``update`` (the model moves every entry only with its own
 velocity, and every noise is diagonal); camera-motion warps mix x and y and break it."""
+
+
+_ASPECT_PROCESS_VAR = (1e-2**2, 1e-5**2)
+"""``"xyah"``: the fixed process-noise variances of the aspect ratio and of its velocity (DeepSORT's
+``1e-2``, ``1e-5`` standard deviations; the aspect ratio has no pixel size to scale with)."""
+_ASPECT_MEASUREMENT_VAR = 1e-1**2
+"""``"xyah"``: the fixed measurement-noise variance of the aspect ratio (DeepSORT's ``1e-1`` std)."""
 
 
 def _boxes(boxes_xyxy: ArrayLike) -> NDArray[np.float64]:
@@ -48,6 +56,11 @@ class BoxKalman:
     ``parametrization`` is ``"xyah"`` (centre, aspect ratio w/h, height) or ``"xywh"`` (centre, width,
     height). ``std_weight_position`` and ``std_weight_velocity`` are the noise standard deviations per
     pixel of box size (the DeepSORT defaults 1/20 and 1/160).
+
+    :meth:`initiate` and :meth:`update` take ``check=False`` for callers whose arguments are already what
+    the checks would make of them (the trackers, once per frame): float64 arrays of the documented shapes,
+    at least one row, ``noise_scale`` ``None`` or finite and > 0. Nothing is then checked or converted, and
+    the floating-point warnings of garbage input are not silenced; the results are the same bits.
     """
 
     def __init__(
@@ -71,7 +84,6 @@ class BoxKalman:
         self._w_predict = np.array([wp] * 4 + [wv] * 4)
         self._w_initiate = np.array([2 * wp] * 4 + [10 * wv] * 4)
         self._w_measure = np.array([wp] * 4)
-        self._aspect_var = (1e-2**2, 1e-5**2)
 
     def __repr__(self) -> str:
         return (
@@ -104,25 +116,19 @@ class BoxKalman:
             z[:, 2:] = wh
         return z
 
-    def _update_rows(
-        self, m: NDArray[np.float64], p: NDArray[np.float64], boxes_xyxy: NDArray[np.float64],
-        noise_scale: NDArray[np.float64] | None = None,
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """:meth:`update` for the trackers: ``m``, ``p`` are their own copies (written into), ``boxes_xyxy``
-        (T, 4) float64 with T >= 1 (no checks)."""
-        return self._update_inplace(m, p, self._measure(boxes_xyxy), noise_scale)
+    @overload
+    def to_xyxy(self, mean: ArrayLike, out: None = None) -> NDArray[np.float64]: ...
+    @overload
+    def to_xyxy(self, mean: ArrayLike, out: _Out) -> _Out: ...
 
-    def to_xyxy(self, mean: ArrayLike) -> NDArray[np.float64]:
+    def to_xyxy(self, mean: ArrayLike, out: NDArray[Any] | None = None) -> NDArray[Any]:
         """Boxes (T, 4) xyxy of states (T, 8) (or measurements (T, 4)); widths and heights below 0 are
-        clipped to 0 so the boxes are always valid."""
+        clipped to 0 so the boxes are always valid. ``out`` (T, 4), if given, receives them and is
+        returned: computed in float64 and cast to ``out``'s dtype, the same values as
+        ``to_xyxy(mean).astype(out.dtype)`` without the float64 array (the trackers' float32 boxes)."""
         m = np.asarray(mean, dtype=np.float64)
-        out: NDArray[np.float64] = np.empty((m.shape[0], 4))
-        self._xyxy_into(m, out)
-        return out
-
-    def _xyxy_into(self, m: NDArray[np.float64], out: NDArray[np.floating]) -> NDArray[np.floating]:
-        """:meth:`to_xyxy` of float64 ``m`` written into ``out`` (T, 4) (computed in float64, then cast to
-        ``out``'s dtype, as ``to_xyxy(m).astype(out.dtype)``)."""
+        if out is None:
+            out = np.empty((m.shape[0], 4))
         half = np.maximum(m[:, 2:4], 0.0)
         half *= 0.5
         if self._xyah:
@@ -142,20 +148,30 @@ class BoxKalman:
         var = size * weights
         var *= var
         if self._xyah:
-            var[:, 2] = self._aspect_var[0]
+            var[:, 2] = _ASPECT_PROCESS_VAR[0]
             if full:
-                var[:, 6] = self._aspect_var[1]
+                var[:, 6] = _ASPECT_PROCESS_VAR[1]
+        return var
+
+    def _measurement_variances(
+        self, m: NDArray[np.float64], noise_scale: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """The measurement noise variances (T, 4) of states ``m`` (T, 8), times ``noise_scale`` (T,)."""
+        var = self._variances(m, self._w_measure)
+        if self._xyah:
+            var[:, 2] = _ASPECT_MEASUREMENT_VAR
+        if noise_scale is not None:
+            var *= noise_scale[:, None]
         return var
 
     # --- filter steps ---------------------------------------------------------------------------------
 
-    def initiate(self, boxes_xyxy: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def initiate(
+        self, boxes_xyxy: ArrayLike, *, check: bool = True
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """New tracks from boxes (K, 4) xyxy: ``mean`` (K, 8) with zero velocity and ``cov`` (K, 8, 8)
-        diagonal (twice the position noise, ten times the velocity noise)."""
-        return self._initiate_z(self.to_measurement(boxes_xyxy))
-
-    def _initiate_z(self, z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """:meth:`initiate` from measurements ``z`` (K, 4)."""
+        diagonal (twice the position noise, ten times the velocity noise). ``check``: see the class."""
+        z = self.to_measurement(boxes_xyxy) if check else self._measure(boxes_xyxy)  # type: ignore[arg-type]
         k = z.shape[0]
         mean = np.zeros((k, 8))
         mean[:, :4] = z
@@ -188,23 +204,26 @@ class BoxKalman:
         measurement noise)."""
         m = np.asarray(mean, dtype=np.float64)
         p = np.asarray(cov, dtype=np.float64)
-        z = m[:, :4].copy()
-        return z, self._innovation_cov(m, p)
-
-    def _innovation_cov(self, m: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
         s = p[:, :4, :4].copy()
-        var = self._variances(m, self._w_measure)
-        if self._xyah:
-            var[:, 2] = 1e-1**2
-        s.reshape(-1, 16)[:, ::5] += var
-        return s
+        s.reshape(-1, 16)[:, ::5] += self._measurement_variances(m)
+        return m[:, :4].copy(), s
 
     def update(
-        self, mean: ArrayLike, cov: ArrayLike, boxes_xyxy: ArrayLike, noise_scale: ArrayLike | None = None
+        self, mean: ArrayLike, cov: ArrayLike, boxes_xyxy: ArrayLike, noise_scale: ArrayLike | None = None,
+        *, check: bool = True,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """States (T, 8), (T, 8, 8) corrected by one measured box (T, 4) xyxy per track. ``noise_scale``
-        (T,) > 0, if given, multiplies each box's measurement noise variance (e.g. ``1 - confidence``,
-        :func:`nsa_noise_scale`: StrongSORT's NSA Kalman)."""
+        """States ``mean`` (T, 8), ``cov`` corrected by one measured box (T, 4) xyxy per track; new arrays
+        (the inputs are not written into). ``noise_scale`` (T,) > 0, if given, multiplies each box's
+        measurement noise variance (e.g. ``1 - confidence``, :func:`nsa_noise_scale`: StrongSORT's NSA
+        Kalman). ``check``: see the class.
+
+        ``cov`` is either the full covariances (T, 8, 8) or, for covariances that are zero outside the
+        :data:`COV_BLOCKS` (every tracker's without camera-motion warps), just those entries (T, 16),
+        ``cov.reshape(-1, 64)[:, COV_BLOCKS]``. The updated covariance comes back in the form given; the
+        block form is the fast path (a third of the NumPy calls) and gives the same bits as the full one,
+        whose entries outside the blocks stay zero."""
+        if not check:
+            return self._update(mean, cov, self._measure(boxes_xyxy), noise_scale)  # type: ignore[arg-type]
         m = np.asarray(mean, dtype=np.float64)
         p = np.asarray(cov, dtype=np.float64)
         z = self.to_measurement(boxes_xyxy)
@@ -216,68 +235,61 @@ class BoxKalman:
             if scale.shape[0] != m.shape[0] or not np.all(scale > 0) or not np.all(np.isfinite(scale)):
                 raise InputError(f"noise_scale must be {m.shape[0]} finite numbers > 0")
         if m.shape[0] == 0:
-            return m.reshape(0, 8).copy(), p.reshape(0, 8, 8).copy()
-        return self._update_inplace(m.copy(), p.copy(), z, scale)
+            return m.reshape(0, 8).copy(), p.reshape((0, 16) if p.ndim == 2 else (0, 8, 8)).copy()
+        if m.shape != (m.shape[0], 8) or p.shape not in ((m.shape[0], 8, 8), (m.shape[0], 16)):
+            raise InputError(f"update needs mean (T, 8) and cov (T, 8, 8) or (T, 16), got {m.shape} and {p.shape}")
+        return self._update(m, p, z, scale)
 
-    def _update_z(
-        self, m: NDArray[np.float64], p: NDArray[np.float64], z: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        return self._update_inplace(m.copy(), p.copy(), z)
-
-    def _update_blocks(
-        self, m: NDArray[np.float64], blocks: NDArray[np.float64], z: NDArray[np.float64],
-        noise_scale: NDArray[np.float64] | None = None,
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """:meth:`update` of states whose covariance is zero outside the :data:`COV_BLOCKS` (as every
-        tracker's is without camera-motion compensation): ``m`` (T, 8) (the caller's copy, written into),
-        ``blocks`` (T, 16) the covariance entries at ``COV_BLOCKS``, ``z`` (T, 4) measurements. Returns
-        ``m`` and the updated block entries (T, 16); the entries outside the blocks stay zero.
-
-        The same floating-point operations as :meth:`_update_inplace`, so the same bits: there the scalar
-        update of entry ``i`` adds exact zeros (gain 0) to everything outside block ``i``, so the four
-        updates are independent and are done here at once, on (T, 4) arrays instead of (T, 8, 8) ones."""
-        var = self._variances(m, self._w_measure)
-        if self._xyah:
-            var[:, 2] = 1e-1**2
-        if noise_scale is not None:
-            var *= noise_scale[:, None]
-        k = m.shape[0]
-        b = blocks.reshape(k, 4, 4)  # [:, 0] = P_ii, [:, 1] = P_i,i+4, [:, 2] = P_i+4,i, [:, 3] = P_i+4,i+4
-        col = b[:, 0::2]  # column i of P within its block: (P_ii, P_i+4,i)
-        gain = col / (b[:, 0] + var)[:, None]  # (T, 2, 4): gain of entry i and of its velocity
-        innovation = z - m[:, :4]
-        m += (gain * innovation[:, None, :]).reshape(k, 8)
-        # P -= gain col^T within each block: (g_i P_ii, g_i P_i+4,i, g_v P_ii, g_v P_i+4,i), in b's order.
-        new = b - (gain[:, :, None, :] * col[:, None, :, :]).reshape(k, 4, 4)
-        # Symmetrize as 0.5 (P + P^T): the diagonal entries are unchanged by it (0.5 (x + x) = x).
-        off = new[:, 1] + new[:, 2]
-        off *= 0.5
-        new[:, 1] = off
-        new[:, 2] = off
-        return m, new.reshape(k, 16)
-
-    def _update_inplace(
+    def _update(
         self, m: NDArray[np.float64], p: NDArray[np.float64], z: NDArray[np.float64],
-        noise_scale: NDArray[np.float64] | None = None,
+        noise_scale: NDArray[np.float64] | None,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """:meth:`update` of measurements ``z`` (T, 4), writing into ``m`` (T, 8) and ``p`` (T, 8, 8),
-        which must be the caller's own copies (the trackers pass rows they gathered from their table).
-        Returns ``m`` and the symmetrized covariance (a new array)."""
-        # The measurement noise is diagonal, so the update equals four scalar updates, one per measured
-        # entry (exact, not an approximation). That needs no 4x4 inverse: numpy's batched inverse costs
-        # about 1 µs per track, twice this whole update at 200 tracks.
-        var = self._variances(m, self._w_measure)
-        if self._xyah:
-            var[:, 2] = 1e-1**2
-        if noise_scale is not None:
-            var *= noise_scale[:, None]
+        """:meth:`update` of measurements ``z`` (T, 4), on either form of ``p``; writes into nothing.
+
+        The measurement noise is diagonal, so the update equals four scalar updates, one per measured
+        entry (exact, not an approximation), and needs no 4x4 inverse (numpy's batched inverse costs about
+        1 µs per track, twice this whole update at 200 tracks)."""
+        var = self._measurement_variances(m, noise_scale)
+        if p.ndim == 2:
+            return _update_blocks(m, p, z, var)
         for i in range(4):
             col = p[:, :, i]  # P H_i^T (T, 8); by symmetry also H_i P. A view: the outer product below
             # is evaluated in full before p is written.
             gain = col / (col[:, i] + var[:, i])[:, None]
-            m += gain * (z[:, i] - m[:, i])[:, None]
-            p -= gain[:, :, None] * col[:, None, :]
+            dm = gain * (z[:, i] - m[:, i])[:, None]
+            dp = gain[:, :, None] * col[:, None, :]
+            if i:
+                m += dm
+                p -= dp
+            else:  # the first step makes the new arrays: the inputs are not written into
+                m = m + dm
+                p = p - dp
         return m, 0.5 * (p + p.transpose(0, 2, 1))
+
+
+def _update_blocks(
+    m: NDArray[np.float64], blocks: NDArray[np.float64], z: NDArray[np.float64], var: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:meth:`BoxKalman.update` of the block form: ``blocks`` (T, 16) the covariance entries at
+    :data:`COV_BLOCKS`, ``var`` (T, 4) the measurement noise variances. New arrays, same form.
+
+    The same floating-point operations as the full update, so the same bits: there the scalar update of
+    entry ``i`` adds exact zeros (gain 0) to everything outside block ``i``, so the four updates are
+    independent and are done here at once, on (T, 4) arrays instead of (T, 8, 8) ones."""
+    k = m.shape[0]
+    b = blocks.reshape(k, 4, 4)  # [:, 0] = P_ii, [:, 1] = P_i,i+4, [:, 2] = P_i+4,i, [:, 3] = P_i+4,i+4
+    col = b[:, 0::2]  # column i of P within its block: (P_ii, P_i+4,i)
+    gain = col / (b[:, 0] + var)[:, None]  # (T, 2, 4): gain of entry i and of its velocity
+    innovation = z - m[:, :4]
+    m = m + (gain * innovation[:, None, :]).reshape(k, 8)
+    # P -= gain col^T within each block: (g_i P_ii, g_i P_i+4,i, g_v P_ii, g_v P_i+4,i), in b's order.
+    new = b - (gain[:, :, None, :] * col[:, None, :, :]).reshape(k, 4, 4)
+    # Symmetrize as 0.5 (P + P^T): the diagonal entries are unchanged by it (0.5 (x + x) = x).
+    off = new[:, 1] + new[:, 2]
+    off *= 0.5
+    new[:, 1] = off
+    new[:, 2] = off
+    return m, new.reshape(k, 16)
 
 
 NSA_MIN_SCALE = 0.05

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from robosight.errors import ParameterError
 from robosight.track.association import direction_consistency, iou_matrix, linear_assignment
-from robosight.track.core import _BaseTracker, _FrameDetections, _ScoreSplitConfig, _Table
+from robosight.track.core import _BaseTracker, _FrameDetections, _ScoreSplitConfig, _Table, iou_of_boxes
 
 
 @dataclass(frozen=True)
@@ -138,13 +138,13 @@ class OCSORT(_BaseTracker):
         if cfg.use_byte and trk_left.size:
             low = np.flatnonzero((scores >= cfg.low_threshold) & (scores < cfg.high_threshold))
             if low.size:
-                d, k, _, trk_left = self._match_iou(dets, low, pred, trk_left, cfg.iou_threshold)
+                d, k, _, trk_left = self._match(dets, low, trk_left, iou_of_boxes(boxes, pred), cfg.iou_threshold)
                 det_parts.append(d)
                 trk_parts.append(k)
 
         # 3 (OCR): confident detections left against the last observed boxes of the tracks left.
         if high_left.size and trk_left.size:
-            d, k, high_left, _ = self._match_iou(dets, high_left, t.box, trk_left, cfg.iou_threshold)
+            d, k, high_left, _ = self._match(dets, high_left, trk_left, iou_of_boxes(boxes, t.box), cfg.iou_threshold)
             det_parts.append(d)
             trk_parts.append(k)
         return np.concatenate(det_parts), np.concatenate(trk_parts), high_left

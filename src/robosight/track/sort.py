@@ -11,7 +11,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.track.core import _EMPTY, OutputBox, TrackerConfig, _BaseTracker, _FrameDetections
+from robosight.track.core import _EMPTY, OutputBox, TrackerConfig, _BaseTracker, _FrameDetections, iou_of_boxes
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,8 @@ class SORT(_BaseTracker):
         if len(self._t) == 0:
             return _EMPTY, _EMPTY, cand
         every = np.arange(len(self._t))
-        d, trk, free, _ = self._match_iou(dets, cand, self._predicted_boxes(), every, cfg.iou_threshold)
+        sim = iou_of_boxes(dets.boxes, self._predicted_boxes())
+        d, trk, free, _ = self._match(dets, cand, every, sim, cfg.iou_threshold)
         return d, trk, free
 
     def _output_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
