@@ -31,7 +31,7 @@ from robosight.cli.common import (
 
 @arm_app.command("track")
 def arm_track(
-    source: Annotated[str, typer.Argument(help="A video file, a folder of images, or a live camera (camera:0, or just 0).")],
+    source: Annotated[str, typer.Argument(help="A video file, a folder of images, a live camera (camera:0, or just 0), a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
     arm_file: Annotated[Path, typer.Option("--arm", help="Arm description YAML (DH table + marker mounts).")],
     camera: Annotated[Path, typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON).")],
     method: Annotated[str, typer.Option("--method", help="fit (joint fit, default), relative (per-link poses) or both.")] = "fit",

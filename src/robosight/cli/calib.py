@@ -83,7 +83,7 @@ def calibrate(
 
 @app.command()
 def undistort(
-    source: Annotated[str, typer.Argument(help="An image, a folder of images, a video, or a live camera camera:0.")],
+    source: Annotated[str, typer.Argument(help="An image, a folder of images, a video, a live camera camera:0, a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
     camera: Annotated[Path, typer.Option("--camera", help="Camera model file.")],
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("robosight-undistorted"),
     overwrite: Overwrite = False,

@@ -33,7 +33,7 @@ from robosight.cli.common import (
 
 @app.command()
 def detect(
-    source: Annotated[str, typer.Argument(help="An image, a folder of images, a video file, or a live camera camera:0.")],
+    source: Annotated[str, typer.Argument(help="An image, a folder of images, a video file, a live camera camera:0, a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
     model: Annotated[str, typer.Option("--model", help="An .onnx file (YOLO/YOLOX), an ultralytics .pt, 'hog', or 'color:red,green'.")],
     out: Annotated[Path, typer.Option("--out", help="Output folder (annotated images or video, detections.jsonl).")] = Path("robosight-detect"),
     imgsz: Annotated[Optional[int], typer.Option("--imgsz", help="Network input size for models with a dynamic input.")] = None,

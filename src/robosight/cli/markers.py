@@ -32,7 +32,7 @@ from robosight.cli.common import (
 
 @markers_app.command("detect")
 def markers_detect(
-    source: Annotated[str, typer.Argument(help="An image, a folder of images, a video file, or a live camera camera:0 / camera:/dev/video2.")],
+    source: Annotated[str, typer.Argument(help="An image, a folder of images, a video file, a live camera camera:0 / camera:/dev/video2, a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
     camera: Annotated[Optional[Path], typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON). With --length-mm: poses; without both: ids and corners only.")] = None,
     length_mm: Annotated[Optional[float], typer.Option("--length-mm", help="Marker side (black square), millimetres; needs --camera.")] = None,
     dictionary: Annotated[str, typer.Option("--dict", help="Dictionary name, e.g. 6x6_250, apriltag_36h11, or a .yml file.")] = "6x6_250",

@@ -55,7 +55,7 @@ def check_offline_flags(smooth: str, max_gap: int) -> str:
 
 @track_app.command("run")
 def track_run(
-    source: Annotated[str, typer.Argument(help="A video file, a folder of images in sequence order, or a live camera camera:0.")],
+    source: Annotated[str, typer.Argument(help="A video file, a folder of images in sequence order, a live camera camera:0, a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
     model: Annotated[str, typer.Option("--model", help="An .onnx file (YOLO/YOLOX), an ultralytics .pt, 'hog', or 'color:red,green'.")],
     tracker: Annotated[str, typer.Option("--tracker", help="botsort (default), bytetrack, sort or ocsort.")] = "botsort",
     cmc: Annotated[bool, typer.Option("--cmc/--no-cmc", help="Camera-motion compensation (sparse optical flow, ~2 ms/frame): use it when the camera moves.")] = False,
