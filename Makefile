@@ -28,10 +28,11 @@ demo: $(CORE)
 	$(BIN)/robosight demo --overwrite
 
 test: $(STAMP)
+	$(BIN)/python -m ruff check src tests
+	$(BIN)/python -m mypy src/robosight
 	$(BIN)/python -m pytest -q
 
 typecheck: $(STAMP)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
 	$(BIN)/python -m mypy src/robosight
 
 clean:

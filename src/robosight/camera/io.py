@@ -519,7 +519,7 @@ def _integer(path: Path, field: str, value: Any) -> int:
     return value
 
 
-def _matrix(path: Path, field: str, value: Any) -> NDArray[np.float64]:
+def _matrix(path: Path, field: str, value: Any) -> NDArray[np.float64]:  # noqa: C901
     """A matrix field -> 2-D float array. Accepts ``{rows, cols, data}`` (ROS, OpenCV, OpenCV JSON), a
     nested list of rows, or a flat list (one row)."""
     rows = cols = None

@@ -152,7 +152,7 @@ def test_mcap_ros2_decoder_reads_the_vision_msgs_definitions(bag):
     with open(path / "run.mcap", "rb") as f:
         reader = mcap_reader.make_reader(f, decoder_factories=[decoder.DecoderFactory()])
         seen = {}
-        for schema, channel, message, decoded in reader.iter_decoded_messages():
+        for _schema, channel, _message, decoded in reader.iter_decoded_messages():
             seen.setdefault(channel.topic, decoded)
     arr = seen["/robosight/detections"]
     assert arr.detections[0].bbox.size_x == 20 and arr.detections[0].results[0].hypothesis.class_id == "2"

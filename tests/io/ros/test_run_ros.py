@@ -5,7 +5,6 @@ frames with known marker poses; the output bag is read back by rosbags' AnyReade
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -73,7 +72,7 @@ def test_run_reads_a_bag_and_writes_poses_to_records_and_a_ros2_bag(marker_bag, 
     with AnyReader([out / "result_bag"]) as reader:
         topics = {c.topic: c.msgtype for c in reader.connections}
         poses = {}
-        for conn, t_ns, raw in reader.messages():
+        for conn, _t_ns, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.msgtype == "geometry_msgs/msg/PoseStamped":
                 poses[(conn.topic, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)] = msg.pose.position
@@ -128,7 +127,7 @@ def test_run_writes_a_foxglove_mcap_that_the_mcap_reader_reads(marker_bag, tmp_p
         schemas = {ch.topic: reader.get_summary().schemas[ch.schema_id].name
                    for ch in reader.get_summary().channels.values()}
         counts = {}
-        for _, channel, message in reader.iter_messages():
+        for _, channel, _message in reader.iter_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
     assert schemas["/tf"] == "foxglove.FrameTransforms"
     assert schemas["/camera/image/compressed"] == "foxglove.CompressedImage"

@@ -353,9 +353,9 @@ def _outside_sink(s: Any, config: PipelineConfig, record: Callable, annotate: Ca
         if s.token is not None:
             raise InputError("the foxglove sink takes no token: Foxglove's server cannot check one. Keep it on "
                              "127.0.0.1 and reach it through an SSH tunnel (ssh -L 8765:127.0.0.1:8765 robot)")
-        sink = FoxgloveLiveSink(s.host, s.port, options=options)  # refuses any host but loopback
-        extras.setdefault("servers", []).append(("foxglove", sink.url))
-        return sink
+        fox = FoxgloveLiveSink(s.host, s.port, options=options)  # refuses any host but loopback
+        extras.setdefault("servers", []).append(("foxglove", fox.url))
+        return fox
     raise InputError(f"sink type {s.type!r} is not available in this build")
 
 

@@ -12,7 +12,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import cv2
 import numpy as np
@@ -184,7 +184,7 @@ class FrameEncoder:
         h, w = image.shape[:2]
         if self.max_width is not None and w > self.max_width:
             size = (self.max_width, max(1, round(h * self.max_width / w)))
-            image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+            image = cast(NDArray[np.uint8], cv2.resize(image, size, interpolation=cv2.INTER_AREA))
         ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
         if not ok:
             raise InputError(f"cannot encode a {w}x{h} image as JPEG")

@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -73,7 +74,7 @@ def _time_baseline(path: Path) -> tuple[int, float]:
     with AnyReader([path], default_typestore=ros_typestore()) as reader:
         conns = [c for c in reader.connections if c.msgtype in (COMPRESSED_TYPE, "sensor_msgs/msg/Image")]
         for conn, _, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+            msg: Any = reader.deserialize(raw, conn.msgtype)
             if conn.msgtype == COMPRESSED_TYPE:
                 image = cv2.imdecode(msg.data, cv2.IMREAD_COLOR)
             else:

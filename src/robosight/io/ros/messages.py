@@ -17,7 +17,7 @@ rosbags is imported lazily: :class:`~robosight.errors.MissingDependencyError` wi
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Any
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -109,9 +109,9 @@ def image_to_bgr(msg: Any) -> NDArray[np.uint8]:
                          f"(colour: {', '.join(COLOUR_ENCODINGS)}; depth goes to a depth topic)")
     arr = image_to_array(msg)
     if arr.ndim == 2:
-        return cv2.cvtColor(arr, cv2.COLOR_GRAY2BGR)
+        return cast(NDArray[np.uint8], cv2.cvtColor(arr, cv2.COLOR_GRAY2BGR))
     if msg.encoding == "rgb8":
-        return cv2.cvtColor(arr, cv2.COLOR_RGB2BGR)
+        return cast(NDArray[np.uint8], cv2.cvtColor(arr, cv2.COLOR_RGB2BGR))
     return np.ascontiguousarray(arr)
 
 

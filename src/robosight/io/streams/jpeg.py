@@ -3,6 +3,8 @@ memory (the pixel count is read from the JPEG's header before decoding) and catc
 
 from __future__ import annotations
 
+from typing import cast
+
 import cv2
 import numpy as np
 from numpy.typing import NDArray
@@ -22,7 +24,7 @@ def encode_jpeg(image: NDArray[np.uint8], quality: int = 80, scale: float = 1.0)
     if scale != 1.0:
         h, w = image.shape[:2]
         size = (max(1, round(w * scale)), max(1, round(h * scale)))
-        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+        image = cast(NDArray[np.uint8], cv2.resize(image, size, interpolation=cv2.INTER_AREA))
     ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:
         raise FrameError("JPEG encoding failed")
@@ -90,4 +92,4 @@ def decode_jpeg(data: bytes | memoryview, max_pixels: int = MAX_PIXELS) -> tuple
         return None, CORRUPT_JPEG
     if image is None or image.ndim != 3 or image.shape[0] * image.shape[1] != size[0] * size[1]:  # EXIF may rotate
         return None, CORRUPT_JPEG
-    return image, ""
+    return cast(NDArray[np.uint8], image), ""

@@ -11,7 +11,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from http import HTTPStatus
-from typing import Any
+from typing import Any, cast
 
 from robosight.errors import FrameError, InputError, RobosightError
 from robosight.frames import Frame
@@ -197,8 +197,9 @@ class StreamServer:
             pass
         try:
             if self._open_source is None:
+                source_it = cast(Iterable[Frame], self._source)  # one of the two is set in __init__
                 try:
-                    while self._publish_all(self._source) and self.loop and not self._stop.is_set():
+                    while self._publish_all(source_it) and self.loop and not self._stop.is_set():
                         pass
                 finally:
                     _close(self._source)
