@@ -8,6 +8,7 @@ import typer
 
 from robosight import __version__
 from robosight.cli.bag import bag_app
+from robosight.cli.ros2 import ros2_app
 from robosight.cli.stream import stream_app
 
 app = typer.Typer(
@@ -54,4 +55,5 @@ arm_app = typer.Typer(help="Robot arms: joint angles from markers on the links (
                       no_args_is_help=True)
 app.add_typer(arm_app, name="arm")
 app.add_typer(bag_app, name="bag")
+app.add_typer(ros2_app, name="ros2")
 app.add_typer(stream_app, name="stream")
