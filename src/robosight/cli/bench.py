@@ -168,6 +168,28 @@ def bench_arm(
     print_table(text, out, overwrite)
 
 
+@bench_app.command("stream")
+def bench_stream(
+    seconds: Annotated[float, typer.Option("--seconds", help="Counted seconds of each sender -> pipeline -> live page run (0-600).")] = 5.0,
+    repeats: Annotated[int, typer.Option("--repeats", help="Alternations of WebSocketSource and the bare websockets loop, 2 s each (>= 1).")] = 5,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
+    overwrite: Overwrite = False,
+) -> None:
+    """640x480 JPEG over loopback WebSocket: the source vs a bare websockets loop; sender -> markers -> live page rate and latency; a stalled browser."""
+    import sys
+
+    from robosight.bench.stream import format_stream_report, run_stream_bench
+    from robosight.errors import InputError
+
+    if not 0 < seconds <= 600:
+        raise InputError(f"--seconds must be in (0, 600], got {seconds:g}")
+    if repeats < 1:
+        raise InputError(f"--repeats must be >= 1, got {repeats}")
+    check_out(out, overwrite)  # before the run, not after it
+    report = run_stream_bench(seconds, repeats, progress=lambda text: print(f"bench stream: {text}", file=sys.stderr))
+    print_table(format_stream_report(report), out, overwrite)
+
+
 @bench_app.command("joint-stream")
 def bench_joint_stream(
     messages: Annotated[int, typer.Option("--messages", help="Messages sent to each server (>= 10).")] = 2000,
