@@ -98,6 +98,14 @@ class MarkerDetections:
         return d.mean(axis=1)
 
 
+HALF_WINDOW = 9
+"""The second adaptive-threshold window (pixels) of the half-resolution candidate pass (``edges``
+refinement; the first is 5). A 100 px low-contrast marker in a real ROS bag photo (``../shared/data/ros``,
+``aruco_images.bag``, id 111) has borders that fill windows up to 7, which then see no edge; 9 (18
+full-resolution pixels) finds it. 9 alone lost a 25-45 px marker under a 7 px motion streak that 5
+finds, hence both. Cost there: 1.70 -> 1.97 ms per 1280x960 frame (OpenCV's default detector: 2.40 ms)."""
+
+
 class MarkerDetector:
     """Detects square fiducials of one dictionary in BGR or grey images.
 
@@ -155,7 +163,12 @@ class MarkerDetector:
         # small ones too; their bits, too small to read at half resolution, are decoded at full
         # resolution as second-chance candidates. (Large markers only, 0.15, missed 6 of 720 markers in
         # the bench's crowd scene that OpenCV's three windows found; 0.03, OpenCV's default, none.)
-        self._half_detector = cv2.aruco.ArucoDetector(self._dictionary, _copy_params(params))
+        half_params = _copy_params(params)
+        if corner_refinement == "edges":
+            half_params.adaptiveThreshWinSizeMin = 5
+            half_params.adaptiveThreshWinSizeMax = HALF_WINDOW
+            half_params.adaptiveThreshWinSizeStep = HALF_WINDOW - 5
+        self._half_detector = cv2.aruco.ArucoDetector(self._dictionary, half_params)
         self._roi_detector = cv2.aruco.ArucoDetector(self._dictionary, self._roi_params)
 
     def __call__(

@@ -185,3 +185,17 @@ def test_a_ros2_mcap_bag_converted_by_rosbags_convert_reads_the_same(tmp_path):
     (f3,) = list(bare)
     bare.close()
     assert np.array_equal(f3.image, f1.image) and bare.camera == ros1.camera
+
+
+@needs_real_bags
+def test_the_default_marker_detector_finds_every_marker_of_the_real_bag():
+    """Id 111 (a 100 px low-contrast marker) needs the half-resolution level's second, wider window."""
+    from robosight.markers import MarkerDetector
+
+    source = BagSource(REAL_BAGS / "aruco_images.bag")
+    try:
+        frame = next(iter(source))
+    finally:
+        source.close()
+    found = MarkerDetector("5x5_1000")(frame.image, frame.camera)
+    assert sorted(found.ids.tolist()) == [100, 103, 106, 107, 110, 111, 112]
