@@ -117,7 +117,8 @@ def bare_loop_rate(jpeg: bytes, seconds: float = 3.0) -> Rate:
     server = BlastServer(jpeg).start()
 
     async def run() -> Rate:
-        async with websockets.asyncio.client.connect(server.url, compression=None, max_size=None, proxy=None) as ws:
+        async with websockets.asyncio.client.connect(server.url, compression=None, max_size=None, proxy=None,
+                                                    close_timeout=1.0) as ws:
             await ws.recv()  # connected and flowing
             n, t0, c0 = 0, time.perf_counter(), time.process_time()
             while (elapsed := time.perf_counter() - t0) < seconds:
