@@ -4,8 +4,10 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hmac
 import logging
+import socket
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -314,6 +316,7 @@ class StreamServer:
 
     async def _handler(self, ws: Any) -> None:
         client = _Client(_peer(ws))
+        _limit_send_buffer(ws, SEND_BUFFER_BYTES)
         self._clients.add(client)
         self._client_stats.append(client.stats)
         if len(self._clients) >= self.wait_for_clients:
@@ -354,6 +357,18 @@ class StreamServer:
         if self._server is not None:
             self._server.close()  # closes every connection with 1001
             await self._server.wait_closed()
+
+
+#: Kernel send buffer per client, bytes: a few frames. Loopback and LAN sockets otherwise grow theirs to
+#: megabytes, a queue of a hundred frames in front of a slow receiver that "latest frame wins" cannot see.
+SEND_BUFFER_BYTES = 128 * 1024
+
+
+def _limit_send_buffer(connection: Any, size: int) -> None:
+    sock = connection.transport.get_extra_info("socket") if getattr(connection, "transport", None) else None
+    if sock is not None:
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, size)
 
 
 def _peer(connection: Any) -> str:
