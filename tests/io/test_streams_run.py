@@ -19,7 +19,7 @@ from robosight.io.streams import StreamServer  # noqa: E402
 from robosight.synth import demo_scene  # noqa: E402
 
 
-def test_markers_detect_on_a_websocket_stream_gives_the_senders_poses_and_times(tmp_path):
+def test_markers_detect_on_a_websocket_stream_gives_the_senders_poses_and_times(tmp_path, capsys):
     scene = demo_scene(duration_s=1.0, fps=10.0, seed=3)
     save_camera(scene.camera, tmp_path / "cam.yaml")
     truth = {i: {t.marker_id: t for t in scene.frame(i)[1].truth if t.in_view and t.visible_fraction > 0.99}
@@ -49,3 +49,5 @@ def test_markers_detect_on_a_websocket_stream_gives_the_senders_poses_and_times(
                 checked += 1
     assert checked >= 2 * len(recs)
     assert (out / "stream_markers.mp4").exists()
+    (line,) = [x for x in capsys.readouterr().out.splitlines() if x.startswith("stream: ")]
+    assert f"delivered {len(recs)}," in line and "received " in line  # every delivered frame was processed

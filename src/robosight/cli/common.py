@@ -265,7 +265,20 @@ def run_and_report(config, out: Path, progress: bool, description: str):
     """Run a pipeline config (see :func:`robosight.apps.compose.run_config`)."""
     from robosight.apps.compose import run_config
 
-    return run_config(config, progress=progress, description=description, on_ready=announce_servers)
+    summary = run_config(config, progress=progress, description=description, on_ready=announce_servers)
+    report_stream(summary.pipeline.source)
+    return summary
+
+
+def report_stream(source) -> None:
+    """One line of a network stream source's counts (``stats``: received, dropped, corrupt, ...), if any."""
+    stats = getattr(source, "stats", None)
+    if not isinstance(stats, dict) or "received" not in stats:
+        return
+    parts = [f"received {stats['received']}", f"delivered {stats.get('delivered', 0)}",
+             f"dropped {stats.get('dropped', 0)} (a newer frame came first)"]
+    parts += [f"{k} {stats[k]}" for k in ("corrupt", "oversize", "reconnects") if stats.get(k)]
+    typer.echo("stream: " + ", ".join(parts))
 
 
 def announce_servers(pipe) -> None:

@@ -13,6 +13,7 @@ from robosight.cli.common import (
     Progress,
     announce_servers,
     finish_run,
+    report_stream,
 )
 
 
@@ -34,6 +35,7 @@ def run(
         typer.echo(describe_graph(cfg))
         return
     summary = run_config(cfg, progress=progress, description=config.stem, on_ready=announce_servers)
+    report_stream(summary.pipeline.source)
     stats = summary.stats
     tally = summary.tally
     found = []

@@ -145,3 +145,41 @@ def test_run_refuses_a_foxglove_server_it_cannot_protect(marker_bag, tmp_path, c
                                   "sinks": [sink]}))
     assert main(["run", str(config), "--no-progress"]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_run_locates_detections_with_the_depth_topic_of_a_bag(tmp_path):
+    """A red square on a flat wall 1.5 m away (16UC1 millimetres): its 3-D centre is K^-1 of its pixel
+    centre scaled to 1.5 m, analytically."""
+    from robosight.camera import CameraModel
+
+    cam = CameraModel.from_intrinsics(fx=500.0, fy=500.0, cx=159.5, cy=119.5, width=320, height=240)
+    messages = []
+    for i in range(3):
+        t_ns = 1_000_000_000 * (i + 1)
+        img = np.full((240, 320, 3), 200, np.uint8)
+        img[100:140, 200:240] = (0, 0, 230)  # centre (219.5, 119.5) px
+        depth = np.full((240, 320), 1500, np.uint16)
+        messages += [
+            ("/cam/camera_info", "sensor_msgs/msg/CameraInfo", t_ns, _camera_info(cam, t_ns)),
+            ("/cam/image_raw", "sensor_msgs/msg/Image", t_ns,
+             STORE.types["sensor_msgs/msg/Image"](header=hdr(t_ns), height=240, width=320, encoding="bgr8",
+                                                  is_bigendian=0, step=960, data=img.ravel())),
+            ("/cam/depth", "sensor_msgs/msg/Image", t_ns + 5_000_000,  # 5 ms later: paired within the slop
+             STORE.types["sensor_msgs/msg/Image"](header=hdr(t_ns + 5_000_000), height=240, width=320,
+                                                  encoding="16UC1", is_bigendian=0, step=640,
+                                                  data=depth.view(np.uint8).ravel())),
+        ]
+    bag = write_bag(tmp_path / "rgbd_bag", messages)
+    config = tmp_path / "p.yaml"
+    config.write_text(json.dumps({
+        "source": {"input": f"bag:{bag}", "topic": "/cam/image_raw", "depth_topic": "/cam/depth"},
+        "stages": [{"type": "detect", "model": "color:red"}, {"type": "locate", "depth": "source"}],
+        "sinks": [{"type": "records", "path": str(tmp_path / "d.jsonl")}],
+    }))
+    assert main(["run", str(config), "--no-progress"]) == 0
+    recs = [json.loads(x) for x in (tmp_path / "d.jsonl").read_text().splitlines()[1:]]
+    assert len(recs) == 3
+    expected = [1.5 * (219.5 - 159.5) / 500.0, 0.0, 1.5]
+    for rec in recs:
+        (obj,) = rec["objects"]
+        assert np.allclose(obj["position_cam_m"], expected, atol=0.01)

@@ -138,7 +138,7 @@ def build_pipeline(config: PipelineConfig) -> Pipeline:
                  for k, s in enumerate(config.stages) if isinstance(s, DetectStageConfig)}
     src, cam, is_video = open_config_source(config.source)
     try:
-        stages, record, header, annotate, extras = _stages(config, cam, is_video, detectors)
+        stages, record, header, annotate, extras = _stages(config, cam, is_video, detectors, src)
         sinks = _sinks(config, src, record, header, annotate, cam, extras)
     except BaseException:
         src.close()
@@ -147,7 +147,7 @@ def build_pipeline(config: PipelineConfig) -> Pipeline:
     return Pipeline(config, src, stages, sinks, tally, cam, is_video, extras)
 
 
-def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[int, Any]):  # noqa: C901
+def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[int, Any], src: Any = None):  # noqa: C901
     from robosight.io.sinks import detection_record, pose_record
 
     stages: list[Any] = []
@@ -203,7 +203,12 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
                 if he.setup != "eye_to_hand":
                     raise InputError(f"{s.handeye}: handeye needs an eye_to_hand result (T_base_cam), got {he.setup}")
                 T_base_cam = he.transform
-            if s.depth is not None:
+            if s.depth == "source":
+                depth_for = getattr(src, "depth_for", None)
+                if depth_for is None or not config.source.depth_topic:
+                    raise InputError(f"stages[{k}].depth: source needs a bag input with source.depth_topic")
+                stages.append(DepthLocateStage(cam, depth_for, T_base_cam=T_base_cam))
+            elif s.depth is not None:
                 from robosight.io.depth import DepthLookup
 
                 lookup = DepthLookup(s.depth, s.depth_scale_m)

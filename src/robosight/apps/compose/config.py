@@ -143,11 +143,12 @@ class DetectStageConfig(_Model):
 
 
 class LocateStageConfig(_Model):
-    """3-D positions of the detections: from registered ``depth`` images (a file or folder) or, without
-    depth, from a known ``object_width_m``; ``handeye`` (an eye-to-hand result) adds the robot base frame."""
+    """3-D positions of the detections: from registered ``depth`` images (a file or folder, or ``source``:
+    the depth images the source pairs with each frame, a bag's ``source.depth_topic``) or, without depth,
+    from a known ``object_width_m``; ``handeye`` (an eye-to-hand result) adds the robot base frame."""
 
     type: Literal["locate"] = "locate"
-    depth: Path | None = None
+    depth: Literal["source"] | Path | None = None
     depth_scale_m: float | None = None
     object_width_m: float | None = None
     handeye: Path | None = None
