@@ -47,37 +47,33 @@ def print_arm_table(title: str, rows) -> None:
 
 
 
-def serve_until_interrupted(viewers: list) -> None:
-    """Keep a live viewer's web server up after the run (its data is complete) until Ctrl-C."""
+def keep_serving(what: str, url: str, stop) -> None:
+    """Keep a server up after the run (its data is complete) until Ctrl-C, then ``stop()`` it."""
     import time
 
+    typer.echo(f"the {what} keeps serving {url}; press Ctrl-C to stop it")
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        stop()
+
+
+def serve_until_interrupted(viewers: list) -> None:
+    """Keep a live 3-D viewer's web server up after the run until Ctrl-C."""
     for v in viewers:
         if getattr(v, "web_url", None):
-            typer.echo(f"the viewer keeps serving {v.web_url}; press Ctrl-C to stop it")
-            try:
-                while True:
-                    time.sleep(0.5)
-            except KeyboardInterrupt:
-                pass
-            finally:
-                v.shutdown()
+            keep_serving("viewer", v.web_url, v.shutdown)
 
 
 def serve_live_until_interrupted(sinks: list) -> None:
-    """Keep the live view's page up after the run (``keep_serving``) until Ctrl-C."""
-    import time
-
+    """Keep the live view's page up after the run (its sink's ``keep_serving``) until Ctrl-C."""
     for sink in sinks:
         server = getattr(sink, "server", None)
         if getattr(sink, "keep_serving", False) and server is not None and getattr(server, "running", False):
-            typer.echo(f"the live view keeps serving {sink.url}; press Ctrl-C to stop it")
-            try:
-                while True:
-                    time.sleep(0.5)
-            except KeyboardInterrupt:
-                pass
-            finally:
-                server.stop()
+            keep_serving("live view", sink.url, server.stop)
 
 
 OVERWRITE_HELP = "Replace existing output files (without it, a command refuses before doing any work)."

@@ -254,23 +254,6 @@ class ViewerSinkConfig(_Model):
     image_every: int = 10
 
 
-class JointStreamSinkConfig(_Model):
-    """Joint angles as NDJSON over TCP (:mod:`robosight.io.joint_stream`); ``port`` 0 picks a free one;
-    any ``host`` but loopback needs ``token``."""
-
-    type: Literal["joint_stream"] = "joint_stream"
-    port: int = 0
-    host: str = "127.0.0.1"
-    token: str | None = None
-
-    @field_validator("port")
-    @classmethod
-    def _port(cls, v: int) -> int:
-        if not 0 <= v <= 65535:
-            raise ValueError("must be a port number 0..65535")
-        return v
-
-
 class _ServerSinkConfig(_Model):
     """A sink that serves clients: ``host`` (default loopback; any other address needs ``token``),
     ``port`` (0 picks a free one, printed when the run starts)."""
@@ -285,6 +268,13 @@ class _ServerSinkConfig(_Model):
         if not 0 <= v <= 65535:
             raise ValueError("must be a port number 0..65535")
         return v
+
+
+class JointStreamSinkConfig(_ServerSinkConfig):
+    """Joint angles as NDJSON over TCP (:mod:`robosight.io.joint_stream`); ``port`` 0 picks a free one;
+    any ``host`` but loopback needs ``token``."""
+
+    type: Literal["joint_stream"] = "joint_stream"
 
 
 class LiveSinkConfig(_ServerSinkConfig):
