@@ -40,7 +40,7 @@ def test_calibrate_without_any_pattern_is_a_one_line_error(tmp_path, capsys):
     "args,needle",
     [
         (["--pattern", "circles"], "--pattern"),
-        (["--pattern", "charuco"], "--squares"),
+        (["--pattern", "charuco"], "--squares-x"),
         (["--square-mm", "0"], "--square-mm"),
     ],
     ids=["pattern", "charuco-needs-squares", "square"],

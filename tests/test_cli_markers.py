@@ -37,7 +37,7 @@ def scene_files(tmp_path_factory):
 def test_markers_detect_writes_poses_that_match_the_truth(scene_files, tmp_path):
     d, truths = scene_files
     out = tmp_path / "out"
-    code = main(["markers", "detect", str(d / "images"), "--camera", str(d / "cam.yaml"), "--length-mm", "40",
+    code = main(["markers", "detect", str(d / "images"), "--camera", str(d / "cam.yaml"), "--marker-mm", "40",
                  "--out", str(out), "--no-progress"])
     assert code == 0
     lines = (out / "poses.jsonl").read_text().splitlines()
@@ -54,8 +54,8 @@ def test_markers_detect_writes_poses_that_match_the_truth(scene_files, tmp_path)
 @pytest.mark.parametrize(
     "args,needle",
     [
-        (["--length-mm", "0"], "--length-mm"),
-        (["--length-mm", "40", "--dict", "7x7_7"], "unknown marker dictionary"),
+        (["--marker-mm", "0"], "--marker-mm"),
+        (["--marker-mm", "40", "--dict", "7x7_7"], "unknown marker dictionary"),
     ],
 )
 def test_markers_detect_bad_values_are_one_line_errors(scene_files, capsys, args, needle):
@@ -69,14 +69,14 @@ def test_markers_detect_with_a_bad_camera_file_names_the_field(scene_files, tmp_
     d, _ = scene_files
     bad = tmp_path / "bad.yaml"
     bad.write_text("image_width: 640\nimage_height: 480\ncamera_matrix: [1, 2, 3]\ndistortion_coefficients: []\n")
-    code = main(["markers", "detect", str(d / "images"), "--camera", str(bad), "--length-mm", "40", "--no-progress"])
+    code = main(["markers", "detect", str(d / "images"), "--camera", str(bad), "--marker-mm", "40", "--no-progress"])
     err = capsys.readouterr().err
     assert code == 2 and "camera_matrix" in err and str(bad) in err
 
 
 def test_markers_generate_writes_a_pdf_of_the_requested_markers(tmp_path):
     out = tmp_path / "m.pdf"
-    assert main(["markers", "generate", "--dict", "6x6_250", "--ids", "0-3", "--length-mm", "50", "--out", str(out)]) == 0
+    assert main(["markers", "generate", "--dict", "6x6_250", "--ids", "0-3", "--marker-mm", "50", "--out", str(out)]) == 0
     import re
 
     data = out.read_bytes()
@@ -87,7 +87,7 @@ def test_markers_generate_writes_a_pdf_of_the_requested_markers(tmp_path):
 
 def test_markers_generate_png_has_exact_scale(tmp_path):
     out = tmp_path / "m.png"
-    assert main(["markers", "generate", "--ids", "5", "--length-mm", "40", "--dpi", "254", "--out", str(out)]) == 0
+    assert main(["markers", "generate", "--ids", "5", "--marker-mm", "40", "--dpi", "254", "--out", str(out)]) == 0
     img = cv2.imread(str(out), cv2.IMREAD_GRAYSCALE)
     assert img.shape == (2970, 2100)  # A4 at 10 px/mm
     corners, ids, _ = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_6X6_250)).detectMarkers(img)
@@ -123,7 +123,7 @@ def test_markers_detect_with_a_body_file_reports_the_joint_body_pose(tmp_path):
     cv2.imwrite(str(tmp_path / "img" / "plate.png"), res.image)
     out = tmp_path / "out"
     assert main(["markers", "detect", str(tmp_path / "img"), "--camera", str(tmp_path / "cam.yaml"),
-                 "--length-mm", "40", "--body", str(tmp_path / "plate.yaml"), "--out", str(out), "--no-progress"]) == 0
+                 "--marker-mm", "40", "--body", str(tmp_path / "plate.yaml"), "--out", str(out), "--no-progress"]) == 0
     rec = json.loads((out / "poses.jsonl").read_text().splitlines()[1])
     plate = rec["bodies"]["plate"]
     assert sorted(plate["inlier_ids"]) == [20, 21, 22, 23]
@@ -179,7 +179,7 @@ def test_markers_detect_without_camera_and_length_writes_ids_and_corners_of_ever
 def test_markers_detect_solves_a_pose_for_each_copy_of_one_id(two_copies, tmp_path):
     d, truth = two_copies
     out = tmp_path / "out"
-    assert main(["markers", "detect", str(d / "copies.png"), "--camera", str(d / "cam.yaml"), "--length-mm", "40",
+    assert main(["markers", "detect", str(d / "copies.png"), "--camera", str(d / "cam.yaml"), "--marker-mm", "40",
                  "--out", str(out), "--no-progress"]) == 0
     rec = json.loads((out / "poses.jsonl").read_text().splitlines()[1])
     assert len(rec["markers"]) == 3
@@ -191,10 +191,10 @@ def test_markers_detect_solves_a_pose_for_each_copy_of_one_id(two_copies, tmp_pa
 @pytest.mark.parametrize(
     "args,needle",
     [
-        (["--camera", "CAM"], "--camera needs --length-mm"),
-        (["--length-mm", "40"], "--length-mm needs --camera"),
+        (["--camera", "CAM"], "--camera needs --marker-mm"),
+        (["--marker-mm", "40"], "--marker-mm needs --camera"),
         (["--body", "plate.yaml"], "--body needs --camera"),
-        (["--camera", "CAM", "--length-mm", "inf"], "--length-mm must be"),
+        (["--camera", "CAM", "--marker-mm", "inf"], "--marker-mm must be"),
     ],
 )
 def test_markers_detect_flags_that_need_each_other_are_one_line_errors(two_copies, tmp_path, capsys, args, needle):
@@ -212,7 +212,7 @@ def test_markers_detect_flags_that_need_each_other_are_one_line_errors(two_copie
 def test_markers_detect_warns_about_a_marker_length_that_looks_like_the_wrong_unit(two_copies, tmp_path, capsys,
                                                                                     length_mm, needle):
     d, _ = two_copies
-    code = main(["markers", "detect", str(d / "copies.png"), "--camera", str(d / "cam.yaml"), "--length-mm", length_mm,
+    code = main(["markers", "detect", str(d / "copies.png"), "--camera", str(d / "cam.yaml"), "--marker-mm", length_mm,
                  "--out", str(tmp_path / "out"), "--no-progress"])
     err = capsys.readouterr().err
     assert code == 0 and needle in err and len(err.strip().splitlines()) == 1
@@ -224,7 +224,7 @@ def test_markers_detect_refuses_a_camera_file_for_another_image_size_up_front(tw
     d, _ = two_copies
     save_camera(CameraModel.from_intrinsics(900, 900, 639.5, 359.5, 1280, 720), tmp_path / "hd.yaml")
     out = tmp_path / "out"
-    code = main(["markers", "detect", str(d / "copies.png"), "--camera", str(tmp_path / "hd.yaml"), "--length-mm", "40",
+    code = main(["markers", "detect", str(d / "copies.png"), "--camera", str(tmp_path / "hd.yaml"), "--marker-mm", "40",
                  "--out", str(out), "--no-progress"])
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1
@@ -268,7 +268,7 @@ def test_markers_detect_on_a_video_reports_every_copy_in_every_frame(two_copies,
     for i in range(6):
         writer.write(np.roll(img, i, axis=1))  # 1 px per frame to the right
     writer.release()
-    for extra in ([], ["--camera", str(d / "cam.yaml"), "--length-mm", "40", "--smooth"]):
+    for extra in ([], ["--camera", str(d / "cam.yaml"), "--marker-mm", "40", "--smooth"]):
         out = tmp_path / f"out{len(extra)}"
         assert main(["markers", "detect", str(video), mode, *extra, "--out", str(out), "--no-progress"]) == 0
         records = [json.loads(line) for line in (out / "poses.jsonl").read_text().splitlines()[1:]]
@@ -295,7 +295,7 @@ def test_markers_detect_on_the_opencv_tutorial_photo_detection_only_then_poses(t
     assert sorted(m["id"] for m in rec["markers"]) == [23, 40, 62, 98, 124, 203]
     assert all(set(m) == {"id", "corners_px"} for m in rec["markers"])
     assert main(["markers", "detect", str(photo), "--camera", str(_REAL / "tutorial_camera_params.yml"),
-                 "--length-mm", "50", "--out", str(tmp_path / "b"), "--no-progress"]) == 0
+                 "--marker-mm", "50", "--out", str(tmp_path / "b"), "--no-progress"]) == 0
     _, (rec,) = read_pose_records(tmp_path / "b" / "poses.jsonl")
     assert all(0.5 < m["distance_m"] < 1.0 and m["reprojection_error_px"] < 1.0 for m in rec["markers"])
     capsys.readouterr()

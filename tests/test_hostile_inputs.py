@@ -166,26 +166,26 @@ def _cases() -> list[tuple[str, list[str]]]:  # noqa: C901
     for src in ["missing.png", "empty", "text", "truncated", "deep", "fifo", "empty.mp4", "garbage.mp4"]:
         add(f"markers-detect-input-{src}", *md, f"{{ws}}/{src}", "--out", "{ws}/o_md", "--no-progress")
     for v in BAD_NUMBERS + ["1e309", "100001"]:
-        add(f"markers-detect-length-{v or 'empty'}", *md, "{ws}/good.png", "--camera", "{ws}/cam.yaml", "--length-mm", v,
+        add(f"markers-detect-length-{v or 'empty'}", *md, "{ws}/good.png", "--camera", "{ws}/cam.yaml", "--marker-mm", v,
             "--out", "{ws}/o_md", "--no-progress")
     for cam in ["missing.yaml", "cams/empty.yaml", "cams/binary.yaml", "cams/list.yaml", "cams/nested.json",
                 "cams/truncated.yaml", "cams/cx.yaml", "cams/fx_nan.yaml", "cams/fx_zero.yaml", "cams/other_size.yaml",
                 "images"]:
-        add(f"markers-detect-camera-{cam}", *md, "{ws}/good.png", "--camera", f"{{ws}}/{cam}", "--length-mm", "50",
+        add(f"markers-detect-camera-{cam}", *md, "{ws}/good.png", "--camera", f"{{ws}}/{cam}", "--marker-mm", "50",
             "--out", "{ws}/o_md", "--no-progress")
     add("markers-detect-camera-without-length", *md, "{ws}/good.png", "--camera", "{ws}/cam.yaml", "--out", "{ws}/o_md")
-    add("markers-detect-length-without-camera", *md, "{ws}/good.png", "--length-mm", "50", "--out", "{ws}/o_md")
+    add("markers-detect-length-without-camera", *md, "{ws}/good.png", "--marker-mm", "50", "--out", "{ws}/o_md")
     for dic in ["7x7_9999", "missing.yml", "", "apriltag"]:
         add(f"markers-detect-dict-{dic or 'empty'}", *md, "{ws}/good.png", "--dict", dic, "--out", "{ws}/o_md")
     add("markers-detect-out-is-a-file", *md, "{ws}/good.png", "--out", "{ws}/good.jpg")
     add("markers-detect-previous-results", *md, "{ws}/images", "--out", "{ws}/prev_markers", "--no-progress")
-    add("markers-detect-body-bad", *md, "{ws}/good.png", "--camera", "{ws}/cam.yaml", "--length-mm", "50",
+    add("markers-detect-body-bad", *md, "{ws}/good.png", "--camera", "{ws}/cam.yaml", "--marker-mm", "50",
         "--body", "{ws}/body_bad.yaml", "--out", "{ws}/o_md")
     add("markers-detect-body-without-camera", *md, "{ws}/good.png", "--body", "{ws}/body_bad.yaml", "--out", "{ws}/o_md")
 
     mg = ["markers", "generate"]
     for v in BAD_NUMBERS:
-        add(f"markers-generate-length-{v or 'empty'}", *mg, "--out", "{ws}/o_sheet.pdf", "--length-mm", v)
+        add(f"markers-generate-length-{v or 'empty'}", *mg, "--out", "{ws}/o_sheet.pdf", "--marker-mm", v)
     for ids in ["a-b", "-5", "99999", "3-1", "", "0-100000000"]:
         add(f"markers-generate-ids-{ids or 'empty'}", *mg, "--out", "{ws}/o_sheet.pdf", "--ids", ids)
     for page in ["A9", "0x0", "-5x10", "nanxnan", "x", "1e9x1e9"]:
@@ -203,7 +203,7 @@ def _cases() -> list[tuple[str, list[str]]]:  # noqa: C901
     for flag, values in {"--duration": BAD_NUMBERS + ["601"], "--fps": BAD_NUMBERS + ["241"], "--seed": ["-1", "1.5", "abc", "1e30"]}.items():
         for v in values:
             add(f"demo{flag}-{v or 'empty'}", "demo", "--out", "{ws}/o_demo", flag, v, "--no-progress")
-    add("demo-corners-bad", "demo", "--out", "{ws}/o_demo", "--corners", "magic", "--duration", "0.2", "--no-progress")
+    add("demo-corners-bad", "demo", "--out", "{ws}/o_demo", "--corner-refinement", "magic", "--duration", "0.2", "--no-progress")
     add("demo-previous-results", "demo", "--out", "{ws}/prev_demo", "--duration", "0.2", "--no-progress")
     add("demo-out-is-a-file", "demo", "--out", "{ws}/good.png", "--duration", "0.2", "--no-progress")
 
@@ -258,13 +258,16 @@ def _cases() -> list[tuple[str, list[str]]]:  # noqa: C901
     add("calibrate-charuco-no-squares", *cal, "--square-mm", "25", "--pattern", "charuco")
     add("calibrate-charuco-bad-squares", *cal, "--square-mm", "25", "--pattern", "charuco", "--squares", "5by7",
         "--marker-mm", "15")
+    for v in ["1", "0", "-2"]:
+        add(f"calibrate-charuco-squares-x-{v}", *cal, "--square-mm", "25", "--pattern", "charuco", "--squares-x", v,
+            "--squares-y", "7", "--marker-mm", "15")
     for v in BAD_COUNTS:
         add(f"calibrate-max-views-{v}", *cal, "--square-mm", "25", "--max-views", v)
         add(f"calibrate-every-{v}", *cal, "--square-mm", "25", "--every", v)
     for v in ["7", "0", "-4"]:
         add(f"calibrate-dist-terms-{v}", *cal, "--square-mm", "25", "--dist-terms", v)
     add("calibrate-flavour-bad", *cal, "--square-mm", "25", "--flavour", "xml")
-    add("calibrate-model-bad", *cal, "--square-mm", "25", "--model", "omni")
+    add("calibrate-model-bad", *cal, "--square-mm", "25", "--camera-model", "omni")
     add("calibrate-input-missing", "calibrate", "{ws}/missing", "--out", "{ws}/o_cal/cam.yaml", "--square-mm", "25")
     add("calibrate-no-pattern", *cal, "--square-mm", "25")
     add("calibrate-previous-camera", "calibrate", "{ws}/images", "--out", "{ws}/prev_calib/cam.yaml", "--square-mm", "25")
@@ -331,7 +334,7 @@ def _cases() -> list[tuple[str, list[str]]]:  # noqa: C901
         add(f"arm-track-arm-file-{name}", "arm", "track", "{ws}/good.mp4", "--arm", f"{{ws}}/arms/{name}.yaml",
             "--camera", "{ws}/cam.yaml", "--out", "{ws}/o_arm", "--no-progress")
     for name in ["empty", "list", "nested", "binary"]:
-        add(f"markers-detect-body-{name}", *md, "{ws}/good.png", "--camera", "{ws}/cam.yaml", "--length-mm", "50",
+        add(f"markers-detect-body-{name}", *md, "{ws}/good.png", "--camera", "{ws}/cam.yaml", "--marker-mm", "50",
             "--body", f"{{ws}}/bodies/{name}.yaml", "--out", "{ws}/o_md")
         add(f"handeye-board-{name}", "handeye", "--camera", "{ws}/cam.yaml", "--board", f"{{ws}}/bodies/{name}.yaml",
             "--robot", "{ws}/poses.csv", "--images", "{ws}/images", "--out", "{ws}/o_he.yaml")
@@ -340,22 +343,26 @@ def _cases() -> list[tuple[str, list[str]]]:  # noqa: C901
     for v in ["MOT99", "", "mot", "KITTI"]:
         add(f"track-eval-benchmark-{v or 'empty'}", "track", "eval", "--data", "{ws}/mot/gt_text", "--benchmark", v)
     for v in ["nan", "inf", "abc"]:
-        add(f"track-eval-min-conf-{v}", "track", "eval", "--data", "{ws}/mot/gt_text", "--min-conf", v)
+        add(f"track-eval-conf-{v}", "track", "eval", "--data", "{ws}/mot/gt_text", "--conf", v)
     # Numbers of the layouts of `markers generate`.
-    for flag in ["--cols", "--rows"]:
+    for flag in ["--markers-x", "--markers-y"]:
         for v in BAD_COUNTS:
-            add(f"markers-generate-grid{flag}-{v}", *mg, "--out", "{ws}/o_grid.pdf", "--layout", "grid", "--cols", "3",
-                "--rows", "2", "--separation-mm", "10", flag, v)
+            add(f"markers-generate-grid{flag}-{v}", *mg, "--out", "{ws}/o_grid.pdf", "--layout", "grid", "--markers-x",
+                "3", "--markers-y", "2", "--separation-mm", "10", flag, v)
+    for flag in ["--squares-x", "--squares-y"]:
+        for v in ["1", *BAD_COUNTS]:
+            add(f"markers-generate-charuco{flag}-{v}", *mg, "--out", "{ws}/o_ch.pdf", "--layout", "charuco",
+                "--squares-x", "5", "--squares-y", "7", "--square-mm", "20", "--marker-mm", "15", flag, v)
     for v in BAD_NUMBERS:
         add(f"markers-generate-grid-separation-{v or 'empty'}", *mg, "--out", "{ws}/o_grid.pdf", "--layout", "grid",
-            "--cols", "3", "--rows", "2", "--separation-mm", v)
+            "--markers-x", "3", "--markers-y", "2", "--separation-mm", v)
         add(f"markers-generate-charuco-square-{v or 'empty'}", *mg, "--out", "{ws}/o_ch.pdf", "--layout", "charuco",
-            "--cols", "5", "--rows", "7", "--square-mm", v, "--length-mm", "15")
+            "--squares-x", "5", "--squares-y", "7", "--square-mm", v, "--marker-mm", "15")
         add(f"markers-generate-cube-{v or 'empty'}", *mg, "--out", "{ws}/o_cube.pdf", "--layout", "cube",
             "--ids", "0-5", "--cube-mm", v)
     for v in BAD_NUMBERS:
-        add(f"calibrate-marker-mm-{v or 'empty'}", *cal, "--square-mm", "25", "--pattern", "charuco", "--squares",
-            "5x7", "--marker-mm", v)
+        add(f"calibrate-marker-mm-{v or 'empty'}", *cal, "--square-mm", "25", "--pattern", "charuco", "--squares-x",
+            "5", "--squares-y", "7", "--marker-mm", v)
     for v in ["-3", "1.5", "abc", "nan"]:  # 0 is valid: no trail
         add(f"track-run-trail-{v}", *tr, "--model", "hog", "--trail", v)
         add(f"bench-markers-crowd-views-{v}", "bench", "markers", "--views", "1", "--no-tracking", "--no-ambiguity",

@@ -101,7 +101,7 @@ def test_hsv_example_finds_its_tuned_colours(inputs, tmp_path):
 
 
 @pytest.mark.parametrize("command", [
-    ["markers", "detect", "{inputs}/markers.mp4", "--camera", "{inputs}/cam.yaml", "--length-mm", "50"],
+    ["markers", "detect", "{inputs}/markers.mp4", "--camera", "{inputs}/cam.yaml", "--marker-mm", "50"],
     ["track", "run", "{inputs}/discs.mp4", "--model", "color:red,green,blue"],
     ["detect", "{inputs}/images", "--model", "color:red,green", "--camera", "{inputs}/cam640.yaml",
      "--object-width-m", "0.06"],

@@ -3,10 +3,14 @@
 Every physical or counting parameter a user can set is declared once in :data:`NUMBERS`: its unit, its
 valid range and whether it must be a whole number. :func:`check_number` (or :func:`checked`) returns the
 value as ``float`` / ``int`` or raises :class:`~robosight.errors.ParameterError` naming the *parameter*
-(``marker_length_m``); the CLI maps parameter names to its flags (``--length-mm``) in one place, so the
+(``marker_length_m``); the CLI maps parameter names to its flags (``--marker-mm``) in one place, so the
 library never speaks of flags.
 
 NaN, infinities, booleans, strings and numbers too large for a float are refused everywhere.
+
+The array and image checks live here too: :func:`require_int` / :func:`require_float` (one argument,
+:class:`~robosight.errors.InputError`), :func:`require_shape`, :func:`require_finite`, and the image-kind
+conversions :func:`as_gray` / :func:`as_bgr` that every module uses instead of its own ``cv2.cvtColor``.
 """
 
 from __future__ import annotations
@@ -16,7 +20,12 @@ from dataclasses import dataclass
 from numbers import Integral, Real
 from typing import Any
 
-from robosight.errors import ParameterError
+import numpy as np
+from numpy.typing import NDArray
+
+from robosight.errors import InputError, ParameterError
+from robosight.errors import require_float as require_float  # re-exported: the one home of checks
+from robosight.errors import require_int as require_int
 
 
 @dataclass(frozen=True)
@@ -113,7 +122,15 @@ def principal_point_check(size_px: int) -> NumberCheck:
 
 def check_number(name: str, value: Any, check: NumberCheck | None = None) -> float | int:
     """``value`` as a float (an int for whole-number parameters) if it satisfies ``check`` (default:
-    ``NUMBERS[name]``), else :class:`ParameterError` naming ``name``, the value and the valid range."""
+    ``NUMBERS[name]``), else :class:`ParameterError` naming ``name``, the value and the valid range.
+
+    >>> check_number("marker_length_m", "0.05"), check_number("seed", 3.0)  # text from YAML; whole numbers
+    (0.05, 3)
+    >>> check_number("marker_length_m", -1)
+    Traceback (most recent call last):
+    ...
+    robosight.errors.ParameterError: marker_length_m: must be a finite number >= 1e-05 m and <= 100 m, got -1 m
+    """
     spec = check if check is not None else NUMBERS.get(name)
     if spec is None:
         raise KeyError(f"no number check declared for {name!r}")  # a programming error, not user input
@@ -160,3 +177,85 @@ def _bounds(name: str, x: float, spec: NumberCheck) -> None:
 def checked(**values: Any) -> dict[str, float | int]:
     """Check several declared parameters at once: ``checked(marker_length_m=0.05, seed=3)``."""
     return {name: check_number(name, v) for name, v in values.items()}
+
+
+# ====================================================================================================
+# Arrays and images
+# ====================================================================================================
+def _shape_text(shape: tuple[int | str | None, ...]) -> str:
+    parts = ["*" if d is None else str(d) for d in shape]
+    return "(" + ", ".join(parts) + ("," if len(parts) == 1 else "") + ")"
+
+
+def require_shape(name: str, array: Any, shape: tuple[int | str | None, ...]) -> NDArray[Any]:
+    """``array`` as a NumPy array if its shape is ``shape``, else :class:`InputError` naming ``name``,
+    the expected and the given shape. ``None`` or a string in ``shape`` matches any length (a string
+    only names it in the message: ``("N", 4)`` reads "must have shape (N, 4)").
+
+    >>> require_shape("corners", np.zeros((5, 4, 2)), (None, 4, 2)).shape
+    (5, 4, 2)
+    """
+    arr = np.asarray(array)
+    ok = arr.ndim == len(shape) and all(
+        want is None or isinstance(want, str) or got == want for got, want in zip(arr.shape, shape)
+    )
+    if not ok:
+        raise InputError(f"{name} must have shape {_shape_text(shape)}, got {tuple(arr.shape)}")
+    return arr
+
+
+def require_finite(name: str, array: Any) -> NDArray[Any]:
+    """``array`` as a NumPy array if it is numeric and every entry is finite (no NaN, no infinity),
+    else :class:`InputError` naming ``name`` and how many entries are not."""
+    arr = np.asarray(array)
+    if arr.dtype == np.bool_ or not (np.issubdtype(arr.dtype, np.number)):
+        raise InputError(f"{name} must be an array of finite numbers, got dtype {arr.dtype}")
+    bad = arr.size - int(np.count_nonzero(np.isfinite(arr)))
+    if bad:
+        raise InputError(f"{name} must be finite, got {bad} NaN or infinite of {arr.size} entries")
+    return arr
+
+
+_IMAGE_KINDS = "a non-empty 8-bit (uint8) grey (H, W), BGR (H, W, 3) or BGRA (H, W, 4) image"
+
+
+def _image(image: Any, name: str) -> NDArray[np.uint8]:
+    img = np.asarray(image)
+    if img.dtype != np.uint8 or img.ndim not in (2, 3) or img.size == 0 or (img.ndim == 3 and img.shape[2] not in (1, 3, 4)):
+        raise InputError(f"{name} must be {_IMAGE_KINDS}, got dtype {img.dtype} shape {tuple(img.shape)}")
+    return img
+
+
+def as_gray(image: Any, name: str = "image") -> NDArray[np.uint8]:
+    """``image`` as an (H, W) ``uint8`` grey image: grey input is returned as it is (a view, never a
+    copy; (H, W, 1) is squeezed), BGR and BGRA are converted with OpenCV's ``COLOR_BGR2GRAY`` /
+    ``COLOR_BGRA2GRAY`` (ITU-R BT.601 weights). :class:`InputError` naming ``name`` for any other dtype
+    or shape, or an empty image.
+
+    >>> as_gray(np.full((2, 3, 3), 255, np.uint8)).shape
+    (2, 3)
+    """
+    img = _image(image, name)
+    if img.ndim == 2:
+        return img
+    channels = img.shape[2]
+    if channels == 1:
+        return img[:, :, 0]
+    import cv2  # here, not at the top: the number checks above are imported by light modules (the CLI)
+
+    code = cv2.COLOR_BGR2GRAY if channels == 3 else cv2.COLOR_BGRA2GRAY
+    return np.asarray(cv2.cvtColor(img, code), dtype=np.uint8)
+
+
+def as_bgr(image: Any, name: str = "image") -> NDArray[np.uint8]:
+    """``image`` as an (H, W, 3) ``uint8`` BGR image: BGR input is returned as it is (no copy), grey
+    ((H, W) or (H, W, 1)) is converted with ``COLOR_GRAY2BGR`` (three equal channels), BGRA with
+    ``COLOR_BGRA2BGR`` (alpha dropped). :class:`InputError` naming ``name`` for any other dtype or shape,
+    or an empty image."""
+    img = _image(image, name)
+    if img.ndim == 3 and img.shape[2] == 3:
+        return img
+    import cv2
+
+    code = cv2.COLOR_BGRA2BGR if img.ndim == 3 and img.shape[2] == 4 else cv2.COLOR_GRAY2BGR
+    return np.asarray(cv2.cvtColor(img, code), dtype=np.uint8)

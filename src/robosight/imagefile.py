@@ -33,6 +33,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from robosight.checks import as_bgr, as_gray
 from robosight.errors import FrameError, InputError
 from robosight.files import regular_file
 
@@ -169,22 +170,18 @@ def decode_image(data: bytes, name: str = "image") -> NDArray[np.uint8]:
     """Encoded image bytes -> (H, W, 3) uint8 BGR, with :func:`read_image`'s checks; ``name`` (a path or
     a stream's name) goes into the :class:`FrameError` messages."""
     image = _decode_unchanged(data, name)
-    if image.ndim == 2:
-        return np.asarray(cv2.cvtColor(image, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
-    if image.shape[2] == 4:
-        return _opaque(image, name)
-    return np.ascontiguousarray(image)
+    if image.ndim == 3 and image.shape[2] == 4:
+        image = _opaque(image, name)
+    return np.ascontiguousarray(as_bgr(image, name))
 
 
 def decode_image_gray(data: bytes, name: str = "image") -> NDArray[np.uint8]:
     """Encoded image bytes -> (H, W) uint8 grey, with :func:`read_image`'s checks. A grey image is
     returned as stored; a colour one is converted with ``cv2.COLOR_BGR2GRAY`` (ITU-R BT.601 weights)."""
     image = _decode_unchanged(data, name)
-    if image.ndim == 2:
-        return np.ascontiguousarray(image)
-    if image.shape[2] == 4:
+    if image.ndim == 3 and image.shape[2] == 4:
         image = _opaque(image, name)
-    return np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
+    return np.ascontiguousarray(as_gray(image, name))
 
 
 def _read_bytes(path: str | Path) -> tuple[bytes, str]:

@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.camera import CameraModel, load_camera
+from robosight.checks import as_gray
 from robosight.errors import CameraFileError, InputError, require_float
 from robosight.imagefile import read_image
 from robosight.markers import (
@@ -46,7 +47,7 @@ from robosight.markers import (
     MarkerPose,
     solve_marker_poses,
 )
-from robosight.markers.detect import CornerRefinement, to_gray
+from robosight.markers.detect import CornerRefinement
 from robosight.markers.dictionary import DictionaryLike, canonical_name
 
 __all__ = ["detect_markers", "load_camera", "marker_poses"]
@@ -150,7 +151,7 @@ def _gray(image: Any) -> NDArray[np.uint8]:
             f"image must be an image file path or a uint8 (H, W, 3) BGR / (H, W) grey numpy array, "
             f"got {type(image).__name__}"
         )
-    return to_gray(image)
+    return as_gray(image)
 
 
 def _camera(camera: Any, gray: NDArray[np.uint8], image: Any) -> CameraModel:

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from robosight.apps.calibrate import run_calibrate
 from robosight.calib import (
-    CharucoPattern,
+    CharucoBoard,
     ChessboardPattern,
     calibrate,
     detect_pattern,
     detect_views,
-    load_views,
     report_markdown,
     run_calibration,
     save_report_images,
@@ -27,6 +27,7 @@ from robosight.calib import (
 from robosight.camera import CameraModel, load_camera
 from robosight.errors import InputError
 from robosight.geometry import Transform
+from robosight.io import read_views
 from robosight.synth import Imaging, Placement, Renderer, chessboard_target
 
 REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
@@ -35,13 +36,13 @@ CHARUCO = REAL / "charuco"
 needs_chess = pytest.mark.skipif(not CHESS.is_dir(), reason=f"real chessboard images not found at {CHESS}")
 needs_charuco = pytest.mark.skipif(not CHARUCO.is_dir(), reason=f"real ChArUco images not found at {CHARUCO}")
 
-CHARUCO_BOARD = {"squares_x": 5, "squares_y": 7, "square_m": 0.04, "marker_m": 0.02, "dictionary": "6x6_250"}
+CHARUCO_BOARD = {"squares_x": 5, "squares_y": 7, "square_length_m": 0.04, "marker_length_m": 0.02, "dictionary": "6x6_250"}
 
 
 # ----- real chessboard set ---------------------------------------------------------------------------
 @cache
 def _chess_observations(sb: bool):
-    obs, log = detect_views(load_views(CHESS), ChessboardPattern(9, 6, 1.0, sb=sb))
+    obs, log = detect_views(read_views(CHESS), ChessboardPattern(9, 6, 1.0, sb=sb))
     return obs, log
 
 
@@ -108,7 +109,7 @@ def test_reject_outliers_removes_left02_and_resolves():
 @needs_charuco
 def test_real_charuco_four_views_match_published_and_are_flagged_ill_conditioned():
     paths = [CHARUCO / f"img_0{i}.jpg" for i in range(4)]
-    obs, _ = detect_views(load_views(paths), CharucoPattern(**CHARUCO_BOARD))
+    obs, _ = detect_views(read_views(paths), CharucoBoard(**CHARUCO_BOARD))
     assert len(obs) == 4 and all(o.ids is not None for o in obs)
     r = calibrate(obs)
     print(f"\ncharuco: RMS {r.rms_px:.4f} px, fx {r.camera.fx:.1f}, fy {r.camera.fy:.1f}, "
@@ -248,7 +249,7 @@ def test_run_calibration_saves_camera_and_report_and_skips_corrupt_image(tmp_pat
     (folder / "broken.jpg").write_bytes(b"\xff\xd8\xff\xe0 this is not really a jpeg")
     out = tmp_path / "camera.yml"
     rep = tmp_path / "report"
-    r = run_calibration(folder, "chessboard", 9, 6, 1.0, out_path=out, report_dir=rep)
+    r = run_calibrate(folder, "chessboard", 9, 6, 1.0, out_path=out, report_dir=rep)
     assert any("broken.jpg" in n and "skipped" in n for n in r.notes)
     assert r.n_views_used == 13
     cam = load_camera(out)
@@ -280,9 +281,9 @@ def test_video_input_samples_every_kth_frame_and_selects(tmp_path):
         vw.write(img)
         vw.write(img)  # every frame twice: every=2 reads each view once
     vw.release()
-    names = [n for n, _ in load_views(path, every=2)]
+    names = [n for n, _ in read_views(path, every=2)]
     assert len(names) == len(images) and names[1] == "board.avi#000002"
-    r = run_calibration(path, "chessboard", 9, 6, 0.03, every=2, max_views=15)
+    r = run_calibrate(path, "chessboard", 9, 6, 0.03, every=2, max_views=15)
     assert r.n_views_used <= 15
     assert r.camera.fx == pytest.approx(600.0, rel=0.01)
 
@@ -291,7 +292,7 @@ def test_pattern_not_found_in_any_image_is_a_clear_error(tmp_path):
     for i in range(3):
         cv2.imwrite(str(tmp_path / f"blank_{i}.png"), np.full((120, 160), 128, np.uint8))
     with pytest.raises(InputError, match=r"pattern not found in any of 3 images: check cols and rows \(the inner corners"):
-        run_calibration(tmp_path, "chessboard", 9, 6, 0.025)
+        run_calibrate(tmp_path, "chessboard", 9, 6, 0.025)
 
 
 def test_corrupt_image_among_good_ones_is_skipped_and_reported(tmp_path):
@@ -300,21 +301,21 @@ def test_corrupt_image_among_good_ones_is_skipped_and_reported(tmp_path):
     bad = tmp_path / "bad.png"
     bad.write_bytes(b"\x89PNG\r\n\x1a\n garbage")
     skipped: list[tuple[str, str]] = []
-    names = [n for n, _ in load_views([good, bad, good], skipped=skipped)]
+    names = [n for n, _ in read_views([good, bad, good], skipped=skipped)]
     assert names == ["good.png", "good.png"]
     assert [name for name, _ in skipped] == ["bad.png"] and "truncated PNG" in skipped[0][1]
 
 
 def test_missing_input_is_an_error(tmp_path):
     with pytest.raises(InputError, match="input not found"):
-        load_views(tmp_path / "nope.png")
+        list(read_views(tmp_path / "nope.png"))
     with pytest.raises(InputError, match="holds no images"):
-        load_views(tmp_path)
+        list(read_views(tmp_path))
 
 
 def test_unknown_dictionary_is_an_error():
     with pytest.raises(InputError, match="unknown marker dictionary"):
-        CharucoPattern(5, 7, 0.04, 0.02, "7x7_9999")
+        CharucoBoard(5, 7, 0.04, 0.02, "7x7_9999")
     with pytest.raises(InputError, match="unknown marker dictionary"):
         run_calibration([], "charuco", 5, 7, 0.04, marker_m=0.02, dictionary="nonsense")
 
@@ -325,8 +326,8 @@ def test_unknown_dictionary_is_an_error():
         lambda: ChessboardPattern(9, 6, 0.0),
         lambda: ChessboardPattern(9, 6, -0.02),
         lambda: ChessboardPattern(1, 6, 0.02),
-        lambda: CharucoPattern(5, 7, 0.04, 0.0),
-        lambda: CharucoPattern(5, 7, 0.02, 0.04),
+        lambda: CharucoBoard(5, 7, 0.04, 0.0),
+        lambda: CharucoBoard(5, 7, 0.02, 0.04),
         lambda: run_calibration(".", "chessboard", 9, 6, 0.0),
     ],
     ids=["zero-square", "negative-square", "one-column", "zero-marker", "marker-bigger-than-square", "cli-zero"],

@@ -28,7 +28,7 @@ def test_markers_detect_on_a_websocket_stream_gives_the_senders_poses_and_times(
     out = tmp_path / "o"
     t_before = time.time()
     try:
-        code = main(["markers", "detect", server.url, "--camera", str(tmp_path / "cam.yaml"), "--length-mm", "50",
+        code = main(["markers", "detect", server.url, "--camera", str(tmp_path / "cam.yaml"), "--marker-mm", "50",
                      "--out", str(out), "--no-progress"])
     finally:
         server.stop()

@@ -19,7 +19,7 @@ from robosight.calib.handeye import (
 from robosight.calib.intrinsics import (
     COVERAGE_GRID,
     CalibrationResult,
-    CharucoPattern,
+    CharucoBoard,
     ChessboardPattern,
     Observation,
     ViewDecision,
@@ -29,7 +29,6 @@ from robosight.calib.intrinsics import (
     coverage_fraction,
     detect_pattern,
     detect_views,
-    load_views,
     run_calibration,
     select_views,
 )
@@ -41,7 +40,7 @@ __all__ = [
     "METHODS",
     "ROBOT_WORLD_METHODS",
     "CalibrationResult",
-    "CharucoPattern",
+    "CharucoBoard",
     "ChessboardPattern",
     "HandEyeResult",
     "MethodResult",
@@ -57,7 +56,6 @@ __all__ = [
     "detect_views",
     "load_hand_eye",
     "load_robot_poses",
-    "load_views",
     "report_markdown",
     "robust_average",
     "run_calibration",

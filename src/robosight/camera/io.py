@@ -109,6 +109,13 @@ def load_camera(path: str | Path, *, image_size: tuple[int, int] | None = None) 
     unparseable, a field is missing, non-numeric or inconsistent (wrong matrix shape, ``rows``/``cols``
     not matching ``data``, non-positive focal length, a distortion length or model the camera model does
     not know), or the file's format version is newer than :data:`FORMAT_VERSION`.
+
+    >>> import tempfile, pathlib
+    >>> cam = CameraModel.from_intrinsics(500.0, 500.0, 320.0, 240.0, 640, 480, dist=[-0.2, 0.05, 0, 0, 0])
+    >>> path = save_camera(cam, pathlib.Path(tempfile.mkdtemp()) / "camera.yaml")  # OpenCV YAML
+    >>> back = load_camera(path)
+    >>> back == cam, back.size, back.dist.tolist()
+    (True, (640, 480), [-0.2, 0.05, 0.0, 0.0, 0.0])
     """
     p = Path(path)
     size = _check_image_size(image_size)
@@ -136,6 +143,16 @@ def save_camera(
 
     Raises :class:`~robosight.errors.InputError` on an unknown flavour, a ``camera`` that is not a
     :class:`CameraModel`, a missing parent folder, a ``path`` that is a folder, or a failed write.
+
+    >>> import tempfile, pathlib
+    >>> cam = CameraModel.from_intrinsics(500.0, 500.0, 320.0, 240.0, 640, 480)
+    >>> path = save_camera(cam, pathlib.Path(tempfile.mkdtemp()) / "info.yaml", "ros", camera_name="front")
+    >>> "camera_name: front" in path.read_text(), load_camera(path) == cam
+    (True, True)
+    >>> save_camera(cam, path, "ros")  # an existing file is kept unless overwrite=True
+    Traceback (most recent call last):
+    ...
+    robosight.files.OutputExistsError: ...
     """
     if not isinstance(camera, CameraModel):
         raise InputError(f"save_camera needs a CameraModel, got {type(camera).__name__}")

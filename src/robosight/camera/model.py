@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from robosight.checks import NumberCheck, check_number, principal_point_check
 from robosight.errors import InputError, ParameterError
+from robosight.geometry import pixels_to_rays
 
 CameraModelName = Literal["pinhole", "fisheye"]
 
@@ -107,6 +108,12 @@ class CameraModel:
         dist: ArrayLike = (),
         model: CameraModelName = "pinhole",
     ) -> CameraModel:
+        """A camera from focal lengths and principal point (pixels), image size and optional ``dist``.
+
+        >>> cam = CameraModel.from_intrinsics(500.0, 500.0, 320.0, 240.0, 640, 480)
+        >>> cam.K.tolist(), cam.size, cam.has_distortion
+        ([[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]], (640, 480), False)
+        """
         k = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
         return cls(k, np.asarray(dist, dtype=np.float64), width, height, model)
 
@@ -159,6 +166,13 @@ class CameraModel:
         """Project camera-frame points (N, 3) metres to distorted pixels (N, 2).
 
         Points must be in front of the camera (z > 0); others raise :class:`InputError`.
+
+        A point 0.1 m right of and 0.05 m above the optical axis (y is down), 1 m away, lands at
+        ``(cx + 500 * 0.1, cy - 500 * 0.05)``:
+
+        >>> cam = CameraModel.from_intrinsics(500.0, 500.0, 320.0, 240.0, 640, 480)
+        >>> cam.project([[0.1, -0.05, 1.0]]).tolist()
+        [[370.0, 215.0]]
         """
         p = _points3(points_cam)
         if p.shape[0] == 0:
@@ -190,6 +204,12 @@ class CameraModel:
         """Distorted pixels (N, 2) -> camera-frame rays (N, 3) with z = 1, or points at ``depth``.
 
         ``depth`` (N,) or scalar, metres along z (not along the ray).
+
+        >>> cam = CameraModel.from_intrinsics(500.0, 500.0, 320.0, 240.0, 640, 480)
+        >>> cam.unproject([[370.0, 215.0]]).round(9).tolist()  # the ray of project()'s example
+        [[0.1, -0.05, 1.0]]
+        >>> cam.unproject([[370.0, 215.0]], depth=2.0).round(9).tolist()
+        [[0.2, -0.1, 2.0]]
         """
         xy = self.normalize(uv)
         rays = np.column_stack([xy, np.ones(len(xy))])
@@ -197,8 +217,61 @@ class CameraModel:
             return rays
         return rays * np.asarray(depth, dtype=np.float64).reshape(-1, 1)
 
+    def pixel_rays(self, uv: ArrayLike, undistort: bool = True, unit: bool = False) -> NDArray[np.float64]:
+        """Pixels (N, 2) -> camera-frame rays (N, 3) through them: z = 1, or unit length with ``unit``.
+
+        Pixels follow the library convention: ``(u, v)`` = (column, row), ``(0, 0)`` the centre of the
+        top-left pixel. Without distortion (or with ``undistort=False``, for pixels of the ideal
+        pinhole camera with this ``K``) the rays are ``K^-1 [u, v, 1]`` exactly
+        (:func:`robosight.geometry.pixels_to_rays`: subtract and divide, skew ``K[0, 1]`` included);
+        through a lens they are :meth:`unproject`'s (OpenCV's iterated undistortion, which like
+        :meth:`project` reads only fx, fy, cx, cy). A single (2,) pixel is taken as (1, 2); any other
+        shape raises :class:`InputError`.
+        """
+        q = _points2(uv)
+        if undistort and self.has_distortion:
+            rays = self.unproject(q)
+        else:
+            rays = pixels_to_rays(q, self.K)
+        if unit:
+            rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+        return rays
+
+    def pixel_centre_xy(
+        self, rows: ArrayLike | None = None, cols: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """Undistorted normalised coordinates ``(x/z, y/z)`` (M, 2) of the centres of the pixels at
+        integer ``rows``, ``cols`` (M,) each, or of every pixel in row-major order when both are None.
+
+        Without distortion exactly :meth:`pixel_rays`; through a lens read from the cached float32
+        :meth:`normalized_grid` (so whole images cost one lookup). Indices must lie inside the image.
+        """
+        if (rows is None) != (cols is None):
+            raise InputError("pixel_centre_xy needs both rows and cols, or neither")
+        if self.has_distortion:
+            g = self.normalized_grid()
+            if rows is None:
+                return g.reshape(-1, 2).astype(np.float64)
+            return g[np.asarray(rows), np.asarray(cols)].astype(np.float64)
+        if rows is None:
+            u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+            uv = np.column_stack([u.ravel(), v.ravel()])
+        else:
+            uv = np.column_stack([np.asarray(cols, dtype=np.float64), np.asarray(rows, dtype=np.float64)])
+        return self.pixel_rays(uv)[:, :2]
+
     def undistort_points(self, uv: ArrayLike, new_K: ArrayLike | None = None) -> NDArray[np.float64]:
-        """Distorted pixels (N, 2) -> pixels of the ideal pinhole camera ``new_K`` (default: ``K``)."""
+        """Distorted pixels (N, 2) -> pixels of the ideal pinhole camera ``new_K`` (default: ``K``).
+
+        With ``k1 = -0.2`` the point at normalised ``(0.2, 0.1)`` (``r^2 = 0.05``) is drawn at
+        ``(1 - 0.2 * 0.05) * (0.2, 0.1)``, i.e. pixel (419, 289.5); undistorting gives back (420, 290):
+
+        >>> cam = CameraModel.from_intrinsics(500.0, 500.0, 320.0, 240.0, 640, 480, dist=[-0.2, 0, 0, 0, 0])
+        >>> cam.project([[0.2, 0.1, 1.0]]).round(6).tolist()
+        [[419.0, 289.5]]
+        >>> cam.undistort_points([[419.0, 289.5]]).round(6).tolist()
+        [[420.0, 290.0]]
+        """
         xy = self.normalize(uv)
         k = self.K if new_K is None else np.asarray(new_K, dtype=np.float64)
         return xy @ k[:2, :2].T + k[:2, 2]
@@ -258,8 +331,7 @@ class CameraModel:
         Much faster for many points; points outside the image fall back to :meth:`normalize`."""
         q = _points2(uv)
         if not self.has_distortion:
-            y = (q[:, 1] - self.cy) / self.fy
-            return np.column_stack([(q[:, 0] - self.cx - self.K[0, 1] * y) / self.fx, y])
+            return self.pixel_rays(q)[:, :2]
         flat = self._maps.get("normalized_flat")
         if flat is None:
             g = self.normalized_grid().astype(np.float64)
@@ -325,11 +397,7 @@ class CameraModel:
     def distort_ideal_pixels(self, uv_ideal: ArrayLike) -> NDArray[np.float64]:
         """Inverse of :meth:`ideal_pixels_fast`, exact: pixels of the ideal pinhole camera with this
         ``K`` (M, 2) to distorted pixels (M, 2)."""
-        q = _points2(uv_ideal)
-        k = self.K
-        yn = (q[:, 1] - k[1, 2]) / k[1, 1]
-        xn = (q[:, 0] - k[0, 2] - k[0, 1] * yn) / k[0, 0]
-        p = np.column_stack([xn, yn, np.ones(len(q))]).reshape(-1, 1, 3)
+        p = self.pixel_rays(uv_ideal, undistort=False).reshape(-1, 1, 3)
         zero = np.zeros(3)
         if self.model == "fisheye":
             uv, _ = cv2.fisheye.projectPoints(p, zero, zero, self.K, self.dist)

@@ -13,7 +13,9 @@ from robosight.cli.common import (
     Overwrite,
     check_out,
     check_sequence,
+    old_flag,
     print_table,
+    renamed_flag,
 )
 
 
@@ -35,7 +37,8 @@ def bench_markers(
     real_photos: Annotated[bool, typer.Option("--real-photos/--no-real-photos", help="Also compare ids found in real photos with OpenCV.")] = True,
     real: Annotated[Optional[Path], typer.Option("--real", help="Folder of the real photos (OpenCV's ArUco tutorial images); default ../shared/data/real/charuco if present.")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the tables to this Markdown file.")] = None,
-    overwrite: Annotated[bool, typer.Option("--overwrite", "--force", help=OVERWRITE_HELP)] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+    old_force: Annotated[bool, old_flag("--force")] = False,
 ) -> None:
     """Marker corner/pose accuracy, detection rate and speed vs OpenCV (and AprilTag 3 if installed)."""
     from robosight.bench.markers import (
@@ -60,6 +63,7 @@ def bench_markers(
         raise InputError("--video-frames must be >= 5 (one sequence each of 1-5 markers)")
     if not 0.0 <= motion_blur_share <= 1.0:
         raise InputError(f"--motion-blur-share must be within 0-1, got {motion_blur_share:g}")
+    overwrite = renamed_flag("--overwrite", overwrite or None, "--force", old_force, default=False)
     # Every input is checked before the (minutes-long) run, so a bad --out or --real fails at once.
     check_out(out, overwrite)  # before the run, not after it
     real_folder: Optional[Path] = None

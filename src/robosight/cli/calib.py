@@ -18,7 +18,9 @@ from robosight.cli.common import (
     check_flag,
     finish_run,
     live_sinks,
+    old_flag,
     output_sinks,
+    renamed_flag,
     source_config,
 )
 
@@ -31,10 +33,11 @@ def calibrate(
     pattern: Annotated[str, typer.Option("--pattern", help="chessboard or charuco.")] = "chessboard",
     cols: Annotated[int, typer.Option("--cols", help="Chessboard: inner corners across.")] = 9,
     rows: Annotated[int, typer.Option("--rows", help="Chessboard: inner corners down.")] = 6,
-    squares: Annotated[Optional[str], typer.Option("--squares", help="ChArUco: squares as COLSxROWS, e.g. 5x7.")] = None,
+    squares_x: Annotated[Optional[int], typer.Option("--squares-x", help="ChArUco: chessboard squares across.")] = None,
+    squares_y: Annotated[Optional[int], typer.Option("--squares-y", help="ChArUco: chessboard squares down.")] = None,
     marker_mm: Annotated[Optional[float], typer.Option("--marker-mm", help="ChArUco: marker side in millimetres.")] = None,
     dictionary: Annotated[str, typer.Option("--dict", help="ChArUco: marker dictionary.")] = "6x6_250",
-    model: Annotated[str, typer.Option("--model", help="pinhole or fisheye.")] = "pinhole",
+    camera_model: Annotated[Optional[str], typer.Option("--camera-model", help="pinhole (default) or fisheye.")] = None,
     n_dist: Annotated[Optional[int], typer.Option("--dist-terms", help="Pinhole distortion terms: 4, 5, 8, 12 or 14.")] = None,
     sb: Annotated[bool, typer.Option("--sb/--no-sb", help="Chessboard: use findChessboardCornersSB.")] = False,
     every: Annotated[int, typer.Option("--every", help="Video: use every N-th frame.")] = 10,
@@ -43,13 +46,24 @@ def calibrate(
     flavour: Annotated[str, typer.Option("--flavour", help="Camera file flavour: opencv, ros or json.")] = "opencv",
     report: Annotated[Optional[Path], typer.Option("--report", help="Folder for report.md, coverage.png, view_errors.png.")] = None,
     overwrite: Overwrite = False,
+    old_squares: Annotated[Optional[str], old_flag("--squares")] = None,
+    old_model: Annotated[Optional[str], old_flag("--model")] = None,
 ) -> None:
     """Calibrate camera intrinsics from chessboard or ChArUco views, with an honest error report."""
-    from robosight.calib import run_calibration
+    from robosight.apps.calibrate import run_calibrate
     from robosight.errors import InputError
 
     if pattern not in ("chessboard", "charuco"):
         raise InputError(f"--pattern must be chessboard or charuco, got '{pattern}'")
+    model = renamed_flag("--camera-model", camera_model, "--model", old_model, default="pinhole")
+    if old_squares is not None:  # the old spelling: both counts in one value, COLSxROWS
+        try:
+            sx, sy = (int(v) for v in old_squares.lower().split("x"))
+        except ValueError:
+            raise InputError(f"--squares must look like 5x7, got '{old_squares}' (use --squares-x 5 --squares-y 7)") from None
+        given = None if squares_x is None and squares_y is None else f"{squares_x}x{squares_y}"
+        squares_x, squares_y = (int(v) for v in renamed_flag(
+            "--squares-x/--squares-y", given, "--squares", f"{sx}x{sy}").split("x"))
     square_m = check_flag("--square-mm", square_mm, "square_length_m", scale=1e-3, unit="mm")
     marker_m = None if marker_mm is None else check_flag("--marker-mm", marker_mm, "marker_length_m", scale=1e-3, unit="mm")
     if max_views is not None:
@@ -57,14 +71,11 @@ def calibrate(
     if every < 1:
         raise InputError(f"--every must be >= 1 (use every N-th video frame), got {every}")
     if pattern == "charuco":
-        if squares is None or marker_mm is None:
-            raise InputError("--pattern charuco needs --squares COLSxROWS and --marker-mm")
-        try:
-            cols, rows = (int(v) for v in squares.lower().split("x"))
-        except ValueError:
-            raise InputError(f"--squares must look like 5x7, got '{squares}'") from None
+        if squares_x is None or squares_y is None or marker_mm is None:
+            raise InputError("--pattern charuco needs --squares-x, --squares-y and --marker-mm")
+        cols, rows = squares_x, squares_y
     report_dir = report if report is not None else out.parent / f"{out.stem}_report"
-    result = run_calibration(
+    result = run_calibrate(
         list(inputs), pattern=pattern, cols=cols, rows=rows,  # type: ignore[arg-type]
         square_m=square_m, marker_m=marker_m,
         dictionary=dictionary if pattern == "charuco" else None, model=model, n_dist=n_dist,  # type: ignore[arg-type]

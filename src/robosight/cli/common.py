@@ -93,6 +93,40 @@ LiveHost = Annotated[str, typer.Option("--live-host", help="Live view: address t
 LiveToken = Annotated[Optional[str], typer.Option("--live-token", help="Live view: a secret the page must present (?token=...).", envvar="ROBOSIGHT_LIVE_TOKEN")]
 
 
+
+
+# ---- renamed flags: the old spelling still works (hidden), with one warning line ----------------------
+
+
+def old_flag(flag: str):
+    """The hidden option of a renamed flag's old spelling (default None: not given); merge it with
+    :func:`renamed_flag`."""
+    return typer.Option(flag, hidden=True)
+
+
+def warn_renamed(old: str, new: str) -> None:
+    """The one stderr line a deprecated spelling prints."""
+    import sys
+
+    print(f"robosight: warning: {old} is deprecated, use {new}", file=sys.stderr)
+
+
+def renamed_flag(new: str, value, old: str, old_value, default=None):
+    """The value of a renamed flag: ``value`` of its new spelling ``new`` (None: not given), else
+    ``old_value`` of the old spelling ``old`` (a hidden :func:`old_flag`; None or False: not given;
+    prints :func:`warn_renamed`'s line), else ``default``. Both given with different values is an
+    :class:`~robosight.errors.InputError`."""
+    if old_value is None or old_value is False:
+        return default if value is None else value
+    if value is not None and value != old_value:
+        from robosight.errors import InputError
+
+        raise InputError(f"{old} is the deprecated spelling of {new}: give only {new} "
+                         f"(got {new} {value} and {old} {old_value})")
+    warn_renamed(old, new)
+    return old_value
+
+
 def live_sinks(live: bool, host: str, port: int, token: str | None) -> list:
     """The live sink config of the --live flags (an empty list without --live)."""
     from robosight.apps.compose import LiveSinkConfig
@@ -116,15 +150,15 @@ def live_sinks(live: bool, host: str, port: int, token: str | None) -> list:
 FLAGS: dict[str, str] = {
     "overwrite": "--overwrite",
     "reject_outliers": "--reject-outliers",
-    "marker_length_m": "--length-mm",
+    "marker_length_m": "--marker-mm",
     "square_length_m": "--square-mm",
     "depth_scale_m": "--depth-scale",
     "max_views": "--max-views",
     "max_frames": "--max-frames",
     "seed": "--seed",
     "confidence": "--conf",
-    "min_confidence": "--min-conf",
-    "min_conf": "--min-conf",
+    "min_confidence": "--conf",
+    "min_conf": "--conf",
     "iou_threshold": "--iou",
     "benchmark": "--benchmark",
     "dictionary": "--dict",
@@ -132,7 +166,10 @@ FLAGS: dict[str, str] = {
     "sequences": "--sequences",
     "token": "--token",
     "margin_mm": "--margin-mm",
-    "length_mm": "--length-mm",
+    "length_mm": "--marker-mm",
+    "squares_x": "--squares-x",
+    "squares_y": "--squares-y",
+    "corner_refinement": "--corner-refinement",
     "dpi": "--dpi",
 }
 
@@ -158,7 +195,7 @@ def user_message(exc: BaseException) -> str:
 def check_flag(flag: str, value, parameter: str, scale: float = 1.0, unit: str = ""):
     """Check a flag's value (in the flag's unit, ``scale`` times the parameter's) against the library's
     table :data:`robosight.checks.NUMBERS` for ``parameter``; the error names the flag and its unit.
-    Returns the value in the parameter's unit (metres for ``--length-mm``)."""
+    Returns the value in the parameter's unit (metres for ``--marker-mm``)."""
     from robosight.checks import NUMBERS, NumberCheck, check_number
     from robosight.errors import InputError, ParameterError
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, cast
+from typing import TYPE_CHECKING, Annotated, Optional, cast
 
 import typer
 
@@ -13,6 +13,8 @@ from robosight.cli.common import (
     Progress,
     check_flag,
     check_sequence,
+    old_flag,
+    renamed_flag,
 )
 
 if TYPE_CHECKING:
@@ -29,14 +31,16 @@ def demo(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the scene's noise and motion.")] = 0,
     video: Annotated[bool, typer.Option("--video/--no-video", help="Write the annotated MP4.")] = True,
     progress: Progress = True,
-    corners: Annotated[
-        str,
-        typer.Option("--corners", help="Corner method: edges (robosight), or OpenCV's none, subpix, contour, apriltag."),
-    ] = "edges",
+    corner_refinement: Annotated[
+        Optional[str],
+        typer.Option("--corner-refinement",
+                     help="Corner method: edges (robosight, default), or OpenCV's none, subpix, contour, apriltag."),
+    ] = None,
     video_mode: Annotated[
         bool, typer.Option("--video-mode/--no-video-mode", help="Track regions and resolve pose ambiguity over time.")
     ] = True,
     overwrite: Overwrite = False,
+    old_corners: Annotated[Optional[str], old_flag("--corners")] = None,
 ) -> None:
     """Render a synthetic marker scene with ground truth, run the pose pipeline on it, report accuracy."""
     from rich import box
@@ -47,6 +51,13 @@ def demo(
     from robosight.errors import InputError
     from robosight.viz import annotate_markers
 
+    corners = renamed_flag("--corner-refinement", corner_refinement, "--corners", old_corners, default="edges")
+    from typing import get_args
+
+    from robosight.markers.detect import CornerRefinement
+
+    if corners not in get_args(CornerRefinement):
+        raise InputError(f"--corner-refinement must be one of {', '.join(get_args(CornerRefinement))}, got '{corners}'")
     check_sequence(duration, fps, max_fps=240.0)
     check_flag("--seed", seed, "seed")
     if out.exists() and not out.is_dir():

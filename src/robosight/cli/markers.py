@@ -24,7 +24,9 @@ from robosight.cli.common import (
     check_flag,
     finish_run,
     live_sinks,
+    old_flag,
     output_sinks,
+    renamed_flag,
     run_and_report,
     source_config,
 )
@@ -33,8 +35,8 @@ from robosight.cli.common import (
 @markers_app.command("detect")
 def markers_detect(
     source: Annotated[str, typer.Argument(help="An image, a folder of images, a video file, a live camera camera:0 / camera:/dev/video2, a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
-    camera: Annotated[Optional[Path], typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON). With --length-mm: poses; without both: ids and corners only.")] = None,
-    length_mm: Annotated[Optional[float], typer.Option("--length-mm", help="Marker side (black square), millimetres; needs --camera.")] = None,
+    camera: Annotated[Optional[Path], typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON). With --marker-mm: poses; without both: ids and corners only.")] = None,
+    marker_mm: Annotated[Optional[float], typer.Option("--marker-mm", help="Marker side (black square), millimetres; needs --camera.")] = None,
     dictionary: Annotated[str, typer.Option("--dict", help="Dictionary name, e.g. 6x6_250, apriltag_36h11, or a .yml file.")] = "6x6_250",
     out: Annotated[Path, typer.Option("--out", help="Output folder (annotated images or video, poses.jsonl).")] = Path("robosight-markers"),
     video_mode: Annotated[bool, typer.Option("--video-mode/--no-video-mode", help="For videos: ROI tracking and temporal disambiguation.")] = True,
@@ -52,8 +54,9 @@ def markers_detect(
     live_host: LiveHost = "127.0.0.1",
     live_port: LivePort = 0,
     live_token: LiveToken = None,
+    old_length_mm: Annotated[Optional[float], old_flag("--length-mm")] = None,
 ) -> None:
-    """Detect markers (ids and corners) in images, a video or a live camera; with --camera and --length-mm
+    """Detect markers (ids and corners) in images, a video or a live camera; with --camera and --marker-mm
     also their 6-DoF poses (T_cam_marker). Every printed marker is reported, also several copies of one id."""
     from robosight.apps.compose import MarkersStageConfig, PipelineConfig
     from robosight.errors import InputError
@@ -62,26 +65,27 @@ def markers_detect(
         typer.echo(f"warning: {message}", err=True)
 
     # Validate every input before anything is written.
+    length_mm = renamed_flag("--marker-mm", marker_mm, "--length-mm", old_length_mm)
     if camera is not None and length_mm is None:
-        raise InputError("--camera needs --length-mm (the marker's black square side in mm) to solve poses; "
+        raise InputError("--camera needs --marker-mm (the marker's black square side in mm) to solve poses; "
                          "leave both out to detect ids and corners only")
     own_camera = source.startswith("bag:")  # a bag carries its CameraInfo
     if length_mm is not None and camera is None and not own_camera:
-        raise InputError("--length-mm needs --camera (a camera model file) to solve poses; "
+        raise InputError("--marker-mm needs --camera (a camera model file) to solve poses; "
                          "leave both out to detect ids and corners only")
     if body and camera is None and not own_camera:
-        raise InputError("--body needs --camera and --length-mm (a body pose needs a camera model)")
+        raise InputError("--body needs --camera and --marker-mm (a body pose needs a camera model)")
     length_m: float | None = None
     if length_mm is not None:
-        length_m = float(check_flag("--length-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm"))
+        length_m = float(check_flag("--marker-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm"))
         if length_mm < 5:
-            warn(f"--length-mm {length_mm:g} is a {length_mm:g} mm marker: did you mean metres? "
+            warn(f"--marker-mm {length_mm:g} is a {length_mm:g} mm marker: did you mean metres? "
                  f"({length_mm:g} m = {length_mm * 1000:g} mm)")
         elif length_mm > 2000:
-            warn(f"--length-mm {length_mm:g} is a {length_mm / 1000:g} m marker: the unit is millimetres "
-                 "(a 50 mm marker is --length-mm 50); going on")
+            warn(f"--marker-mm {length_mm:g} is a {length_mm / 1000:g} m marker: the unit is millimetres "
+                 "(a 50 mm marker is --marker-mm 50); going on")
     if smooth and length_m is None:
-        warn("--smooth smooths poses: it has no effect without --camera and --length-mm")
+        warn("--smooth smooths poses: it has no effect without --camera and --marker-mm")
     src_cfg = source_config(source, camera, width, height, fps, max_frames, duration)
     stage = MarkersStageConfig(dictionary=dictionary, marker_length_m=length_m, video_mode=video_mode, smooth=smooth,
                                bodies=list(body or []))
@@ -97,7 +101,7 @@ def markers_detect(
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
                + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); markers {ids}"
                + (f"; bodies {', '.join(f'{k}×{v}' for k, v in sorted(tally.bodies.items())) or 'none'}" if body else "")
-               + ("" if length_m is not None else " (ids and corners only: no --camera/--length-mm)"))
+               + ("" if length_m is not None else " (ids and corners only: no --camera/--marker-mm)"))
     if stats.frames_processed and not tally.markers and tally.undecoded:
         warn(f"no {dictionary} marker found, but {tally.undecoded} square candidate(s) with a marker-like border did "
              f"not decode: is --dict {dictionary} the dictionary of your markers?")
@@ -109,23 +113,42 @@ def markers_generate(
     out: Annotated[Path, typer.Option("--out", help="Output file: .pdf, .svg or .png (the suffix picks the format).")],
     dictionary: Annotated[str, typer.Option("--dict", help="Dictionary name, e.g. 6x6_250.")] = "6x6_250",
     ids: Annotated[str, typer.Option("--ids", help="Marker ids, e.g. 0-19,25.")] = "0",
-    length_mm: Annotated[float, typer.Option("--length-mm", help="Marker side (black square), millimetres.")] = 50.0,
+    marker_mm: Annotated[Optional[float], typer.Option("--marker-mm", help="Marker side (black square), millimetres (default 50).")] = None,
     page: Annotated[str, typer.Option("--page", help="A4, A3, A5, letter, legal, or WxH in mm (e.g. 300x200).")] = "A4",
     layout: Annotated[str, typer.Option("--layout", help="sheet, grid, charuco or cube.")] = "sheet",
     dpi: Annotated[float, typer.Option("--dpi", help="Resolution of PNG output.")] = 300.0,
-    cols: Annotated[Optional[int], typer.Option("--cols", help="grid: markers across; charuco: squares across.")] = None,
-    rows: Annotated[Optional[int], typer.Option("--rows", help="grid: markers down; charuco: squares down.")] = None,
+    markers_x: Annotated[Optional[int], typer.Option("--markers-x", help="grid: markers across.")] = None,
+    markers_y: Annotated[Optional[int], typer.Option("--markers-y", help="grid: markers down.")] = None,
+    squares_x: Annotated[Optional[int], typer.Option("--squares-x", help="charuco: chessboard squares across.")] = None,
+    squares_y: Annotated[Optional[int], typer.Option("--squares-y", help="charuco: chessboard squares down.")] = None,
     separation_mm: Annotated[Optional[float], typer.Option("--separation-mm", help="grid: gap between markers.")] = None,
     square_mm: Annotated[Optional[float], typer.Option("--square-mm", help="charuco: chessboard square side.")] = None,
     cube_mm: Annotated[Optional[float], typer.Option("--cube-mm", help="cube: edge length of the cube.")] = None,
     margin_mm: Annotated[float, typer.Option("--margin-mm", help="Blank border of the page, millimetres.")] = 10.0,
     overwrite: Overwrite = False,
+    old_length_mm: Annotated[Optional[float], old_flag("--length-mm")] = None,
+    old_cols: Annotated[Optional[int], old_flag("--cols")] = None,
+    old_rows: Annotated[Optional[int], old_flag("--rows")] = None,
 ) -> None:
     """Write printable markers at exact physical size (print at 100 %)."""
     from robosight.errors import InputError
     from robosight.markers.generate import LayoutName, PageSpec, generate
 
-    check_flag("--length-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm")
+    length_mm = renamed_flag("--marker-mm", marker_mm, "--length-mm", old_length_mm, default=50.0)
+    check_flag("--marker-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm")
+    # --cols/--rows were markers (grid) or squares (charuco) across/down; each layout now names its own.
+    board = {"grid": ("--markers-x", "--markers-y", markers_x, markers_y, 1),
+             "charuco": ("--squares-x", "--squares-y", squares_x, squares_y, 2)}
+    cols = rows = None
+    if layout in board:
+        flag_x, flag_y, value_x, value_y, least = board[layout]
+        cols = renamed_flag(flag_x, value_x, "--cols", old_cols)
+        rows = renamed_flag(flag_y, value_y, "--rows", old_rows)
+        if cols is None or rows is None:
+            raise InputError(f"--layout {layout} needs {flag_x} and {flag_y}")
+        for flag, value in ((flag_x, cols), (flag_y, rows)):
+            if value < least:
+                raise InputError(f"{flag} must be >= {least}, got {value}")
     check_flag("--dpi", dpi, "dpi")
     check_flag("--margin-mm", margin_mm, "margin_mm")
     page_spec: PageSpec = page

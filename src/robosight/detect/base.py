@@ -6,12 +6,11 @@ import os
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from robosight.checks import as_bgr
 from robosight.detect.detections import Detections
-from robosight.errors import InputError
 
 
 @runtime_checkable
@@ -25,18 +24,9 @@ class Detector(Protocol):
 
 
 def as_bgr_image(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    """An 8-bit grey (H, W), BGR (H, W, 3) or BGRA (H, W, 4) image as contiguous BGR; :class:`InputError`
-    for any other dtype or shape."""
-    img = np.asarray(image)
-    if img.dtype != np.uint8:
-        raise InputError(f"detector input must be an 8-bit image, got dtype {img.dtype}")
-    if img.ndim == 2:
-        return np.asarray(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
-    if img.ndim == 3 and img.shape[2] == 3:
-        return np.ascontiguousarray(img)
-    if img.ndim == 3 and img.shape[2] == 4:
-        return np.asarray(cv2.cvtColor(img, cv2.COLOR_BGRA2BGR), dtype=np.uint8)
-    raise InputError(f"detector input must be (H, W) or (H, W, 3) BGR, got shape {img.shape}")
+    """An 8-bit grey (H, W), BGR (H, W, 3) or BGRA (H, W, 4) image as contiguous BGR
+    (:func:`robosight.checks.as_bgr`); :class:`InputError` for any other dtype or shape, or an empty image."""
+    return np.ascontiguousarray(as_bgr(image, "detector input"))
 
 
 def ultralytics_config_dir() -> Path:

@@ -227,6 +227,13 @@ class ColorBlobDetector:
 
     Input: uint8 BGR (H, W, 3). A grey (H, W) or (H, W, 1) image, another channel count or another dtype is
     an :class:`InputError` (colour needs colour).
+
+    >>> image = np.zeros((100, 120, 3), np.uint8)
+    >>> _ = cv2.rectangle(image, (10, 20), (39, 49), (0, 0, 255), -1)  # red, columns 10..39, rows 20..49
+    >>> _ = cv2.circle(image, (80, 60), 12, (255, 0, 0), -1)  # a blue disc centred on pixel (80, 60)
+    >>> blobs = ColorBlobDetector(["red", "blue"], min_area_px=50)(image)
+    >>> blobs.names, blobs.xyxy.tolist(), blobs.data["centroid"].round(3).tolist()
+    (['red', 'blue'], [[10.0, 20.0, 40.0, 50.0], [68.0, 48.0, 93.0, 73.0]], [[24.5, 34.5], [80.0, 60.0]])
     """
 
     def __init__(

@@ -18,13 +18,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from robosight.checks import require_finite, require_shape
 from robosight.errors import InputError
 
 
 def _vector(value: ArrayLike, n: int, dtype: type, name: str) -> NDArray[Any]:
-    arr = np.asarray(value)
-    if arr.ndim != 1 or arr.shape[0] != n:
-        raise InputError(f"Detections.{name} must have shape ({n},), got {arr.shape}")
+    arr = require_shape(f"Detections.{name}", value, (n,))
     return np.ascontiguousarray(arr, dtype=dtype)
 
 
@@ -34,11 +33,8 @@ def as_xyxy(xyxy: ArrayLike, dtype: Any = np.float32, name: str = "xyxy") -> NDA
     b = np.asarray(xyxy, dtype=dtype)
     if b.size == 0:
         b = b.reshape(0, 4)
-    if b.ndim != 2 or b.shape[1] != 4:
-        raise InputError(f"{name} must have shape (N, 4), got {np.shape(xyxy)}")
-    if not np.all(np.isfinite(b)):
-        raise InputError(f"{name} must be finite")
-    return b
+    require_shape(name, b, ("N", 4))
+    return require_finite(name, b)
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,6 +50,15 @@ class Detections:
     - ``class_names``: the model's names, indexed by class id (metadata shared by all rows).
 
     Raises :class:`InputError` on wrong shapes, non-finite boxes or inverted boxes.
+
+    >>> dets = Detections(np.array([[0, 0, 10, 20], [5, 5, 15, 15]]), np.array([0.9, 0.4]), np.array([0, 1]),
+    ...                   class_names=("cup", "ball"))
+    >>> dets, dets.names, dets.box_area.tolist(), dets.centre.tolist()
+    (Detections(n=2), ['cup', 'ball'], [200.0, 100.0], [[5.0, 10.0], [10.0, 10.0]])
+    >>> dets.filter(min_confidence=0.5).names, dets.filter(classes=["ball"]).xyxy.tolist()
+    (['cup'], [[5.0, 5.0, 15.0, 15.0]])
+    >>> dets[dets.confidence < 0.1], len(dets[dets.confidence < 0.1])
+    (Detections(n=0), 0)
     """
 
     xyxy: NDArray[np.float32]
@@ -76,9 +81,7 @@ class Detections:
         if self.tracker_id is not None:
             set_(self, "tracker_id", _vector(self.tracker_id, n, np.int64, "tracker_id"))
         if self.mask is not None:
-            m = np.asarray(self.mask)
-            if m.ndim != 3 or m.shape[0] != n:
-                raise InputError(f"Detections.mask must have shape ({n}, H, W), got {m.shape}")
+            m = require_shape("Detections.mask", self.mask, (n, "H", "W"))
             set_(self, "mask", m.astype(bool, copy=False))
         data = {}
         for key, value in dict(self.data).items():
@@ -123,7 +126,12 @@ class Detections:
 
     @classmethod
     def empty(cls, class_names: Sequence[str] = ()) -> Detections:
-        """No detections (every array of length 0)."""
+        """No detections (every array of length 0).
+
+        >>> none = Detections.empty(("cup",))
+        >>> len(none), none.xyxy.shape, none.class_names, none.filter(classes=["cup"]).names
+        (0, (0, 4), ('cup',), [])
+        """
         return cls(
             xyxy=np.zeros((0, 4), np.float32),
             confidence=np.zeros(0, np.float32),
@@ -189,8 +197,7 @@ class Detections:
         else:
             idx = np.asarray(index)
             if idx.dtype == bool:
-                if idx.shape != (len(self),):
-                    raise InputError(f"boolean index must have shape ({len(self)},), got {idx.shape}")
+                require_shape("boolean index", idx, (len(self),))
             elif idx.size == 0:
                 idx = idx.astype(np.intp)
             elif not np.issubdtype(idx.dtype, np.integer):
@@ -315,7 +322,13 @@ def box_iou(a: ArrayLike, b: ArrayLike) -> NDArray[np.float32]:
     """IoU matrix (N, M) between xyxy boxes ``a`` (N, 4) and ``b`` (M, 4); 0 where the union is 0.
 
     Computed in float32 (1e-3 px resolution at 10,000 px): at 200 × 200 boxes the float64 temporaries
-    no longer fit in cache and the matrix takes three times as long."""
+    no longer fit in cache and the matrix takes three times as long.
+
+    Two 10 x 10 boxes overlapping by half (intersection 50, union 150), and one apart:
+
+    >>> box_iou([[0, 0, 10, 10]], [[5, 0, 15, 10], [20, 20, 30, 30]]).astype(float).round(4).tolist()
+    [[0.3333, 0.0]]
+    """
     a32 = np.asarray(a, dtype=np.float32).reshape(-1, 4)
     b32 = np.asarray(b, dtype=np.float32).reshape(-1, 4)
     if a32.shape[0] * b32.shape[0] <= _SMALL_IOU:

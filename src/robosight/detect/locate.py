@@ -100,15 +100,6 @@ def _depth_metres(depth: ArrayLike, camera: CameraModel, depth_scale: float | No
     return out
 
 
-def _pixel_xy(camera: CameraModel, rows: NDArray[np.intp], cols: NDArray[np.intp]) -> NDArray[np.float64]:
-    """Undistorted normalised coordinates (M, 2) of pixel centres (rows, cols)."""
-    if not camera.has_distortion:
-        y = (rows - camera.cy) / camera.fy
-        x = (cols - camera.cx - camera.K[0, 1] * y) / camera.fx
-        return np.column_stack([x, y])
-    return camera.normalized_grid()[rows, cols].astype(np.float64)
-
-
 def _box_centres(xyxy: NDArray[np.float32]) -> NDArray[np.float64]:
     """Box centres (N, 2) in pixel-centre coordinates (boxes are in pixel-edge coordinates)."""
     b = xyxy.astype(np.float64)
@@ -321,7 +312,7 @@ def grasp_axis(
         )
     z = d[rows, cols]
     keep = nearest_surface(z, bin_rel=bin_rel, min_share=min_share)
-    xy = _pixel_xy(cam, rows[keep], cols[keep])
+    xy = cam.pixel_centre_xy(rows[keep], cols[keep])
     zk = z[keep]
     pts = np.column_stack([xy[:, 0] * zk, xy[:, 1] * zk, zk])
     r = np.linalg.norm(pts - np.median(pts, axis=0), axis=1)

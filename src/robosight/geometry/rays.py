@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from robosight.checks import require_shape
 from robosight.errors import InputError
 
 
@@ -23,11 +24,15 @@ def _check_k(K: ArrayLike) -> NDArray[np.float64]:
 
 
 def pixels_to_rays(uv: ArrayLike, K: ArrayLike) -> NDArray[np.float64]:
-    """Pixels (N, 2) -> camera-frame rays (N, 3) with z = 1 (not unit length), through pinhole ``K``."""
+    """Pixels (N, 2) -> camera-frame rays (N, 3) with z = 1 (not unit length), through pinhole ``K``.
+
+    ``K^-1 [u, v, 1]`` written out (``y = (v - cy) / fy``, ``x = (u - cx - s y) / fx``), so the result is
+    exactly rounded rather than the last bits of a matrix inverse. The one place the library does this:
+    :meth:`robosight.camera.CameraModel.pixel_rays` calls it (and handles lenses).
+    """
     k = _check_k(K)
     q = np.asarray(uv, dtype=np.float64)
-    if q.ndim != 2 or q.shape[1] != 2:
-        raise InputError(f"uv must have shape (N, 2), got {q.shape}")
+    require_shape("uv", q, ("N", 2))
     y = (q[:, 1] - k[1, 2]) / k[1, 1]
     x = (q[:, 0] - k[0, 2] - k[0, 1] * y) / k[0, 0]
     return np.column_stack([x, y, np.ones(len(q))])
@@ -37,8 +42,7 @@ def rays_to_pixels(points_cam: ArrayLike, K: ArrayLike) -> NDArray[np.float64]:
     """Camera-frame points or rays (N, 3) with z > 0 -> pixels (N, 2) through pinhole ``K``."""
     k = _check_k(K)
     p = np.asarray(points_cam, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise InputError(f"points must have shape (N, 3), got {p.shape}")
+    require_shape("points", p, ("N", 3))
     if not np.all(p[:, 2] > 0):  # written so that NaN z fails too
         raise InputError("points must be in front of the camera (z > 0, not NaN)")
     h = p @ k.T
@@ -60,9 +64,7 @@ def depth_to_points(
     h, w = d.shape
     v, u = np.mgrid[0:h, 0:w].astype(np.float64)
     valid = np.isfinite(d) & (d > 0)
-    y = (v - k[1, 2]) / k[1, 1]
-    x = (u - k[0, 2] - k[0, 1] * y) / k[0, 0]
-    pts = np.stack([x * d, y * d, d], axis=-1)
+    pts = pixels_to_rays(np.column_stack([u.ravel(), v.ravel()]), k).reshape(h, w, 3) * d[..., None]
     if organized:
         pts[~valid] = np.nan
         return pts

@@ -16,7 +16,16 @@ _ORTHO_TOL = 1e-6
 
 
 def rpy_to_matrix(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
-    """Rotation matrix ``Rz(yaw) @ Ry(pitch) @ Rx(roll)`` (intrinsic Z-Y-X), angles in radians."""
+    """Rotation matrix ``Rz(yaw) @ Ry(pitch) @ Rx(roll)`` (intrinsic Z-Y-X), angles in radians.
+
+    A yaw of 90 degrees turns x into y, a roll of 90 degrees turns y into z:
+
+    >>> import math
+    >>> (rpy_to_matrix(0.0, 0.0, math.pi / 2) @ [1.0, 0.0, 0.0]).round(9).tolist()
+    [0.0, 1.0, 0.0]
+    >>> (rpy_to_matrix(math.pi / 2, 0.0, 0.0) @ [0.0, 1.0, 0.0]).round(9).tolist()
+    [0.0, 0.0, 1.0]
+    """
     return Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
 
 
@@ -25,6 +34,9 @@ def matrix_to_rpy(rotation: ArrayLike) -> NDArray[np.float64]:
 
     Pitch is in ``[-pi/2, pi/2]``; at pitch = +-pi/2 (gimbal lock) SciPy sets roll to 0 and warns.
     Raises :class:`InputError` unless ``rotation`` is one finite, proper 3x3 rotation matrix.
+
+    >>> np.degrees(matrix_to_rpy([[0, -1, 0], [1, 0, 0], [0, 0, 1]])).round(6).tolist()  # x -> y: yaw 90
+    [0.0, 0.0, 90.0]
     """
     # Validate: SciPy would silently orthonormalise a scaled matrix, and a stack of three matrices would
     # unpack into three rows of angles that are not roll/pitch/yaw at all.
@@ -56,6 +68,17 @@ class Transform:
     ``to_frame`` (``a``) and ``from_frame`` (``b``) are optional names. When both operands of ``@`` carry
     names, ``T_a_b @ T_c_d`` requires ``b == c`` and raises :class:`InputError` otherwise.
     Construction validates that the matrix is a proper rigid transform.
+
+    A marker 0.5 m in front of a camera that sits 1 m above the base: the base sees it 1.5 m up.
+
+    >>> T_base_cam = Transform.from_rt(np.eye(3), [0.1, 0.0, 1.0], "base", "cam")
+    >>> T_cam_marker = Transform.from_rt(np.eye(3), [0.0, 0.0, 0.5], "cam", "marker")
+    >>> T_base_cam @ T_cam_marker
+    Transform(T_base_marker, xyz_m=[0.1, 0.0, 1.5], rpy_deg=[0.0, 0.0, 0.0])
+    >>> T_cam_marker @ T_base_cam
+    Traceback (most recent call last):
+    ...
+    robosight.errors.InputError: cannot chain T_cam_marker @ T_base_cam: 'marker' != 'base'
     """
 
     matrix: NDArray[np.float64]
@@ -143,7 +166,17 @@ class Transform:
         to_frame: str | None = None,
         from_frame: str | None = None,
     ) -> Transform:
-        """From intrinsic Z-Y-X Euler angles (radians) and a translation (metres)."""
+        """From intrinsic Z-Y-X Euler angles (radians) and a translation (metres).
+
+        Turned 90 degrees about z and moved 1 m along x: the robot's x axis points along the world's y.
+
+        >>> import math
+        >>> T = Transform.from_rpy(0.0, 0.0, math.pi / 2, [1.0, 0.0, 0.0], "world", "robot")
+        >>> T
+        Transform(T_world_robot, xyz_m=[1.0, 0.0, 0.0], rpy_deg=[0.0, 0.0, 90.0])
+        >>> T.apply([1.0, 0.0, 0.0]).round(9).tolist()
+        [1.0, 1.0, 0.0]
+        """
         return cls.from_rt(rpy_to_matrix(roll, pitch, yaw), translation, to_frame, from_frame)
 
     # ----- accessors ----------------------------------------------------------------------------
@@ -166,12 +199,25 @@ class Transform:
         return Rotation.from_matrix(self.rotation).as_quat(canonical=True)
 
     def as_rpy(self) -> NDArray[np.float64]:
-        """``[roll, pitch, yaw]`` radians, intrinsic Z-Y-X (see :func:`matrix_to_rpy`)."""
+        """``[roll, pitch, yaw]`` radians, intrinsic Z-Y-X (see :func:`matrix_to_rpy`).
+
+        >>> Transform.from_rpy(0.1, -0.2, 0.3).as_rpy().round(9).tolist()
+        [0.1, -0.2, 0.3]
+        """
         return matrix_to_rpy(self.rotation)
 
     # ----- algebra ------------------------------------------------------------------------------
     def inverse(self) -> Transform:
-        """``T_b_a`` from ``T_a_b``; the frame names swap."""
+        """``T_b_a`` from ``T_a_b``; the frame names swap.
+
+        >>> import math
+        >>> T_world_robot = Transform.from_rpy(0.0, 0.0, math.pi / 2, [1.0, 0.0, 0.0], "world", "robot")
+        >>> T_robot_world = T_world_robot.inverse()
+        >>> T_robot_world.to_frame, T_robot_world.from_frame
+        ('robot', 'world')
+        >>> T_robot_world.apply([1.0, 1.0, 0.0]).round(9).tolist()  # the world point 1 m along the robot's x
+        [1.0, 0.0, 0.0]
+        """
         r = self.rotation
         m = np.eye(4)
         m[:3, :3] = r.T

@@ -21,11 +21,13 @@ from robosight.io.sources import (
     VideoSource,
     open_source,
 )
+from robosight.io.views import LIVE_FRAMES, is_video_input, read_views
 
 __all__ = [
     "ARM_TRACK",
     "DETECTIONS",
     "FORMATS",
+    "LIVE_FRAMES",
     "POSES",
     "CameraSource",
     "ImageFolderSink",
@@ -38,8 +40,10 @@ __all__ = [
     "TruncatedRecordWarning",
     "VideoSink",
     "VideoSource",
+    "is_video_input",
     "open_source",
     "pose_record",
     "read_pose_records",
     "read_records",
+    "read_views",
 ]

@@ -118,7 +118,21 @@ class JsonlSink:
     ``header`` (when given) is written first as ``{"header": {...}}``: ``format`` (default
     ``robosight.poses``), and, for a format declared in :mod:`robosight.io.records`, its
     ``format_version`` and ``units``; the given fields are added (and win). ``overwrite``: replace an
-    existing ``path`` (else :class:`~robosight.files.OutputExistsError` here, before the run)."""
+    existing ``path`` (else :class:`~robosight.files.OutputExistsError` here, before the run).
+
+    >>> import json, tempfile, pathlib
+    >>> from robosight.markers import MarkerDetections
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "poses.jsonl"
+    >>> sink = JsonlSink(path)
+    >>> found = MarkerDetections([7], [[0, 0], [10, 0], [10, 10], [0, 10]])
+    >>> sink.write(Frame(None, t=0.5, index=0), Result(markers=found))
+    >>> path.exists()  # nothing in place before close()
+    False
+    >>> sink.close()
+    >>> json.loads(path.read_text())
+    {'t': 0.5, 'index': 0, 'source': None,
+     'markers': [{'id': 7, 'corners_px': [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]}]}
+    """
 
     def __init__(
         self,

@@ -9,24 +9,29 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import cv2
+import numpy as np
+from numpy.typing import NDArray
 
 from robosight.camera import CameraModel
+from robosight.checks import as_bgr
 from robosight.errors import FrameError, InputError
 from robosight.files import is_regular_file
 from robosight.frames import Frame
 from robosight.imagefile import IMAGE_SUFFIXES, VIDEO_SUFFIXES, read_image
 
 
-def _to_bgr(image):
+def _to_bgr(image: Any) -> NDArray[np.uint8] | None:
+    """A captured frame as BGR (grey and BGRA converted, :func:`~robosight.checks.as_bgr`); None (a bad
+    frame, which the runner skips and counts) for a frame that is not an 8-bit image."""
     if image is None:
         return None
-    if image.ndim == 2:
-        return cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-    if image.shape[2] == 4:
-        return cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
-    return image
+    try:
+        return as_bgr(image, "frame")
+    except InputError:
+        return None
 
 
 class _CaptureSource:

@@ -38,6 +38,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from robosight.checks import as_bgr
 from robosight.errors import InputError, MissingDependencyError
 
 #: The codec names :func:`open_video_writer` takes.
@@ -103,13 +104,7 @@ def check_size(size: tuple[int, int]) -> tuple[int, int]:
 def fit_frame(image: NDArray[Any], size: tuple[int, int]) -> NDArray[np.uint8]:
     """``image`` as a contiguous BGR ``uint8`` frame of :func:`even_size` (``size``): converted from
     gray or BGRA, resized to ``size`` when it differs, then padded with black on the right/bottom."""
-    image = np.asarray(image)
-    if image.dtype != np.uint8 or image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (1, 3, 4)):
-        raise InputError(f"video frames must be uint8 BGR, gray or BGRA images, got {image.dtype} {image.shape}")
-    if image.ndim == 2 or image.shape[2] == 1:
-        image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-    elif image.shape[2] == 4:
-        image = cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
+    image = as_bgr(image, "a video frame")
     w, h = size
     if image.shape[:2] != (h, w):
         image = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numbers
 from dataclasses import dataclass
-from typing import cast
 
 import cv2
 import numpy as np
@@ -14,9 +13,11 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from robosight.camera import CameraModel
+from robosight.checks import require_int
 from robosight.errors import InputError
 from robosight.geometry import Transform
-from robosight.markers.body import MarkerBody, is_int
+from robosight.markers.body import MarkerBody
+from robosight.markers.charuco import CharucoBoard, CharucoDetection, detect_charuco
 from robosight.markers.detect import MarkerDetections
 from robosight.markers.pose import (
     AMBIGUITY_MARGIN_PX,
@@ -182,44 +183,42 @@ def solve_body_pose(
 
 def solve_charuco_pose(
     image: NDArray[np.uint8],
-    board: cv2.aruco.CharucoBoard,
+    board: CharucoBoard | cv2.aruco.CharucoBoard,
     camera: CameraModel,
     name: str = "charuco",
     min_corners: int = 4,
 ) -> BodyPose | None:
     """Pose ``T_cam_body`` of a ChArUco ``board`` in a BGR or grey ``image``; None if not enough is seen.
 
-    ``cv2.aruco.CharucoDetector`` finds the markers and interpolates the chessboard corners (given the
-    camera's K and distortion for a pinhole camera; by local homographies for fisheye); the pose is IPPE
-    on the corners (:func:`cv2.solvePnPGeneric`, both solutions kept), then refined as in
-    :func:`solve_body_pose`. Body frame: OpenCV's board frame (``board.getChessboardCorners()``: origin at
-    the chessboard's top-left corner, x right, y down, z into the board). ``marker_ids_used`` lists the
-    board markers seen; ``n_points`` the chessboard corners used. ``ambiguous`` is True only for exactly 4
-    corners whose two IPPE solutions fit about equally (the single-marker case). Returns None with fewer than
-    ``min_corners`` (>= 4) corners, or collinear ones. For boards printed before OpenCV 4.6 with an even
-    row count call ``board.setLegacyPattern(True)`` first (otherwise no corners are found).
+    :func:`~robosight.markers.detect_charuco` finds the markers and interpolates the chessboard corners
+    (given the camera's K and distortion for a pinhole camera; by local homographies for fisheye); the
+    pose is :func:`solve_charuco_detection_pose` of that detection. ``board`` is a
+    :class:`~robosight.markers.CharucoBoard` or a ``cv2.aruco.CharucoBoard``. For boards printed before
+    OpenCV 4.6 with an even row count use ``legacy_pattern=True`` (otherwise no corners are found).
     """
-    if image.ndim == 3:
-        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    elif image.ndim == 2:
-        gray = image
-    else:
-        raise InputError(f"image must be (H, W) grey or (H, W, 3) BGR, got shape {image.shape}")
-    if not is_int(min_corners) or min_corners < 4:
-        raise InputError(f"min_corners must be an integer >= 4, got {min_corners!r}")
-    params = cv2.aruco.CharucoParameters()
-    if camera.model == "pinhole":
-        params.cameraMatrix = camera.K
-        params.distCoeffs = camera.dist if camera.dist.size else np.zeros(4)
-    detector = cv2.aruco.CharucoDetector(board, params)
-    ch_corners, ch_ids, _, marker_ids = detector.detectBoard(gray)
-    if ch_ids is None or len(ch_ids) < min_corners:
+    min_corners = require_int("min_corners", min_corners, 4)
+    return solve_charuco_detection_pose(detect_charuco(image, board, camera), camera, name, min_corners)
+
+
+def solve_charuco_detection_pose(
+    detection: CharucoDetection,
+    camera: CameraModel,
+    name: str = "charuco",
+    min_corners: int = 4,
+) -> BodyPose | None:
+    """Pose ``T_cam_body`` of the board of a :class:`~robosight.markers.CharucoDetection`; None with
+    fewer than ``min_corners`` (>= 4) corners, or collinear ones.
+
+    The pose is IPPE on the corners (:func:`cv2.solvePnPGeneric`, both solutions kept), then refined as
+    in :func:`solve_body_pose`. Body frame: OpenCV's board frame (``board.getChessboardCorners()``: origin
+    at the chessboard's top-left corner, x right, y down, z into the board). ``marker_ids_used`` lists the
+    board markers seen; ``n_points`` the chessboard corners used. ``ambiguous`` is True only for exactly 4
+    corners whose two IPPE solutions fit about equally (the single-marker case).
+    """
+    min_corners = require_int("min_corners", min_corners, 4)
+    if not detection.usable(min_corners):
         return None
-    ch_ids = np.asarray(ch_ids).reshape(-1)
-    if board.checkCharucoCornersCollinear(ch_ids.astype(np.int32)):
-        return None
-    obj = np.asarray(board.getChessboardCorners(), dtype=np.float64)[cast(NDArray[np.intp], ch_ids)]
-    img = np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2)
+    obj, img = detection.object_points, detection.corners
     poses = _planar_pnp(obj, img, camera)
     if not poses:
         return None
@@ -232,9 +231,7 @@ def solve_charuco_pose(
         len(obj) == 4 and alt is not None and alt[2] < max(AMBIGUITY_RATIO * e0, e0 + AMBIGUITY_MARGIN_PX)
     )
     alternative = Transform.from_rt(alt[0], alt[1], "cam", name) if ambiguous and alt is not None else None
-    seen = [] if marker_ids is None else [int(i) for i in np.asarray(marker_ids).reshape(-1)]
-    board_ids = {int(i) for i in np.asarray(board.getIds()).reshape(-1)}
-    seen = [i for i in seen if i in board_ids]
+    seen = [int(i) for i in detection.marker_ids]
     return _make_pose(
         name, R, t, res, J, ambiguous, alternative,
         marker_ids=tuple(seen), detection_indices=tuple(range(len(seen))), inlier_mask=(True,) * len(seen),

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.camera import CameraModel
+from robosight.checks import as_gray
 from robosight.errors import InputError
 from robosight.markers.align import align_markers
 from robosight.markers.decode import count_marker_like, decode_candidates, screen_candidates, white_bit_range
@@ -184,8 +185,22 @@ class MarkerDetector:
         search only these pixel boxes ``(x0, y0, x1, y1)`` (used by :class:`MarkerTracker`); corners are
         always refined on the full image. ``second_chance`` overrides :attr:`second_chance` for this call.
         Raises :class:`InputError` on an empty or non-``uint8`` image.
+
+        A rendered 10 cm marker 1 m in front of an f = 500 px camera, facing it: a 50 px square around
+        the principal point (319.5, 239.5), corners TL, TR, BR, BL:
+
+        >>> import math
+        >>> from robosight.camera import CameraModel
+        >>> from robosight.geometry import Transform
+        >>> from robosight.synth import Placement, Renderer, marker_target
+        >>> cam = CameraModel.from_intrinsics(500.0, 500.0, 319.5, 239.5, 640, 480)
+        >>> T_cam_marker = Transform.from_rpy(math.pi, 0.0, 0.0, [0.0, 0.0, 1.0])
+        >>> image = Renderer(cam).render([Placement(marker_target("4x4_50", 7, 0.1), T_cam_marker)]).image
+        >>> found = MarkerDetector("4x4_50")(image)
+        >>> found.ids.tolist(), found.corners.round(1).tolist()
+        ([7], [[[294.5, 214.5], [344.5, 214.5], [344.5, 264.5], [294.5, 264.5]]])
         """
-        gray = to_gray(image)
+        gray = as_gray(image)
         if rois is None:
             if self.corner_refinement == "edges":
                 ids, quads, rejected = self._full_and_half_resolution(gray)
@@ -327,18 +342,10 @@ def _copy_params(params: cv2.aruco.DetectorParameters) -> cv2.aruco.DetectorPara
     return out
 
 
-def to_gray(image: NDArray[Any]) -> NDArray[Any]:
-    """A ``uint8`` grey view or copy of ``image``; :class:`InputError` on anything else."""
-    img = np.asarray(image)
-    if img.dtype != np.uint8:
-        raise InputError(f"image must be uint8 (0-255), got {img.dtype}")
-    if img.ndim not in (2, 3) or img.size == 0 or (img.ndim == 3 and img.shape[2] not in (1, 3, 4)):
-        raise InputError(f"image must be a non-empty (H, W) grey or (H, W, 3) BGR array, got shape {img.shape}")
-    if img.ndim == 2:
-        return img
-    if img.shape[2] == 1:
-        return img[:, :, 0]
-    return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+def to_gray(image: NDArray[Any]) -> NDArray[np.uint8]:
+    """A ``uint8`` grey view or copy of ``image``; :class:`InputError` on anything else. The old name of
+    :func:`robosight.checks.as_gray`, kept for callers."""
+    return as_gray(image)
 
 
 def _clip_rois(rois, shape) -> list[tuple[int, int, int, int]]:

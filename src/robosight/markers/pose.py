@@ -21,7 +21,11 @@ AMBIGUITY_MARGIN_PX = 0.25
 
 
 def marker_object_points(marker_length_m: float) -> NDArray[np.float64]:
-    """Corners of a marker in its own frame (x right, y up, z out of the face), TL, TR, BR, BL; metres."""
+    """Corners of a marker in its own frame (x right, y up, z out of the face), TL, TR, BR, BL; metres.
+
+    >>> marker_object_points(0.1).tolist()
+    [[-0.05, 0.05, 0.0], [0.05, 0.05, 0.0], [0.05, -0.05, 0.0], [-0.05, -0.05, 0.0]]
+    """
     if not marker_length_m > 0:
         raise InputError(f"marker_length_m must be a positive length in metres, got {marker_length_m}")
     h = marker_length_m / 2
@@ -77,6 +81,18 @@ def solve_marker_pose(
 
     Uses ``SOLVEPNP_IPPE_SQUARE`` on the camera's distortion model, returning the lower-error solution and
     keeping the other. Raises :class:`InputError` on a wrong corner shape or non-positive length.
+
+    A 10 cm marker seen as a 50 px square centred on (370, 240) by an f = 500 px camera with principal
+    point (320, 240) is ``500 * 0.1 / 50 = 1`` m away, ``1 * 50 / 500 = 0.1`` m right of the axis, and
+    faces the camera (its z axis is the camera's -z):
+
+    >>> cam = CameraModel.from_intrinsics(500.0, 500.0, 320.0, 240.0, 640, 480)
+    >>> pose = solve_marker_pose([[345, 215], [395, 215], [395, 265], [345, 265]], 0.1, cam, marker_id=7)
+    >>> T = pose.T_cam_marker
+    >>> (T.translation.round(6) + 0.0).tolist(), (T.rotation[:, 2].round(6) + 0.0).tolist()
+    ([0.1, 0.0, 1.0], [0.0, 0.0, -1.0])
+    >>> T.to_frame, T.from_frame, round(pose.reprojection_error_px, 6), pose.side_px
+    ('cam', 'marker_7', 0.0, 50.0)
     """
     c = np.asarray(corners_px, dtype=np.float64).reshape(-1, 2)
     if c.shape != (4, 2) or not np.all(np.isfinite(c)):

@@ -99,6 +99,18 @@ class DHChain:
 
     ``T_world_base`` places the base in a world frame (not used by :meth:`fk`, which is base-relative).
     Raises :class:`InputError` on no links, duplicate link names or an unknown convention.
+
+    A planar arm with links of 0.3 m and 0.2 m: at ``q = (90, -90)`` degrees the elbow is at (0, 0.3)
+    and the hand, turned back to the base's x, at (0.2, 0.3):
+
+    >>> links = (DHLink("upper", a=0.3, alpha=0.0, d=0.0), DHLink("fore", a=0.2, alpha=0.0, d=0.0))
+    >>> arm = DHChain("planar", links, "standard")
+    >>> arm.link_names, arm.n_joints
+    (('base', 'upper', 'fore'), 2)
+    >>> (arm.fk([math.pi / 2, -math.pi / 2])[:, :3, 3].round(9) + 0.0).tolist()  # frames 0, 1, 2
+    [[0.0, 0.0, 0.0], [0.0, 0.3, 0.0], [0.2, 0.3, 0.0]]
+    >>> (arm.fk_end([math.pi / 2, -math.pi / 2])[:3, 0].round(9) + 0.0).tolist()  # the hand's x axis
+    [1.0, 0.0, 0.0]
     """
 
     name: str
@@ -262,7 +274,16 @@ class DHChain:
     def jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         """Geometric Jacobian of the end frame (``T_base_end``) in the base frame, (..., 6, n): rows
         ``(vx, vy, vz, wx, wy, wz)`` (m/s, rad/s) per unit joint rate, the velocity taken at the end
-        frame's origin."""
+        frame's origin.
+
+        The planar arm of :class:`DHChain` stretched along x: unit joint rates move the hand along y at
+        0.5 m/s (both links) and 0.2 m/s (the last one), and turn it about z at 1 rad/s each:
+
+        >>> links = (DHLink("upper", a=0.3, alpha=0.0, d=0.0), DHLink("fore", a=0.2, alpha=0.0, d=0.0))
+        >>> J = DHChain("planar", links, "standard").jacobian([0.0, 0.0])
+        >>> (J.round(9) + 0.0).tolist()
+        [[0.0, 0.0], [0.5, 0.2], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [1.0, 1.0]]
+        """
         T = self.fk(q)
         p_end = (T[..., -1, :, :] @ self.T_last_end.matrix)[..., :3, 3]
         o, z = self.axes_from_fk(T)

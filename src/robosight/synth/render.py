@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.camera import CameraModel
+from robosight.checks import as_bgr
 from robosight.errors import InputError
 from robosight.geometry import Transform
 from robosight.markers.align import motion_blur_kernel
@@ -236,7 +237,7 @@ class Renderer:
             drawn[i] = (roi, alpha)
         truth = tuple(self._truth(placements, i, order, drawn) for i in range(len(placements)))
         image = _apply_imaging(canvas, imaging, rng)
-        return RenderResult(cv2.cvtColor(image, cv2.COLOR_GRAY2BGR), truth)
+        return RenderResult(as_bgr(image), truth)
 
     def _truth(self, placements, i, order, drawn) -> TargetTruth:
         p = placements[i]

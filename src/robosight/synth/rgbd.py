@@ -2,7 +2,7 @@
 
 An analytic ray caster: one ray through the centre of every pixel (no anti-aliasing), traced through
 the lens of a :class:`~robosight.camera.CameraModel` (distortion included, via
-:meth:`CameraModel.normalized_grid`; exact in float64 for a pinhole camera), intersected with oriented
+:meth:`CameraModel.pixel_centre_xy`; exact in float64 for a pinhole camera), intersected with oriented
 cuboids and a background plane. The nearest hit wins (a z-buffer), so objects may occlude each other
 and every per-object truth (mask, box, visible fraction) describes what is really visible.
 
@@ -155,18 +155,6 @@ class RgbdFrame:
 
 # ------------------------------------------------------------------------------------------------------
 # ray casting
-
-
-def _pixel_xy(camera: CameraModel) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Normalised coordinates (x, y) (H*W,) each of the rays (x, y, 1) through every pixel centre,
-    row-major: exact for a pinhole camera, :meth:`CameraModel.normalized_grid` through a lens."""
-    if camera.has_distortion:
-        g = camera.normalized_grid()
-        return g[..., 0].astype(np.float64).ravel(), g[..., 1].astype(np.float64).ravel()
-    u, v = np.meshgrid(np.arange(camera.width, dtype=np.float64), np.arange(camera.height, dtype=np.float64))
-    y = (v.ravel() - camera.cy) / camera.fy
-    x = (u.ravel() - camera.cx - camera.K[0, 1] * y) / camera.fx
-    return x, y
 
 
 def ray_cuboid(rays_cam: ArrayLike, cuboid: Cuboid) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
@@ -355,7 +343,9 @@ def render_rgbd(  # noqa: C901
         )
 
     h, w = camera.height, camera.width
-    xr, yr = _pixel_xy(camera)
+    # Rays (x, y, 1) through every pixel centre, row-major; x and y contiguous for the ray casts below.
+    xy = camera.pixel_centre_xy()
+    xr, yr = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
     m = len(xr)
     n = len(objs)
 

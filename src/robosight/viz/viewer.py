@@ -37,6 +37,7 @@ from urllib.parse import quote
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from robosight.checks import require_finite, require_shape
 from robosight.errors import InputError, MissingDependencyError, RobosightError
 
 #: Child names the viewer uses under a link's entity; a link may not be called one of these.
@@ -94,11 +95,8 @@ def _as_transforms(value: ArrayLike, n_links: int, name: str) -> NDArray[np.floa
         T = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be a numeric array: {exc}") from exc
-    if T.shape != (n_links, 4, 4):
-        raise InputError(f"{name} must have shape ({n_links}, 4, 4), got {T.shape}")
-    if not np.all(np.isfinite(T)):
-        raise InputError(f"{name} must be finite")
-    return T
+    require_shape(name, T, (n_links, 4, 4))
+    return require_finite(name, T)
 
 
 def _as_matrix4(value: ArrayLike, name: str) -> NDArray[np.float64]:

@@ -107,7 +107,7 @@ def test_run_names_the_image_topics_when_a_bag_has_none_chosen(marker_bag, tmp_p
 def test_markers_detect_on_the_real_ros1_bag_finds_marker_1(tmp_path):
     out = tmp_path / "o"
     code = main(["markers", "detect", f"bag:{REAL_BAGS / 'aruco_marker.bag'}", "--dict", "5x5_1000",
-                 "--length-mm", "145", "--out", str(out), "--no-progress"])
+                 "--marker-mm", "145", "--out", str(out), "--no-progress"])
     assert code == 0
     recs = [json.loads(x) for x in (out / "poses.jsonl").read_text().splitlines()[1:]]
     assert len(recs) == 1 and [m["id"] for m in recs[0]["markers"]] == [1]

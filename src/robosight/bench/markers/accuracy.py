@@ -28,6 +28,7 @@ from robosight.bench.markers.common import (
 )
 from robosight.bench.scenes import bench_camera, marker_views
 from robosight.camera import CameraModel
+from robosight.checks import as_gray
 from robosight.environment import environment
 from robosight.errors import InputError
 from robosight.markers import solve_marker_pose
@@ -145,7 +146,7 @@ def run_marker_bench(
     grays, truths = [], []
     views = marker_views(camera, dictionary, n_views, seed, motion_blur_share=motion_blur_share)
     for k, view in enumerate(views):
-        gray = cv2.cvtColor(view.image, cv2.COLOR_BGR2GRAY)
+        gray = as_gray(view.image)
         truth = [t for t in view.truth if t.marker_id is not None]
         blur = view.motion_blur_px
         if child:

@@ -20,6 +20,7 @@ from robosight.bench.markers.common import (
     robosight_method,
 )
 from robosight.camera import CameraModel
+from robosight.checks import as_gray
 from robosight.environment import environment
 from robosight.tables import format_cell
 
@@ -82,7 +83,7 @@ def run_crowd_bench(
     views = []
     for view in crowd_views(n_views, seed, dictionary, camera, n_markers=n_markers, distinct_ids=distinct_ids,
                             side_range_px=side_range, max_tilt_deg=max_tilt):
-        views.append((cv2.cvtColor(view.image, cv2.COLOR_BGR2GRAY), [t for t in view.truth if t.marker_id is not None]))
+        views.append((as_gray(view.image), [t for t in view.truth if t.marker_id is not None]))
     records = {name: CrowdRecord(name) for name in methods}
     names = list(methods)
     for k, (gray, truth) in enumerate(views):

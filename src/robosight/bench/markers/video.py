@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, cast
+from typing import Any
 
 import cv2
 import numpy as np
@@ -21,6 +21,7 @@ from robosight.bench.markers.common import (
     opencv_method,
 )
 from robosight.camera import CameraModel
+from robosight.checks import as_gray
 from robosight.environment import environment
 from robosight.errors import InputError
 from robosight.markers import MarkerDetector, solve_marker_pose
@@ -54,7 +55,7 @@ def run_tracking_bench(n_frames: int = 150, seed: int = 0, full_frame_every: int
     full_ms, trk_ms = [], []
     nf = nt = missed = 0
     for i in range(n_frames):
-        gray = cv2.cvtColor(scene.frame(i)[1].image, cv2.COLOR_BGR2GRAY)
+        gray = as_gray(scene.frame(i)[1].image)
         t0 = time.perf_counter()
         a = full(gray, scene.camera)
         t1 = time.perf_counter()
@@ -178,7 +179,7 @@ def run_video_speed_bench(
     for s, scene in enumerate(scenes):
         for i in range(scene.n_frames):
             res = scene.frame(i)[1]
-            frames.append((s, cast(NDArray[np.uint8], cv2.cvtColor(res.image, cv2.COLOR_BGR2GRAY)),
+            frames.append((s, as_gray(res.image),
                            [t for t in res.truth if t.marker_id is not None]))
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import cv2
 import numpy as np
@@ -26,31 +26,14 @@ from robosight.imagefile import read_image
 # ===================================================================================================
 # End to end: pose file + images (or target poses) -> result file
 # ===================================================================================================
-def _charuco_from_spec(spec: Mapping[str, Any]) -> cv2.aruco.CharucoBoard:
-    from robosight.markers import get_dictionary
-
-    try:
-        cols, rows = (int(v) for v in spec["squares"])
-        square = float(spec["square_length_m"])
-        marker = float(spec["marker_length_m"])
-        dictionary = str(spec["dictionary"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(
-            "a ChArUco spec needs {type: charuco, squares: [cols, rows], square_length_m, marker_length_m, "
-            f"dictionary}}: {exc}"
-        ) from None
-    if not (cols >= 2 and rows >= 2 and 0 < marker < square):
-        raise InputError("ChArUco spec: need squares >= 2x2 and 0 < marker_length_m < square_length_m")
-    return cv2.aruco.CharucoBoard((cols, rows), square, marker, get_dictionary(dictionary))
-
-
 def _detect_board(image: NDArray, board: Any, camera: CameraModel):
     """(T_cam_target, object points (N, 3), image points (N, 2)) or None if the board is not found."""
     from robosight.markers import (
         MarkerBody,
         MarkerDetector,
+        detect_charuco,
         solve_body_pose,
-        solve_charuco_pose,
+        solve_charuco_detection_pose,
     )
 
     if isinstance(board, MarkerBody):
@@ -62,18 +45,11 @@ def _detect_board(image: NDArray, board: Any, camera: CameraModel):
         obj = board.object_points(det.ids[idx]).reshape(-1, 3)
         img = det.corners[idx].reshape(-1, 2)
         return pose.T_cam_body, obj, img
-    pose = solve_charuco_pose(image, board, camera)
-    if pose is None:
+    found = detect_charuco(image, board, camera)  # once: the pose and the refinement use the same corners
+    charuco_pose = solve_charuco_detection_pose(found, camera)
+    if charuco_pose is None:
         return None
-    params = cv2.aruco.CharucoParameters()
-    if camera.model == "pinhole":
-        params.cameraMatrix = camera.K
-        params.distCoeffs = camera.dist if camera.dist.size else np.zeros(4)
-    gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    ch_corners, ch_ids, _, _ = cv2.aruco.CharucoDetector(board, params).detectBoard(gray)
-    ids = np.asarray(ch_ids).reshape(-1)
-    obj = np.asarray(board.getChessboardCorners(), dtype=np.float64)[cast(NDArray[np.intp], ids)]
-    return pose.T_cam_body, obj, np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2)
+    return charuco_pose.T_cam_body, found.object_points, found.corners
 
 
 def run_hand_eye(  # noqa: C901
@@ -94,8 +70,9 @@ def run_hand_eye(  # noqa: C901
     ``images`` of ``board`` seen by ``camera``; write the result to ``out_path`` if given.
 
     ``board``: a :class:`~robosight.markers.MarkerBody` (e.g. :func:`~robosight.markers.grid_board_body`),
-    a ``cv2.aruco.CharucoBoard``, or a ChArUco spec ``{type: charuco, squares: [cols, rows],
-    square_length_m, marker_length_m, dictionary}``. Images are paired with robot poses by file name when
+    a :class:`~robosight.markers.CharucoBoard` (or a ``cv2.aruco.CharucoBoard``), or a ChArUco spec
+    ``{type: charuco, squares: [cols, rows], square_length_m, marker_length_m, dictionary}``
+    (:meth:`~robosight.markers.CharucoBoard.from_mapping`). Images are paired with robot poses by file name when
     the pose file has a ``name``/``image`` column, otherwise by order. An image in which the board is not
     found is skipped (with its pose) and reported. With images and ``refine``, the corner observations
     drive the joint reprojection refinement.
@@ -123,12 +100,13 @@ def run_hand_eye(  # noqa: C901
             raise InputError(f"{len(robot)} robot poses but {len(images)} images")
         if board is None or camera is None:
             raise InputError("detecting the board in images needs board= and camera=")
-        if isinstance(board, Mapping):
-            board = _charuco_from_spec(board)
-        from robosight.markers import MarkerBody
+        from robosight.markers import CharucoBoard, MarkerBody
 
-        if not isinstance(board, (MarkerBody, cv2.aruco.CharucoBoard)):
-            raise InputError(f"board must be a MarkerBody, a cv2.aruco.CharucoBoard or a ChArUco spec, got {type(board).__name__}")
+        if isinstance(board, Mapping):
+            board = CharucoBoard.from_mapping(board)
+        if not isinstance(board, (MarkerBody, CharucoBoard, cv2.aruco.CharucoBoard)):
+            raise InputError("board must be a MarkerBody, a CharucoBoard (or cv2.aruco.CharucoBoard) or a ChArUco "
+                             f"spec, got {type(board).__name__}")
         order = list(range(len(robot)))
         if all(n is not None for n in robot.names) and all(isinstance(im, (str, Path)) for im in images):
             by_name = {Path(str(im)).name: k for k, im in enumerate(images)}

@@ -1,6 +1,7 @@
 """Camera intrinsic calibration from chessboard or ChArUco views, honest about what the data determine.
 
-Pipeline: :func:`load_views` (images, folders, video) -> :func:`detect_views` (one :class:`Observation`
+Pipeline: ``(name, image)`` views (opened by :func:`robosight.io.read_views` from images, folders,
+videos and cameras; calib opens no files) -> :func:`detect_views` (one :class:`Observation`
 per view where the pattern is found) -> optionally :func:`select_views` (blur rejection, greedy coverage
 and tilt selection) -> :func:`calibrate` -> :class:`CalibrationResult` (camera, errors, 1-sigma
 uncertainties, correlations, outlier views, warnings). :func:`run_calibration` chains them and writes the
@@ -23,9 +24,8 @@ Conventions
   noise is independent; they are a lower bound on the real error, never an upper one.
 """
 
-from robosight.calib.intrinsics.detect import Observation, detect_pattern, detect_views
+from robosight.calib.intrinsics.detect import CHARUCO_MIN_CORNERS, Observation, detect_pattern, detect_views
 from robosight.calib.intrinsics.patterns import (
-    CharucoPattern,
     ChessboardPattern,
     Pattern,
 )
@@ -46,22 +46,16 @@ from robosight.calib.intrinsics.solve import (
     ViewResult,
     calibrate,
 )
-from robosight.calib.intrinsics.views import (
-    IMAGE_EXTENSIONS,
-    LIVE_FRAMES,
-    VIDEO_EXTENSIONS,
-    load_views,
-)
+from robosight.calib.intrinsics.views import to_gray
+from robosight.markers.charuco import CharucoBoard
 
 __all__ = [
+    "CHARUCO_MIN_CORNERS",
     "COVERAGE_GRID",
     "FISHEYE_PARAM_NAMES",
-    "IMAGE_EXTENSIONS",
-    "LIVE_FRAMES",
     "PINHOLE_PARAM_NAMES",
-    "VIDEO_EXTENSIONS",
     "CalibrationResult",
-    "CharucoPattern",
+    "CharucoBoard",
     "ChessboardPattern",
     "ModelName",
     "Observation",
@@ -73,8 +67,8 @@ __all__ = [
     "coverage_fraction",
     "detect_pattern",
     "detect_views",
-    "load_views",
     "run_calibration",
     "select_views",
     "tilt_deg",
+    "to_gray",
 ]

@@ -11,12 +11,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.calib.intrinsics.patterns import (
-    CharucoPattern,
     ChessboardPattern,
     Pattern,
 )
 from robosight.calib.intrinsics.views import to_gray
 from robosight.errors import InputError
+from robosight.markers.charuco import CharucoBoard, detect_charuco
+
+#: The fewest ChArUco corners a calibration view needs (a pose needs 4; a view that few adds little).
+CHARUCO_MIN_CORNERS = 6
 
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.001)
 
@@ -51,9 +54,12 @@ def _sharpness(gray: NDArray[np.uint8], uv: NDArray[np.float64]) -> float:
     return float(cv2.Laplacian(gray[v0:v1, u0:u1], cv2.CV_64F).var())
 
 
-def detect_pattern(image: NDArray, pattern: Pattern, name: str = "image") -> Observation | None:
-    """Find ``pattern`` in ``image`` (grey or BGR); None if it is not found (ChArUco: fewer than
-    ``min_corners`` corners, or all on one line)."""
+def detect_pattern(
+    image: NDArray, pattern: Pattern, name: str = "image", min_corners: int = CHARUCO_MIN_CORNERS
+) -> Observation | None:
+    """Find ``pattern`` in ``image`` (grey or BGR); None if it is not found (ChArUco, found by
+    :func:`robosight.markers.detect_charuco` without a camera: fewer than ``min_corners`` corners, or
+    all on one line)."""
     gray = to_gray(image)
     h, w = gray.shape
     if isinstance(pattern, ChessboardPattern):
@@ -72,32 +78,12 @@ def detect_pattern(image: NDArray, pattern: Pattern, name: str = "image") -> Obs
             return None
         uv = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
         return Observation(name, pattern.object_points, uv, (w, h), None, _sharpness(gray, uv))
-    if isinstance(pattern, CharucoPattern):
-        board = _charuco_board(pattern)
-        detector = cv2.aruco.CharucoDetector(board)
-        ch_corners, ch_ids, _, _ = detector.detectBoard(gray)
-        if ch_ids is None or len(ch_ids) < max(pattern.min_corners, 4):
+    if isinstance(pattern, CharucoBoard):
+        det = detect_charuco(gray, pattern)
+        if not det.usable(min_corners):
             return None
-        ids = np.asarray(ch_ids, dtype=np.int32).reshape(-1)
-        if board.checkCharucoCornersCollinear(ids):
-            return None
-        obj = np.asarray(board.getChessboardCorners(), dtype=np.float64)[ids]
-        uv = np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2)
-        return Observation(name, obj, uv, (w, h), ids, _sharpness(gray, uv))
+        return Observation(name, det.object_points, det.corners, (w, h), det.ids, _sharpness(gray, det.corners))
     raise InputError(f"unknown pattern type {type(pattern).__name__}")
-
-
-_BOARDS: dict[CharucoPattern, cv2.aruco.CharucoBoard] = {}
-
-
-def _charuco_board(pattern: CharucoPattern) -> cv2.aruco.CharucoBoard:
-    b = _BOARDS.get(pattern)
-    if b is None:
-        b = pattern.board()
-        if len(_BOARDS) > 16:
-            _BOARDS.clear()
-        _BOARDS[pattern] = b
-    return b
 
 
 def detect_views(

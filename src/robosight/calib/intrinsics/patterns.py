@@ -1,4 +1,5 @@
-"""Calibration patterns: :class:`ChessboardPattern` and :class:`CharucoPattern` (board geometry, metres).
+"""Calibration patterns: :class:`ChessboardPattern` here, and ChArUco boards as
+:class:`robosight.markers.CharucoBoard` (board geometry, metres).
 
 Board frames are OpenCV's: see the :mod:`robosight.calib.intrinsics` package docstring.
 """
@@ -7,11 +8,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from robosight.errors import InputError, require_int
+from robosight.markers.charuco import CharucoBoard
 
 
 # ====================================================================================================
@@ -56,51 +57,6 @@ class ChessboardPattern:
         return f"chessboard {self.cols}x{self.rows} inner corners, square {self.square_m:g} m"
 
 
-@dataclass(frozen=True)
-class CharucoPattern:
-    """A ChArUco board of ``squares_x`` x ``squares_y`` squares (``square_m``), markers ``marker_m`` wide
-    from ``dictionary`` (any name :func:`robosight.markers.get_dictionary` knows). ``legacy_pattern``
-    as ``cv2.aruco.CharucoBoard.setLegacyPattern``. Raises :class:`InputError` on bad sizes or an
-    unknown dictionary."""
-
-    squares_x: int
-    squares_y: int
-    square_m: float
-    marker_m: float
-    dictionary: str = "6x6_250"
-    legacy_pattern: bool = False
-    min_corners: int = 6
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "squares_x", require_int("squares_x", self.squares_x, 2))
-        object.__setattr__(self, "squares_y", require_int("squares_y", self.squares_y, 2))
-        object.__setattr__(self, "square_m", _positive("square_m", self.square_m))
-        object.__setattr__(self, "marker_m", _positive("marker_m", self.marker_m))
-        if self.marker_m >= self.square_m:
-            raise InputError(f"marker_m ({self.marker_m:g}) must be smaller than square_m ({self.square_m:g})")
-        self.board()  # fails early on an unknown dictionary
-
-    def board(self) -> cv2.aruco.CharucoBoard:
-        from robosight.markers import get_dictionary
-
-        if not isinstance(self.dictionary, str) or not self.dictionary:
-            raise InputError(f"dictionary must be a dictionary name, got {self.dictionary!r}")
-        try:
-            d = get_dictionary(self.dictionary)
-        except (KeyError, ValueError, cv2.error) as exc:
-            if isinstance(exc, InputError):
-                raise
-            raise InputError(f"unknown marker dictionary '{self.dictionary}' (e.g. 6x6_250, 4x4_50)") from None
-        try:
-            b = cv2.aruco.CharucoBoard((self.squares_x, self.squares_y), self.square_m, self.marker_m, d)
-        except cv2.error as exc:
-            raise InputError(f"cannot build the ChArUco board: {' '.join(str(exc).split())}") from None
-        b.setLegacyPattern(bool(self.legacy_pattern))
-        return b
-
-    def describe(self) -> str:
-        return (f"ChArUco {self.squares_x}x{self.squares_y} squares, square {self.square_m:g} m, "
-                f"marker {self.marker_m:g} m, {self.dictionary}")
-
-
-Pattern = ChessboardPattern | CharucoPattern
+Pattern = ChessboardPattern | CharucoBoard
+"""What a view is searched for: a chessboard, or a ChArUco board (the one description,
+:class:`robosight.markers.CharucoBoard`)."""

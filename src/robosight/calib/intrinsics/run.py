@@ -2,29 +2,31 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
+from numpy.typing import NDArray
+
 from robosight.calib.intrinsics.detect import detect_views
 from robosight.calib.intrinsics.patterns import (
-    CharucoPattern,
     ChessboardPattern,
     Pattern,
 )
 from robosight.calib.intrinsics.selection import select_views
 from robosight.calib.intrinsics.solve import CalibrationResult, ModelName, calibrate
-from robosight.calib.intrinsics.views import VIDEO_EXTENSIONS, load_views
 from robosight.camera import save_camera
 from robosight.errors import InputError
 from robosight.files import atomic_write, check_all_writable
+from robosight.markers.charuco import CharucoBoard
 
 
 # ====================================================================================================
 # Top level
 # ====================================================================================================
 def run_calibration(
-    inputs: str | Path | Sequence[str | Path],
+    views: Iterable[tuple[str, NDArray[np.uint8]]],
     pattern: Literal["chessboard", "charuco"] = "chessboard",
     cols: int = 9,
     rows: int = 6,
@@ -33,7 +35,6 @@ def run_calibration(
     dictionary: str | None = None,
     model: ModelName = "pinhole",
     n_dist: int | None = None,
-    every: int = 1,
     max_views: int | None = None,
     reject_outliers: bool = False,
     out_path: str | Path | None = None,
@@ -43,13 +44,19 @@ def run_calibration(
     select: bool | None = None,
     flags: int = 0,
     overwrite: bool = False,
+    skipped: Sequence[tuple[str, str]] = (),
 ) -> CalibrationResult:
     """Detect, select, calibrate, save and report in one call (what ``robosight calibrate`` runs).
 
-    ``pattern="chessboard"``: ``cols`` x ``rows`` inner corners; ``"charuco"``: ``cols`` x ``rows``
-    squares (``squares_x`` x ``squares_y``) with ``marker_m`` markers of ``dictionary`` (default
-    ``6x6_250``). ``select`` (default: only when an input is a video, or ``max_views`` is given) runs
-    :func:`select_views`. The camera is written to ``out_path`` with :func:`robosight.camera.save_camera`
+    ``views`` are ``(name, image)`` pairs (grey, BGR or BGRA), read lazily: calib opens no files, so
+    files, folders, videos and cameras come through :func:`robosight.io.read_views` (what
+    :func:`robosight.apps.calibrate.run_calibrate` and ``robosight calibrate`` do); ``skipped`` lists
+    ``(name, reason)`` for inputs that could not be read (it is read after the views, so the list
+    ``read_views`` fills works). ``pattern="chessboard"``: ``cols`` x ``rows`` inner corners;
+    ``"charuco"``: a :class:`~robosight.markers.CharucoBoard` of ``cols`` x ``rows`` squares with
+    ``marker_m`` markers of ``dictionary`` (default ``6x6_250``). ``select`` (default: only when
+    ``max_views`` is given; the app also selects for video input) runs :func:`select_views`. The camera
+    is written to ``out_path`` with :func:`robosight.camera.save_camera`
     (``flavour``), the report (``report.md`` and PNGs) into ``report_dir``. Every output is checked
     before any image is read (existing files refused unless ``overwrite``) and written atomically.
 
@@ -64,15 +71,16 @@ def run_calibration(
     elif pattern == "charuco":
         if marker_m is None:
             raise InputError("a ChArUco board needs marker_m (the marker side, metres)")
-        spec = CharucoPattern(cols, rows, square_m, marker_m, dictionary or "6x6_250")
+        spec = CharucoBoard(cols, rows, square_m, marker_m, dictionary or "6x6_250")
     else:
         raise InputError(f"unknown pattern '{pattern}' (chessboard or charuco)")
     if flavour not in ("opencv", "ros", "json"):
         raise InputError(f"unknown camera file flavour '{flavour}' (opencv, ros or json)")
     report_files = [Path(report_dir) / n for n in ("report.md", "coverage.png", "view_errors.png")] if report_dir else []
     check_all_writable(([Path(out_path)] if out_path is not None else []) + report_files, overwrite, make_parents=True)
-    skipped: list[tuple[str, str]] = []
-    views = load_views(inputs, every=every, skipped=skipped)
+    if isinstance(views, (str, Path)):
+        raise InputError(f"run_calibration takes (name, image) views, got the path {views}; "
+                         "open files with robosight.io.read_views")
     observations, log = detect_views(views, spec)
     n_images = len(log)
     if not observations:
@@ -80,10 +88,8 @@ def run_calibration(
                 else "check cols and rows (the squares across and down), the dictionary and marker_m")
         extra = f" ({len(skipped)} more could not be read)" if skipped else ""
         raise InputError(f"pattern not found in any of {n_images} images{extra}: {hint}")
-    items = [inputs] if isinstance(inputs, (str, Path)) else list(inputs)
-    is_video = any(Path(p).suffix.lower() in VIDEO_EXTENSIONS for p in items)
     selection = None
-    if select if select is not None else (is_video or max_views is not None):
+    if select if select is not None else max_views is not None:
         selection = select_views(observations, max_views=max_views or 40)
         observations = list(selection.kept)
     result = calibrate(observations, None, model=model, n_dist=n_dist, flags=flags,

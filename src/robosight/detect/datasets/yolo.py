@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from robosight.checks import require_shape
 from robosight.detect.detections import as_xyxy
 from robosight.errors import FileFormatError, InputError, require_int
 
@@ -103,8 +104,7 @@ def yolo_to_xyxy(cxcywh: ArrayLike, width: ArrayLike, height: ArrayLike) -> NDAr
     c = np.asarray(cxcywh, dtype=np.float64)
     if c.size == 0:
         c = c.reshape(0, 4)
-    if c.ndim != 2 or c.shape[1] != 4:
-        raise InputError(f"cxcywh must have shape (N, 4), got {np.shape(cxcywh)}")
+    require_shape("cxcywh", c, ("N", 4))
     w, h = _size_arrays(width, height, c.shape[0])
     half_w = c[:, 2] * w / 2.0
     half_h = c[:, 3] * h / 2.0

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.camera import CameraModel
+from robosight.checks import as_bgr
 from robosight.errors import FrameError, InputError, MissingDependencyError
 
 #: Raw image encodings read and written here, by kind.
@@ -65,7 +66,11 @@ def stamp_to_seconds(stamp: Any) -> float:
 
 
 def seconds_to_nanoseconds(t: float) -> int:
-    """Seconds -> integer nanoseconds (rounded); :class:`InputError` if not finite or negative."""
+    """Seconds -> integer nanoseconds (rounded); :class:`InputError` if not finite or negative.
+
+    >>> seconds_to_nanoseconds(1.25), stamp_to_seconds(header(1.25, "camera").stamp)
+    (1250000000, 1.25)
+    """
     if not np.isfinite(t) or t < 0:
         raise InputError(f"a ROS time must be finite and >= 0 seconds, got {t!r}")
     return int(round(float(t) * 1e9))
@@ -108,11 +113,9 @@ def image_to_bgr(msg: Any) -> NDArray[np.uint8]:
         raise InputError(f"image encoding {msg.encoding!r} is not a colour image "
                          f"(colour: {', '.join(COLOUR_ENCODINGS)}; depth goes to a depth topic)")
     arr = image_to_array(msg)
-    if arr.ndim == 2:
-        return cast(NDArray[np.uint8], cv2.cvtColor(arr, cv2.COLOR_GRAY2BGR))
     if msg.encoding == "rgb8":
         return cast(NDArray[np.uint8], cv2.cvtColor(arr, cv2.COLOR_RGB2BGR))
-    return np.ascontiguousarray(arr)
+    return np.ascontiguousarray(as_bgr(arr, f"a {msg.encoding} image message"))  # mono: three equal channels
 
 
 def depth_to_metres(depth: NDArray[Any], encoding: str) -> NDArray[np.float32]:
@@ -134,7 +137,14 @@ def image_msg_to_depth(msg: Any) -> NDArray[np.float32]:
 
 def array_to_image(array: NDArray[Any], encoding: str, t: float, frame_id: str, store: Any | None = None) -> Any:
     """A ``sensor_msgs/Image`` holding ``array`` as ``encoding`` (little-endian, unpadded rows); the
-    array's dtype and channels must be those of the encoding (``bgr8``: (H, W, 3) uint8 in BGR order)."""
+    array's dtype and channels must be those of the encoding (``bgr8``: (H, W, 3) uint8 in BGR order).
+
+    An ``rgb8`` image of a pure red pixel comes back from :func:`image_to_bgr` as BGR ``(0, 0, 255)``:
+
+    >>> msg = array_to_image(np.array([[[255, 0, 0]]], np.uint8), "rgb8", 0.0, "camera")
+    >>> msg.encoding, msg.width, msg.height, msg.step, image_to_bgr(msg)[0, 0].tolist()
+    ('rgb8', 1, 1, 3, [0, 0, 255])
+    """
     layout = _LAYOUTS.get(encoding)
     if layout is None:
         raise InputError(f"unsupported image encoding {encoding!r}")
@@ -216,7 +226,15 @@ def camera_info_to_model(msg: Any) -> CameraModel | None:
 def model_to_camera_info(camera: CameraModel, t: float, frame_id: str, store: Any | None = None) -> Any:
     """A ``sensor_msgs/CameraInfo`` of ``camera``: ``distortion_model`` as
     :func:`robosight.camera.io.save_camera` names it, ``R = I``, ``P = [K' | 0]`` with ``K'`` the
-    rectified image's camera matrix (:func:`~robosight.camera.io.rectified_camera_matrix`)."""
+    rectified image's camera matrix (:func:`~robosight.camera.io.rectified_camera_matrix`).
+
+    >>> cam = CameraModel.from_intrinsics(500.0, 500.0, 320.0, 240.0, 640, 480, dist=[-0.1, 0.01, 0, 0, 0])
+    >>> info = model_to_camera_info(cam, t=1.25, frame_id="camera")
+    >>> info.distortion_model, info.k.tolist(), info.header.stamp.sec, info.header.stamp.nanosec
+    ('plumb_bob', [500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0], 1, 250000000)
+    >>> camera_info_to_model(info) == cam
+    True
+    """
     from robosight.camera.io import rectified_camera_matrix
 
     if camera.model == "fisheye":

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import cv2
 
+from robosight.checks import as_bgr
 from robosight.errors import InputError, RobosightError
 from robosight.frames import Frame
 from robosight.io.streams.latest import Backoff, LatestSlot, RateMeter, check_url, redact_url
@@ -134,8 +135,7 @@ class UrlCaptureSource:
             ok, image = cap.read()
             if not ok or image is None:
                 break
-            if image.ndim == 2:
-                image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+            image = as_bgr(image, "a stream frame")  # grey / BGRA streams as BGR
             with self._lock:
                 index = self.received
                 self.received += 1

@@ -65,7 +65,12 @@ class WireFrame:
 
 def encode_frame(jpeg: bytes, sequence: int, t: float) -> bytes:
     """The framed message for ``jpeg`` with ``sequence`` (0 <= sequence < 2**64) and capture time ``t``
-    (seconds, time.time() epoch); :class:`InputError` for a bad sequence or a non-finite time."""
+    (seconds, time.time() epoch); :class:`InputError` for a bad sequence or a non-finite time.
+
+    >>> message = encode_frame(JPEG_SOI + b"rest of the jpeg", sequence=42, t=1.5)
+    >>> len(message) - HEADER_BYTES, message[:4], HEADER.unpack_from(message)
+    (18, b'RSJF', (b'RSJF', 1, 42, 1.5))
+    """
     if not 0 <= int(sequence) < 1 << 64:
         raise InputError(f"sequence must be in [0, 2**64), got {sequence}")
     if not math.isfinite(t):
@@ -82,7 +87,19 @@ def decode_message(
 ) -> WireFrame:
     """Split one WebSocket message into a :class:`WireFrame`. ``fallback_sequence`` and ``receive_time``
     (seconds, time.time() epoch) stand in for a bare JPEG's missing header. :class:`WireError` for a text
-    message, one over ``max_bytes``, or one that is neither format."""
+    message, one over ``max_bytes``, or one that is neither format.
+
+    >>> frame = decode_message(encode_frame(JPEG_SOI + b"jpeg", sequence=42, t=1.5))
+    >>> frame.sequence, frame.t, bytes(frame.jpeg[2:]), frame.framed
+    (42, 1.5, b'jpeg', True)
+    >>> bare = decode_message(JPEG_SOI + b"jpeg", fallback_sequence=3, receive_time=2.0)  # no header
+    >>> bare.sequence, bare.t, bare.framed
+    (3, 2.0, False)
+    >>> decode_message("a text message")
+    Traceback (most recent call last):
+    ...
+    robosight.io.streams.wire.WireError: stream message rejected (text_message): a text message of 14 characters
+    """
     if isinstance(data, str):
         raise WireError(TEXT_MESSAGE, f"a text message of {len(data)} characters")
     if len(data) > max_bytes:

@@ -56,6 +56,16 @@ def generate(
     (:func:`charuco_board_sheet` with ``squares_x=cols``, ``squares_y=rows``, ``square_mm`` and
     ``marker_mm=length_mm``), ``"cube"`` (:func:`cube_sheet`, six ``ids``, ``cube_mm``). ``ids`` may be text
     for :func:`parse_ids`. Raises :class:`InputError` for any bad argument, before writing anything.
+
+    >>> import tempfile, pathlib, cv2
+    >>> from robosight.markers import MarkerDetector
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> [p.name for p in generate("4x4_50", "0-3", 40, folder / "markers.svg")]
+    ['markers.svg']
+    >>> png = generate("4x4_50", "0-3", 40, folder / "markers.png", dpi=100)[0]
+    >>> image = cv2.imread(str(png))
+    >>> image.shape, sorted(MarkerDetector("4x4_50")(image).ids.tolist())  # A4 at 100 dpi, markers 0..3
+    ((1169, 827, 3), [0, 1, 2, 3])
     """
     path = Path(out_path)
     suffix = path.suffix.lower()
