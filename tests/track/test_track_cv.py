@@ -169,3 +169,31 @@ def test_selecting_on_offline_scores_scores_every_configuration_post_processed(m
     assert res.in_sample[1]["HOTA"] == pytest.approx(direct["HOTA"])
     with pytest.raises(InputError, match="offline"):
         run_track_cv(mot_folder, {"min_hits": (1, 3)}, mode="spline", offline=(), synthetic=False)
+
+
+def test_ablation_cv_chooses_each_folds_parameter_on_the_other_sequences(mot_folder, tmp_path):
+    pytest.importorskip("trackeval")
+    from robosight.bench.track_ablation import format_ablation_report, run_ablation_cv
+    from robosight.bench.track_cv import run_track_cv, track_sequences
+    from robosight.track.evaluate import score_mot
+    from robosight.track.mot import list_sequences
+
+    res = run_track_cv(mot_folder, GRID, workers=1, cache_dir=tmp_path / "cache", offline=(), ablations={},
+                       synthetic=False)
+    ideas = {"biou": {"buffer_ratio": (0.1, 0.3)}}
+    (abl,) = run_ablation_cv(res, ideas, workers=1, cache_dir=tmp_path / "cache")
+    assert abl.baseline == res.cross_validated
+    seqs = {s.name: s for s in list_sequences(mot_folder)}
+    held = {}
+    for fold in res.folds:
+        train = [seqs[n] for n in seqs if n != fold.sequence]
+        tracks = [track_sequences(mot_folder, {**res.grid[fold.choice], **c}) for c in abl.candidates]
+        hota = [score_mot(train, {s.name: t[s.name] for s in train}).combined["HOTA"] for t in tracks]
+        assert hota[abl.chosen[fold.sequence]] == pytest.approx(max(hota))
+        held[fold.sequence] = tracks[abl.chosen[fold.sequence]][fold.sequence]
+    direct = score_mot(list(seqs.values()), held).combined
+    for key in ("HOTA", "IDF1", "IDSW"):
+        assert abl.held_out[key] == pytest.approx(direct[key])
+    assert abl.gain["HOTA"] == pytest.approx(abl.held_out["HOTA"] - res.cross_validated["HOTA"])
+    report = format_ablation_report(res, [abl])
+    assert "| biou | buffer_ratio=0.1; buffer_ratio=0.3 |" in report

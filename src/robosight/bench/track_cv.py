@@ -61,17 +61,21 @@ DEFAULT_ABLATIONS: dict[str, dict[str, Any]] = {"NSA Kalman": {"nsa_kalman": Tru
 """Ablations, by name: :class:`~robosight.track.BoTSORTConfig` overrides applied on top of the default
 (in-sample) and of each fold's choice (held out)."""
 
-
-def _config(overrides: Mapping[str, Any]) -> Any:
+def make_config(overrides: Mapping[str, Any]) -> Any:
     from robosight.track import BoTSORTConfig
 
     return BoTSORTConfig(**dict(overrides))
 
 
-def _key(overrides: Mapping[str, Any], offline: str | None, max_gap: int) -> str:
-    # Switches that are off (False / None) are left out, so adding an off-by-default field to the config
-    # keeps the cached results of the configurations measured before.
-    full = {k: v for k, v in asdict(_config(overrides)).items() if v is not False and v is not None}
+_OFF_VALUES: dict[str, float] = {"buffer_ratio": 0.0, "max_age_confidence_power": 0.0}
+"""Numeric switches and the value that turns them off (left out of the cache key, as False and None are)."""
+
+
+def cache_key(overrides: Mapping[str, Any], offline: str | None, max_gap: int) -> str:
+    # Switches that are off (False / None / their _OFF_VALUES entry) are left out, so adding an
+    # off-by-default field to the config keeps the cached results of the configurations measured before.
+    full = {k: v for k, v in asdict(make_config(overrides)).items()
+            if v is not False and v is not None and not (k in _OFF_VALUES and v == _OFF_VALUES[k])}
     text = json.dumps({"config": full, "offline": offline, "max_gap": max_gap if offline else None},
                       sort_keys=True, default=str)
     return hashlib.sha1(text.encode()).hexdigest()[:16]
@@ -101,7 +105,7 @@ def track_sequences(data_dir: str | Path, overrides: Mapping[str, Any], offline:
     from robosight.track.offline import interpolate_tracks
 
     seqs, dets = _sequences(str(data_dir))
-    cfg = _config(overrides)
+    cfg = make_config(overrides)
     out: dict[str, list[Detections]] = {}
     for s in seqs:
         tracks = run_tracker(BoTSORT(cfg), dets[s.name])[0]
@@ -111,7 +115,7 @@ def track_sequences(data_dir: str | Path, overrides: Mapping[str, Any], offline:
     return out
 
 
-def _score_job(job: tuple[str, dict[str, Any], str | None, int]) -> dict[str, Any]:
+def score_job(job: tuple[str, dict[str, Any], str | None, int]) -> dict[str, Any]:
     """TrackEval's per-sequence counts and figures of one configuration on every sequence."""
     from robosight.track.evaluate import score_mot
 
@@ -214,7 +218,7 @@ def run_track_cv(  # noqa: C901
     if bad:
         raise InputError(f"grid: unknown BoTSORTConfig field(s) {', '.join(bad)}")
     for c in configs:
-        _config(c)  # validates every value before anything runs
+        make_config(c)  # validates every value before anything runs
     unknown = [m for m in (*offline, *([mode] if mode is not None else [])) if m not in OFFLINE_MODES]
     if unknown:
         raise InputError(f"unknown offline mode(s) {', '.join(unknown)}; choose from {', '.join(OFFLINE_MODES)}")
@@ -225,28 +229,28 @@ def run_track_cv(  # noqa: C901
     if len(names) < 3:
         raise InputError(f"cross-validation needs at least 3 sequences, {data} has {len(names)}")
 
-    cache = _Cache(cache_dir)
+    cache = ScoreCache(cache_dir)
     scored = 0
 
     def score_all(jobs: list[tuple[dict[str, Any], str | None]]) -> list[dict[str, Any]]:
-        keys = [_key(o, m, max_gap) for o, m in jobs]
+        keys = [cache_key(o, m, max_gap) for o, m in jobs]
         nonlocal scored
         todo = {k: (data, dict(o), m, max_gap) for k, (o, m) in zip(keys, jobs) if k not in cache}
         scored += len(todo)
         if todo:
             items = list(todo.items())
             if workers == 1 or len(items) == 1:
-                done = [_score_job(j) for _, j in items]
+                done = [score_job(j) for _, j in items]
             else:
                 with ProcessPoolExecutor(max_workers=workers) as pool:
-                    done = list(pool.map(_score_job, [j for _, j in items], chunksize=1))
+                    done = list(pool.map(score_job, [j for _, j in items], chunksize=1))
             for (k, _), d in zip(items, done):
                 cache[k] = d
         return [cache[k] for k in keys]
 
     grid_res = score_all([(c, mode) for c in configs])
     default_full = asdict(BoTSORTConfig())
-    default_index = next((i for i, c in enumerate(configs) if asdict(_config(c)) == default_full), None)
+    default_index = next((i for i, c in enumerate(configs) if asdict(make_config(c)) == default_full), None)
     default_res = score_all([({}, mode)])[0]
     in_sample = [combine_scores(r["counts"]) for r in grid_res]
 
@@ -287,7 +291,7 @@ def run_track_cv(  # noqa: C901
     synth: list[dict[str, Any]] = []
     if synthetic:
         cands: dict[str, Mapping[str, Any]] = {"current default": {}}
-        if asdict(_config(configs[most])) != default_full:
+        if asdict(make_config(configs[most])) != default_full:
             cands[f"most often chosen (#{most})"] = configs[most]
         for name, over in ablations.items():
             cands[f"default + {name}"] = dict(over)
@@ -301,7 +305,7 @@ def run_track_cv(  # noqa: C901
     )
 
 
-class _Cache:
+class ScoreCache:
     """Per-configuration results in memory, and as pickles in ``folder`` if given."""
 
     def __init__(self, folder: str | Path | None) -> None:
@@ -373,7 +377,7 @@ def synthetic_check(configs: Mapping[str, Mapping[str, Any]]) -> list[dict[str, 
         true_rows = sum(int((d.data["truth_id"] >= 0).sum()) for d in frames)
         for name, over in configs.items():
             cmc = {"cmc": "sparse_flow"} if images is not None else {}
-            tracker = BoTSORT(_config({**over, **cmc}))
+            tracker = BoTSORT(make_config({**over, **cmc}))
             pairs = []
             hit = false = 0
             for i, d in enumerate(frames):
@@ -432,3 +436,4 @@ def format_track_cv_report(res: TrackCVResult) -> str:
     lines += ["", (f"{res.seconds:.0f} s with {res.workers} worker(s), {res.scored} configuration(s) scored in "
                    f"this run (the others from the cache); offline max_gap {res.max_gap}; {env}")]
     return "\n".join(lines)
+

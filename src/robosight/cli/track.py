@@ -26,8 +26,10 @@ from robosight.cli.common import (
     finish_run,
     live_sinks,
     make_tracker_factory,
+    old_flag,
     output_sinks,
     print_table,
+    renamed_flag,
     run_and_report,
     source_config,
     split_classes,
@@ -121,20 +123,22 @@ def track_eval(
     tracker: Annotated[str, typer.Option("--tracker", help="botsort (default), bytetrack, sort or ocsort.")] = "botsort",
     sequences: Annotated[Optional[str], typer.Option("--sequences", help="Comma-separated sequence names (default: all).")] = None,
     benchmark: Annotated[Optional[str], typer.Option("--benchmark", help="Scoring protocol: auto (from the ground truth's columns), MOT15, MOT16, MOT17 or MOT20 (any case).")] = None,
-    min_conf: Annotated[Optional[float], typer.Option("--min-conf", help="Drop detections below this score first.")] = None,
+    conf: Annotated[Optional[float], typer.Option("--conf", help="Drop detections below this score first (any number: det.txt scores need not be 0-1).")] = None,
     offline: Offline = False,
     smooth: Smooth = "gsi",
     max_gap: MaxGap = 20,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this file.")] = None,
     overwrite: Overwrite = False,
+    old_min_conf: Annotated[Optional[float], old_flag("--min-conf")] = None,
 ) -> None:
     """Track the sequences' public detections and score them with TrackEval: HOTA, MOTA, IDF1, IDSW per sequence and combined."""
     from robosight.errors import MissingDependencyError
     from robosight.track.evaluate import evaluate_mot
 
+    min_conf = renamed_flag("--conf", conf, "--min-conf", old_min_conf)
     check_out(out, overwrite)  # before the run, not after it
     if min_conf is not None:
-        check_flag("--min-conf", min_conf, "mot_min_confidence")
+        check_flag("--conf", min_conf, "mot_min_confidence")
     make_tracker = make_tracker_factory(tracker)
     try:
         import trackeval  # noqa: F401

@@ -6,13 +6,23 @@ reference implementation's."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from robosight.errors import ParameterError
 from robosight.track.association import iou_matrix
-from robosight.track.core import _EMPTY, OutputBox, _BaseTracker, _FrameDetections, _ScoreSplitConfig, rows_of
+from robosight.track.core import (
+    _EMPTY,
+    OutputBox,
+    _BaseTracker,
+    _FrameDetections,
+    _ScoreSplitConfig,
+    _Table,
+    reupdate_states,
+    rows_of,
+)
 
 
 @dataclass(frozen=True)
@@ -28,6 +38,23 @@ class ByteTrackConfig(_ScoreSplitConfig):
     - ``fuse_score``: weigh first-stage IoUs by detection confidence.
 
     A tentative track (fewer than ``min_hits`` matches) that misses a frame is deleted.
+
+    Switches, each off by default (measured in ``docs/bench/track.md``, "Ablation, cross-validated"):
+
+    - ``buffer_ratio``: buffered IoU (C-BIoU): every detection and predicted box is widened by this
+      fraction of its width on the left and on the right, and of its height above and below, before the
+      IoU of every stage (0: plain IoU); small or fast boxes that do not overlap their prediction can
+      still match;
+    - ``height_iou``: height-modulated IoU (Hybrid-SORT's HMIoU): every stage's IoU times the IoU of the
+      two boxes' vertical extents, so boxes of different heights (a near and a far person) match less;
+    - ``second_stage_lost``: let the second (low-score) stage match lost tracks too, not only the tracks
+      matched in the previous frame;
+    - ``confirm_threshold``: a track matched to a detection at least this confident is confirmed at once
+      (else after ``min_hits`` matches); ``None`` for off;
+    - ``max_age_confidence_power``: a lost track is deleted after ``max_age × c ** p`` unmatched frames,
+      ``c`` its mean matched confidence and ``p`` this power (0: ``max_age`` for every track);
+    - ``reupdate``: OC-SORT's observation-centric re-update: a track found again after a gap has its
+      filter re-run from its last observation along the straight line to the new box.
     """
 
     min_hits: int = 2
@@ -38,11 +65,51 @@ class ByteTrackConfig(_ScoreSplitConfig):
     second_match_threshold: float = 0.5
     tentative_match_threshold: float = 0.3
     fuse_score: bool = True
+    buffer_ratio: float = 0.0
+    height_iou: bool = False
+    second_stage_lost: bool = False
+    confirm_threshold: float | None = None
+    max_age_confidence_power: float = 0.0
+    reupdate: bool = False
 
     _UNIT_FIELDS: ClassVar[tuple[str, ...]] = (
         *_ScoreSplitConfig._UNIT_FIELDS,
         "new_track_threshold", "match_threshold", "second_match_threshold", "tentative_match_threshold",
     )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("buffer_ratio", "max_age_confidence_power"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) < float("inf"):
+                raise ParameterError(name, f"must be a finite number >= 0, got {value!r}")
+        for name in ("height_iou", "second_stage_lost", "reupdate"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(name, f"must be True or False, got {getattr(self, name)!r}")
+        c = self.confirm_threshold
+        if c is not None and (isinstance(c, bool) or not isinstance(c, (int, float)) or not 0.0 <= float(c) <= 1.0):
+            raise ParameterError("confirm_threshold", f"must be None or a number in [0, 1], got {c!r}")
+
+
+def _height_iou(a: NDArray[np.float32], b: NDArray[np.float32]) -> NDArray[np.float32]:
+    """(N, M) IoU of the vertical extents [y1, y2] of boxes ``a`` (N, 4) and ``b`` (M, 4) (Hybrid-SORT)."""
+    y1a, y2a = a[:, 1:2], a[:, 3:4]
+    y1b, y2b = b[None, :, 1], b[None, :, 3]
+    inter = np.clip(np.minimum(y2a, y2b) - np.maximum(y1a, y1b), 0.0, None)
+    union = np.maximum(y2a, y2b) - np.minimum(y1a, y1b)
+    return (inter / np.maximum(union, np.float32(1e-6))).astype(np.float32, copy=False)
+
+
+class _ByteTable(_Table):
+    score_sum: NDArray[np.float64]  # summed matched confidences (max_age_confidence_power)
+    fixed_mean: NDArray[np.float64]  # filter state right after the last matched update (reupdate)
+    fixed_cov: NDArray[np.float64]
+
+
+def _buffered(boxes: NDArray[np.float32], ratio: float) -> NDArray[np.float32]:
+    """xyxy boxes widened by ``ratio`` of their width (height) on each side (C-BIoU's buffer)."""
+    wh = (boxes[:, 2:] - boxes[:, :2]) * np.float32(ratio)
+    return np.concatenate([boxes[:, :2] - wh, boxes[:, 2:] + wh], axis=1)
 
 
 class ByteTrack(_BaseTracker):
@@ -51,9 +118,22 @@ class ByteTrack(_BaseTracker):
     ``data["input_index"]``; input not modified)."""
 
     config: ByteTrackConfig
+    _t: _ByteTable  # score_sum, fixed_mean and fixed_cov exist only while their switch is on
 
     def __init__(self, config: ByteTrackConfig | None = None) -> None:
-        super().__init__(config or ByteTrackConfig())
+        cfg = config or ByteTrackConfig()
+        extra: dict[str, tuple[tuple[int, ...], Any]] = {}
+        if cfg.max_age_confidence_power > 0:
+            extra["score_sum"] = ((), np.float64)
+        if cfg.reupdate:
+            extra.update(fixed_mean=((8,), np.float64), fixed_cov=((8, 8), np.float64))
+        if extra:
+            # The switches' own fields only when they are on: the default table stays as small as it was.
+            class Table(_ByteTable):
+                SPEC = {**_Table.SPEC, **extra}
+
+            self._table_type = Table
+        super().__init__(cfg)
 
     def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         cfg = self.config
@@ -70,7 +150,17 @@ class ByteTrack(_BaseTracker):
         # In float32 from the start (the detections' own boxes, the predictions cast once): the same
         # values iou_matrix would cast them to.
         pred = self._kf.to_xyxy(t.mean, out=np.empty((n_trk, 4), np.float32))
-        iou = rows_of(iou_matrix(self._det_xyxy32, pred))
+        if cfg.buffer_ratio > 0 or cfg.height_iou:
+            det32 = self._det_xyxy32
+            if cfg.buffer_ratio > 0:
+                sim = iou_matrix(_buffered(det32, cfg.buffer_ratio), _buffered(pred, cfg.buffer_ratio))
+            else:
+                sim = iou_matrix(det32, pred)
+            if cfg.height_iou:
+                sim *= _height_iou(det32, pred)
+            iou = rows_of(sim)
+        else:
+            iou = rows_of(iou_matrix(self._det_xyxy32, pred))
         confirmed = t.confirmed
         pool = confirmed.nonzero()[0]
 
@@ -80,7 +170,7 @@ class ByteTrack(_BaseTracker):
         # 2: weak detections against tracks that were tracked until the last frame (not lost ones).
         d2 = k2 = _EMPTY
         if low.size and pool_left.size:
-            recent = pool_left[t.last_frame[pool_left] == self._frame - 1]
+            recent = pool_left if cfg.second_stage_lost else pool_left[t.last_frame[pool_left] == self._frame - 1]
             d2, k2, _, _ = self._match(dets, low, recent, iou, cfg.second_match_threshold)
 
         # 3: tentative tracks get the confident detections left over.
@@ -96,7 +186,69 @@ class ByteTrack(_BaseTracker):
             return d1, k1, new
         return np.concatenate((d1, d2, d3)), np.concatenate((k1, k2, k3)), new
 
+    def _output_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        out = super()._output_mask(matched)
+        c = self.config.confirm_threshold
+        if c is not None:
+            out = out | (matched & (self._t.score >= c))
+        return out
+
     def _dead_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
         t = self._t
+        cfg = self.config
+        if cfg.max_age_confidence_power > 0:
+            mean_conf = t.score_sum / t.hits
+            age = cfg.max_age * mean_conf ** cfg.max_age_confidence_power
+            return (self._frame - t.last_frame > age) | ~(t.confirmed | matched)
         # Unmatched for over max_age frames, or tentative and unmatched in this frame.
-        return (t.last_frame < self._frame - self.config.max_age) | ~(t.confirmed | matched)
+        return (t.last_frame < self._frame - cfg.max_age) | ~(t.confirmed | matched)
+
+    def _birth(self, rows: NDArray[np.intp], dets: _FrameDetections) -> None:
+        super()._birth(rows, dets)
+        cfg = self.config
+        if cfg.max_age_confidence_power > 0 or cfg.reupdate:
+            t = self._t
+            new = slice(len(t) - rows.shape[0], None)
+            if cfg.max_age_confidence_power > 0:
+                t.score_sum[new] = dets.scores[rows]
+            if cfg.reupdate:
+                t.fixed_mean[new] = t.mean[new]
+                t.fixed_cov[new] = t.cov[new]
+
+    def _before_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
+        if not self.config.reupdate:
+            return
+        t = self._t
+        gap = self._frame - t.last_frame[trk]
+        refound = (gap > 1).nonzero()[0]
+        if refound.size:
+            rows = trk[refound]
+            t.mean[rows], t.cov[rows] = reupdate_states(
+                self._kf, t.fixed_mean[rows], t.fixed_cov[rows], t.box[rows], boxes[refound], gap[refound]
+            )
+
+    def _after_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
+        cfg = self.config
+        t = self._t
+        if cfg.max_age_confidence_power > 0:
+            t.score_sum[trk] += t.score[trk]
+        if cfg.reupdate:
+            t.fixed_mean[trk] = t.mean[trk]
+            t.fixed_cov[trk] = t.cov[trk]
+
+    def _compensate(
+        self,
+        mean: NDArray[np.float64],
+        cov: NDArray[np.float64],
+        frame: NDArray[np.uint8],
+        foreground_xyxy: NDArray[np.float32],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        out = super()._compensate(mean, cov, frame, foreground_xyxy)
+        t = self._t
+        if self.config.reupdate and len(t):
+            # The re-update's starting point (last observation, state fixed there) moves with the camera too.
+            from robosight.track.cmc import warp_boxes, warp_kalman_states
+
+            t.fixed_mean, t.fixed_cov = warp_kalman_states(t.fixed_mean, t.fixed_cov, self._affine, self.config.parametrization)
+            t.box = warp_boxes(t.box, self._affine).astype(np.float64)
+        return out

@@ -20,7 +20,8 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robosight.errors import InputError, require_float, require_int
+from robosight.checks import as_gray, require_float, require_int
+from robosight.errors import InputError
 
 CmcMethod = Literal["sparse_flow", "orb", "none"]
 CmcModel = Literal["similarity", "affine"]
@@ -139,10 +140,8 @@ class CameraMotionEstimator:
     # --- internals ------------------------------------------------------------------------------------
 
     def _prepare(self, image: NDArray[np.uint8]) -> NDArray[np.uint8]:
-        img = np.asarray(image)
-        if img.dtype != np.uint8 or img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] not in (1, 3, 4)):
-            raise InputError(f"CMC needs an 8-bit grey or BGR image (H, W[, 3]), got {img.dtype} {img.shape}")
-        h, w = img.shape[:2]
+        grey = as_gray(image, "the CMC image")
+        h, w = grey.shape
         if self._full_size is None:
             self._full_size = (w, h)
             sw, sh = max(1, w // self.downscale), max(1, h // self.downscale)
@@ -153,14 +152,8 @@ class CameraMotionEstimator:
                 f"image size changed from {self._full_size[0]}x{self._full_size[1]} to {w}x{h}; "
                 "call reset() between streams"
             )
-        if img.ndim == 3 and img.shape[2] == 3:
-            grey = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        elif img.ndim == 3 and img.shape[2] == 4:
-            grey = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY)
-        else:
-            grey = img.reshape(h, w)
         if self.downscale > 1:
-            grey = cv2.resize(grey, self._small_size, interpolation=cv2.INTER_AREA)
+            grey = np.asarray(cv2.resize(grey, self._small_size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
         return np.ascontiguousarray(grey)
 
     def _boxes_small(self, exclude_xyxy: ArrayLike | None) -> NDArray[np.float64] | None:

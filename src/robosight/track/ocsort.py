@@ -23,7 +23,14 @@ from numpy.typing import NDArray
 
 from robosight.errors import ParameterError
 from robosight.track.association import direction_consistency, iou_matrix, linear_assignment
-from robosight.track.core import _BaseTracker, _FrameDetections, _ScoreSplitConfig, _Table, iou_of_boxes
+from robosight.track.core import (
+    _BaseTracker,
+    _FrameDetections,
+    _ScoreSplitConfig,
+    _Table,
+    iou_of_boxes,
+    reupdate_states,
+)
 
 
 @dataclass(frozen=True)
@@ -166,19 +173,7 @@ class OCSORT(_BaseTracker):
         """ORU: from the state fixed at the last observation, predict and update along the straight line
         to the new box through the missed frames; the caller then updates with the new box itself."""
         t = self._t
-        kf = self._kf
-        mean, cov = kf.predict(t.fixed_mean[rows], t.fixed_cov[rows])
-        z0 = _cxcywh(t.box[rows])
-        step = (_cxcywh(boxes) - z0) / gap[:, None]
-        for s in range(1, int(gap.max())):
-            active = np.flatnonzero(gap > s)
-            virtual = _xyxy(z0[active] + s * step[active])
-            m, c = kf.update(mean[active], cov[active], virtual)
-            m, c = kf.predict(m, c)
-            mean[active] = m
-            cov[active] = c
-        t.mean[rows] = mean
-        t.cov[rows] = cov
+        t.mean[rows], t.cov[rows] = reupdate_states(self._kf, t.fixed_mean[rows], t.fixed_cov[rows], t.box[rows], boxes, gap)
 
     def _after_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
         t = self._t
@@ -200,11 +195,3 @@ class OCSORT(_BaseTracker):
         hist_frame[:, slot] = self._frame
         return {"fixed_mean": mean, "fixed_cov": cov, "hist_box": hist_box, "hist_frame": hist_frame}
 
-
-def _cxcywh(b: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.stack([(b[:, 0] + b[:, 2]) * 0.5, (b[:, 1] + b[:, 3]) * 0.5, b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]], axis=1)
-
-
-def _xyxy(z: NDArray[np.float64]) -> NDArray[np.float64]:
-    half = z[:, 2:] * 0.5
-    return np.concatenate([z[:, :2] - half, z[:, :2] + half], axis=1)

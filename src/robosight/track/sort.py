@@ -35,6 +35,18 @@ class SORT(_BaseTracker):
     ``min_hits`` consecutive matches (any matched track in the first ``min_hits`` frames), with
     ``tracker_id`` (positive, counted by this instance, never reused) and ``data["input_index"]`` (their
     row in ``detections``, whose confidence, class, mask and data they carry). The input is not modified.
+
+    Two objects moving right by 2-3 px a frame keep their ids, in whatever order the detector lists them:
+
+    >>> from robosight.detect import Detections
+    >>> def boxes(*x1):
+    ...     return Detections([[x, 10, x + 20, 50] for x in x1], np.full(len(x1), 0.9), np.zeros(len(x1)))
+    >>> tracker = SORT()
+    >>> tracker.update(boxes(0, 100)).tracker_id.tolist()
+    [1, 2]
+    >>> out = tracker.update(boxes(103, 2))  # the second frame lists them the other way round
+    >>> out.tracker_id.tolist(), out.data["input_index"].tolist()
+    ([1, 2], [1, 0])
     """
 
     config: SORTConfig
