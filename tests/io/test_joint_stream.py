@@ -562,6 +562,9 @@ def test_clients_that_closed_are_reaped_and_free_their_slots(caplog: pytest.LogC
         for s in dead:
             s.close()  # no message is sent: only the reaper can notice
         _wait_for(lambda: srv.clients == 0, "closed clients reaped")
+        # The count drops before the log line is written (another thread): wait for the lines too.
+        _wait_for(lambda: sum("closed the connection" in r.getMessage() for r in caplog.records) >= 16,
+                  "16 closes logged")
         assert sum("closed the connection" in r.getMessage() for r in caplog.records) == 16
         with JointStreamReceiver("127.0.0.1", srv.port) as rx:
             _wait_until_served(rx, srv)
