@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import cv2
 
 from robosight.checks import as_bgr
-from robosight.errors import InputError, RobosightError
+from robosight.errors import InputError
 from robosight.frames import Frame
 from robosight.io.streams.latest import Backoff, LatestSlot, RateMeter, check_url, redact_url
 
@@ -80,18 +80,10 @@ class UrlCaptureSource:
         self._thread.start()
 
     def __iter__(self) -> Iterator[Frame]:
-        while not self._stop.is_set():
-            ok, item = self._slot.take(0.1)
-            if not ok:
-                if self._slot.finished:
-                    break
-                continue
-            image, index, t = item
+        for image, index, t in self._slot.items(self._stop):
             with self._lock:
                 self.delivered += 1
             yield Frame(image, t, index, self.camera, source=self.name)
-        if isinstance(self._slot.error, RobosightError):
-            raise self._slot.error
 
     @property
     def end_reason(self) -> str:

@@ -7,9 +7,10 @@ import collections
 import threading
 import time
 import urllib.parse
+from collections.abc import Iterator
 from typing import Any
 
-from robosight.errors import InputError
+from robosight.errors import InputError, RobosightError
 
 
 class LatestSlot:
@@ -55,6 +56,18 @@ class LatestSlot:
         """The producer ended and the last item was taken."""
         with self._cond:
             return self.ended and not self._full
+
+    def items(self, stop: threading.Event, step_s: float = 0.1) -> Iterator[Any]:
+        """Every item taken, until the producer finished or ``stop`` is set (checked every ``step_s``);
+        then the producer's error, if it ended with a :class:`~robosight.errors.RobosightError`, is raised."""
+        while not stop.is_set():
+            ok, item = self.take(step_s)
+            if ok:
+                yield item
+            elif self.finished:
+                break
+        if isinstance(self.error, RobosightError):
+            raise self.error
 
 
 class Backoff:

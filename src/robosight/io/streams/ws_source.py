@@ -11,7 +11,7 @@ import time
 from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
-from robosight.errors import InputError, MissingDependencyError, RobosightError
+from robosight.errors import InputError, MissingDependencyError
 from robosight.frames import Frame
 from robosight.io.streams.jpeg import MAX_PIXELS, decode_jpeg
 from robosight.io.streams.latest import Backoff, LatestSlot, RateMeter, check_url, redact_url
@@ -114,17 +114,10 @@ class WebSocketSource:
 
     # ----- the consumer side ---------------------------------------------------------------------------
     def __iter__(self) -> Iterator[Frame]:
-        while not self._stop.is_set():
-            ok, frame = self._slot.take(0.1)
-            if not ok:
-                if self._slot.finished:
-                    break
-                continue
+        for frame in self._slot.items(self._stop):
             with self._lock:
                 self.delivered += 1
             yield frame
-        if isinstance(self._slot.error, RobosightError):
-            raise self._slot.error
 
     @property
     def end_reason(self) -> str:
