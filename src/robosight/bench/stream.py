@@ -212,8 +212,9 @@ def run_pipeline_once(sender_url: str, label: str, paced_fps: float, seconds: fl
         if source is not None:
             source.close()
         server.stop()
-    t0 = timed.t_counted if timed.t_counted is not None else float("inf")
-    counted = [(now, t, i) for perf, now, t, i in reader.samples if t0 <= perf]
+    # The client's records of the frames the counted part yielded (a warm-up frame's record can arrive
+    # after the counted part began: it is not one of them).
+    counted = [(now, t, i) for _, now, t, i in reader.samples if i in timed.yielded_at]
     total_ms = [1000.0 * (now - t) for now, t, _ in counted]
     # The split: capture -> the pipeline took the frame -> the stages were done -> the client had it.
     got, wrote = timed.yielded_at, stamps.written_at
