@@ -129,7 +129,7 @@ def test_a_sender_process_is_stopped_and_reports_what_it_published(tmp_path):
     finally:
         sender.stop()
     assert sender.proc.poll() is not None
-    assert sender.published is not None and sender.published >= 0
+    assert sender.published is not None and sender.published >= 0, sender.final_output
 
 
 @pytest.mark.parametrize("args, message", [

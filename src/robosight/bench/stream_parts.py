@@ -72,6 +72,7 @@ class SenderProcess:
         self.url = f"ws://127.0.0.1:{self.port}/"
         self._log = open(log_dir / f"sender-{self.port}.log", "w+b")  # noqa: SIM115 (closed in stop)
         self.published: int | None = None
+        self.final_output = ""  # what it printed, read at stop()
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "robosight", "stream", "serve", str(video), "--port", str(self.port),
@@ -102,16 +103,17 @@ class SenderProcess:
         return self._log.read().decode("utf-8", "replace")
 
     def stop(self) -> None:
-        """Interrupt (SIGINT: a clean stop that reports what it published), kill after 5 s. Safe twice."""
+        """Interrupt (SIGINT: a clean stop that reports what it published), kill after 15 s. Safe twice."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
             try:
-                self.proc.wait(5.0)
+                self.proc.wait(15.0)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(5.0)
         if not self._log.closed:
-            m = re.search(r"publishing (\d+) frame", self.output())
+            self.final_output = self.output()
+            m = re.search(r"(?:publishing|sent) (\d+) frame", self.final_output)
             self.published = int(m.group(1)) if m else None
             self._log.close()
 

@@ -47,8 +47,8 @@ def stream_serve(
     except BaseException:
         first.close()
         raise
-    server.start()
     try:
+        server.start()  # inside: a Ctrl-C right after the port opens is a clean stop too
         typer.echo(f"serving {source} at {server.url}" + (" (clients need the token)" if token else "")
                    + "; Ctrl-C stops")
         sys.stdout.flush()
