@@ -104,7 +104,8 @@ HALF_WINDOW = 9
 refinement; the first is 5). A 100 px low-contrast marker in a real ROS bag photo (``../shared/data/ros``,
 ``aruco_images.bag``, id 111) has borders that fill windows up to 7, which then see no edge; 9 (18
 full-resolution pixels) finds it. 9 alone lost a 25-45 px marker under a 7 px motion streak that 5
-finds, hence both. Cost there: 1.70 -> 1.97 ms per 1280x960 frame (OpenCV's default detector: 2.40 ms)."""
+finds, hence both. Cost there: 1.70 -> 1.97 ms per 1280x960 frame (OpenCV's default detector: 2.40 ms;
+a median of 30 calls, measured once; ``robosight bench markers`` has not been rerun with it)."""
 
 
 class MarkerDetector:
