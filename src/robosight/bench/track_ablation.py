@@ -8,7 +8,6 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,7 +21,7 @@ from robosight.bench.track_cv import (
     grid_configs,
     make_config,
     run_track_cv,
-    score_job,
+    score_missing,
     synthetic_check,
 )
 from robosight.errors import InputError
@@ -105,18 +104,7 @@ def run_ablation_cv(
         jobs.append((dict(ref), None))
         plan[name] = (cands, jobs)
     every = [j for _, jobs in plan.values() for j in jobs]
-    keys = [cache_key(o, m, res.max_gap) for o, m in every]
-    todo = {k: (res.data_dir, dict(o), m, res.max_gap) for k, (o, m) in zip(keys, every) if k not in cache}
-    if todo:
-        items = list(todo.items())
-        if workers == 1 or len(items) == 1:
-            done = [score_job(j) for _, j in items]
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                done = list(pool.map(score_job, [j for _, j in items], chunksize=1))
-        for (k, _), d in zip(items, done):
-            cache[k] = d
-    res.scored += len(todo)
+    res.scored += score_missing(cache, res.data_dir, every, res.max_gap, workers)
     out: list[AblationResult] = []
     for name, (cands, _) in plan.items():
         scores = {(b, i): cache[cache_key({**res.grid[b], **c}, None, res.max_gap)]

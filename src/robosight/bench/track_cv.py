@@ -174,6 +174,24 @@ class TrackCVResult:
         return max(by, key=lambda i: (float(np.mean(by[i])), -i))
 
 
+def score_missing(cache: Any, data_dir: Any, jobs: Sequence[tuple[Mapping[str, Any], str | None]], max_gap: int,
+                  workers: int) -> int:
+    """Score the ``(overrides, offline mode)`` jobs that ``cache`` lacks (in ``workers`` processes) and
+    store them; returns how many were scored."""
+    keys = [cache_key(o, m, max_gap) for o, m in jobs]
+    todo = {k: (data_dir, dict(o), m, max_gap) for k, (o, m) in zip(keys, jobs) if k not in cache}
+    if todo:
+        items = list(todo.items())
+        if workers == 1 or len(items) == 1:
+            done = [score_job(j) for _, j in items]
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                done = list(pool.map(score_job, [j for _, j in items], chunksize=1))
+        for (k, _), d in zip(items, done):
+            cache[k] = d
+    return len(todo)
+
+
 def grid_configs(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
     """Every combination of ``grid``'s values (field name -> values), in order, as override dicts."""
     names = list(grid)
@@ -233,20 +251,9 @@ def run_track_cv(  # noqa: C901
     scored = 0
 
     def score_all(jobs: list[tuple[dict[str, Any], str | None]]) -> list[dict[str, Any]]:
-        keys = [cache_key(o, m, max_gap) for o, m in jobs]
         nonlocal scored
-        todo = {k: (data, dict(o), m, max_gap) for k, (o, m) in zip(keys, jobs) if k not in cache}
-        scored += len(todo)
-        if todo:
-            items = list(todo.items())
-            if workers == 1 or len(items) == 1:
-                done = [score_job(j) for _, j in items]
-            else:
-                with ProcessPoolExecutor(max_workers=workers) as pool:
-                    done = list(pool.map(score_job, [j for _, j in items], chunksize=1))
-            for (k, _), d in zip(items, done):
-                cache[k] = d
-        return [cache[k] for k in keys]
+        scored += score_missing(cache, data, jobs, max_gap, workers)
+        return [cache[cache_key(o, m, max_gap)] for o, m in jobs]
 
     grid_res = score_all([(c, mode) for c in configs])
     default_full = asdict(BoTSORTConfig())
