@@ -140,6 +140,53 @@ def test_garbage_and_oversize_messages_are_counted_and_the_stream_goes_on():
     assert all(f.error == "corrupt JPEG" for f in frames if f.image is None)
 
 
+def test_frames_replaced_before_the_consumer_took_them_are_never_decoded(monkeypatch):
+    """40 frames arrive while nobody iterates: only the one the consumer takes is decoded (by the
+    consumer); once the consumer waits, a frame arrives decoded by the receive thread."""
+    import robosight.io.streams.ws_source as ws_module
+
+    decoded_in: list[str] = []
+    real_decode = ws_module.decode_jpeg
+
+    def counting_decode(data, max_pixels):
+        decoded_in.append(threading.current_thread().name)
+        return real_decode(data, max_pixels)
+
+    monkeypatch.setattr(ws_module, "decode_jpeg", counting_decode)
+    gate = threading.Event()
+    burst = [encode_frame(_jpeg_of(i), i, 100.0 + i) for i in range(40)]
+
+    class _GatedSender(_HandWrittenSender):
+        async def _handler(self, ws) -> None:
+            for m in burst:
+                await ws.send(m)
+            for _ in range(int(WAIT_S / 0.01)):  # the consumer takes the burst's last frame, then waits
+                if gate.is_set() and waiting():
+                    break
+                await asyncio.sleep(0.01)
+            await ws.send(encode_frame(_jpeg_of(40), 40, 140.0))
+            await ws.close(1000)
+
+    source: list[WebSocketSource] = []
+
+    def waiting() -> bool:
+        return bool(source) and source[0]._slot.waiting  # the consumer is blocked waiting for a frame
+
+    with _GatedSender([]) as sender:
+        ws = WebSocketSource(sender.url)
+        source.append(ws)
+        assert wait_until(lambda: ws.stats["received"] == 40)
+        it = iter(ws)
+        first = next(it)
+        gate.set()
+        rest = list(it)
+    assert first.index == 39 and psnr(first.image, pattern(39)) > 30
+    assert ws.stats["dropped"] == 39 and ws.stats["corrupt"] == 0
+    assert decoded_in[0] == threading.current_thread().name  # the consumer decoded the burst's survivor
+    assert [f.index for f in rest] == [40] and psnr(rest[0].image, pattern(40)) > 30
+    assert decoded_in[1:] == ["ws-source"]  # the last one, while the consumer waited: the receive thread
+
+
 def test_a_message_beyond_the_websocket_limit_costs_one_reconnect():
     huge = encode_frame(b"\xff\xd8" + bytes(300_000), 0, 0.0)  # > 4 x 50 kB: refused by the WebSocket layer
     with _HandWrittenSender([([huge], 1000), ([encode_frame(_jpeg_of(5), 0, 7.0)], 1000)]) as sender:

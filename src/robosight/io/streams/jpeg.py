@@ -77,15 +77,25 @@ def is_complete_jpeg(data: bytes | memoryview) -> bool:
     return view[:2] == b"\xff\xd8" and bytes(view[-32:]).find(b"\xff\xd9") >= 0
 
 
+def jpeg_problem(data: bytes | memoryview, max_pixels: int = MAX_PIXELS) -> str:
+    """What the cheap checks find wrong with a JPEG without decoding it (a few microseconds): ``"corrupt
+    JPEG"`` (no frame header, zero size, truncated), ``"JPEG too large"`` (over ``max_pixels``), or ""."""
+    size = jpeg_size(data)
+    if size is None or size[0] == 0 or size[1] == 0 or not is_complete_jpeg(data):
+        return CORRUPT_JPEG
+    if size[0] * size[1] > max_pixels:
+        return JPEG_TOO_LARGE
+    return ""
+
+
 def decode_jpeg(data: bytes | memoryview, max_pixels: int = MAX_PIXELS) -> tuple[NDArray[np.uint8] | None, str]:
     """(BGR image, "") or (None, reason): ``"corrupt JPEG"`` for bytes OpenCV cannot decode, a truncated
     JPEG or one without a frame header; ``"JPEG too large"`` if its header announces more than
     ``max_pixels`` pixels (checked before decoding, so no message can make a reader allocate more)."""
-    size = jpeg_size(data)
-    if size is None or size[0] == 0 or size[1] == 0 or not is_complete_jpeg(data):
-        return None, CORRUPT_JPEG
-    if size[0] * size[1] > max_pixels:
-        return None, JPEG_TOO_LARGE
+    problem = jpeg_problem(data, max_pixels)
+    if problem:
+        return None, problem
+    size = cast(tuple[int, int], jpeg_size(data))
     try:
         image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     except cv2.error:  # a reader must survive any bytes

@@ -16,12 +16,15 @@ from robosight.errors import InputError, RobosightError
 class LatestSlot:
     """Holds at most one item: :meth:`put` replaces an item not yet taken (counted in ``dropped``), so a
     slow consumer never builds a queue. :meth:`end` marks the producer finished (with a reason and an
-    optional error for the consumer to raise); items put before it are still taken."""
+    optional error for the consumer to raise); items put before it are still taken. :attr:`waiting` says
+    whether a consumer is blocked in :meth:`take` right now (a producer can then do work for it that it
+    would skip for an item likely to be replaced)."""
 
     def __init__(self) -> None:
         self._cond = threading.Condition()
         self._item: Any = None
         self._full = False
+        self._waiting = 0
         self.dropped = 0
         self.ended = False
         self.end_reason = ""
@@ -45,11 +48,20 @@ class LatestSlot:
         the producer ended and nothing is left (see :attr:`finished`)."""
         with self._cond:
             if not self._full and not self.ended:
-                self._cond.wait(timeout_s)
+                self._waiting += 1
+                try:
+                    self._cond.wait(timeout_s)
+                finally:
+                    self._waiting -= 1
             if not self._full:
                 return False, None
             item, self._item, self._full = self._item, None, False
             return True, item
+
+    @property
+    def waiting(self) -> bool:
+        """A consumer is waiting in :meth:`take` for an item (read without the lock: a hint)."""
+        return self._waiting > 0
 
     @property
     def finished(self) -> bool:

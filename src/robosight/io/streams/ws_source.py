@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import dataclasses
 import logging
 import threading
 import time
@@ -13,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 from robosight.errors import InputError, MissingDependencyError
 from robosight.frames import Frame
-from robosight.io.streams.jpeg import MAX_PIXELS, decode_jpeg
+from robosight.io.streams.jpeg import MAX_PIXELS, decode_jpeg, jpeg_problem
 from robosight.io.streams.latest import Backoff, LatestSlot, RateMeter, check_url, redact_url
 from robosight.io.streams.wire import MAX_MESSAGE_BYTES, OVERSIZE, WireError, decode_message
 
@@ -38,19 +39,33 @@ def import_websockets() -> Any:
     return websockets
 
 
+@dataclasses.dataclass(frozen=True, slots=True)
+class _Received:
+    """A frame received but not decoded yet (the consumer was busy: a newer one may replace it)."""
+
+    jpeg: bytes | memoryview
+    t: float
+    index: int
+
+
 class WebSocketSource:
     """Frames from ``ws://host:port/path`` (or ``wss://``), received by a background thread.
 
     Messages are those of :mod:`robosight.io.streams.wire` (a 24-byte header + JPEG) or bare JPEGs. The
     thread keeps only the latest message: a frame replaced before the consumer took it is counted in
-    ``dropped`` and never decoded; JPEGs are decoded in the consuming thread, only for delivered frames.
+    ``dropped`` and never decoded. A JPEG is decoded in the receive thread when the consumer is already
+    waiting for a frame (the decode then overlaps nothing the consumer does), and otherwise kept as bytes
+    and decoded by the consumer when it takes it: unpaced, most frames are replaced, and decoding them
+    would take CPU from the pipeline for nothing.
 
     Each :class:`Frame` has ``t`` = the sender's capture time (seconds, time.time() epoch; the receive
     time for a bare JPEG) and ``index`` = the sender's sequence number, kept strictly increasing: when a
     restarted sender counts from 0 again, the numbers are shifted to go on from the last one (so gaps in
     ``index`` are frames dropped here or by the sender; a bare JPEG's sequence is the receive count). A
     JPEG that cannot be decoded is yielded with ``image=None`` and ``error="corrupt JPEG"`` (or ``"JPEG
-    too large"`` beyond ``max_pixels``), so the runner skips and counts it; messages that are not frames
+    too large"`` beyond ``max_pixels``), so the runner skips and counts it (the cheap checks, truncation,
+    header and size, run on every message; a JPEG whose header is sound but whose data OpenCV rejects is
+    found only if it is decoded, i.e. delivered); messages that are not frames
     (text, garbage, over ``max_message_bytes``) are counted in ``stats["rejected"]`` and skipped.
     Messages over 4 x ``max_message_bytes`` are refused by the WebSocket layer itself (which must hold a
     message to count it): that connection is dropped, counted as oversize, and reconnected.
@@ -114,7 +129,8 @@ class WebSocketSource:
 
     # ----- the consumer side ---------------------------------------------------------------------------
     def __iter__(self) -> Iterator[Frame]:
-        for frame in self._slot.items(self._stop):
+        for item in self._slot.items(self._stop):
+            frame = item if isinstance(item, Frame) else self._decoded(item)
             with self._lock:
                 self.delivered += 1
             yield frame
@@ -128,8 +144,9 @@ class WebSocketSource:
     def stats(self) -> dict[str, Any]:
         """Counts so far: ``received`` (messages accepted as frames) = ``delivered`` (yielded) + ``dropped``
         (replaced by a newer one before the consumer took it) + at most one waiting; ``corrupt`` (of the
-        received, those whose JPEG did not decode: yielded with ``image=None`` unless dropped),
-        ``rejected`` (by reason: messages that are not frames), ``oversize`` (part of them),
+        received, those whose JPEG did not decode: yielded with ``image=None`` unless dropped; a dropped
+        frame is counted only if the cheap checks found it: see the class), ``rejected`` (by
+        reason: messages that are not frames), ``oversize`` (part of them),
         ``reconnects``, ``receive_fps`` (accepted messages per second, recent), ``bytes`` (all messages)."""
         with self._lock:
             return {
@@ -245,11 +262,23 @@ class WebSocketSource:
                 index = self._last_index + 1
             self._last_index = index
         self._meter.tick()
-        image, error = decode_jpeg(wire.jpeg, self.max_pixels)
+        problem = jpeg_problem(wire.jpeg, self.max_pixels)
+        received = _Received(wire.jpeg, wire.t, index)
+        if problem:
+            with self._lock:
+                self.corrupt += 1
+            self._slot.put(Frame(None, wire.t, index, self.camera, source=self.name, error=problem))
+        elif self._slot.waiting:
+            self._slot.put(self._decoded(received))
+        else:
+            self._slot.put(received)
+
+    def _decoded(self, received: _Received) -> Frame:
+        image, error = decode_jpeg(received.jpeg, self.max_pixels)
         if image is None:
             with self._lock:
                 self.corrupt += 1
-        self._slot.put(Frame(image, wire.t, index, self.camera, source=self.name, error=error))
+        return Frame(image, received.t, received.index, self.camera, source=self.name, error=error)
 
     def _give_up(self, reason: str, why: str) -> None:
         """End the stream; an :class:`InputError` for the consumer if no connection ever succeeded."""
