@@ -16,6 +16,7 @@ import pytest
 #: Module -> the optional package its examples need (None: only the core dependencies).
 DOCTEST_MODULES: dict[str, str | None] = {
     "robosight.checks": None,
+    "robosight.fileformat": None,
     "robosight.geometry.transform": None,
     "robosight.camera.model": None,
     "robosight.camera.io": None,
@@ -40,6 +41,7 @@ DOCTEST_MODULES: dict[str, str | None] = {
 #: The public functions and classes a user meets first, each of which must keep an example.
 MUST_HAVE_EXAMPLES: dict[str, tuple[str, ...]] = {
     "robosight.checks": ("check_number",),
+    "robosight.fileformat": ("tidy", "pose_fields", "Fields.num", "Fields.pose"),
     "robosight.geometry.transform": (
         "rpy_to_matrix", "matrix_to_rpy", "Transform", "Transform.from_rpy", "Transform.as_rpy",
         "Transform.inverse",

@@ -61,7 +61,7 @@ def test_track_run_gives_each_object_one_stable_id(tmp_path, capsys, tracker):
                  "--trail", "10", "--no-progress"])
     assert code == 0
     header, recs = records(out / "tracks.jsonl")
-    assert header["format"] == "robosight.detections" and header["tracker"] == tracker and header["cmc"] is False
+    assert header["format"] == "robosight.detections" and header["tracker"] == tracker and header["cmc"] is (tracker != "ocsort")  # on where it exists
     assert len(recs) == 30
     ids_per_object: dict[int, set[int]] = {}
     tracked = 0
@@ -124,6 +124,25 @@ def test_track_run_offline_fills_the_frames_the_detector_missed(tmp_path, capsys
 def test_track_run_offline_refuses_a_live_camera(capsys):
     assert main(["track", "run", "camera:0", "--model", "color:red", "--offline", "--no-progress"]) == 2
     assert "offline tracking needs recorded data" in capsys.readouterr().err
+
+
+def test_cmc_asked_of_a_tracker_without_it_is_one_clear_error(tmp_path, capsys):
+    assert main(["track", "run", str(tmp_path / "none.mp4"), "--model", "color:red", "--tracker", "ocsort",
+                 "--cmc", "--no-progress"]) == 2
+    assert "ocsort has no camera-motion compensation" in capsys.readouterr().err
+
+
+def test_track_run_without_cmc_gives_the_same_ids_on_a_still_camera(tmp_path):
+    video = tmp_path / "boxes.mp4"
+    red_box_video(video)
+    ids = {}
+    for flag in ("--cmc", "--no-cmc"):
+        out = tmp_path / flag
+        assert main(["track", "run", str(video), "--model", "color:red", flag, "--out", str(out), "--no-progress"]) == 0
+        header, recs = records(out / "tracks.jsonl")
+        assert header["cmc"] is (flag == "--cmc")
+        ids[flag] = [sorted(o["tracker_id"] for o in r["objects"]) for r in recs]
+    assert ids["--cmc"] == ids["--no-cmc"] and any(ids["--cmc"])
 
 
 def test_track_run_on_images_with_cmc_writes_annotated_images(tmp_path):

@@ -45,6 +45,20 @@ def test_cmc_at_least_halves_id_switches_on_a_panning_camera(capsys):
     assert with_cmc <= 0.5 * without
 
 
+def test_cmc_costs_no_id_switch_on_a_still_camera_and_removes_those_of_a_shaking_one():
+    # CMC is on by default in `track run`: on a fixed camera it must find (near) identity motion and
+    # leave the tracks as they were; a 3 px shake already breaks small boxes' tracks without it.
+    images, dets, _ = panning_scene(N_FRAMES, seed=0, camera="still")
+    est = CameraMotionEstimator("sparse_flow")
+    moves = np.array([est(img, exclude_xyxy=d.xyxy) for d, img in zip(dets, images)])
+    error = np.abs(moves - np.eye(2, 3))
+    assert error[:, :, :2].max() < 0.005 and error[:, :, 2].max() < 0.5  # rotation/scale, shift (px)
+    assert _idsw("sparse_flow", images, dets) <= _idsw(None, images, dets)
+    images, dets, _ = panning_scene(N_FRAMES, seed=0, camera="shake")
+    without = _idsw(None, images, dets)
+    assert without >= 30 and _idsw("sparse_flow", images, dets) <= 0.25 * without
+
+
 def test_cmc_estimates_every_frame_of_the_panning_scene():
     # The per-frame cost is measured by `robosight bench track` (panning scene), as a ratio to the tracker's
     # update without CMC in the same run; a test asserts behaviour only.

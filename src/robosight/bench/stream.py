@@ -390,7 +390,7 @@ def format_stream_report(rep: StreamBenchReport) -> str:
         (f"| (no goal) this process's CPU per frame, C / A (medians) | {f(_median_cpu(rep, 'C'), 2)} / "
          f"{f(_median_cpu(rep, 'A'), 2)} ms | |"),
         "",
-        ("`dropped at source`: frames the WebSocketSource received (and decoded, in its receive thread) that "
+        ("`dropped at source`: frames the WebSocketSource received (never decoded: it decodes only frames it delivers) that "
          "a newer one replaced before the pipeline took them. The unpaced sender encodes frames as fast as "
          "it can whether or not a client takes them (its total below), on the same machine."),
         "",

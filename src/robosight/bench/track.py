@@ -120,6 +120,8 @@ class PanningResult:
     cmc_best_ms: float = float("nan")
     tracker_best_ms_without: float = float("nan")
     tracker_best_ms_with: float = float("nan")
+    #: :func:`cmc_camera_cases` rows: (camera, seed, ID switches without CMC, with CMC).
+    cases: list[tuple[str, int, int, int]] = field(default_factory=list)
 
     @property
     def cmc_ratio(self) -> float:
@@ -166,21 +168,48 @@ def synthetic_frames(n_objects: int, n_frames: int = 300, seed: int = 0) -> tupl
     return frames, f"synthetic, {n_objects} objects in view, {size[0]}x{size[1]}, {n_frames} frames (seed {seed})"
 
 
-def panning_scene(n_frames: int = 150, seed: int = 0) -> tuple[list[NDArray[np.uint8]], list[Detections], str]:
-    """The panning-camera scene of the CMC proof: 640x480 rendered frames, 60 small (12-24 x 16-36 px)
-    objects entering and leaving, camera panning (20, 5) px/frame, rolling 0.2 deg/frame and shaking
-    5 px; detections from the truth (10 % misses, 0.1 false positives a frame, 1 px box noise)."""
+#: Camera motions of the CMC check (:func:`panning_scene`): (pan px/frame, shake px, roll deg/frame).
+CAMERA_MOTIONS: dict[str, tuple[tuple[float, float], float, float]] = {
+    "pan": ((20.0, 5.0), 5.0, 0.2),
+    "still": ((0.0, 0.0), 0.0, 0.0),
+    "shake": ((0.0, 0.0), 3.0, 0.0),
+}
+
+
+def panning_scene(n_frames: int = 150, seed: int = 0, camera: str = "pan"
+                  ) -> tuple[list[NDArray[np.uint8]], list[Detections], str]:
+    """The scene of the CMC proof: 640x480 rendered frames, 60 small (12-24 x 16-36 px) objects entering
+    and leaving; detections from the truth (10 % misses, 0.1 false positives a frame, 1 px box noise).
+    ``camera`` (:data:`CAMERA_MOTIONS`): ``"pan"`` (20, 5) px/frame, rolling 0.2 deg/frame and shaking
+    5 px; ``"still"``, a fixed camera; ``"shake"``, a fixed camera shaking 3 px (a hand-held or
+    vibrating mount)."""
     from robosight.synth.boxes import BoxScene
 
-    scene = BoxScene(60, n_frames, seed=seed, camera_velocity_px=(20.0, 5.0), camera_shake_px=5.0,
-                     camera_rotation_deg=0.2, width_px=(12.0, 24.0), height_px=(16.0, 36.0),
+    if camera not in CAMERA_MOTIONS:
+        raise InputError(f"camera must be one of {', '.join(CAMERA_MOTIONS)}, got {camera!r}")
+    velocity, shake, roll = CAMERA_MOTIONS[camera]
+    scene = BoxScene(60, n_frames, seed=seed, camera_velocity_px=velocity, camera_shake_px=shake,
+                     camera_rotation_deg=roll, width_px=(12.0, 24.0), height_px=(16.0, 36.0),
                      speed_px=(1.0, 4.0), initial_fraction=0.6)
     images = [scene.render_frame(i).image for i in range(n_frames)]
     rng = np.random.default_rng(seed)
     dets = [scene.detections(i, rng, miss_rate=0.1, fp_rate=0.1, box_noise_px=1.0) for i in range(n_frames)]
-    desc = (f"rendered 640x480, 60 small objects, camera pan (20, 5) px/frame + 0.2 deg/frame roll + 5 px shake, "
-            f"{n_frames} frames (seed {seed})")
+    motion = {"pan": "camera pan (20, 5) px/frame + 0.2 deg/frame roll + 5 px shake", "still": "still camera",
+              "shake": "still camera shaking 3 px"}[camera]
+    desc = f"rendered 640x480, 60 small objects, {motion}, {n_frames} frames (seed {seed})"
     return images, dets, desc
+
+
+def cmc_camera_cases(n_frames: int = 150, seeds: Sequence[int] = (0, 1, 2)) -> list[tuple[str, int, int, int]]:
+    """ID switches of the default tracker without and with CMC on :func:`panning_scene` for every camera
+    motion and seed: ``(camera, seed, without, with)`` rows (deterministic; no timing)."""
+    rows = []
+    for camera in CAMERA_MOTIONS:
+        for seed in seeds:
+            images, dets, _ = panning_scene(n_frames, seed, camera)
+            rows.append((camera, int(seed), _panning_tracker_pass(None, images, dets)[0],
+                         _panning_tracker_pass("sparse_flow", images, dets)[0]))
+    return rows
 
 
 def id_switches(pairs: Sequence[tuple[ArrayLike, ArrayLike | None]]) -> int:
@@ -350,6 +379,7 @@ def bench_panning(n_frames: int = 150, seed: int = 0, repeats: int = 1) -> Panni
         cmc_best_ms=_best_of_passes_median(cmc_ms, skip=1),
         tracker_best_ms_without=_best_of_passes_median(tracker_ms[None]),
         tracker_best_ms_with=_best_of_passes_median(tracker_ms["sparse_flow"]),
+        cases=cmc_camera_cases(n_frames),
     )
 
 
@@ -463,30 +493,10 @@ def format_track_report(res: TrackBenchResult) -> str:
                 goal_lines.append(f"- 200 objects: ≥ 1,000 fps and p99 ≤ 5 ms: {t.label} {_fmt(t.fps)} fps, p99 "
                                   f"{t.percentile_ms(99):.2f} ms (best of passes {t.best_of_passes_ms(99):.2f} ms) "
                                   f"→ {'met' if ok else 'NOT met'}")
-    p = res.panning
-    if p is not None:
-        lines += [
-            f"## Camera-motion compensation: {p.description}", "",
-            (f"{p.frames} frames, {p.detections_per_frame:.1f} detections/frame; robosight BoT-SORT (default "
-             f"config) on the same frames and detections, {p.repeats} pass(es) each, round-robin; ID switches "
-             "against ground truth."), "",
-            "| | ID switches | ms/frame (mean) | ms/frame, median of best of passes | × tracker without CMC |",
-            "|---|---|---|---|---|",
-            (f"| tracker without CMC (cmc=None): the baseline | {p.idsw_without} | {p.tracker_ms_without:.3f} "
-             f"| {_fmt(p.tracker_best_ms_without, 3)} | 1.00 |"),
-            (f"| tracker with CMC (cmc=\"sparse_flow\") | {p.idsw_with} | {p.tracker_ms_with:.3f} "
-             f"| {_fmt(p.tracker_best_ms_with, 3)} | {_fmt(p.with_cmc_ratio, 2)} |"),
-            (f"| CMC alone (CameraMotionEstimator, sparse_flow, 640x480) | - | - "
-             f"| {_fmt(p.cmc_best_ms, 3)} | {_fmt(p.cmc_ratio, 2)} |"), "",
-            (f"CMC alone over every frame of every pass: median {p.cmc_ms_median:.2f} ms, p99 {p.cmc_ms_p99:.2f} ms "
-             "per frame. Ratios are against the tracker's update without CMC in this run."), "",
-        ]
-        cut = p.idsw_with <= 0.5 * p.idsw_without and p.idsw_without > 0
-        cost = p.cmc_best_ms if np.isfinite(p.cmc_best_ms) else p.cmc_ms_median
-        goal_lines.append(f"- CMC ≤ 3 ms per 640x480 frame: median {cost:.2f} ms (best of passes; "
-                          f"{_fmt(p.cmc_ratio, 2)}× the tracker without CMC) → "
-                          f"{'met' if cost <= 3 else 'NOT met'}; ID switches at least halved: "
-                          f"{p.idsw_without} → {p.idsw_with} → {'met' if cut else 'NOT met'}")
+    if res.panning is not None:
+        cmc_lines, cmc_goal = _cmc_section(res.panning)
+        lines += cmc_lines
+        goal_lines.append(cmc_goal)
     if goal_lines:
         lines += ["## Goals", "", *goal_lines, ""]
     lines += ["## Environment", "", "| | |", "|---|---|"]
@@ -495,3 +505,38 @@ def format_track_report(res: TrackBenchResult) -> str:
     lines += [f"Note: {n}" for n in res.notes]
     lines.append("Note: timings are wall-clock on a possibly shared machine; compare ratios within one run.")
     return "\n".join(lines) + "\n"
+
+
+def _cmc_section(p: PanningResult) -> tuple[list[str], str]:
+    """The CMC table (and the camera-motion cases) and its goal line."""
+    lines = [
+        f"## Camera-motion compensation: {p.description}", "",
+        (f"{p.frames} frames, {p.detections_per_frame:.1f} detections/frame; robosight BoT-SORT (default "
+         f"config) on the same frames and detections, {p.repeats} pass(es) each, round-robin; ID switches "
+         "against ground truth."), "",
+        "| | ID switches | ms/frame (mean) | ms/frame, median of best of passes | × tracker without CMC |",
+        "|---|---|---|---|---|",
+        (f"| tracker without CMC (cmc=None): the baseline | {p.idsw_without} | {p.tracker_ms_without:.3f} "
+         f"| {_fmt(p.tracker_best_ms_without, 3)} | 1.00 |"),
+        (f"| tracker with CMC (cmc=\"sparse_flow\") | {p.idsw_with} | {p.tracker_ms_with:.3f} "
+         f"| {_fmt(p.tracker_best_ms_with, 3)} | {_fmt(p.with_cmc_ratio, 2)} |"),
+        (f"| CMC alone (CameraMotionEstimator, sparse_flow, 640x480) | - | - "
+         f"| {_fmt(p.cmc_best_ms, 3)} | {_fmt(p.cmc_ratio, 2)} |"), "",
+        (f"CMC alone over every frame of every pass: median {p.cmc_ms_median:.2f} ms, p99 {p.cmc_ms_p99:.2f} ms "
+         "per frame. Ratios are against the tracker's update without CMC in this run."), "",
+    ]
+    if p.cases:
+        lines += [
+            (f"The same scene ({p.frames} frames) with other camera motions and seeds (`cmc_camera_cases`): "
+             "CMC is on by default wherever frames exist (`track run`, the `track` stage; `--no-cmc` "
+             "turns it off), so it must not cost ID switches on a still camera."), "",
+            "| camera | seed | ID switches without CMC | with CMC |", "|---|---|---|---|",
+            *[f"| {cam} | {seed} | {a} | {b} |" for cam, seed, a, b in p.cases], "",
+        ]
+    cut = p.idsw_with <= 0.5 * p.idsw_without and p.idsw_without > 0
+    cost = p.cmc_best_ms if np.isfinite(p.cmc_best_ms) else p.cmc_ms_median
+    goal = (f"- CMC ≤ 3 ms per 640x480 frame: median {cost:.2f} ms (best of passes; "
+                      f"{_fmt(p.cmc_ratio, 2)}× the tracker without CMC) → "
+                      f"{'met' if cost <= 3 else 'NOT met'}; ID switches at least halved: "
+                      f"{p.idsw_without} → {p.idsw_with} → {'met' if cut else 'NOT met'}")
+    return lines, goal

@@ -86,7 +86,7 @@ def cache_key(overrides: Mapping[str, Any], offline: str | None, max_gap: int) -
 _SEQS: dict[str, Any] = {}
 
 
-def _sequences(data_dir: str) -> tuple[list[Any], dict[str, list[Detections]]]:
+def mot_sequences(data_dir: str) -> tuple[list[Any], dict[str, list[Detections]]]:
     """The sequences and their detections, read once per process."""
     if data_dir not in _SEQS:
         from robosight.track.mot import list_sequences
@@ -104,7 +104,7 @@ def track_sequences(data_dir: str | Path, overrides: Mapping[str, Any], offline:
     from robosight.track.evaluate import run_tracker
     from robosight.track.offline import interpolate_tracks
 
-    seqs, dets = _sequences(str(data_dir))
+    seqs, dets = mot_sequences(str(data_dir))
     cfg = make_config(overrides)
     out: dict[str, list[Detections]] = {}
     for s in seqs:
@@ -120,7 +120,7 @@ def score_job(job: tuple[str, dict[str, Any], str | None, int]) -> dict[str, Any
     from robosight.track.evaluate import score_mot
 
     data_dir, overrides, offline, max_gap = job
-    seqs, _ = _sequences(data_dir)
+    seqs, _ = mot_sequences(data_dir)
     tracks = track_sequences(data_dir, overrides, offline, max_gap)
     scores = score_mot(seqs, tracks)
     return {"counts": scores.extra["trackeval"], "per_sequence": scores.per_sequence}

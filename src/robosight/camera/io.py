@@ -36,20 +36,26 @@ from __future__ import annotations
 
 import json
 import re
-import reprlib
 from pathlib import Path
 from typing import Any, Literal
 
 import cv2
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from robosight.camera.model import CameraModel
 from robosight.checks import check_number
 from robosight.errors import CameraFileError, InputError, ParameterError
-from robosight.files import atomic_write, check_writable
-from robosight.yamlio import load_yaml_mapping
+from robosight.fileformat import (
+    Fields,
+    check_units,
+    check_version,
+    dump_yaml,
+    load_yaml_mapping,
+    short_repr,
+    write_text_atomic,
+)
+from robosight.files import check_writable
 
 CameraFileFlavour = Literal["opencv", "ros", "json"]
 
@@ -61,14 +67,6 @@ FLAVOURS: tuple[str, ...] = ("opencv", "ros", "json")
 #: Deepest nesting of mappings and lists a camera file may have (real ones have 3 levels); deeper is a
 #: :class:`CameraFileError`, not a RecursionError.
 MAX_NESTING = 16
-
-# Values quoted in messages are shortened: a field holding a 10 MB list must not become a 10 MB message.
-_REPR = reprlib.Repr()
-_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 3, 6, 4, 40, 40
-
-
-def _short(value: Any) -> str:
-    return _REPR.repr(value)
 
 #: What ``units`` records in every file written; on reading, a ``units`` entry that disagrees is an error.
 UNITS: dict[str, str] = {
@@ -83,6 +81,7 @@ UNITS: dict[str, str] = {
 _K_FIELDS = ("camera_matrix", "cameraMatrix")
 _DIST_FIELDS = ("distortion_coefficients", "dist_coeffs", "distCoeffs")
 _VERSION_FIELDS = ("robosight_format_version", "format_version")
+_PIXELS = "an integer number of pixels"
 
 # Model names in files -> CameraModel.model. ROS: sensor_msgs/distortion_models; "kannala_brandt" is the
 # same equidistant (theta-polynomial) model under the name some drivers use.
@@ -167,11 +166,7 @@ def save_camera(
         text = _ros_text(camera, camera_name)
     else:
         text = _json_text(camera)
-    try:
-        atomic_write(p, text, overwrite=bool(overwrite))
-    except OSError as exc:
-        raise InputError(f"cannot write camera file {p}: {exc.strerror or exc}") from None
-    return p
+    return write_text_atomic(p, text, "camera file", bool(overwrite))
 
 
 # ----- writing ---------------------------------------------------------------------------------------
@@ -236,8 +231,8 @@ def _ros_text(camera: CameraModel, camera_name: str) -> str:
         "rectification_matrix": _ros_matrix(np.eye(3)),
         "projection_matrix": _ros_matrix(p),
     }
-    # default_flow_style=None: nested maps in block style, lists of numbers inline, as ROS writes them.
-    return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
+    # Nested maps in block style, lists of numbers inline, as ROS writes them.
+    return dump_yaml(doc)
 
 
 def _ros_matrix(m: NDArray[np.float64]) -> dict[str, Any]:
@@ -277,10 +272,10 @@ def _check_image_size(image_size: tuple[int, int] | None) -> tuple[int, int] | N
     try:
         w, h = image_size
     except (TypeError, ValueError):
-        raise ParameterError("image_size", f"must be (width, height), got {_short(image_size)}") from None
+        raise ParameterError("image_size", f"must be (width, height), got {short_repr(image_size)}") from None
     for v in (w, h):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-            raise ParameterError("image_size", f"must be two integers (width, height), got {_short(image_size)}")
+            raise ParameterError("image_size", f"must be two integers (width, height), got {short_repr(image_size)}")
     try:
         return int(check_number("width", int(w))), int(check_number("height", int(h)))
     except ParameterError as exc:
@@ -401,8 +396,9 @@ def _check_nesting(path: Path, data: Any) -> None:
 def _camera_from_fields(
     path: Path, data: dict[str, Any], image_size: tuple[int, int] | None
 ) -> CameraModel:
-    _check_version(path, data)
-    _check_units(path, data)
+    # Files written by OpenCV or ROS tools record neither: version 1 layout, the units below, by definition.
+    check_version(path, data, FORMAT_VERSION, required=False, keys=_VERSION_FIELDS, error=CameraFileError)
+    check_units(path, data, UNITS, error=CameraFileError)
     model, model_field = _model(path, data)
 
     k_field, k_raw = _pick(path, data, _K_FIELDS, required=True)
@@ -435,48 +431,9 @@ def _camera_from_fields(
         raise CameraFileError(path, fields.get(exc.field, exc.field), exc.problem) from None
 
 
-def _pick(
-    path: Path, data: dict[str, Any], names: tuple[str, ...], *, required: bool
-) -> tuple[str, Any]:
-    present = [n for n in names if n in data]
-    if len(present) > 1:
-        raise CameraFileError(path, present[1], f"given together with '{present[0]}'; keep only one")
-    if not present:
-        if required:
-            also = f" (also accepted: {', '.join(names[1:])})" if len(names) > 1 else ""
-            raise CameraFileError(path, names[0], f"missing{also}")
-        return names[0], None
-    return present[0], data[present[0]]
-
-
-def _check_version(path: Path, data: dict[str, Any]) -> None:
-    field, value = _pick(path, data, _VERSION_FIELDS, required=False)
-    if value is None:
-        return  # written by OpenCV or ROS tools: version 1 layout by definition
-    if isinstance(value, float) and value.is_integer():
-        value = int(value)
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise CameraFileError(path, field, f"must be a positive integer, got {_short(value)}")
-    if value > FORMAT_VERSION:
-        raise CameraFileError(
-            path,
-            field,
-            f"format version {value} is newer than this robosight reads (up to {FORMAT_VERSION}); "
-            "upgrade robosight",
-        )
-
-
-def _check_units(path: Path, data: dict[str, Any]) -> None:
-    units = data.get("units")
-    if units is None:
-        return
-    if not isinstance(units, dict):
-        raise CameraFileError(path, "units", f"must be a mapping of field name to unit, got {_short(units)}")
-    for name, expected in UNITS.items():
-        if name in units and str(units[name]).strip().lower() != expected:
-            raise CameraFileError(
-                path, f"units.{name}", f"must be '{expected}' (the only unit supported), got {_short(units[name])}"
-            )
+def _pick(path: Path, data: dict[str, Any], names: tuple[str, ...], *, required: bool) -> tuple[str, Any]:
+    key = Fields(path, data, error=CameraFileError).pick(names, required)
+    return (names[0], None) if key is None else (key, data[key])
 
 
 def _model(path: Path, data: dict[str, Any]) -> tuple[str, str | None]:
@@ -489,13 +446,13 @@ def _model(path: Path, data: dict[str, Any]) -> tuple[str, str | None]:
             model = _MODEL_NAMES.get(value.strip().lower()) if isinstance(value, str) else None
             if model is None:
                 raise CameraFileError(
-                    path, name, f"unknown distortion model {_short(value)} (known: {', '.join(_MODEL_NAMES)})"
+                    path, name, f"unknown distortion model {short_repr(value)} (known: {', '.join(_MODEL_NAMES)})"
                 )
             found.append((name, model))
     if "fisheye_model" in data:
         value = data["fisheye_model"]
         if isinstance(value, str) or value not in (0, 1):
-            raise CameraFileError(path, "fisheye_model", f"must be 0 or 1, got {_short(value)}")
+            raise CameraFileError(path, "fisheye_model", f"must be 0 or 1, got {short_repr(value)}")
         found.append(("fisheye_model", "fisheye" if value else "pinhole"))
     if not found:
         return "pinhole", None
@@ -519,21 +476,13 @@ def _size(path: Path, data: dict[str, Any], image_size: tuple[int, int] | None) 
     if len(present) == 1:
         missing = "image_height" if present[0] == "image_width" else "image_width"
         raise CameraFileError(path, missing, f"missing (but '{present[0]}' is given)")
-    w = _integer(path, "image_width", data["image_width"])
-    h = _integer(path, "image_height", data["image_height"])
+    f = Fields(path, data, error=CameraFileError)
+    w, h = f.integer("image_width", what=_PIXELS), f.integer("image_height", what=_PIXELS)
     if image_size is not None and (w, h) != image_size:
         raise CameraFileError(
             path, "image_width", f"file records {w}x{h} pixels but image_size={image_size} was passed"
         )
     return w, h
-
-
-def _integer(path: Path, field: str, value: Any) -> int:
-    if isinstance(value, float) and value.is_integer():
-        return int(value)
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise CameraFileError(path, field, f"must be an integer number of pixels, got {_short(value)}")
-    return value
 
 
 def _matrix(path: Path, field: str, value: Any) -> NDArray[np.float64]:  # noqa: C901
@@ -546,18 +495,18 @@ def _matrix(path: Path, field: str, value: Any) -> NDArray[np.float64]:  # noqa:
         if ("rows" in value) != ("cols" in value):
             raise CameraFileError(path, field, "matrix gives only one of 'rows' and 'cols'")
         if "rows" in value:
-            rows = _integer(path, f"{field}.rows", value["rows"])
-            cols = _integer(path, f"{field}.cols", value["cols"])
+            m = Fields(path, value, field, CameraFileError)
+            rows, cols = m.integer("rows"), m.integer("cols")
             if rows < 0 or cols < 0:
                 raise CameraFileError(path, field, f"rows and cols must not be negative, got {rows}x{cols}")
         value = value["data"]
         if value is None:
             value = []
         if not isinstance(value, list) or any(isinstance(v, (list, dict)) for v in value):
-            raise CameraFileError(path, field, f"'data' must be a flat list of numbers, got {_short(value)}")
+            raise CameraFileError(path, field, f"'data' must be a flat list of numbers, got {short_repr(value)}")
     if not isinstance(value, list):
         raise CameraFileError(
-            path, field, f"expected a matrix ({{rows, cols, data}} or a list of numbers), got {_short(value)}"
+            path, field, f"expected a matrix ({{rows, cols, data}} or a list of numbers), got {short_repr(value)}"
         )
     if value and all(isinstance(r, list) for r in value):
         lengths = {len(r) for r in value}
@@ -572,7 +521,7 @@ def _matrix(path: Path, field: str, value: Any) -> NDArray[np.float64]:  # noqa:
         shape = (1, len(value))
     for x in flat:
         if isinstance(x, bool) or not isinstance(x, (int, float)):
-            raise CameraFileError(path, field, f"non-numeric value {_short(x)}")
+            raise CameraFileError(path, field, f"non-numeric value {short_repr(x)}")
     try:
         arr = np.array(flat, dtype=np.float64)
     except OverflowError:

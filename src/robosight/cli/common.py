@@ -15,13 +15,10 @@ def split_classes(classes: Optional[str]) -> Optional[list[str]]:
     return [c.strip() for c in classes.split(",") if c.strip()] if classes else None
 
 
-TRACKER_CHOICES = ("botsort", "bytetrack", "sort", "ocsort")
-
-
 def make_tracker_factory(name: str, cmc: bool = False):
     """A zero-argument factory of fresh trackers for a CLI tracker name (see TRACKER_CHOICES)."""
     from robosight.errors import InputError
-    from robosight.track.factory import make_tracker
+    from robosight.track.factory import TRACKER_CHOICES, make_tracker
 
     if name.strip().lower() not in TRACKER_CHOICES:
         raise InputError(f"--tracker must be one of {', '.join(TRACKER_CHOICES)}, got '{name}'")

@@ -60,7 +60,7 @@ def track_run(
     source: Annotated[str, typer.Argument(help="A video file, a folder of images in sequence order, a live camera camera:0, a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
     model: Annotated[str, typer.Option("--model", help="An .onnx file (YOLO/YOLOX), an ultralytics .pt, 'hog', or 'color:red,green'.")],
     tracker: Annotated[str, typer.Option("--tracker", help="botsort (default), bytetrack, sort or ocsort.")] = "botsort",
-    cmc: Annotated[bool, typer.Option("--cmc/--no-cmc", help="Camera-motion compensation (sparse optical flow, ~2 ms/frame): use it when the camera moves.")] = False,
+    cmc: Annotated[Optional[bool], typer.Option("--cmc/--no-cmc", help="Camera-motion compensation (sparse optical flow, ~1-2 ms/frame): the same tracks on a still camera, far fewer ID switches on a moving or shaking one. On by default for every tracker that has it (all but ocsort); --no-cmc saves the time.", show_default=False)] = None,
     classes: Annotated[Optional[str], typer.Option("--classes", help="Track only these classes, e.g. person,cup or 0,41.")] = None,
     conf: Annotated[Optional[float], typer.Option("--conf", help="Minimum detection score (default 0.25 for YOLO models).")] = None,
     imgsz: Annotated[Optional[int], typer.Option("--imgsz", help="Network input size for models with a dynamic input.")] = None,
@@ -97,7 +97,10 @@ def track_run(
         check_flag("--conf", conf, "confidence")
     if imgsz is not None:
         check_flag("--imgsz", imgsz, "imgsz")
-    make_tracker_factory(tracker, cmc)  # checks the name
+    from robosight.track.factory import resolve_cmc
+
+    make_tracker_factory(tracker)  # checks the name
+    resolve_cmc(tracker, cmc)  # and --cmc against the tracker
     smooth = check_offline_flags(smooth, max_gap)
     src_cfg = source_config(source, None, width, height, fps, max_frames, duration)
     stages: list[StageConfig] = [

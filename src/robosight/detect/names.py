@@ -53,7 +53,7 @@ def names_from_metadata(metadata: dict[str, str]) -> tuple[str, ...] | None:
 def load_names_file(path: str | Path) -> tuple[str, ...]:
     """Names from a file: YAML/JSON with a ``names`` list or mapping (e.g. an Ultralytics ``data.yaml``),
     or plain text with one name per line (blank lines and ``#`` comments ignored)."""
-    from robosight.yamlio import load_yaml_mapping, read_text_file
+    from robosight.fileformat import load_yaml_mapping, read_text_file
 
     p, text = read_text_file(path, "class names file")
     if p.suffix.lower() in (".yaml", ".yml", ".json"):

@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import math
 import numbers
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,11 +45,20 @@ from typing import Any, Literal
 
 import cv2
 import numpy as np
-import yaml
 from numpy.typing import ArrayLike, NDArray
 
-from robosight.errors import FileFormatError, InputError
-from robosight.files import atomic_write
+from robosight.errors import InputError
+from robosight.fileformat import (
+    Fields,
+    check_units,
+    check_version,
+    dump_yaml,
+    load_yaml_mapping,
+    pose_fields,
+    read_text_file,
+    tidy,
+    write_text_atomic,
+)
 from robosight.geometry import Transform
 from robosight.markers.dictionary import (
     DICTIONARY_NAMES,
@@ -60,7 +68,6 @@ from robosight.markers.dictionary import (
 from robosight.markers.pose import (
     marker_object_points,
 )
-from robosight.yamlio import FlowListDumper, load_yaml_mapping, read_text_file
 
 #: The newest body-file format version this code reads, and the one it writes.
 FORMAT_VERSION = 1
@@ -338,165 +345,61 @@ def load_body(path: str | Path) -> MarkerBody:
 
 
 def save_body(body: MarkerBody, path: str | Path, rotation: RotationField = "rpy_deg", overwrite: bool = False) -> Path:
-    """Write ``body`` to ``path`` as a YAML body file (replacing it); return the path.
+    """Write ``body`` to ``path`` as a YAML body file (atomically; an existing file only with ``overwrite``);
+    return the path.
 
     ``rotation`` picks how marker orientations are written: ``"rpy_deg"`` (readable) or ``"quat_xyzw"``.
-    Where roll/pitch/yaw would not reproduce the rotation to 1e-12 (never in practice) a quaternion is
-    written for that marker. Numbers within 1e-12 of a 9-decimal value are written as that value, so files
+    Where roll/pitch/yaw would not reproduce the rotation to 1e-13 (never in practice) a quaternion is
+    written for that marker. Numbers are written as :func:`robosight.fileformat.tidy` rounds them, so files
     read ``90.0``, not ``90.00000000000001``. Raises :class:`InputError` on a bad ``rotation``, a missing
     directory or a failed write.
     """
     if not isinstance(body, MarkerBody):
         raise InputError(f"save_body needs a MarkerBody, got {type(body).__name__}")
-    if rotation not in ("rpy_deg", "quat_xyzw"):
-        raise InputError(f"rotation must be 'rpy_deg' or 'quat_xyzw', got {rotation!r}")
-    p = Path(path)
-    if not p.parent.is_dir():
-        raise InputError(f"cannot write body file {p}: directory {p.parent} does not exist")
-    markers = []
-    for mid, (T, length) in body.markers.items():
-        entry: dict[str, Any] = {"id": int(mid), "length_m": _tidy(length), "xyz_m": [_tidy(v) for v in T.translation]}
-        rpy = None
-        if rotation == "rpy_deg":
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # gimbal lock (pitch = +-90): SciPy's answer is still exact
-                rpy = [_tidy(math.degrees(a)) for a in T.as_rpy()]
-            back = Transform.from_rpy(*np.radians(rpy)).rotation
-            if np.abs(back - T.rotation).max() > 1e-12:
-                rpy = None
-        if rpy is not None:
-            entry["rpy_deg"] = rpy
-        else:
-            entry["quat_xyzw"] = [_tidy(v) for v in T.as_quaternion()]
-        markers.append(entry)
-    data = {
-        "format_version": FORMAT_VERSION,
-        "units": dict(UNITS),
-        "name": body.name,
-        "dictionary": body.dictionary,
-        "markers": markers,
-    }
-    text = (
-        "# robosight marker body: T_body_marker per marker (xyz_m metres; rpy_deg intrinsic Z-Y-X degrees\n"
-        "# or quat_xyzw), marker frame x right / y up as printed / z out of the face; length_m = black square.\n"
-        + yaml.dump(data, Dumper=FlowListDumper, sort_keys=False, default_flow_style=None)
-    )
-    try:
-        atomic_write(p, text, overwrite)  # an existing file is refused unless overwrite
-    except OSError as exc:
-        raise InputError(f"cannot write body file {p}: {exc.strerror or exc}") from None
-    return p
+    markers = [{"id": int(mid), "length_m": tidy(length), **pose_fields(T, rotation)}
+               for mid, (T, length) in body.markers.items()]
+    data = {"format_version": FORMAT_VERSION, "units": dict(UNITS), "name": body.name,
+            "dictionary": body.dictionary, "markers": markers}
+    text = dump_yaml(data, "robosight marker body: T_body_marker per marker (xyz_m metres; rpy_deg intrinsic Z-Y-X "
+                           "degrees\nor quat_xyzw), marker frame x right / y up as printed / z out of the face; "
+                           "length_m = black square.")
+    return write_text_atomic(path, text, "body file", overwrite)
 
 
-
-
-def _tidy(v: float) -> float:
-    v = float(v) + 0.0  # no -0.0 in files
-    r = round(v, 9) + 0.0
-    return r if abs(r - v) <= 1e-12 * max(1.0, abs(v)) else v
-
-
-def body_from_fields(path: Path, data: dict[str, Any]) -> MarkerBody:  # noqa: C901
-    """A :class:`MarkerBody` from the already parsed fields of a body file (``path`` names it in
-    errors); also used for bodies written inline in an arm file. :class:`FileFormatError` on bad fields."""
-    for key in data:
-        if key not in _TOP_FIELDS:
-            raise FileFormatError(path, str(key), f"unknown field (expected: {', '.join(_TOP_FIELDS)})")
-    if "format_version" not in data:
-        raise FileFormatError(path, "format_version", f"missing (this code writes {FORMAT_VERSION})")
-    version = data["format_version"]
-    if not is_int(version) or version < 1:
-        raise FileFormatError(path, "format_version", f"must be a positive integer, got {version!r}")
-    if version > FORMAT_VERSION:
-        raise FileFormatError(
-            path, "format_version",
-            f"version {version} is newer than this robosight reads ({FORMAT_VERSION}); upgrade robosight",
-        )
-    units = data.get("units", UNITS)
-    if not isinstance(units, dict):
-        raise FileFormatError(path, "units", f"must be a mapping like {UNITS}, got {units!r}")
-    for key, value in units.items():
-        if key not in UNITS:
-            raise FileFormatError(path, f"units.{key}", f"unknown unit field (expected: {', '.join(UNITS)})")
-        if value != UNITS[key]:
-            raise FileFormatError(path, f"units.{key}", f"must be '{UNITS[key]}', got {value!r}")
-    name = data.get("name")
-    if not isinstance(name, str) or not name.strip():
-        raise FileFormatError(path, "name", f"must be a non-empty string, got {name!r}")
-    dictionary = data.get("dictionary")
-    if not isinstance(dictionary, str):
-        raise FileFormatError(path, "dictionary", f"must be a dictionary name such as '6x6_250', got {dictionary!r}")
-    try:
-        dictionary = _dictionary_name(get_dictionary(dictionary))
-    except InputError as exc:
-        raise FileFormatError(path, "dictionary", str(exc)) from None
-    size = dictionary_size(dictionary)
-    default_length = None
-    if "marker_length_m" in data:
-        default_length = _positive(path, "marker_length_m", data["marker_length_m"])
-    entries = data.get("markers")
-    if not isinstance(entries, list) or not entries:
-        raise FileFormatError(path, "markers", f"must be a non-empty list of markers, got {entries!r}")
+def body_from_fields(path: Path, data: dict[str, Any], where: str = "") -> MarkerBody:
+    """A :class:`MarkerBody` from the already parsed fields of a body file (``path`` names it in errors,
+    ``where`` the fields' own path in it); also used for bodies written inline in an arm file.
+    :class:`FileFormatError` on bad fields."""
+    f = Fields(path, data, where)
+    f.check_keys(_TOP_FIELDS)
+    check_version(path, data, FORMAT_VERSION, where=where)
+    check_units(path, data, UNITS, where=where)
+    name = f.text("name")
+    dictionary = _dictionary_field(f)
+    default_length = f.positive("marker_length_m") if "marker_length_m" in f else None
     markers: dict[int, tuple[Transform, float]] = {}
     first_seen: dict[int, int] = {}
-    for i, entry in enumerate(entries):
-        where = f"markers[{i}]"
-        if not isinstance(entry, dict):
-            raise FileFormatError(path, where, f"must be a mapping with {', '.join(_MARKER_FIELDS)}, got {entry!r}")
-        for key in entry:
-            if key not in _MARKER_FIELDS:
-                raise FileFormatError(path, f"{where}.{key}", f"unknown field (expected: {', '.join(_MARKER_FIELDS)})")
-        if "id" not in entry:
-            raise FileFormatError(path, f"{where}.id", "missing")
-        mid = entry["id"]
-        if not is_int(mid) or not 0 <= mid < size:
-            raise FileFormatError(
-                path, f"{where}.id", f"must be an integer id of {dictionary} (0..{size - 1}), got {mid!r}"
-            )
+    for i, entry in enumerate(f.mapping_entries("markers", "markers", _MARKER_FIELDS, nonempty=True)):
+        mid = entry.integer("id", 0, dictionary_size(dictionary) - 1, f"an integer id of {dictionary}")
         if mid in first_seen:
-            raise FileFormatError(path, f"{where}.id", f"duplicate id {mid} (also markers[{first_seen[mid]}])")
+            entry.fail("id", f"duplicate id {mid} (also markers[{first_seen[mid]}])")
         first_seen[mid] = i
-        if "length_m" in entry:
-            length = _positive(path, f"{where}.length_m", entry["length_m"])
-        elif default_length is not None:
+        if "length_m" in entry or default_length is None:
+            if "length_m" not in entry:
+                entry.fail("length_m", "missing (and no top-level marker_length_m default)")
+            length = entry.positive("length_m")
+        else:
             length = default_length
-        else:
-            raise FileFormatError(path, f"{where}.length_m", "missing (and no top-level marker_length_m default)")
-        if "xyz_m" not in entry:
-            raise FileFormatError(path, f"{where}.xyz_m", "missing: the marker centre in the body frame, metres")
-        xyz = _numbers(path, f"{where}.xyz_m", entry["xyz_m"], 3)
-        has_rpy, has_quat = "rpy_deg" in entry, "quat_xyzw" in entry
-        if has_rpy and has_quat:
-            raise FileFormatError(path, f"{where}.quat_xyzw", "given together with 'rpy_deg'; keep only one")
-        if has_rpy:
-            rpy = _numbers(path, f"{where}.rpy_deg", entry["rpy_deg"], 3)
-            roll, pitch, yaw = np.radians(rpy)
-            T = Transform.from_rpy(roll, pitch, yaw, xyz)
-        elif has_quat:
-            q = _numbers(path, f"{where}.quat_xyzw", entry["quat_xyzw"], 4)
-            if np.linalg.norm(q) < 1e-9:
-                raise FileFormatError(path, f"{where}.quat_xyzw", "is zero; a rotation quaternion has norm 1")
-            T = Transform.from_quaternion(q, xyz)
-        else:
-            raise FileFormatError(path, f"{where}.rpy_deg", "missing: give rpy_deg [roll, pitch, yaw] or quat_xyzw")
-        markers[int(mid)] = (T, length)
+        markers[mid] = (entry.pose(), length)
     return MarkerBody(name, dictionary, markers)
 
 
-def _number(path: Path, where: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise FileFormatError(path, where, f"must be a finite number, got {value!r}")
-    return float(value)
-
-
-def _positive(path: Path, where: str, value: Any) -> float:
-    v = _number(path, where, value)
-    if v <= 0:
-        raise FileFormatError(path, where, f"must be a positive length in metres, got {value!r}")
-    return v
-
-
-def _numbers(path: Path, where: str, value: Any, n: int) -> NDArray[np.float64]:
-    if not isinstance(value, list) or len(value) != n:
-        raise FileFormatError(path, where, f"must be a list of {n} numbers, got {value!r}")
-    return np.array([_number(path, f"{where}[{k}]", v) for k, v in enumerate(value)])
+def _dictionary_field(f: Fields) -> str:
+    """The canonical name of the ``dictionary`` field's dictionary."""
+    dictionary = f.need("dictionary")
+    if not isinstance(dictionary, str):
+        f.fail("dictionary", f"must be a dictionary name such as '6x6_250', got {dictionary!r}")
+    try:
+        return _dictionary_name(get_dictionary(dictionary))
+    except InputError as exc:
+        f.fail("dictionary", str(exc))

@@ -238,14 +238,15 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
                       "camera_file": camera_file, "method": s.method, "joint_names": list(stage.joint_names),
                       "units": {"t": "s", "q_rad": "rad", "q_deg": "deg", "xyz_m": "m"}}
         elif isinstance(s, TrackStageConfig):
-            from robosight.track.factory import make_tracker
+            from robosight.track.factory import make_tracker, resolve_cmc
             from robosight.track.stage import TrackStage
 
-            stages.append(TrackStage(make_tracker(s.tracker, cmc=s.cmc)))
+            cmc = resolve_cmc(s.tracker, s.cmc)
+            stages.append(TrackStage(make_tracker(s.tracker, cmc=cmc)))
             annotate = TrailAnnotator(s.trail)
             header = {"format": "robosight.detections", "units": {"t": "s", "xyxy_px": "px"},
                       "model": header.get("model"), "class_names": header.get("class_names"),
-                      "tracker": s.tracker, "cmc": s.cmc}
+                      "tracker": s.tracker, "cmc": cmc}
             if s.offline:
                 header.update(offline=True, max_gap=s.max_gap, smooth=s.smooth)
     return stages, record, header, annotate, extras

@@ -167,14 +167,17 @@ class LocateStageConfig(_Model):
 
 class TrackStageConfig(_Model):
     """Persistent ids for the detections (``botsort``, ``bytetrack``, ``sort``, ``ocsort``); ``cmc``:
-    camera-motion compensation; ``trail``: frames of trail drawn in annotated outputs. ``offline``
+    camera-motion compensation from the frames, about 1-2 ms a frame (unset: on for every tracker that has
+    it, all but ``ocsort``; on a still camera the tracks stay the same, on a moving or shaking one most ID
+    switches go; ``false`` saves the time);
+    ``trail``: frames of trail drawn in annotated outputs. ``offline``
     (recorded data only): track the whole recording first, then fill each track's gaps of at most
     ``max_gap`` frames and, with ``smooth: gsi``, smooth its boxes (StrongSORT's GSI; ``linear``: gap
     filling only) before anything is written (:mod:`robosight.apps.compose.offline`)."""
 
     type: Literal["track"] = "track"
     tracker: Literal["botsort", "bytetrack", "sort", "ocsort"] = "botsort"
-    cmc: bool = False
+    cmc: bool | None = None
     trail: int = 30
     offline: bool = False
     max_gap: int = 20
@@ -408,16 +411,11 @@ _UNION_TAGS = {"markers", "detect", "locate", "track", "arm", "undistort", "reco
 def load_config(path: str | Path, overrides: Iterable[str] = ()) -> PipelineConfig:
     """A pipeline config from a YAML file, with ``key=value`` overrides (``stages[0].conf=0.4``,
     ``source.input=other.mp4``; values are YAML)."""
+    from robosight.fileformat import load_yaml, read_text_file
     from robosight.files import regular_file
-    from robosight.yamlio import read_text_file
 
     p = regular_file(path, "pipeline config")
-    import yaml
-
-    try:
-        data = yaml.safe_load(read_text_file(p, "pipeline config")[1])
-    except yaml.YAMLError as exc:
-        raise FileFormatError(p, None, f"not valid YAML: {str(exc).splitlines()[0]}") from None
+    data = load_yaml(p, read_text_file(p, "pipeline config")[1])
     for item in overrides:
         _apply_override(data, item)
     return config_from_data(data, str(p))

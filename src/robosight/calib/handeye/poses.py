@@ -6,19 +6,17 @@ The file formats are described in the :mod:`robosight.calib.handeye` package doc
 from __future__ import annotations
 
 import csv
-import numbers
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
-import yaml
 from scipy.spatial.transform import Rotation
 
 from robosight.errors import FileFormatError, InputError
+from robosight.fileformat import Fields, check_units, load_yaml, read_text_file
 from robosight.geometry import Transform
-from robosight.yamlio import Yaml12SafeLoader, read_text_file
 
 # ===================================================================================================
 # Robot pose files
@@ -163,30 +161,21 @@ def _is_float(s: str) -> bool:
     return True
 
 
-_YAML_ROTATIONS = {"quat_xyzw": "quat_xyzw", "rotvec": "rotvec", "rpy": "rpy"}
+_YAML_ROTATIONS = ("quat_xyzw", "rotvec", "rpy")
 
 
-def _load_yaml_poses(p: Path, text: str, unit, rotation) -> RobotPoses:  # noqa: C901
-    try:
-        data = yaml.load(text, Loader=Yaml12SafeLoader)
-    except yaml.YAMLError as exc:
-        raise FileFormatError(p, None, f"not valid YAML: {' '.join(str(exc).split())}") from None
-    units: Any = {}
+def _load_yaml_poses(p: Path, text: str, unit, rotation) -> RobotPoses:
+    data = load_yaml(p, text)
     if isinstance(data, dict):
         if "poses" not in data:
             raise FileFormatError(p, "poses", "missing: expected a list of {xyz, quat_xyzw | rotvec | rpy}")
-        units = data.get("units", {})
         entries = data["poses"]
     else:
-        entries = data
-    if not isinstance(units, dict):
-        raise FileFormatError(p, "units", f"expected a mapping like {{length: m, angles: deg}}, got {units!r}")
-    length = units.get("length", unit or "m")
-    angles = units.get("angles", "rad")
-    if length not in _LENGTH_SCALE:
-        raise FileFormatError(p, "units.length", f"unknown length unit {length!r} (valid: m, mm)")
-    if angles not in ("rad", "deg"):
-        raise FileFormatError(p, "units.angles", f"unknown angle unit {angles!r} (valid: rad, deg)")
+        data, entries = {}, data
+    default = unit or "m"
+    units = check_units(p, data, {"length": (default, *(u for u in _LENGTH_SCALE if u != default)),
+                                  "angles": ("rad", "deg")})
+    length = units["length"]
     if unit is not None and unit != length:
         raise InputError(f"{p}: unit='{unit}' given but the file says units.length: {length}")
     if not isinstance(entries, list) or not entries:
@@ -196,28 +185,15 @@ def _load_yaml_poses(p: Path, text: str, unit, rotation) -> RobotPoses:  # noqa:
         want = "rpy" if rotation.startswith("rpy") else rotation
     poses, names = [], []
     for k, e in enumerate(entries, start=1):
-        where = f"row {k}"
         if not isinstance(e, dict):
-            raise FileFormatError(p, where, f"expected a mapping with xyz and a rotation, got {e!r}")
-        unknown = set(e) - {"xyz", "name", "image", *_YAML_ROTATIONS}
-        if unknown:
-            raise FileFormatError(p, where, f"unknown field(s) {sorted(unknown)}")
-        rots = [r for r in _YAML_ROTATIONS if r in e]
-        if len(rots) != 1:
-            raise FileFormatError(p, where, f"give exactly one of quat_xyzw, rotvec, rpy (got {rots or 'none'})")
-        kind = rots[0]
+            raise FileFormatError(p, f"row {k}", f"expected a mapping with xyz and a rotation, got {e!r}")
+        row = Fields(p, e, f"row {k}")
+        row.check_keys(("xyz", "name", "image", *_YAML_ROTATIONS))
+        kind = str(row.pick(_YAML_ROTATIONS, required=True))
         if want is not None and kind != want:
-            raise FileFormatError(p, where, f"has {kind} but rotation='{rotation}' was asked for")
-        need = 4 if kind == "quat_xyzw" else 3
-        for fld, size in (("xyz", 3), (kind, need)):
-            v = e.get(fld)
-            if (
-                not isinstance(v, list)
-                or len(v) != size
-                or not all(isinstance(a, numbers.Real) and not isinstance(a, bool) for a in v)
-            ):
-                raise FileFormatError(p, f"{where}.{fld}", f"expected {size} numbers, got {v!r}")
-        poses.append(_pose_from_values(p, where, e["xyz"], e[kind], kind, _LENGTH_SCALE[length], angles == "deg"))
+            row.fail(None, f"has {kind} but rotation='{rotation}' was asked for")
+        xyz, rot = row.nums("xyz", 3), row.nums(kind, 4 if kind == "quat_xyzw" else 3)
+        poses.append(_pose_from_values(p, row.where, xyz, rot, kind, _LENGTH_SCALE[length], units["angles"] == "deg"))
         nm = e.get("name", e.get("image"))
         names.append(None if nm is None else str(nm))
     return RobotPoses(tuple(poses), tuple(names), str(p))

@@ -8,34 +8,52 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
-import yaml
 
 from robosight.calib.handeye.results import SETUPS, HandEyeResult, MethodResult
-from robosight.errors import FileFormatError, InputError
-from robosight.files import atomic_write
+from robosight.errors import InputError
+from robosight.fileformat import (
+    Fields,
+    check_units,
+    check_version,
+    dump_yaml,
+    load_yaml_mapping,
+    pose_fields,
+    read_text_file,
+    write_text_atomic,
+)
 from robosight.geometry import Transform
-from robosight.yamlio import Yaml12SafeLoader
 
 FORMAT_VERSION = 1
+
+#: What ``units`` records in every hand-eye file; ``length`` must be given, a unit that disagrees is refused.
+UNITS: dict[str, str] = {"length": "m", "residual_rotation": "deg", "residual_translation": "mm", "reprojection": "px"}
 
 
 # ===================================================================================================
 # Result files
 # ===================================================================================================
 def _transform_fields(T: Transform) -> dict[str, Any]:
-    return {
-        "to_frame": T.to_frame,
-        "from_frame": T.from_frame,
-        "xyz_m": [float(v) for v in T.translation],
-        "quat_xyzw": [float(v) for v in T.as_quaternion()],
-    }
+    return {"to_frame": T.to_frame, "from_frame": T.from_frame, **pose_fields(T, "quat_xyzw")}
 
 
-def _transform_from(p: Path, where: str, d: Any) -> Transform:
+def _transform_from(f: Fields, key: str) -> Transform:
+    """The pose in field ``key`` (``{to_frame, from_frame, xyz_m, quat_xyzw}``) with its frame names."""
+    T = f.pose(key, extra=("to_frame", "from_frame"))
+    sub = f.sub(key)
+    frames = [sub.get(k) for k in ("to_frame", "from_frame")]
+    for k, name in zip(("to_frame", "from_frame"), frames):
+        if name is not None and not isinstance(name, str):
+            sub.fail(k, f"must be a frame name, got {name!r}")
+    return Transform(T.matrix, frames[0], frames[1])
+
+
+def _floats(f: Fields, key: str) -> np.ndarray:
+    """A list of numbers (NaN allowed: a residual that could not be computed)."""
+    value = f.need(key)
     try:
-        return Transform.from_quaternion(d["quat_xyzw"], d["xyz_m"], d.get("to_frame"), d.get("from_frame"))
-    except (KeyError, TypeError, InputError) as exc:
-        raise FileFormatError(p, where, f"expected {{xyz_m: [3], quat_xyzw: [4]}}: {exc}") from None
+        return np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        f.fail(key, f"must be a list of numbers: {exc}")
 
 
 def save_hand_eye(result: HandEyeResult, path: str | Path, overwrite: bool = False) -> Path:
@@ -46,12 +64,11 @@ def save_hand_eye(result: HandEyeResult, path: str | Path, overwrite: bool = Fal
     """
     if not isinstance(result, HandEyeResult):
         raise InputError(f"save_hand_eye needs a HandEyeResult, got {type(result).__name__}")
-    p = Path(path)
     x_name = "T_gripper_cam" if result.setup == "eye_in_hand" else "T_base_cam"
     y_name = "T_base_target" if result.setup == "eye_in_hand" else "T_gripper_target"
     data: dict[str, Any] = {
         "format_version": FORMAT_VERSION,
-        "units": {"length": "m", "residual_rotation": "deg", "residual_translation": "mm", "reprojection": "px"},
+        "units": dict(UNITS),
         "setup": result.setup,
         "method": result.method,
         x_name: _transform_fields(result.transform),
@@ -61,7 +78,7 @@ def save_hand_eye(result: HandEyeResult, path: str | Path, overwrite: bool = Fal
             "rotation_deg": [float(v) for v in result.rotation_residual_deg],
             "translation_mm": [float(v) for v in result.translation_residual_mm],
         },
-        "inconsistent_poses": list(result.inconsistent_poses),
+        "inconsistent_poses": [int(i) for i in result.inconsistent_poses],
         "pose_names": list(result.pose_names),
         "skipped": list(result.skipped),
         "warnings": list(result.warnings),
@@ -79,64 +96,40 @@ def save_hand_eye(result: HandEyeResult, path: str | Path, overwrite: bool = Fal
             for name, m in result.methods.items()
         },
     }
-    text = (
-        f"# robosight hand-eye calibration: {x_name} (p_{x_name.split('_')[1]} = T @ p_{x_name.split('_')[2]}), "
-        "metres, quaternion x, y, z, w\n" + yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
-    )
-    try:
-        atomic_write(p, text, overwrite)
-    except OSError as exc:
-        raise InputError(f"cannot write hand-eye file {p}: {exc.strerror or exc}") from None
-    return p
+    header = (f"robosight hand-eye calibration: {x_name} (p_{x_name.split('_')[1]} = T @ p_{x_name.split('_')[2]}), "
+              "metres, quaternion x, y, z, w")
+    return write_text_atomic(path, dump_yaml(data, header), "hand-eye file", overwrite)
 
 
 def load_hand_eye(path: str | Path) -> HandEyeResult:
     """Read a file written by :func:`save_hand_eye`. Raises :class:`InputError` for a missing file and
     :class:`FileFormatError` (naming the field) for a malformed one or a newer ``format_version``."""
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"hand-eye file not found: {p}")
-    try:
-        data = yaml.load(p.read_text(encoding="utf-8-sig"), Loader=Yaml12SafeLoader)
-    except yaml.YAMLError as exc:
-        raise FileFormatError(p, None, f"not valid YAML: {' '.join(str(exc).split())}") from None
-    if not isinstance(data, dict):
-        raise FileFormatError(p, None, "expected a mapping at the top level")
-    version = data.get("format_version")
-    if not isinstance(version, int) or version > FORMAT_VERSION or version < 1:
-        raise FileFormatError(p, "format_version", f"unsupported version {version!r} (this code reads {FORMAT_VERSION})")
-    units = data.get("units")
-    if not isinstance(units, dict) or units.get("length") != "m":
-        raise FileFormatError(p, "units", f"expected units.length: m, got {units!r}")
-    setup = data.get("setup")
-    if setup not in SETUPS:
-        raise FileFormatError(p, "setup", f"expected one of {', '.join(SETUPS)}, got {setup!r}")
+    p, text = read_text_file(path, "hand-eye file")
+    data = load_yaml_mapping(p, text, "hand-eye result")
+    check_version(p, data, FORMAT_VERSION)
+    check_units(p, data, UNITS, required=("length",))
+    f = Fields(p, data)
+    setup = f.choice("setup", SETUPS)
     x_name = "T_gripper_cam" if setup == "eye_in_hand" else "T_base_cam"
     y_name = "T_base_target" if setup == "eye_in_hand" else "T_gripper_target"
-    X = _transform_from(p, x_name, data.get(x_name))
-    Y = _transform_from(p, y_name, data.get(y_name))
+    residuals = f.sub("residuals")
+    methods = {}
+    listed = f.sub("methods", default={}) if f.get("methods") is not None else Fields(p, {}, "methods")
+    for name in listed.data:
+        mf = listed.sub(name)
+        methods[name] = MethodResult(
+            name, _transform_from(mf, "X"), _transform_from(mf, "Y"),
+            _floats(mf, "rotation_residual_deg"), _floats(mf, "translation_residual_mm"), mf.get("reprojection_rms_px"),
+        )
+    rp = f.get("reprojection_rms_px") or {}
     try:
-        res = data["residuals"]
-        rot = np.asarray(res["rotation_deg"], dtype=np.float64)
-        trans = np.asarray(res["translation_mm"], dtype=np.float64)
-        methods = {}
-        for name, m in (data.get("methods") or {}).items():
-            methods[name] = MethodResult(
-                name,
-                _transform_from(p, f"methods.{name}.X", m["X"]),
-                _transform_from(p, f"methods.{name}.Y", m["Y"]),
-                np.asarray(m["rotation_residual_deg"], dtype=np.float64),
-                np.asarray(m["translation_residual_mm"], dtype=np.float64),
-                m.get("reprojection_rms_px"),
-            )
-        rp = data.get("reprojection_rms_px") or {}
         return HandEyeResult(
             setup=setup,
             method=str(data.get("method")),
-            transform=X,
-            target_transform=Y,
-            rotation_residual_deg=rot,
-            translation_residual_mm=trans,
+            transform=_transform_from(f, x_name),
+            target_transform=_transform_from(f, y_name),
+            rotation_residual_deg=_floats(residuals, "rotation_deg"),
+            translation_residual_mm=_floats(residuals, "translation_mm"),
             inconsistent_poses=tuple(int(i) for i in data.get("inconsistent_poses") or ()),
             warnings=tuple(str(w) for w in data.get("warnings") or ()),
             methods=MappingProxyType(methods),
@@ -147,5 +140,5 @@ def load_hand_eye(path: str | Path) -> HandEyeResult:
             pose_names=tuple(None if v is None else str(v) for v in data.get("pose_names") or ()),
             skipped=tuple(str(v) for v in data.get("skipped") or ()),
         )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise FileFormatError(p, "residuals", f"malformed: {exc}") from None
+    except (TypeError, ValueError, AttributeError) as exc:
+        f.fail(None, f"malformed: {exc}")
