@@ -27,7 +27,7 @@ import reprlib
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NoReturn, cast
+from typing import Any, NoReturn, cast
 
 import numpy as np
 import yaml
@@ -36,9 +36,7 @@ from numpy.typing import NDArray
 from robosight.checks import NUMBERS, NumberCheck, check_number
 from robosight.errors import FileFormatError, InputError, ParameterError
 from robosight.files import atomic_write, check_writable
-
-if TYPE_CHECKING:
-    from robosight.geometry import Transform
+from robosight.geometry import Transform
 
 #: A number check: a name in :data:`robosight.checks.NUMBERS`, a :class:`NumberCheck`, or None (any finite number).
 Check = str | NumberCheck | None
@@ -398,7 +396,6 @@ class Fields:
             return f._matrix_pose(xyz_check)
         xyz = f.nums("xyz_m", 3, xyz_check)
         rot = f.pick(rotations, required=True)  # none given: "missing", once xyz_m is known to be there
-        from robosight.geometry import Transform  # here: geometry sits above this module in the import order
 
         try:
             if rot == "rpy_deg":
@@ -412,7 +409,6 @@ class Fields:
             f.fail(rot, str(exc))
 
     def _matrix_pose(self, xyz_check: Check) -> Transform:
-        from robosight.geometry import Transform
 
         m = self.data["matrix"]
         if not isinstance(m, list) or len(m) != 4:
@@ -444,10 +440,11 @@ def tidy(v: float) -> float:
     return r if abs(r - v) <= 1e-15 * max(1.0, abs(v)) else v
 
 
-def pose_fields(T: Transform, rotation: str = "rpy_deg") -> dict[str, Any]:
+def pose_fields(T: Transform, rotation: str = "rpy_deg", exact: bool = False) -> dict[str, Any]:
     """``T`` as the fields :meth:`Fields.pose` reads: ``xyz_m`` and ``rpy_deg`` (degrees rounded to 12
     decimals, 2e-14 rad; a quaternion instead where the angles would not give the rotation back to 1e-13)
-    or ``quat_xyzw``.
+    or ``quat_xyzw``. Numbers go through :func:`tidy`, or are written as they are with ``exact`` (for
+    results computed here, such as hand-eye calibrations: every bit kept).
 
     >>> from robosight.geometry import Transform
     >>> pose_fields(Transform.from_rpy(0.0, 0.0, math.pi / 2, [0.1, 0.2, 0.3]))
@@ -455,38 +452,53 @@ def pose_fields(T: Transform, rotation: str = "rpy_deg") -> dict[str, Any]:
     """
     if rotation not in ("rpy_deg", "quat_xyzw"):
         raise InputError(f"rotation must be 'rpy_deg' or 'quat_xyzw', got {rotation!r}")
-    out: dict[str, Any] = {"xyz_m": [tidy(v) for v in T.translation]}
+    tidy_ = (lambda v: float(v) + 0.0) if exact else tidy
+    out: dict[str, Any] = {"xyz_m": [tidy_(v) for v in T.translation]}
     if rotation == "rpy_deg":
-        from robosight.geometry import Transform
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # gimbal lock: SciPy's angles still reproduce the matrix
-            rpy = [tidy(round(math.degrees(a), 12)) for a in T.as_rpy()]
+            rpy = [tidy_(math.degrees(a) if exact else round(math.degrees(a), 12)) for a in T.as_rpy()]
         if np.abs(Transform.from_rpy(*np.radians(rpy)).rotation - T.rotation).max() <= 1e-13:
             out["rpy_deg"] = rpy
             return out
-    out["quat_xyzw"] = [tidy(v) for v in T.as_quaternion()]
+    out["quat_xyzw"] = [tidy_(v) for v in T.as_quaternion()]
     return out
 
 
 class FlowListDumper(yaml.SafeDumper):
     """A YAML dumper for robosight's files: lists of numbers inline (``[0.0, 0.0, 0.03]``), everything
-    else in block style."""
+    else in block style (``flow_scalars``: lists of any scalars inline, as hand-eye files have always
+    written their lists of names)."""
+
+    flow_scalars = False
+
+
+class _FlowScalarsDumper(FlowListDumper):
+    flow_scalars = True
+
+
+def _is_inline(dumper: FlowListDumper, data: list[Any]) -> bool:
+    if dumper.flow_scalars:
+        return all(v is None or isinstance(v, (int, float, str)) for v in data)
+    return all(isinstance(v, (int, float)) for v in data)
 
 
 FlowListDumper.add_representer(
     list,
     lambda dumper, data: dumper.represent_sequence(
-        "tag:yaml.org,2002:seq", data, flow_style=all(isinstance(v, (int, float)) for v in data)
+        "tag:yaml.org,2002:seq", data, flow_style=_is_inline(dumper, data)
     ),
 )
 
 
-def dump_yaml(data: Mapping[str, Any], header: str = "") -> str:
-    """``data`` as robosight writes YAML (keys in order, lists of numbers inline), each line of
-    ``header`` first as a ``#`` comment."""
+def dump_yaml(data: Mapping[str, Any], header: str = "", flow_scalars: bool = False, width: int = 80) -> str:
+    """``data`` as robosight writes YAML (keys in order, lists of numbers inline; with ``flow_scalars``
+    lists of any scalars; lines folded after ``width`` columns), each line of ``header`` first as a ``#``
+    comment."""
     head = "".join(f"# {line}\n" for line in header.splitlines())
-    return head + yaml.dump(dict(data), Dumper=FlowListDumper, sort_keys=False, default_flow_style=None, width=120)
+    dumper = _FlowScalarsDumper if flow_scalars else FlowListDumper
+    return head + yaml.dump(dict(data), Dumper=dumper, sort_keys=False, default_flow_style=None, width=width)
 
 
 def write_text_atomic(path: str | Path, text: str, what: str, overwrite: bool = False) -> Path:

@@ -306,5 +306,5 @@ def save_arm(arm: ArmDescription, path: str | Path, header: str = "", overwrite:
     """
     if not isinstance(arm, ArmDescription):
         raise InputError(f"save_arm needs an ArmDescription, got {type(arm).__name__}")
-    text = dump_yaml(arm_to_fields(arm), "\n".join(h for h in (header, _HEADER) if h))
+    text = dump_yaml(arm_to_fields(arm), "\n".join(h for h in (header, _HEADER) if h), width=120)
     return write_text_atomic(path, text, "arm file", overwrite)

@@ -33,7 +33,7 @@ UNITS: dict[str, str] = {"length": "m", "residual_rotation": "deg", "residual_tr
 # Result files
 # ===================================================================================================
 def _transform_fields(T: Transform) -> dict[str, Any]:
-    return {"to_frame": T.to_frame, "from_frame": T.from_frame, **pose_fields(T, "quat_xyzw")}
+    return {"to_frame": T.to_frame, "from_frame": T.from_frame, **pose_fields(T, "quat_xyzw", exact=True)}
 
 
 def _transform_from(f: Fields, key: str) -> Transform:
@@ -98,7 +98,7 @@ def save_hand_eye(result: HandEyeResult, path: str | Path, overwrite: bool = Fal
     }
     header = (f"robosight hand-eye calibration: {x_name} (p_{x_name.split('_')[1]} = T @ p_{x_name.split('_')[2]}), "
               "metres, quaternion x, y, z, w")
-    return write_text_atomic(path, dump_yaml(data, header), "hand-eye file", overwrite)
+    return write_text_atomic(path, dump_yaml(data, header, flow_scalars=True), "hand-eye file", overwrite)
 
 
 def load_hand_eye(path: str | Path) -> HandEyeResult:
