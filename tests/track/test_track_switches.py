@@ -1,6 +1,6 @@
 """The off-by-default BoT-SORT / ByteTrack switches measured in docs/bench/track.md ("Ablation,
 cross-validated"): buffered IoU, the second stage on lost tracks, confident birth, confidence-scaled
-max_age and OC-SORT's re-update."""
+max_age, OC-SORT's re-update and its momentum."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ SWITCHES = [
     {"confirm_threshold": 0.9},
     {"max_age_confidence_power": 4.0},
     {"reupdate": True},
+    {"momentum": 0.2},
 ]
 
 
@@ -36,7 +37,7 @@ def test_switches_at_their_off_values_change_nothing():
 
     frames = synthetic_frames(20, 80)[0]
     off = BoTSORTConfig(buffer_ratio=0.0, height_iou=False, second_stage_lost=False, confirm_threshold=None,
-                        max_age_confidence_power=0.0, reupdate=False)
+                        max_age_confidence_power=0.0, reupdate=False, momentum=0.0)
     _, a = run(BoTSORTConfig(confirm_threshold=None), frames)
     _, b = run(off, frames)
     for x, y in zip(a, b):
@@ -114,7 +115,27 @@ def test_reupdate_with_camera_motion_compensation():
     assert id_switches([(o.data["truth_id"], o.tracker_id) for o in outs]) <= 2
 
 
+def test_momentum_never_refuses_a_pair_the_iou_allows():
+    # Moving right 6 px/frame (x = 154 at frame 9, predicted ~160), then found at x = 134, behind even the
+    # observation 3 frames back (136): the direction term is -0.5, so IoU x confidence (~0.21) plus
+    # momentum x -0.5 is negative; the IoU x confidence gate alone (>= 0.2) decides whether it may match.
+    frames = [box(100.0 + 6 * i, w=40.0) for i in range(10)] + [box(134.0, w=40.0, conf=1.0)]
+    for momentum in (0.0, 1.0):
+        _, outs = run(BoTSORTConfig(momentum=momentum), frames)
+        assert outs[-1].tracker_id.tolist() == outs[9].tracker_id.tolist() != []
+
+
+def test_momentum_with_camera_motion_compensation():
+    from robosight.bench.track import id_switches, panning_scene
+
+    images, dets, _ = panning_scene()
+    tr = BoTSORT(BoTSORTConfig(cmc="sparse_flow", momentum=0.2))
+    outs = [tr.update(d, images[i]) for i, d in enumerate(dets[:60])]
+    assert id_switches([(o.data["truth_id"], o.tracker_id) for o in outs]) <= 2
+
+
 @pytest.mark.parametrize("field,value", [
+    ("momentum", -0.2), ("momentum", True), ("momentum_delta_t", 0), ("momentum_delta_t", 2.0),
     ("buffer_ratio", -0.1), ("buffer_ratio", True), ("max_age_confidence_power", float("inf")),
     ("second_stage_lost", 1), ("height_iou", 1), ("reupdate", "yes"), ("confirm_threshold", 1.5), ("confirm_threshold", True),
 ])

@@ -34,13 +34,15 @@ ABLATION_GRIDS: dict[str, dict[str, tuple[Any, ...]]] = {
     "confident-birth": {"confirm_threshold": (0.9, 0.95, 0.99)},
     "confidence-death": {"max_age_confidence_power": (2.0, 4.0, 8.0)},
     "oru": {"reupdate": (True,)},
+    "ocm": {"momentum": (0.1, 0.2, 0.4)},
 }
 """Ideas measured one at a time with their own parameter chosen by cross-validation (:func:`run_ablation_cv`),
 by name: a grid over :class:`~robosight.track.BoTSORTConfig` switches, every one off by default. ``biou``:
 buffered IoU (``buffer_ratio``); ``hmiou``: height-modulated IoU; ``second-stage``: the low-score stage's cut (MOT15's public scores start
 at 0.5, so 0.55 halves the band below ``high_threshold``), its least IoU and whether lost tracks take part;
 ``confident-birth``: confirm a track on a detection at least this confident; ``confidence-death``: a lost
-track's ``max_age`` times its mean confidence to this power; ``oru``: OC-SORT's re-update."""
+track's ``max_age`` times its mean confidence to this power; ``oru``: OC-SORT's re-update; ``ocm``: OC-SORT's
+observation-centric momentum (``momentum``, its ``inertia``) in the first stage."""
 
 ABLATION_REFERENCE: dict[str, Any] = {"confirm_threshold": None}
 """What the ablation measures against: the defaults as they were when its table was made (every switch

@@ -55,6 +55,34 @@ def direction_consistency(
     return out
 
 
+def previous_observation(
+    hist_box: NDArray[np.float64], hist_frame: NDArray[np.int64], last_box: NDArray[np.float64], frame: int
+) -> NDArray[np.float64]:
+    """Per track, its observation from ``delta_t`` frames before ``frame``, else the oldest of the later
+    ones, else its last box (OC-SORT's ``k_previous_obs``). ``hist_box`` (T, delta_t, 4) and
+    ``hist_frame`` (T, delta_t) are rings of each track's last observations, slot = frame % delta_t
+    (frame -1 = empty)."""
+    d = hist_frame.shape[1]
+    frames = frame - d + np.arange(d)
+    slots = frames % d
+    present = hist_frame[:, slots] == frames
+    first = present.argmax(axis=1)
+    prev = hist_box[np.arange(hist_box.shape[0]), slots[first]]
+    none = ~present.any(axis=1)
+    if none.any():
+        prev[none] = last_box[none]
+    return prev
+
+
+def observed_direction(previous_xyxy: NDArray[np.float64], xyxy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(K, 2) unit directions (dx, dy) from the centres of ``previous_xyxy`` to those of ``xyxy`` (both
+    (K, 4)); about zero where the centres coincide (OC-SORT's ``speed_direction``)."""
+    dx = (xyxy[:, 0] + xyxy[:, 2] - previous_xyxy[:, 0] - previous_xyxy[:, 2]) * 0.5
+    dy = (xyxy[:, 1] + xyxy[:, 3] - previous_xyxy[:, 1] - previous_xyxy[:, 3]) * 0.5
+    norm = np.sqrt(dx * dx + dy * dy) + 1e-6
+    return np.stack([dx / norm, dy / norm], axis=1)
+
+
 def linear_assignment(score: ArrayLike, threshold: float, gate: ArrayLike | None = None) -> Match:
     """Optimal one-to-one matching of rows to columns maximising the summed ``score`` over the allowed
     pairs: those with ``gate >= threshold`` (``gate`` defaults to ``score``; OC-SORT gates on IoU but

@@ -12,7 +12,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.errors import ParameterError
-from robosight.track.association import iou_matrix
+from robosight.track.association import (
+    direction_consistency,
+    iou_matrix,
+    linear_assignment,
+    observed_direction,
+    previous_observation,
+)
 from robosight.track.core import (
     _EMPTY,
     OutputBox,
@@ -54,7 +60,12 @@ class ByteTrackConfig(_ScoreSplitConfig):
     - ``max_age_confidence_power``: a lost track is deleted after ``max_age × c ** p`` unmatched frames,
       ``c`` its mean matched confidence and ``p`` this power (0: ``max_age`` for every track);
     - ``reupdate``: OC-SORT's observation-centric re-update: a track found again after a gap has its
-      filter re-run from its last observation along the straight line to the new box.
+      filter re-run from its last observation along the straight line to the new box;
+    - ``momentum``: OC-SORT's observation-centric momentum (its ``inertia``, 0.2 there; 0: off): the
+      first stage scores IoU × confidence plus ``momentum`` × confidence × how well the direction from
+      the track's observation ``momentum_delta_t`` frames ago to the detection agrees with the track's
+      observed direction of motion (:func:`~robosight.track.association.direction_consistency`, in
+      [-0.5, 0.5]); a pair is still allowed only if IoU × confidence reaches ``match_threshold``.
     """
 
     min_hits: int = 2
@@ -71,6 +82,8 @@ class ByteTrackConfig(_ScoreSplitConfig):
     confirm_threshold: float | None = None
     max_age_confidence_power: float = 0.0
     reupdate: bool = False
+    momentum: float = 0.0
+    momentum_delta_t: int = 3
 
     _UNIT_FIELDS: ClassVar[tuple[str, ...]] = (
         *_ScoreSplitConfig._UNIT_FIELDS,
@@ -79,7 +92,10 @@ class ByteTrackConfig(_ScoreSplitConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("buffer_ratio", "max_age_confidence_power"):
+        d = self.momentum_delta_t
+        if isinstance(d, bool) or not isinstance(d, int) or d < 1:
+            raise ParameterError("momentum_delta_t", f"must be an integer >= 1, got {d!r}")
+        for name in ("buffer_ratio", "max_age_confidence_power", "momentum"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) < float("inf"):
                 raise ParameterError(name, f"must be a finite number >= 0, got {value!r}")
@@ -104,6 +120,9 @@ class _ByteTable(_Table):
     score_sum: NDArray[np.float64]  # summed matched confidences (max_age_confidence_power)
     fixed_mean: NDArray[np.float64]  # filter state right after the last matched update (reupdate)
     fixed_cov: NDArray[np.float64]
+    velocity: NDArray[np.float64]  # unit direction of observed motion, 0 until known (momentum)
+    hist_box: NDArray[np.float64]  # ring of the last momentum_delta_t observations, slot = frame % d
+    hist_frame: NDArray[np.int64]
 
 
 def _buffered(boxes: NDArray[np.float32], ratio: float) -> NDArray[np.float32]:
@@ -118,7 +137,7 @@ class ByteTrack(_BaseTracker):
     ``data["input_index"]``; input not modified)."""
 
     config: ByteTrackConfig
-    _t: _ByteTable  # score_sum, fixed_mean and fixed_cov exist only while their switch is on
+    _t: _ByteTable  # score_sum, fixed_mean/fixed_cov, velocity/hist_* exist only while their switch is on
 
     def __init__(self, config: ByteTrackConfig | None = None) -> None:
         cfg = config or ByteTrackConfig()
@@ -127,6 +146,10 @@ class ByteTrack(_BaseTracker):
             extra["score_sum"] = ((), np.float64)
         if cfg.reupdate:
             extra.update(fixed_mean=((8,), np.float64), fixed_cov=((8, 8), np.float64))
+        if cfg.momentum > 0:
+            d = cfg.momentum_delta_t
+            extra.update(velocity=((2,), np.float64), hist_box=((d, 4), np.float64), hist_frame=((d,), np.int64))
+        self._prev = np.zeros((0, 4))
         if extra:
             # The switches' own fields only when they are on: the default table stays as small as it was.
             class Table(_ByteTable):
@@ -165,7 +188,11 @@ class ByteTrack(_BaseTracker):
         pool = confirmed.nonzero()[0]
 
         # 1: confident detections against confirmed (tracked and lost) tracks.
-        d1, k1, high_left, pool_left = self._match(dets, high, pool, iou, cfg.match_threshold, cfg.fuse_score)
+        if cfg.momentum > 0:
+            self._prev = previous_observation(t.hist_box, t.hist_frame, t.box, self._frame)
+            d1, k1, high_left, pool_left = self._momentum_match(dets, high, pool, iou)
+        else:
+            d1, k1, high_left, pool_left = self._match(dets, high, pool, iou, cfg.match_threshold, cfg.fuse_score)
 
         # 2: weak detections against tracks that were tracked until the last frame (not lost ones).
         d2 = k2 = _EMPTY
@@ -185,6 +212,24 @@ class ByteTrack(_BaseTracker):
         if d2.size == 0 and d3.size == 0:
             return d1, k1, new
         return np.concatenate((d1, d2, d3)), np.concatenate((k1, k2, k3)), new
+
+    def _momentum_match(
+        self, dets: _FrameDetections, det: NDArray[np.intp], trk: NDArray[np.intp], iou: Any
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+        """The first stage with OC-SORT's momentum term (see ``ByteTrackConfig.momentum``)."""
+        cfg = self.config
+        if det.size == 0 or trk.size == 0:
+            return _EMPTY, _EMPTY, det, trk
+        gate = iou(det, trk)
+        if cfg.fuse_score:
+            gate = gate * dets.scores[det, None]
+        if cfg.class_aware:
+            self._gate_class(gate, dets.classes[det], trk)
+        t = self._t
+        dc = direction_consistency(t.velocity[trk], self._prev[trk], dets.boxes[det]).T
+        score = gate + (cfg.momentum * dets.scores[det, None]) * dc
+        d, k, free_d, free_k = linear_assignment(score, cfg.match_threshold, gate=gate)
+        return det[d], trk[k], det[free_d], trk[free_k]
 
     def _output_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
         out = super()._output_mask(matched)
@@ -206,7 +251,7 @@ class ByteTrack(_BaseTracker):
     def _birth(self, rows: NDArray[np.intp], dets: _FrameDetections) -> None:
         super()._birth(rows, dets)
         cfg = self.config
-        if cfg.max_age_confidence_power > 0 or cfg.reupdate:
+        if cfg.max_age_confidence_power > 0 or cfg.reupdate or cfg.momentum > 0:
             t = self._t
             new = slice(len(t) - rows.shape[0], None)
             if cfg.max_age_confidence_power > 0:
@@ -214,11 +259,20 @@ class ByteTrack(_BaseTracker):
             if cfg.reupdate:
                 t.fixed_mean[new] = t.mean[new]
                 t.fixed_cov[new] = t.cov[new]
+            if cfg.momentum > 0:
+                t.hist_frame[new] = -1
+                t.hist_frame[new, self._frame % cfg.momentum_delta_t] = self._frame
+                t.hist_box[new, self._frame % cfg.momentum_delta_t] = dets.boxes[rows]
 
     def _before_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
+        t = self._t
+        if self.config.momentum > 0:
+            # The direction of motion from the delta_t-back observation to this one (tracks that took
+            # part in the first stage have it in self._prev; the others are looked up now).
+            prev = previous_observation(t.hist_box[trk], t.hist_frame[trk], t.box[trk], self._frame)
+            t.velocity[trk] = observed_direction(prev, boxes)
         if not self.config.reupdate:
             return
-        t = self._t
         gap = self._frame - t.last_frame[trk]
         refound = (gap > 1).nonzero()[0]
         if refound.size:
@@ -235,20 +289,23 @@ class ByteTrack(_BaseTracker):
         if cfg.reupdate:
             t.fixed_mean[trk] = t.mean[trk]
             t.fixed_cov[trk] = t.cov[trk]
+        if cfg.momentum > 0:
+            slot = self._frame % cfg.momentum_delta_t
+            t.hist_box[trk, slot] = boxes
+            t.hist_frame[trk, slot] = self._frame
 
-    def _compensate(
-        self,
-        mean: NDArray[np.float64],
-        cov: NDArray[np.float64],
-        frame: NDArray[np.uint8],
-        foreground_xyxy: NDArray[np.float32],
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        out = super()._compensate(mean, cov, frame, foreground_xyxy)
+    def _camera_moved(self, affine: NDArray[np.float64]) -> None:
         t = self._t
         if self.config.reupdate and len(t):
             # The re-update's starting point (last observation, state fixed there) moves with the camera too.
             from robosight.track.cmc import warp_boxes, warp_kalman_states
 
-            t.fixed_mean, t.fixed_cov = warp_kalman_states(t.fixed_mean, t.fixed_cov, self._affine, self.config.parametrization)
-            t.box = warp_boxes(t.box, self._affine).astype(np.float64)
-        return out
+            t.fixed_mean, t.fixed_cov = warp_kalman_states(t.fixed_mean, t.fixed_cov, affine, self.config.parametrization)
+            t.box = warp_boxes(t.box, affine).astype(np.float64)
+        if self.config.momentum > 0 and len(t):
+            from robosight.track.cmc import warp_boxes
+
+            n, d = t.hist_frame.shape
+            t.hist_box = warp_boxes(t.hist_box.reshape(-1, 4), affine).astype(np.float64).reshape(n, d, 4)
+            if not self.config.reupdate:
+                t.box = warp_boxes(t.box, affine).astype(np.float64)

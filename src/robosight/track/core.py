@@ -281,10 +281,15 @@ class _BaseTracker(ABC):
         from robosight.track.cmc import warp_kalman_states
 
         affine = self._cmc(frame, exclude_xyxy=foreground_xyxy)
-        self._affine = affine  # this frame's camera motion, for subclasses' own stored states
+        self._camera_moved(affine)
         if mean.shape[0] == 0:
             return mean, cov
         return warp_kalman_states(mean, cov, affine, self.config.parametrization)  # type: ignore[no-any-return]
+
+    def _camera_moved(self, affine: NDArray[np.float64]) -> None:
+        """Hook: this frame's camera motion (2x3, previous frame's pixels to this one's), for subclasses
+        that keep states of their own to move with it; nothing to move here."""
+        return None
 
     # --- helpers for subclasses -------------------------------------------------------------------------
 
@@ -467,3 +472,22 @@ def cxcywh_to_xyxy(z: NDArray[np.float64]) -> NDArray[np.float64]:
     """(centre x, centre y, width, height) boxes (N, 4) as xyxy."""
     half = z[:, 2:] * 0.5
     return np.concatenate([z[:, :2] - half, z[:, :2] + half], axis=1)
+
+
+def check_tracked(det: Any, where: str) -> NDArray[np.int64] | None:
+    """The tracker ids of ``det``, one frame of a tracker's output (None for an empty frame);
+    :class:`InputError` starting with ``where`` ("frame 3") for something that is not a
+    :class:`Detections`, rows without ``tracker_id``, a negative id (an untracked row) or an id twice."""
+    if not isinstance(det, Detections):
+        raise InputError(f"{where}: expected Detections, got {type(det).__name__}")
+    if len(det) == 0:
+        return None
+    if det.tracker_id is None:
+        raise InputError(f"{where}: Detections without tracker_id are not tracks (give a tracker's output)")
+    ids = np.asarray(det.tracker_id, np.int64)
+    if ids.min() < 0:
+        raise InputError(f"{where}: tracker id {int(ids.min())} < 0 (untracked rows must be dropped first)")
+    u, counts = np.unique(ids, return_counts=True)
+    if counts.max() > 1:
+        raise InputError(f"{where}: tracker id {int(u[counts > 1][0])} appears twice")
+    return ids

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from robosight.checks import NUMBERS, check_number
 from robosight.detect.detections import Detections
 from robosight.errors import FileFormatError, InputError, MissingDependencyError
+from robosight.track.core import check_tracked
 from robosight.track.mot import (
     GT_FORMATS,
     MOTRows,
@@ -261,19 +262,7 @@ def check_tracks(seq: MOTSequence, frames: Sequence[Detections]) -> list[Detecti
         raise InputError(f"tracks[{seq.name!r}] has {len(out)} frames, but sequence {seq.name} has "
                          f"{seq.length} (seqLength): give one Detections per frame")
     for f, det in enumerate(out, start=1):
-        if not isinstance(det, Detections):
-            raise InputError(f"tracks[{seq.name!r}] frame {f}: expected Detections, got {type(det).__name__}")
-        if len(det) == 0:
-            continue
-        if det.tracker_id is None:
-            raise InputError(f"tracks[{seq.name!r}] frame {f}: Detections without tracker_id are not tracks")
-        ids = det.tracker_id
-        if ids.min() < 0:
-            raise InputError(f"tracks[{seq.name!r}] frame {f}: tracker id {int(ids.min())} < 0 "
-                             "(untracked rows must be dropped before scoring)")
-        u, counts = np.unique(ids, return_counts=True)
-        if counts.max() > 1:
-            raise InputError(f"tracks[{seq.name!r}] frame {f}: tracker id {int(u[counts > 1][0])} appears twice")
+        check_tracked(det, f"tracks[{seq.name!r}] frame {f}")
     return out
 
 

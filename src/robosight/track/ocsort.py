@@ -22,7 +22,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.errors import ParameterError
-from robosight.track.association import direction_consistency, iou_matrix, linear_assignment
+from robosight.track.association import (
+    direction_consistency,
+    iou_matrix,
+    linear_assignment,
+    observed_direction,
+    previous_observation,
+)
 from robosight.track.core import (
     _BaseTracker,
     _FrameDetections,
@@ -100,19 +106,8 @@ class OCSORT(_BaseTracker):
         super().__init__(cfg)
 
     def _previous_observation(self) -> NDArray[np.float64]:
-        """Per track, its observation from ``delta_t`` frames ago, or the oldest of the later ones, or the
-        last one (OC-SORT's ``k_previous_obs``)."""
         t = self._t
-        d = self.config.delta_t
-        frames = self._frame - d + np.arange(d)
-        slots = frames % d
-        present = t.hist_frame[:, slots] == frames
-        first = present.argmax(axis=1)
-        prev = t.hist_box[np.arange(len(t)), slots[first]]
-        none = ~present.any(axis=1)
-        if none.any():
-            prev[none] = t.box[none]
-        return prev
+        return previous_observation(t.hist_box, t.hist_frame, t.box, self._frame)
 
     def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         cfg = self.config
@@ -159,11 +154,7 @@ class OCSORT(_BaseTracker):
     def _before_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
         t = self._t
         # OCM: direction of motion from the delta_t-back observation to this one.
-        prev = self._prev[trk]
-        dx = (boxes[:, 0] + boxes[:, 2] - prev[:, 0] - prev[:, 2]) * 0.5
-        dy = (boxes[:, 1] + boxes[:, 3] - prev[:, 1] - prev[:, 3]) * 0.5
-        norm = np.sqrt(dx * dx + dy * dy) + 1e-6
-        t.velocity[trk] = np.stack([dx / norm, dy / norm], axis=1)
+        t.velocity[trk] = observed_direction(self._prev[trk], boxes)
         gap = self._frame - t.last_frame[trk]
         refound = gap > 1
         if refound.any():

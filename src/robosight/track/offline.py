@@ -19,7 +19,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.detect.detections import Detections
-from robosight.errors import InputError, ParameterError
+from robosight.errors import ParameterError
+from robosight.track.core import check_tracked
 
 GSI_TAU = 10.0
 """StrongSORT's ``tau`` for Gaussian-smoothed interpolation (the length-scale base, in frames)."""
@@ -130,15 +131,9 @@ def _gather(frames: Sequence[Detections]) -> tuple[NDArray[np.int64], NDArray[np
     index."""
     fi, ids, boxes, conf, cls, idx = [], [], [], [], [], []
     for i, d in enumerate(frames):
-        if not isinstance(d, Detections):
-            raise InputError(f"frame {i}: expected a Detections, got {type(d).__name__}")
-        if len(d) == 0:
+        tid = check_tracked(d, f"frame {i}")
+        if tid is None:
             continue
-        if d.tracker_id is None:
-            raise InputError(f"frame {i}: detections without tracker_id (give a tracker's output)")
-        tid = np.asarray(d.tracker_id, np.int64)
-        if np.unique(tid).size != tid.size:
-            raise InputError(f"frame {i}: a tracker_id appears twice")
         fi.append(np.full(len(d), i, np.int64))
         ids.append(tid)
         boxes.append(d.xyxy.astype(np.float64))
