@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 import platform
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 
 def cpu_count() -> int:
@@ -42,3 +42,8 @@ def environment(packages: Sequence[str] = ()) -> dict[str, str]:
     if hasattr(os, "getloadavg"):
         env["load average (1 min)"] = f"{os.getloadavg()[0]:.2f}"
     return env
+
+
+def environment_line(env: Mapping[str, str]) -> str:
+    """``env`` (as :func:`environment` returns it) as one Markdown list item: ``- robosight 1.2, numpy ...``."""
+    return "- " + ", ".join(f"{k} {v}" for k, v in env.items())

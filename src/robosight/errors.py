@@ -98,3 +98,17 @@ def require_float(
             need = "a real number"
         raise InputError(f"{name} must be {need}, got {value!r}")
     return v
+
+
+def require_length_m(name: str, value: object) -> float:
+    """``value`` as a finite length > 0 in metres (anything ``float()`` reads, so ``"0.05"`` too);
+    :class:`InputError` naming ``name`` otherwise."""
+    import math
+
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a positive number (metres), got {value!r}") from None
+    if not math.isfinite(v) or v <= 0:
+        raise InputError(f"{name} must be a positive number (metres), got {value!r}")
+    return v

@@ -266,3 +266,50 @@ def test_update_refuses_a_covariance_of_neither_form():
     with pytest.raises(InputError, match="cov"):
         kf.update(mean, cov.reshape(2, 64), moving_boxes(0))
     assert kf.update(mean[:0], np.zeros((0, 16)), np.zeros((0, 4)))[1].shape == (0, 16)
+
+
+@pytest.mark.parametrize("param", PARAMS)
+@pytest.mark.parametrize("nsa", [False, True])
+def test_column_form_gives_the_row_forms_bits(param, nsa):
+    """The trackers' column form (states one column per track, covariances as their blocks) over a
+    history of births, predictions, updates of random subsets and shrinking boxes: every state,
+    measurement and box is the row form's, bit for bit, and nothing is written into an input."""
+    from robosight.track.kalman import COV_BLOCKS
+
+    rng = np.random.default_rng(5)
+    kf = BoxKalman(param)
+    n = 9
+    xy = rng.uniform(0, 500, (n, 2))
+    boxes = np.concatenate([xy, xy + rng.uniform(5, 60, (n, 2))], axis=1)
+    z_c = kf.measure_columns(np.ascontiguousarray(boxes.T))
+    np.testing.assert_array_equal(z_c, kf.to_measurement(boxes).T)
+    mean, cov = kf.initiate(boxes)
+    mean_c, blocks_c = kf.initiate_columns(z_c)
+
+    def same() -> None:
+        np.testing.assert_array_equal(mean_c, mean.T)
+        np.testing.assert_array_equal(blocks_c, cov.reshape(-1, 64)[:, COV_BLOCKS].T)
+        np.testing.assert_array_equal(kf.to_xyxy_columns(mean_c), kf.to_xyxy(mean).astype(np.float32))
+
+    same()
+    shrinking = False
+    for step in range(30):
+        kept = mean_c.copy(), blocks_c.copy()
+        mean, cov = kf.predict(mean, cov)
+        new_c = kf.predict_columns(mean_c, blocks_c)
+        np.testing.assert_array_equal(mean_c, kept[0])
+        np.testing.assert_array_equal(blocks_c, kept[1])
+        mean_c, blocks_c = new_c
+        same()
+        boxes = boxes + rng.normal(0, 3, boxes.shape)
+        if step % 10 == 4:  # a box that collapses: its size velocity would turn the size negative
+            boxes[0, 2:] = boxes[0, :2] + 0.1
+        boxes[:, 2:] = np.maximum(boxes[:, 2:], boxes[:, :2] + 0.1)
+        shrinking |= bool((mean[:, 2:4] + mean[:, 6:8] <= 0).any())
+        trk = np.flatnonzero(rng.random(n) < 0.7)
+        scale = rng.uniform(0.05, 1.0, trk.size) if nsa else None
+        mean[trk], cov[trk] = kf.update(mean[trk], cov[trk], boxes[trk], scale)
+        z_c = kf.measure_columns(np.ascontiguousarray(boxes.T))
+        mean_c[:, trk], blocks_c[:, trk] = kf.update_columns(mean_c[:, trk], blocks_c[:, trk], z_c[:, trk], scale)
+        same()
+    assert shrinking  # the zeroing of predict was exercised

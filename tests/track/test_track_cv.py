@@ -197,3 +197,11 @@ def test_ablation_cv_chooses_each_folds_parameter_on_the_other_sequences(mot_fol
     assert abl.gain["HOTA"] == pytest.approx(abl.held_out["HOTA"] - res.cross_validated["HOTA"])
     report = format_ablation_report(res, [abl])
     assert "| biou | buffer_ratio=0.1; buffer_ratio=0.3 |" in report
+
+
+def test_bench_track_cv_ablation_names_are_checked_before_any_work(capsys, tmp_path):
+    from robosight.cli import main
+
+    assert main(["bench", "track-cv", "--ablation", "nope", "--mot-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--ablation must be all or one of biou" in err and "ocm" in err

@@ -260,3 +260,38 @@ def test_config_errors_name_the_field():
         ByteTrackConfig(high_threshold="x")  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="cmc.*OC-SORT"):
         OCSORT(OCSORTConfig(cmc="sparse_flow"))
+
+
+@pytest.mark.parametrize("name", ["sort", "bytetrack", "botsort"])
+@pytest.mark.parametrize(
+    "over", [{}, {"class_aware": True}, {"nsa_kalman": True}, {"output_box": "detection"}], ids=lambda o: str(o)
+)
+def test_column_form_and_full_covariances_give_the_same_bits(name, over):
+    """Without camera-motion compensation the trackers keep their states in BoxKalman's column form; a
+    configured ``cmc`` with no frames given keeps full covariances and the row-form filter but warps
+    nothing. Every output and every track state must agree bit for bit (classes mixed, births, deaths,
+    misses and a second, BYTE-stage confidence band)."""
+    from robosight.bench.track import synthetic_frames
+
+    fast, full = TRACKERS[name](**over), TRACKERS[name](cmc="sparse_flow", **over)
+    assert fast._columns and not full._columns  # the two paths under test
+    rng = np.random.default_rng(2)
+    for d in synthetic_frames(25, 60)[0]:
+        d = Detections(d.xyxy, np.where(rng.random(len(d)) < 0.2, 0.3, d.confidence).astype(np.float32),
+                       rng.integers(0, 2, len(d)), data=d.data)
+        a, b = fast.update(d), full.update(d)
+        for field in ("xyxy", "confidence", "class_id", "tracker_id"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+        np.testing.assert_array_equal(a.data["input_index"], b.data["input_index"])
+        sa, sb = fast.track_states(), full.track_states()
+        for key in sa:
+            np.testing.assert_array_equal(sa[key], sb[key])
+
+
+@pytest.mark.parametrize("make", [lambda: SORT(SORTConfig(iou_threshold=0.0)),
+                                  lambda: BoTSORT(BoTSORTConfig(match_threshold=0.0)),
+                                  lambda: BoTSORT(BoTSORTConfig(reupdate=True))])
+def test_zero_thresholds_and_the_reupdate_keep_full_covariances(make):
+    # A zero threshold lets a zero-area track be matched (its filter turns NaN, and NaN spreads differently
+    # through the blocks); the re-update keeps full covariances of its own.
+    assert not make()._columns

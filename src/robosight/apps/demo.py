@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.environment import environment
+from robosight.apps.synthetic_run import SyntheticRunFigures, run_figures, speed_lines
 from robosight.files import atomic_write, check_all_writable
 from robosight.frames import Frame, Result
 from robosight.io import JsonlSink, SyntheticSource, VideoSink
@@ -94,20 +94,12 @@ class BinRow:
 
 
 @dataclass
-class DemoSummary:
+class DemoSummary(SyntheticRunFigures):
     frames: int
     rows: list[BinRow]
     overall: BinRow
     within_1m: BinRow
     false_positives: int
-    pipeline_fps: float
-    pipeline_ms_per_frame: float
-    render_ms_per_frame: float
-    wall_time_s: float
-    frames_skipped: int
-    interrupted: bool
-    signal: int | None = None  # SIGINT or SIGTERM when interrupted
-    environment: dict[str, str] = field(default_factory=dict)
 
 
 def _row(label: str, obs: list[Observation]) -> BinRow:
@@ -129,21 +121,13 @@ def summarize(scorer: GroundTruthScorer, stats: RunStats, render_time_s: float) 
     for lo, hi in zip(DISTANCE_BINS_M[:-1], DISTANCE_BINS_M[1:]):
         label = f"{lo:.1f}–{min(hi, 2.0):.1f} m"
         rows.append(_row(label, [o for o in obs if lo <= o.distance_m < hi]))
-    n = max(stats.frames_processed, 1)
     return DemoSummary(
         frames=stats.frames_processed,
         rows=rows,
         overall=_row("all", obs),
         within_1m=_row("< 1 m", [o for o in obs if o.distance_m < 1.0]),
         false_positives=scorer.false_positives,
-        pipeline_fps=stats.pipeline_fps,
-        pipeline_ms_per_frame=1000.0 * stats.processing_time_s / n,
-        render_ms_per_frame=1000.0 * render_time_s / max(stats.frames_read, 1),
-        wall_time_s=stats.wall_time_s,
-        frames_skipped=stats.frames_skipped,
-        interrupted=stats.interrupted,
-        signal=stats.signal,
-        environment=environment(),
+        **run_figures(stats, render_time_s),
     )
 
 
@@ -173,10 +157,7 @@ def summary_markdown(summary: DemoSummary, scene_text: str) -> str:
         f"- 'markers' counts fully visible, in-image markers with sides >= {MIN_SIDE_PX:.0f} px; errors are over"
         " every detection with the right ID",
         f"- false positives: {summary.false_positives}",
-        f"- pipeline (detect + refine + pose): {summary.pipeline_ms_per_frame:.1f} ms/frame = "
-        f"{summary.pipeline_fps:.0f} frames/s; rendering {summary.render_ms_per_frame:.1f} ms/frame; "
-        f"wall {summary.wall_time_s:.1f} s",
-        "- " + ", ".join(f"{k} {v}" for k, v in summary.environment.items()),
+        *speed_lines(summary, "pipeline (detect + refine + pose)"),
         "",
     ]
     return "\n".join(lines)

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from robosight.apps.arm import ArmScorer, ArmTrackStage, JointRow, joint_rows
-from robosight.environment import environment
+from robosight.environment import environment, environment_line
 from robosight.frames import Frame, Result
 from robosight.tables import finite_percentile, format_cell
 
@@ -137,7 +137,7 @@ def format_arm_report(rep: ArmBenchReport) -> str:
         for link, jumps in by[m].occlusion_jumps_deg.items():
             lines.append(f"- {_LABEL[m]}, {link} occluded 1 s: largest jump beyond the truth's: "
                          + ", ".join(f"q{j + 1} {format_cell(x, 2)}°" for j, x in enumerate(jumps)))
-    lines += ["- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()), ""]
+    lines += [environment_line(rep.environment), ""]
     return "\n".join(lines)
 
 

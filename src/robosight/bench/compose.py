@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from robosight.environment import environment
+from robosight.environment import environment, environment_line
 
 
 @dataclass
@@ -140,7 +140,7 @@ def format_compose_report(rep: ComposeBenchReport) -> str:
         "Whole-run times are per frame of a run, building and closing included (the config path also opens the camera file and "
         "checks it against the video's first frame).",
         "",
-        "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()),
+        environment_line(rep.environment),
         "",
     ]
     return "\n".join(lines)

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from robosight.environment import environment
+from robosight.environment import environment, environment_line
 from robosight.errors import InputError, RobosightError
 from robosight.io.joint_stream import (
     JointStreamReceiver,
@@ -177,7 +177,7 @@ def format_joint_stream_report(rep: JointStreamBenchReport) -> str:
         (f"- stalled clients still connected (and stalled) at the end: {s.stalled_connected_at_end} of "
          f"{s.stalled_clients}"),
         "- send() validates and encodes the message, then queues it per client; it never writes to a socket",
-        "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()),
+        environment_line(rep.environment),
         "",
     ]
     return "\n".join(lines)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from robosight.environment import environment
+from robosight.environment import environment, environment_line
 from robosight.errors import require_int
 from robosight.tables import format_cell
 
@@ -64,7 +64,7 @@ def format_bag_report(rep: BagBenchReport) -> str:
     for kind, s in rep.speeds.items():
         lines.append(f"| {labels[kind]} | {format_cell(s.ours_images_per_s, 0)} | "
                      f"{format_cell(s.baseline_images_per_s, 0)} | {format_cell(s.ratio, 3)} |")
-    lines += ["", "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()), ""]
+    lines += ["", environment_line(rep.environment), ""]
     return "\n".join(lines)
 
 
@@ -104,7 +104,7 @@ def format_dds_report(rep: DdsBenchReport) -> str:
         "Goals: paced p99 <= 10 ms with 0 lost; unpaced >= 500 messages/s. Latency = arrival (decoded) - the "
         "stamp set just before write, on one clock.",
         "",
-        "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()),
+        environment_line(rep.environment),
         "",
     ]
     return "\n".join(lines)

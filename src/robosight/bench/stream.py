@@ -49,7 +49,7 @@ from robosight.bench.stream_parts import (
     render_video,
     wait_until,
 )
-from robosight.environment import environment
+from robosight.environment import environment, environment_line
 from robosight.errors import require_float, require_int
 from robosight.tables import format_cell
 
@@ -413,7 +413,7 @@ def format_stream_report(rep: StreamBenchReport) -> str:
     lines += [
         "",
         f"- frames the sender processes published in all (they publish whether or not a client takes them): {pub}",
-        "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()),
+        environment_line(rep.environment),
         "",
     ]
     return "\n".join(lines)

@@ -165,11 +165,37 @@ def format_ablation_report(res: TrackCVResult, ablations: Sequence[AblationResul
     return "\n".join(lines)
 
 
+def ablation_report(mot_dir: str | Path | None = None, names: Sequence[str] | None = None, *, workers: int = 2,
+                    cache_dir: str | Path | None = None, synthetic: bool = True) -> str:
+    """The baseline cross-validation (:func:`run_track_cv`, no offline rows or fixed ablations), then
+    :func:`run_ablation_cv` on the ideas ``names`` (default all of :data:`ABLATION_GRIDS`) and, with
+    ``synthetic``, the synthetic check of every candidate: :func:`format_ablation_report` with a last
+    line of how long it took. :class:`InputError` for an unknown idea."""
+    unknown = [n for n in (names or ()) if n not in ABLATION_GRIDS]
+    if unknown:
+        raise InputError(f"unknown ablation {unknown[0]!r}: choose from {', '.join(ABLATION_GRIDS)}")
+    t0 = time.perf_counter()
+    ref = ABLATION_REFERENCE
+    grid = {**DEFAULT_GRID, **{k: (v,) for k, v in ref.items()}}
+    res = run_track_cv(mot_dir, grid, workers=workers, cache_dir=cache_dir, offline=(), ablations={},
+                       synthetic=False)
+    ideas = {n: ABLATION_GRIDS[n] for n in (names or ABLATION_GRIDS)}
+    abl = run_ablation_cv(res, ideas, workers=workers, cache_dir=cache_dir, reference=ref)
+    synth: list[dict[str, Any]] = []
+    if synthetic:
+        cands: dict[str, Mapping[str, Any]] = {"reference": ref}
+        for a in abl:
+            for c in a.candidates:
+                cands[f"{a.name}: {describe(c)}"] = {**ref, **c}
+        synth = synthetic_check(cands)
+    return (format_ablation_report(res, abl, synth)
+            + f"\n\n{time.perf_counter() - t0:.0f} s with {workers} worker(s), {res.scored} configuration(s) "
+            "scored in this run (the others from the cache)\n")
+
+
 def ablation_main(argv: Sequence[str] | None = None) -> None:
-    """``python -m robosight.bench.track_cv --ablation biou --ablation oru ...``: the baseline
-    cross-validation (:func:`run_track_cv`, no offline rows or fixed ablations), then
-    :func:`run_ablation_cv` on the named ideas (default all of :data:`ABLATION_GRIDS`) and the synthetic
-    check of every candidate; prints :func:`format_ablation_report`."""
+    """``python -m robosight.bench.track_ablation --ablation biou --ablation oru ...``: prints
+    :func:`ablation_report` (``robosight bench track-cv --ablation ...`` is the same)."""
     import argparse
 
     ap = argparse.ArgumentParser(prog="python -m robosight.bench.track_ablation", description=ablation_main.__doc__)
@@ -179,23 +205,8 @@ def ablation_main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--cache-dir", default=None)
     ap.add_argument("--no-synthetic", action="store_true")
     args = ap.parse_args(argv)
-    t0 = time.perf_counter()
-    ref = ABLATION_REFERENCE
-    grid = {**DEFAULT_GRID, **{k: (v,) for k, v in ref.items()}}
-    res = run_track_cv(args.mot_dir, grid, workers=args.workers, cache_dir=args.cache_dir, offline=(), ablations={},
-                       synthetic=False)
-    ideas = {n: ABLATION_GRIDS[n] for n in (args.ablation or ABLATION_GRIDS)}
-    abl = run_ablation_cv(res, ideas, workers=args.workers, cache_dir=args.cache_dir, reference=ref)
-    synth: list[dict[str, Any]] = []
-    if not args.no_synthetic:
-        cands: dict[str, Mapping[str, Any]] = {"reference": ref}
-        for a in abl:
-            for c in a.candidates:
-                cands[f"{a.name}: {describe(c)}"] = {**ref, **c}
-        synth = synthetic_check(cands)
-    print(format_ablation_report(res, abl, synth))
-    print(f"\n{time.perf_counter() - t0:.0f} s with {args.workers} worker(s), {res.scored} configuration(s) scored "
-          "in this run (the others from the cache)")
+    print(ablation_report(args.mot_dir, args.ablation, workers=args.workers, cache_dir=args.cache_dir,
+                          synthetic=not args.no_synthetic), end="")
 
 
 if __name__ == "__main__":

@@ -1,67 +1,12 @@
 """Calibration: camera intrinsics from chessboard and ChArUco views, view selection and error reports;
 hand-eye calibration (AX = XB)."""
 
-from robosight.calib.handeye import (
-    HAND_EYE_METHODS,
-    METHODS,
-    ROBOT_WORLD_METHODS,
-    HandEyeResult,
-    MethodResult,
-    RobotPoses,
-    TargetObservations,
-    load_hand_eye,
-    load_robot_poses,
-    robust_average,
-    run_hand_eye,
-    save_hand_eye,
-    solve_hand_eye,
-)
-from robosight.calib.intrinsics import (
-    COVERAGE_GRID,
-    CalibrationResult,
-    CharucoBoard,
-    ChessboardPattern,
-    Observation,
-    ViewDecision,
-    ViewResult,
-    ViewSelection,
-    calibrate,
-    coverage_fraction,
-    detect_pattern,
-    detect_views,
-    run_calibration,
-    select_views,
-)
+from robosight.calib import handeye, intrinsics
+from robosight.calib.handeye import *  # noqa: F403
+from robosight.calib.intrinsics import *  # noqa: F403
 from robosight.calib.report import report_markdown, save_report_images
 
-__all__ = [
-    "COVERAGE_GRID",
-    "HAND_EYE_METHODS",
-    "METHODS",
-    "ROBOT_WORLD_METHODS",
-    "CalibrationResult",
-    "CharucoBoard",
-    "ChessboardPattern",
-    "HandEyeResult",
-    "MethodResult",
-    "Observation",
-    "RobotPoses",
-    "TargetObservations",
-    "ViewDecision",
-    "ViewResult",
-    "ViewSelection",
-    "calibrate",
-    "coverage_fraction",
-    "detect_pattern",
-    "detect_views",
-    "load_hand_eye",
-    "load_robot_poses",
-    "report_markdown",
-    "robust_average",
-    "run_calibration",
-    "run_hand_eye",
-    "save_hand_eye",
-    "save_report_images",
-    "select_views",
-    "solve_hand_eye",
-]
+# Each sub-package keeps its own list of public names; this package offers both, and the report.
+__all__ = ["report_markdown", "save_report_images"]
+__all__ += handeye.__all__
+__all__ += intrinsics.__all__

@@ -7,29 +7,12 @@ from typing import Annotated, Optional
 
 import typer
 
+from robosight.cli import common
 from robosight.cli.app import arm_app
-from robosight.cli.common import (
-    Live,
-    LiveHost,
-    LivePort,
-    LiveToken,
-    MaxFrames,
-    Overwrite,
-    PrintConfig,
-    Progress,
-    announce_servers,
-    check_flag,
-    check_sequence,
-    finish_run,
-    live_sinks,
-    output_sinks,
-    print_arm_table,
-    serve_until_interrupted,
-    source_config,
-)
 
 
 @arm_app.command("track")
+@common.pipeline_options(omit=("width", "height", "fps", "duration"))
 def arm_track(
     source: Annotated[str, typer.Argument(help="A video file, a folder of images, a live camera (camera:0, or just 0), a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
     arm_file: Annotated[Path, typer.Option("--arm", help="Arm description YAML (DH table + marker mounts).")],
@@ -41,23 +24,11 @@ def arm_track(
     tcp: Annotated[Optional[int], typer.Option("--tcp", help="Stream joint angles as NDJSON on this TCP port (127.0.0.1 unless --tcp-host).")] = None,
     tcp_host: Annotated[str, typer.Option("--tcp-host", help="Address the joint stream binds; anything but loopback needs --token.")] = "127.0.0.1",
     token: Annotated[Optional[str], typer.Option("--token", envvar="ROBOSIGHT_STREAM_TOKEN", help="Shared secret (16-256 printable characters) clients must send first; needed off loopback.")] = None,
-    max_frames: MaxFrames = None,
-    progress: Progress = True,
-    overwrite: Overwrite = False,
-    print_config: PrintConfig = False,
-    live: Live = False,
-    live_host: LiveHost = "127.0.0.1",
-    live_port: LivePort = 0,
-    live_token: LiveToken = None,
+    *,
+    opts: common.RunOptions,
 ) -> None:
     """Track an arm's joints from its markers: arm.jsonl (q, T_cam_base, end effector, quality) + annotated video."""
-    from robosight.apps.compose import (
-        ArmStageConfig,
-        JointStreamSinkConfig,
-        PipelineConfig,
-        ViewerSinkConfig,
-        build_pipeline,
-    )
+    from robosight.apps.compose import ArmStageConfig, JointStreamSinkConfig, ViewerSinkConfig, build_pipeline
     from robosight.errors import InputError
     from robosight.pipeline import run_pipeline
 
@@ -65,20 +36,17 @@ def arm_track(
         raise InputError(f"--method must be one of fit, relative, both, got '{method}'")
     if tcp is not None and not 0 <= tcp <= 65535:
         raise InputError(f"--tcp must be a port number 0..65535, got {tcp}")
-    src_cfg = source_config(f"camera:{source}" if source.isdigit() else source, camera, None, None, None, max_frames,
-                            None)
-    sinks = output_sinks(src_cfg, out, "arm.jsonl", "_arm") + live_sinks(live, live_host, live_port, live_token)
+    src_cfg = opts.source(f"camera:{source}" if source.isdigit() else source, camera)
+    sinks = opts.sinks(src_cfg, out, "arm.jsonl", "_arm")
     if viewer or rrd is not None:
         sinks.append(ViewerSinkConfig(serve=viewer, rrd=rrd, image_every=1 if viewer else 10))
     if tcp is not None:
         sinks.append(JointStreamSinkConfig(port=tcp, host=tcp_host, token=token))
-    config = PipelineConfig(source=src_cfg, stages=[ArmStageConfig(arm=arm_file, method=method)],  # type: ignore[arg-type]
-                            sinks=sinks, overwrite=overwrite)
-    if print_config:
-        typer.echo(config.to_yaml(), nl=False)
+    config = opts.config(src_cfg, [ArmStageConfig(arm=arm_file, method=method)], sinks)  # type: ignore[arg-type]
+    if opts.print_yaml(config):
         return
     pipe = build_pipeline(config)
-    announce_servers(pipe)
+    common.announce_servers(pipe)
     viewers = pipe.extras.get("viewers", [])
     for v in viewers:
         if v.web_url:
@@ -87,22 +55,20 @@ def arm_track(
     if server is not None:
         typer.echo(f"joint stream: tcp://{tcp_host}:{server.port} (NDJSON" + (", token required)" if token else ")"))
     stage = pipe.extras["arm_stage"]
-    stats = run_pipeline(pipe.source, pipe.stages, pipe.sinks, max_frames=max_frames, progress=progress,
+    stats = run_pipeline(pipe.source, pipe.stages, pipe.sinks, max_frames=opts.max_frames, progress=opts.progress,
                          description="arm")
     fitted = stats.frames_processed - stage.frames_without_markers - stage.frames_failed
-    typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
-               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "")
-               + f"); arm estimated in {fitted}, no arm markers in {stage.frames_without_markers}; "
-               f"{stats.pipeline_fps:.0f} frames/s")
+    typer.echo(f"{common.frames_line(stats)}; arm estimated in {fitted}, "
+               f"no arm markers in {stage.frames_without_markers}; {stats.pipeline_fps:.0f} frames/s")
     if rrd is not None and rrd.exists():
         typer.echo(f"recording {rrd}")
     try:
-        finish_run(stats, pipe.sinks, source, out)
+        common.finish_run(stats, pipe.sinks, source, out)
     except typer.Exit:
         for v in viewers:
             v.shutdown()  # the viewer's child process must not outlive an interrupted or failed run
         raise
-    serve_until_interrupted(viewers)
+    common.serve_until_interrupted(viewers)
 
 
 @arm_app.command("demo")
@@ -110,21 +76,21 @@ def arm_demo(
     out: Annotated[Path, typer.Option("--out", help="Output folder for arm.mp4, arm.jsonl, summary.md.")] = Path("robosight-arm-demo"),
     duration: Annotated[float, typer.Option("--duration", help="Sequence length in seconds (0 < s <= 600).")] = 10.0,
     fps: Annotated[float, typer.Option("--fps", help="Frames per second (0 < fps <= 120).")] = 30.0,
-    seed: Annotated[int, typer.Option("--seed", help="Seed of the noise.")] = 0,
+    seed: common.NoiseSeed = 0,
     method: Annotated[str, typer.Option("--method", help="fit, relative or both.")] = "fit",
     viewer: Annotated[bool, typer.Option("--viewer/--no-viewer", help="Serve the live 3-D viewer (rerun web viewer on 127.0.0.1).")] = False,
     rrd: Annotated[Optional[Path], typer.Option("--rrd", help="Record the 3-D viewer's data to this .rrd file.")] = None,
     video: Annotated[bool, typer.Option("--video/--no-video", help="Write the annotated MP4.")] = True,
-    progress: Progress = True,
-    overwrite: Overwrite = False,
+    progress: common.Progress = True,
+    overwrite: common.Overwrite = False,
 ) -> None:
     """Track a synthetic 4-DoF arm (5 cm markers, camera 1 m) and print joint-angle accuracy vs truth."""
     from robosight.apps.arm import METHODS, run_arm_demo
     from robosight.errors import InputError
     from robosight.viz.draw import annotate_arm
 
-    check_sequence(duration, fps, max_fps=120.0)
-    check_flag("--seed", seed, "seed")
+    common.check_sequence(duration, fps, max_fps=120.0)
+    common.check_flag("--seed", seed, "seed")
     if method not in METHODS:
         raise InputError(f"--method must be one of {', '.join(METHODS)}, got '{method}'")
     if out.exists() and not out.is_dir():
@@ -146,9 +112,9 @@ def arm_demo(
         progress=progress, viewer_factory=make_viewer if (viewer or rrd is not None) else None,
         image_every=1 if viewer else 10, overwrite=overwrite,
     )
-    print_arm_table(f"Joint angles vs ground truth (method {method}; degrees)", summary.rows)
+    common.print_arm_table(f"Joint angles vs ground truth (method {method}; degrees)", summary.rows)
     if summary.relative_rows is not None:
-        print_arm_table("Method relative (a) on the same frames", summary.relative_rows)
+        common.print_arm_table("Method relative (a) on the same frames", summary.relative_rows)
     typer.echo(f"end effector: median {summary.ee_base_median_mm:.2f} mm, p95 {summary.ee_base_p95_mm:.2f} mm "
                f"(from q); camera frame median {summary.ee_cam_median_mm:.2f} mm")
     for link, jumps in summary.occlusion_jumps_deg.items():
@@ -165,4 +131,4 @@ def arm_demo(
         typer.echo(f"robosight: interrupted after {summary.frames} frame(s); the files written hold those frames",
                    err=True)
         raise typer.Exit(128 + int(summary.signal or 2))
-    serve_until_interrupted(made if viewer else [])
+    common.serve_until_interrupted(made if viewer else [])

@@ -7,22 +7,8 @@ from typing import Annotated, Optional
 
 import typer
 
+from robosight.cli import common
 from robosight.cli.app import app
-from robosight.cli.common import (
-    Live,
-    LiveHost,
-    LivePort,
-    LiveToken,
-    Overwrite,
-    PrintConfig,
-    check_flag,
-    finish_run,
-    live_sinks,
-    old_flag,
-    output_sinks,
-    renamed_flag,
-    source_config,
-)
 
 
 @app.command()
@@ -45,9 +31,9 @@ def calibrate(
     reject_outliers: Annotated[bool, typer.Option("--reject-outliers/--keep-outliers", help="Drop outlier views and re-solve.")] = False,
     flavour: Annotated[str, typer.Option("--flavour", help="Camera file flavour: opencv, ros or json.")] = "opencv",
     report: Annotated[Optional[Path], typer.Option("--report", help="Folder for report.md, coverage.png, view_errors.png.")] = None,
-    overwrite: Overwrite = False,
-    old_squares: Annotated[Optional[str], old_flag("--squares")] = None,
-    old_model: Annotated[Optional[str], old_flag("--model")] = None,
+    overwrite: common.Overwrite = False,
+    old_squares: Annotated[Optional[str], common.old_flag("--squares")] = None,
+    old_model: Annotated[Optional[str], common.old_flag("--model")] = None,
 ) -> None:
     """Calibrate camera intrinsics from chessboard or ChArUco views, with an honest error report."""
     from robosight.apps.calibrate import run_calibrate
@@ -55,19 +41,20 @@ def calibrate(
 
     if pattern not in ("chessboard", "charuco"):
         raise InputError(f"--pattern must be chessboard or charuco, got '{pattern}'")
-    model = renamed_flag("--camera-model", camera_model, "--model", old_model, default="pinhole")
+    model = common.renamed_flag("--camera-model", camera_model, "--model", old_model, default="pinhole")
     if old_squares is not None:  # the old spelling: both counts in one value, COLSxROWS
         try:
             sx, sy = (int(v) for v in old_squares.lower().split("x"))
         except ValueError:
             raise InputError(f"--squares must look like 5x7, got '{old_squares}' (use --squares-x 5 --squares-y 7)") from None
         given = None if squares_x is None and squares_y is None else f"{squares_x}x{squares_y}"
-        squares_x, squares_y = (int(v) for v in renamed_flag(
+        squares_x, squares_y = (int(v) for v in common.renamed_flag(
             "--squares-x/--squares-y", given, "--squares", f"{sx}x{sy}").split("x"))
-    square_m = check_flag("--square-mm", square_mm, "square_length_m", scale=1e-3, unit="mm")
-    marker_m = None if marker_mm is None else check_flag("--marker-mm", marker_mm, "marker_length_m", scale=1e-3, unit="mm")
+    square_m = common.check_flag("--square-mm", square_mm, "square_length_m", scale=1e-3, unit="mm")
+    marker_m = (None if marker_mm is None
+                else common.check_flag("--marker-mm", marker_mm, "marker_length_m", scale=1e-3, unit="mm"))
     if max_views is not None:
-        check_flag("--max-views", max_views, "max_views")
+        common.check_flag("--max-views", max_views, "max_views")
     if every < 1:
         raise InputError(f"--every must be >= 1 (use every N-th video frame), got {every}")
     if pattern == "charuco":
@@ -93,30 +80,25 @@ def calibrate(
 
 
 @app.command()
+@common.pipeline_options(omit=("width", "height", "fps", "max_frames", "duration", "progress"))
 def undistort(
     source: Annotated[str, typer.Argument(help="An image, a folder of images, a video, a live camera camera:0, a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
     camera: Annotated[Path, typer.Option("--camera", help="Camera model file.")],
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("robosight-undistorted"),
-    overwrite: Overwrite = False,
-    print_config: PrintConfig = False,
-    live: Live = False,
-    live_host: LiveHost = "127.0.0.1",
-    live_port: LivePort = 0,
-    live_token: LiveToken = None,
+    *,
+    opts: common.RunOptions,
 ) -> None:
     """Resample images or a video into the ideal pinhole camera (same K, no distortion)."""
-    from robosight.apps.compose import PipelineConfig, UndistortStageConfig, run_config
+    from robosight.apps.compose import UndistortStageConfig, run_config
 
-    src_cfg = source_config(source, camera, None, None, None, None, None)
-    config = PipelineConfig(source=src_cfg, stages=[UndistortStageConfig()],
-                            sinks=output_sinks(src_cfg, out, "", "_undistorted")[1:] + live_sinks(live, live_host, live_port, live_token), overwrite=overwrite)
-    if print_config:
-        typer.echo(config.to_yaml(), nl=False)
+    src_cfg = opts.source(source, camera)
+    config = opts.config(src_cfg, [UndistortStageConfig()], opts.sinks(src_cfg, out, None, "_undistorted"))
+    if opts.print_yaml(config):
         return
     summary = run_config(config)
     stats = summary.stats
     typer.echo(f"undistorted {stats.frames_processed} frames (skipped {stats.frames_skipped})")
-    finish_run(stats, summary.pipeline.sinks, source, out)
+    common.finish_run(stats, summary.pipeline.sinks, source, out)
 
 
 @app.command()
@@ -130,7 +112,7 @@ def handeye(
     method: Annotated[str, typer.Option("--method", help="all, tsai, park, horaud, andreff, daniilidis, shah, li.")] = "all",
     unit: Annotated[Optional[str], typer.Option("--unit", help="Robot pose length unit: m or mm.")] = None,
     rotation: Annotated[Optional[str], typer.Option("--rotation", help="quat_xyzw, rotvec, rpy_deg or rpy_rad.")] = None,
-    overwrite: Overwrite = False,
+    overwrite: common.Overwrite = False,
 ) -> None:
     """Hand-eye calibration (AX = XB) from robot poses and images of a board, with per-pose residuals."""
     from robosight.calib import run_hand_eye

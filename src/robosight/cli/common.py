@@ -3,8 +3,13 @@ that name flags, and how a run ends (exit codes, the files written)."""
 
 from __future__ import annotations
 
+import functools
+import inspect
+import typing
+from collections.abc import Callable
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional, TypeVar
 
 import typer
 
@@ -89,7 +94,102 @@ LivePort = Annotated[int, typer.Option("--live-port", help="Live view: TCP port 
 LiveHost = Annotated[str, typer.Option("--live-host", help="Live view: address to bind; any but 127.0.0.1 needs --live-token.")]
 LiveToken = Annotated[Optional[str], typer.Option("--live-token", help="Live view: a secret the page must present (?token=...).", envvar="ROBOSIGHT_LIVE_TOKEN")]
 
+# Options several commands declare alike.
+DetectorModel = Annotated[str, typer.Option("--model", help="An .onnx file (YOLO/YOLOX), an ultralytics .pt, 'hog', or 'color:red,green'.")]
+ImageSize = Annotated[Optional[int], typer.Option("--imgsz", help="Network input size for models with a dynamic input.")]
+NoiseSeed = Annotated[int, typer.Option("--seed", help="Seed of the noise.")]
 
+
+# ---- options shared by several commands: declared once, appended to each command's own flags ----------
+
+CommandT = TypeVar("CommandT", bound=Callable[..., Any])
+
+
+def extend_signature(wrapper: Callable[..., Any], command: Callable[..., Any], options: dict[str, tuple[Any, Any]],
+                     drop: str | None = None) -> Any:
+    """Give ``wrapper`` (a :func:`functools.wraps` of ``command``) the signature typer reads: the command's
+    own parameters (less ``drop``), then ``options`` (parameter name -> (``Annotated`` typer type,
+    default)) as keyword-only ones, so ``--help`` lists them after the command's own flags."""
+    hints = typing.get_type_hints(command, include_extras=True)
+    own = [p.replace(annotation=hints.get(p.name, p.annotation))
+           for p in inspect.signature(command).parameters.values() if p.name != drop]
+    added = [inspect.Parameter(key, inspect.Parameter.KEYWORD_ONLY, annotation=kind, default=default)
+             for key, (kind, default) in options.items()]
+    parameters = own + added
+    wrapper.__signature__ = inspect.Signature(parameters)  # type: ignore[attr-defined]
+    wrapper.__annotations__ = {p.name: p.annotation for p in parameters}
+    return wrapper
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """The flags every pipeline command shares (see :func:`pipeline_options`): the size and rate a live
+    camera is asked for, when to stop, the progress bar, ``--overwrite``, ``--print-config`` and the live
+    view. A command that leaves some out gets their defaults."""
+
+    width: Optional[int] = None
+    height: Optional[int] = None
+    fps: Optional[float] = None
+    max_frames: Optional[int] = None
+    duration: Optional[float] = None
+    progress: bool = True
+    overwrite: bool = False
+    print_config: bool = False
+    live: bool = False
+    live_host: str = "127.0.0.1"
+    live_port: int = 0
+    live_token: Optional[str] = None
+
+    def source(self, source: str, camera: Path | None = None):
+        """The :class:`~robosight.apps.compose.SourceConfig` of ``source`` and these flags (validated)."""
+        return source_config(source, camera, self.width, self.height, self.fps, self.max_frames, self.duration)
+
+    def sinks(self, src_cfg, out: Path, records_name: str | None, tag: str) -> list:
+        """The sinks of ``--out`` (see :func:`output_sinks`), then the live view's (with ``--live``)."""
+        return (output_sinks(src_cfg, out, records_name, tag)
+                + live_sinks(self.live, self.live_host, self.live_port, self.live_token))
+
+    def config(self, src_cfg, stages: list, sinks: list):
+        """The :class:`~robosight.apps.compose.PipelineConfig` of a command (with ``--overwrite``)."""
+        from robosight.apps.compose import PipelineConfig
+
+        return PipelineConfig(source=src_cfg, stages=stages, sinks=sinks, overwrite=self.overwrite)
+
+    def print_yaml(self, config) -> bool:
+        """With ``--print-config``: print the config's YAML (for ``robosight run``) and return True: the
+        command then ends without running it."""
+        if self.print_config:
+            typer.echo(config.to_yaml(), nl=False)
+        return self.print_config
+
+
+#: The typer type of each :class:`RunOptions` field, in the order ``--help`` lists them.
+RUN_OPTIONS: dict[str, Any] = {
+    "width": LiveWidth, "height": LiveHeight, "fps": LiveFps, "max_frames": MaxFrames, "duration": Duration,
+    "progress": Progress, "overwrite": Overwrite, "print_config": PrintConfig, "live": Live,
+    "live_host": LiveHost, "live_port": LivePort, "live_token": LiveToken,
+}
+
+
+def pipeline_options(omit: tuple[str, ...] = ()) -> Callable[[CommandT], CommandT]:
+    """Append the shared pipeline flags (:data:`RUN_OPTIONS`, less the fields named in ``omit``) to a
+    command's own (see :func:`extend_signature`); the command takes their values as one keyword-only
+    ``opts: RunOptions`` (a field left out keeps its default)."""
+    defaults = {f.name: f.default for f in fields(RunOptions)}
+    unknown = set(omit) - set(defaults)
+    if unknown:
+        raise TypeError(f"pipeline_options: no such option {', '.join(sorted(unknown))}")
+    options = {key: (kind, defaults[key]) for key, kind in RUN_OPTIONS.items() if key not in omit}
+
+    def decorate(command: CommandT) -> CommandT:
+        @functools.wraps(command)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            opts = RunOptions(**{key: kwargs.pop(key) for key in options})
+            return command(*args, **kwargs, opts=opts)
+
+        return extend_signature(wrapper, command, options, drop="opts")
+
+    return decorate
 
 
 # ---- renamed flags: the old spelling still works (hidden), with one warning line ----------------------
@@ -266,9 +366,10 @@ def source_config(source: str, camera, width, height, fps, max_frames, duration)
                         duration_s=duration)
 
 
-def output_sinks(src_cfg, out: Path, records_name: str, tag: str) -> list:
-    """The sinks every pipeline command writes into ``--out``: the JSONL records and the annotated video
-    (for a video file or a live camera: ``STEM{tag}.mp4``) or images (``NAME{tag}.png`` per input)."""
+def output_sinks(src_cfg, out: Path, records_name: str | None, tag: str) -> list:
+    """The sinks every pipeline command writes into ``--out``: the JSONL records ``records_name`` (None:
+    none) and the annotated video (for a video file or a live camera: ``STEM{tag}.mp4``) or images
+    (``NAME{tag}.png`` per input)."""
     from robosight.apps.compose import (
         ImagesSinkConfig,
         RecordsSinkConfig,
@@ -288,7 +389,7 @@ def output_sinks(src_cfg, out: Path, records_name: str, tag: str) -> list:
         stem = {"stream": "stream", "dds": "topic"}.get(kind, path.stem)
     annotated = (VideoSinkConfig(path=out / f"{stem}{tag}.mp4") if video
                  else ImagesSinkConfig(folder=out, suffix=f"{tag}.png"))
-    return [RecordsSinkConfig(path=out / records_name), annotated]
+    return ([] if records_name is None else [RecordsSinkConfig(path=out / records_name)]) + [annotated]
 
 
 def run_and_report(config, out: Path, progress: bool, description: str):
@@ -318,6 +419,12 @@ def announce_servers(pipe) -> None:
 
 
 # ---- how a run ends -----------------------------------------------------------------------------------
+
+
+def frames_line(stats) -> str:
+    """``frames N (skipped M: {reason: count})``: how a pipeline command's summary line begins."""
+    reasons = f": {dict(stats.skip_reasons)}" if stats.skip_reasons else ""
+    return f"frames {stats.frames_processed} (skipped {stats.frames_skipped}{reasons})"
 
 
 def written_files(sinks) -> list[Path]:

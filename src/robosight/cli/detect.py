@@ -7,36 +7,17 @@ from typing import Annotated, Optional
 
 import typer
 
+from robosight.cli import common
 from robosight.cli.app import app, train_app
-from robosight.cli.common import (
-    Duration,
-    Live,
-    LiveFps,
-    LiveHeight,
-    LiveHost,
-    LivePort,
-    LiveToken,
-    LiveWidth,
-    MaxFrames,
-    Overwrite,
-    PrintConfig,
-    Progress,
-    check_flag,
-    finish_run,
-    live_sinks,
-    output_sinks,
-    run_and_report,
-    source_config,
-    split_classes,
-)
 
 
 @app.command()
+@common.pipeline_options()
 def detect(
     source: Annotated[str, typer.Argument(help="An image, a folder of images, a video file, a live camera camera:0, a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
-    model: Annotated[str, typer.Option("--model", help="An .onnx file (YOLO/YOLOX), an ultralytics .pt, 'hog', or 'color:red,green'.")],
+    model: common.DetectorModel,
     out: Annotated[Path, typer.Option("--out", help="Output folder (annotated images or video, detections.jsonl).")] = Path("robosight-detect"),
-    imgsz: Annotated[Optional[int], typer.Option("--imgsz", help="Network input size for models with a dynamic input.")] = None,
+    imgsz: common.ImageSize = None,
     conf: Annotated[Optional[float], typer.Option("--conf", help="Minimum score (default 0.25 for YOLO models).")] = None,
     iou: Annotated[Optional[float], typer.Option("--iou", help="NMS IoU threshold (default: the model family's own).")] = None,
     classes: Annotated[Optional[str], typer.Option("--classes", help="Keep only these classes, e.g. person,cup or 0,41.")] = None,
@@ -47,25 +28,11 @@ def detect(
     camera: Annotated[Optional[Path], typer.Option("--camera", help="Camera model file; needed for 3-D positions.")] = None,
     object_width_m: Annotated[Optional[float], typer.Option("--object-width-m", help="Without depth: known object width (m) for monocular distance.")] = None,
     handeye: Annotated[Optional[Path], typer.Option("--handeye", help="Eye-to-hand result YAML (T_base_cam): adds positions in the robot base frame.")] = None,
-    width: LiveWidth = None,
-    height: LiveHeight = None,
-    fps: LiveFps = None,
-    max_frames: MaxFrames = None,
-    duration: Duration = None,
-    progress: Progress = True,
-    overwrite: Overwrite = False,
-    print_config: PrintConfig = False,
-    live: Live = False,
-    live_host: LiveHost = "127.0.0.1",
-    live_port: LivePort = 0,
-    live_token: LiveToken = None,
+    *,
+    opts: common.RunOptions,
 ) -> None:
     """Detect objects (boxes, classes, scores, masks) and, with depth or a known width, their 3-D positions."""
-    from robosight.apps.compose import (
-        DetectStageConfig,
-        LocateStageConfig,
-        PipelineConfig,
-    )
+    from robosight.apps.compose import DetectStageConfig, LocateStageConfig
     from robosight.errors import InputError
 
     if (depth is not None or object_width_m is not None or handeye is not None) and camera is None:
@@ -75,36 +42,33 @@ def detect(
     if handeye is not None and depth is None and object_width_m is None:
         raise InputError("--handeye adds base-frame positions to 3-D positions: give --depth or --object-width-m too")
     if object_width_m is not None:
-        check_flag("--object-width-m", object_width_m, "object_width_m", unit="m")
+        common.check_flag("--object-width-m", object_width_m, "object_width_m", unit="m")
     if depth_scale is not None:
-        check_flag("--depth-scale", depth_scale, "depth_scale_m", unit="m per depth unit")
+        common.check_flag("--depth-scale", depth_scale, "depth_scale_m", unit="m per depth unit")
     if conf is not None:
-        check_flag("--conf", conf, "confidence")
+        common.check_flag("--conf", conf, "confidence")
     if iou is not None:
-        check_flag("--iou", iou, "iou_threshold")
+        common.check_flag("--iou", iou, "iou_threshold")
     if imgsz is not None:
-        check_flag("--imgsz", imgsz, "imgsz")
-    check_flag("--threads", threads, "threads")
-    src_cfg = source_config(source, camera, width, height, fps, max_frames, duration)
-    stages: list = [DetectStageConfig(model=model, imgsz=imgsz, conf=conf, iou=iou, classes=split_classes(classes),
-                                      names=names, threads=threads)]
+        common.check_flag("--imgsz", imgsz, "imgsz")
+    common.check_flag("--threads", threads, "threads")
+    src_cfg = opts.source(source, camera)
+    stages: list = [DetectStageConfig(model=model, imgsz=imgsz, conf=conf, iou=iou,
+                                      classes=common.split_classes(classes), names=names, threads=threads)]
     if depth is not None or object_width_m is not None:
         stages.append(LocateStageConfig(depth=depth, depth_scale_m=depth_scale, object_width_m=object_width_m,
                                         handeye=handeye))
-    config = PipelineConfig(source=src_cfg, stages=stages,
-                            sinks=output_sinks(src_cfg, out, "detections.jsonl", "_detections") + live_sinks(live, live_host, live_port, live_token), overwrite=overwrite)
-    if print_config:
-        typer.echo(config.to_yaml(), nl=False)
+    config = opts.config(src_cfg, stages, opts.sinks(src_cfg, out, "detections.jsonl", "_detections"))
+    if opts.print_yaml(config):
         return
-    summary = run_and_report(config, out, progress, "detect")
+    summary = common.run_and_report(config, out, opts.progress, "detect")
     stats = summary.stats
     found = ", ".join(f"{k}×{v}" for k, v in summary.tally.objects.most_common()) or "none"
-    typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
-               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); objects {found}")
+    typer.echo(f"{common.frames_line(stats)}; objects {found}")
     lookup = summary.pipeline.extras.get("depth_lookup")
     if lookup is not None and lookup.missing:
         typer.echo(f"warning: {lookup.missing} frame(s) had no matching depth image (no 3-D positions there)")
-    finish_run(stats, summary.pipeline.sinks, source, out)
+    common.finish_run(stats, summary.pipeline.sinks, source, out)
 
 
 @train_app.command("prepare")
@@ -141,7 +105,7 @@ def train_prepare(
 
         shutil.rmtree(labels)  # labels of a previous run must not outlive their annotations
     if voc is not None:
-        report = voc_to_yolo(voc, labels, class_names=split_classes(classes))
+        report = voc_to_yolo(voc, labels, class_names=common.split_classes(classes))
     else:
         report = coco_to_yolo(coco, labels)  # type: ignore[arg-type]
     split = split_dataset(images, labels, out, val_fraction=val_fraction, seed=seed, overwrite=overwrite)

@@ -7,32 +7,12 @@ from typing import Annotated, Optional, cast
 
 import typer
 
+from robosight.cli import common
 from robosight.cli.app import markers_app
-from robosight.cli.common import (
-    Duration,
-    Live,
-    LiveFps,
-    LiveHeight,
-    LiveHost,
-    LivePort,
-    LiveToken,
-    LiveWidth,
-    MaxFrames,
-    Overwrite,
-    PrintConfig,
-    Progress,
-    check_flag,
-    finish_run,
-    live_sinks,
-    old_flag,
-    output_sinks,
-    renamed_flag,
-    run_and_report,
-    source_config,
-)
 
 
 @markers_app.command("detect")
+@common.pipeline_options()
 def markers_detect(
     source: Annotated[str, typer.Argument(help="An image, a folder of images, a video file, a live camera camera:0 / camera:/dev/video2, a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
     camera: Annotated[Optional[Path], typer.Option("--camera", help="Camera model file (OpenCV YAML, ROS camera_info, JSON). With --marker-mm: poses; without both: ids and corners only.")] = None,
@@ -42,30 +22,20 @@ def markers_detect(
     video_mode: Annotated[bool, typer.Option("--video-mode/--no-video-mode", help="For videos: ROI tracking and temporal disambiguation.")] = True,
     smooth: Annotated[bool, typer.Option("--smooth/--no-smooth", help="For videos: SE(3) smoothing of each marker's pose.")] = False,
     body: Annotated[Optional[list[Path]], typer.Option("--body", help="Rigid marker body YAML (repeatable): adds T_cam_body; needs --camera.")] = None,
-    width: LiveWidth = None,
-    height: LiveHeight = None,
-    fps: LiveFps = None,
-    max_frames: MaxFrames = None,
-    duration: Duration = None,
-    progress: Progress = True,
-    overwrite: Overwrite = False,
-    print_config: PrintConfig = False,
-    live: Live = False,
-    live_host: LiveHost = "127.0.0.1",
-    live_port: LivePort = 0,
-    live_token: LiveToken = None,
-    old_length_mm: Annotated[Optional[float], old_flag("--length-mm")] = None,
+    old_length_mm: Annotated[Optional[float], common.old_flag("--length-mm")] = None,
+    *,
+    opts: common.RunOptions,
 ) -> None:
     """Detect markers (ids and corners) in images, a video or a live camera; with --camera and --marker-mm
     also their 6-DoF poses (T_cam_marker). Every printed marker is reported, also several copies of one id."""
-    from robosight.apps.compose import MarkersStageConfig, PipelineConfig
+    from robosight.apps.compose import MarkersStageConfig
     from robosight.errors import InputError
 
     def warn(message: str) -> None:
         typer.echo(f"warning: {message}", err=True)
 
     # Validate every input before anything is written.
-    length_mm = renamed_flag("--marker-mm", marker_mm, "--length-mm", old_length_mm)
+    length_mm = common.renamed_flag("--marker-mm", marker_mm, "--length-mm", old_length_mm)
     if camera is not None and length_mm is None:
         raise InputError("--camera needs --marker-mm (the marker's black square side in mm) to solve poses; "
                          "leave both out to detect ids and corners only")
@@ -77,7 +47,7 @@ def markers_detect(
         raise InputError("--body needs --camera and --marker-mm (a body pose needs a camera model)")
     length_m: float | None = None
     if length_mm is not None:
-        length_m = float(check_flag("--marker-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm"))
+        length_m = float(common.check_flag("--marker-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm"))
         if length_mm < 5:
             warn(f"--marker-mm {length_mm:g} is a {length_mm:g} mm marker: did you mean metres? "
                  f"({length_mm:g} m = {length_mm * 1000:g} mm)")
@@ -86,26 +56,23 @@ def markers_detect(
                  "(a 50 mm marker is --marker-mm 50); going on")
     if smooth and length_m is None:
         warn("--smooth smooths poses: it has no effect without --camera and --marker-mm")
-    src_cfg = source_config(source, camera, width, height, fps, max_frames, duration)
+    src_cfg = opts.source(source, camera)
     stage = MarkersStageConfig(dictionary=dictionary, marker_length_m=length_m, video_mode=video_mode, smooth=smooth,
                                bodies=list(body or []))
-    config = PipelineConfig(source=src_cfg, stages=[stage],
-                            sinks=output_sinks(src_cfg, out, "poses.jsonl", "_markers") + live_sinks(live, live_host, live_port, live_token), overwrite=overwrite)
-    if print_config:
-        typer.echo(config.to_yaml(), nl=False)
+    config = opts.config(src_cfg, [stage], opts.sinks(src_cfg, out, "poses.jsonl", "_markers"))
+    if opts.print_yaml(config):
         return
-    summary = run_and_report(config, out, progress, "markers")
+    summary = common.run_and_report(config, out, opts.progress, "markers")
     tally = summary.tally
     stats = summary.stats
     ids = ", ".join(f"{k}×{v}" for k, v in sorted(tally.markers.items())) or "none"
-    typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
-               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); markers {ids}"
+    typer.echo(f"{common.frames_line(stats)}; markers {ids}"
                + (f"; bodies {', '.join(f'{k}×{v}' for k, v in sorted(tally.bodies.items())) or 'none'}" if body else "")
                + ("" if length_m is not None else " (ids and corners only: no --camera/--marker-mm)"))
     if stats.frames_processed and not tally.markers and tally.undecoded:
         warn(f"no {dictionary} marker found, but {tally.undecoded} square candidate(s) with a marker-like border did "
              f"not decode: is --dict {dictionary} the dictionary of your markers?")
-    finish_run(stats, summary.pipeline.sinks, source, out)
+    common.finish_run(stats, summary.pipeline.sinks, source, out)
 
 
 @markers_app.command("generate")
@@ -125,32 +92,32 @@ def markers_generate(
     square_mm: Annotated[Optional[float], typer.Option("--square-mm", help="charuco: chessboard square side.")] = None,
     cube_mm: Annotated[Optional[float], typer.Option("--cube-mm", help="cube: edge length of the cube.")] = None,
     margin_mm: Annotated[float, typer.Option("--margin-mm", help="Blank border of the page, millimetres.")] = 10.0,
-    overwrite: Overwrite = False,
-    old_length_mm: Annotated[Optional[float], old_flag("--length-mm")] = None,
-    old_cols: Annotated[Optional[int], old_flag("--cols")] = None,
-    old_rows: Annotated[Optional[int], old_flag("--rows")] = None,
+    overwrite: common.Overwrite = False,
+    old_length_mm: Annotated[Optional[float], common.old_flag("--length-mm")] = None,
+    old_cols: Annotated[Optional[int], common.old_flag("--cols")] = None,
+    old_rows: Annotated[Optional[int], common.old_flag("--rows")] = None,
 ) -> None:
     """Write printable markers at exact physical size (print at 100 %)."""
     from robosight.errors import InputError
     from robosight.markers.generate import LayoutName, PageSpec, generate
 
-    length_mm = renamed_flag("--marker-mm", marker_mm, "--length-mm", old_length_mm, default=50.0)
-    check_flag("--marker-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm")
+    length_mm = common.renamed_flag("--marker-mm", marker_mm, "--length-mm", old_length_mm, default=50.0)
+    common.check_flag("--marker-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm")
     # --cols/--rows were markers (grid) or squares (charuco) across/down; each layout now names its own.
     board = {"grid": ("--markers-x", "--markers-y", markers_x, markers_y, 1),
              "charuco": ("--squares-x", "--squares-y", squares_x, squares_y, 2)}
     cols = rows = None
     if layout in board:
         flag_x, flag_y, value_x, value_y, least = board[layout]
-        cols = renamed_flag(flag_x, value_x, "--cols", old_cols)
-        rows = renamed_flag(flag_y, value_y, "--rows", old_rows)
+        cols = common.renamed_flag(flag_x, value_x, "--cols", old_cols)
+        rows = common.renamed_flag(flag_y, value_y, "--rows", old_rows)
         if cols is None or rows is None:
             raise InputError(f"--layout {layout} needs {flag_x} and {flag_y}")
         for flag, value in ((flag_x, cols), (flag_y, rows)):
             if value < least:
                 raise InputError(f"{flag} must be >= {least}, got {value}")
-    check_flag("--dpi", dpi, "dpi")
-    check_flag("--margin-mm", margin_mm, "margin_mm")
+    common.check_flag("--dpi", dpi, "dpi")
+    common.check_flag("--margin-mm", margin_mm, "margin_mm")
     page_spec: PageSpec = page
     if "x" in page.lower() and page.lower() not in ("a4", "a3", "a5", "letter", "legal"):
         try:

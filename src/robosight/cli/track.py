@@ -7,33 +7,8 @@ from typing import Annotated, Literal, Optional, cast
 
 import typer
 
+from robosight.cli import common
 from robosight.cli.app import track_app
-from robosight.cli.common import (
-    Duration,
-    Live,
-    LiveFps,
-    LiveHeight,
-    LiveHost,
-    LivePort,
-    LiveToken,
-    LiveWidth,
-    MaxFrames,
-    Overwrite,
-    PrintConfig,
-    Progress,
-    check_flag,
-    check_out,
-    finish_run,
-    live_sinks,
-    make_tracker_factory,
-    old_flag,
-    output_sinks,
-    print_table,
-    renamed_flag,
-    run_and_report,
-    source_config,
-    split_classes,
-)
 
 Offline = Annotated[bool, typer.Option("--offline/--online", help="Recorded data: track the whole recording, then fill each track's gaps (and smooth) before writing.")]
 Smooth = Annotated[str, typer.Option("--smooth", help="Offline: gsi (Gaussian-smoothed interpolation) or linear.")]
@@ -56,68 +31,51 @@ def check_offline_flags(smooth: str, max_gap: int) -> str:
 
 
 @track_app.command("run")
+@common.pipeline_options()
 def track_run(
     source: Annotated[str, typer.Argument(help="A video file, a folder of images in sequence order, a live camera camera:0, a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
-    model: Annotated[str, typer.Option("--model", help="An .onnx file (YOLO/YOLOX), an ultralytics .pt, 'hog', or 'color:red,green'.")],
+    model: common.DetectorModel,
     tracker: Annotated[str, typer.Option("--tracker", help="botsort (default), bytetrack, sort or ocsort.")] = "botsort",
     cmc: Annotated[Optional[bool], typer.Option("--cmc/--no-cmc", help="Camera-motion compensation (sparse optical flow, ~1-2 ms/frame): the same tracks on a still camera, far fewer ID switches on a moving or shaking one. On by default for every tracker that has it (all but ocsort); --no-cmc saves the time.", show_default=False)] = None,
     classes: Annotated[Optional[str], typer.Option("--classes", help="Track only these classes, e.g. person,cup or 0,41.")] = None,
     conf: Annotated[Optional[float], typer.Option("--conf", help="Minimum detection score (default 0.25 for YOLO models).")] = None,
-    imgsz: Annotated[Optional[int], typer.Option("--imgsz", help="Network input size for models with a dynamic input.")] = None,
+    imgsz: common.ImageSize = None,
     out: Annotated[Path, typer.Option("--out", help="Output folder (annotated video or images, tracks.jsonl).")] = Path("robosight-track"),
     trail: Annotated[int, typer.Option("--trail", help="Frames of trail drawn behind each track (0: none).")] = 30,
     offline: Offline = False,
     smooth: Smooth = "gsi",
     max_gap: MaxGap = 20,
-    width: LiveWidth = None,
-    height: LiveHeight = None,
-    fps: LiveFps = None,
-    max_frames: MaxFrames = None,
-    duration: Duration = None,
-    progress: Progress = True,
-    overwrite: Overwrite = False,
-    print_config: PrintConfig = False,
-    live: Live = False,
-    live_host: LiveHost = "127.0.0.1",
-    live_port: LivePort = 0,
-    live_token: LiveToken = None,
+    *,
+    opts: common.RunOptions,
 ) -> None:
     """Detect and track objects: an annotated video (or images) with track ids and trails, and JSONL records."""
-    from robosight.apps.compose import (
-        DetectStageConfig,
-        PipelineConfig,
-        StageConfig,
-        TrackStageConfig,
-    )
+    from robosight.apps.compose import DetectStageConfig, StageConfig, TrackStageConfig
     from robosight.errors import InputError
 
     if trail < 0:
         raise InputError(f"--trail must be >= 0 frames, got {trail}")
     if conf is not None:
-        check_flag("--conf", conf, "confidence")
+        common.check_flag("--conf", conf, "confidence")
     if imgsz is not None:
-        check_flag("--imgsz", imgsz, "imgsz")
+        common.check_flag("--imgsz", imgsz, "imgsz")
     from robosight.track.factory import resolve_cmc
 
-    make_tracker_factory(tracker)  # checks the name
+    common.make_tracker_factory(tracker)  # checks the name
     resolve_cmc(tracker, cmc)  # and --cmc against the tracker
     smooth = check_offline_flags(smooth, max_gap)
-    src_cfg = source_config(source, None, width, height, fps, max_frames, duration)
+    src_cfg = opts.source(source)
     stages: list[StageConfig] = [
-        DetectStageConfig(model=model, imgsz=imgsz, conf=conf, classes=split_classes(classes)),
+        DetectStageConfig(model=model, imgsz=imgsz, conf=conf, classes=common.split_classes(classes)),
         TrackStageConfig(tracker=cast(_TrackerName, tracker.strip().lower()), cmc=cmc, trail=trail, offline=offline,
                          max_gap=max_gap, smooth=cast(_SmoothName, smooth))]
-    config = PipelineConfig(source=src_cfg, stages=stages, sinks=output_sinks(src_cfg, out, "tracks.jsonl", "_tracks") + live_sinks(live, live_host, live_port, live_token),
-                            overwrite=overwrite)
-    if print_config:
-        typer.echo(config.to_yaml(), nl=False)
+    config = opts.config(src_cfg, stages, opts.sinks(src_cfg, out, "tracks.jsonl", "_tracks"))
+    if opts.print_yaml(config):
         return
-    summary = run_and_report(config, out, progress, "track")
+    summary = common.run_and_report(config, out, opts.progress, "track")
     stats = summary.stats
-    typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
-               + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + f"); tracks {len(summary.tally.track_ids)}; "
-               f"tracker {stats.stage_time_s.get('track', 0.0) * 1e3 / max(stats.frames_processed, 1):.2f} ms/frame")
-    finish_run(stats, summary.pipeline.sinks, source, out)
+    tracker_ms = stats.stage_time_s.get("track", 0.0) * 1e3 / max(stats.frames_processed, 1)
+    typer.echo(f"{common.frames_line(stats)}; tracks {len(summary.tally.track_ids)}; tracker {tracker_ms:.2f} ms/frame")
+    common.finish_run(stats, summary.pipeline.sinks, source, out)
 
 
 @track_app.command("eval")
@@ -131,18 +89,18 @@ def track_eval(
     smooth: Smooth = "gsi",
     max_gap: MaxGap = 20,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this file.")] = None,
-    overwrite: Overwrite = False,
-    old_min_conf: Annotated[Optional[float], old_flag("--min-conf")] = None,
+    overwrite: common.Overwrite = False,
+    old_min_conf: Annotated[Optional[float], common.old_flag("--min-conf")] = None,
 ) -> None:
     """Track the sequences' public detections and score them with TrackEval: HOTA, MOTA, IDF1, IDSW per sequence and combined."""
     from robosight.errors import MissingDependencyError
     from robosight.track.evaluate import evaluate_mot
 
-    min_conf = renamed_flag("--conf", conf, "--min-conf", old_min_conf)
-    check_out(out, overwrite)  # before the run, not after it
+    min_conf = common.renamed_flag("--conf", conf, "--min-conf", old_min_conf)
+    common.check_out(out, overwrite)  # before the run, not after it
     if min_conf is not None:
-        check_flag("--conf", min_conf, "mot_min_confidence")
-    make_tracker = make_tracker_factory(tracker)
+        common.check_flag("--conf", min_conf, "mot_min_confidence")
+    make_tracker = common.make_tracker_factory(tracker)
     try:
         import trackeval  # noqa: F401
     except ImportError:
@@ -160,4 +118,4 @@ def track_eval(
                           name=tracker.strip().lower())
     text = (scores.table(("HOTA", "MOTA", "IDF1", "IDSW", "DetA", "AssA"))
             + f"\n\n{tracker.strip().lower()}: {scores.frames} frames, tracker-only {scores.fps:,.0f} fps")
-    print_table(text, out, overwrite)
+    common.print_table(text, out, overwrite)

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from robosight.detect.adapters.scores import ScoreKind, check_score_kind
 from robosight.detect.adapters.yolo import LAYOUTS, Layout, decode, infer_layout
-from robosight.detect.base import as_bgr_image
+from robosight.detect.base import as_bgr_image, check_imgsz
 from robosight.detect.detections import Detections
 from robosight.detect.letterbox import (
     Letterbox,
@@ -296,16 +296,7 @@ class OnnxDetector:
         ``imgsz`` metadata, else :data:`DEFAULT_IMGSZ`. :class:`InputError` when ``imgsz`` is not a
         multiple of 32 or contradicts a fixed dimension; :class:`FileFormatError` for unusable
         ``imgsz`` metadata that would be needed."""
-        want: tuple[int, int] | None = None
-        if imgsz is not None:
-            if isinstance(imgsz, (int, np.integer)) and not isinstance(imgsz, bool):
-                want = (int(imgsz), int(imgsz))
-            elif isinstance(imgsz, (tuple, list)) and len(imgsz) == 2:
-                want = (int(imgsz[0]), int(imgsz[1]))
-            else:
-                raise InputError(f"imgsz must be an int or (height, width), got {imgsz!r}")
-            if min(want) < 32 or want[0] % 32 or want[1] % 32:
-                raise InputError(f"imgsz must be a multiple of 32 (>= 32), got {imgsz}")
+        want = check_imgsz(imgsz)
         fixed = (model_input.height, model_input.width)
         if fixed[0] is not None and fixed[1] is not None:
             size = (fixed[0], fixed[1])

@@ -20,31 +20,11 @@ The code lives in :mod:`robosight.detect.datasets` (VOC, COCO, the split) and
 :mod:`robosight.detect.train`; this module keeps the names it has always had.
 """
 
-from robosight.detect.datasets import (
-    IMAGE_SUFFIXES,
-    ConversionReport,
-    SplitReport,
-    coco_to_yolo,
-    read_yolo_labels,
-    split_dataset,
-    voc_to_yolo,
-    write_data_yaml,
-    xyxy_to_yolo,
-    yolo_to_xyxy,
-)
+from robosight.detect import datasets as _datasets
+from robosight.detect.datasets import *  # noqa: F403
 from robosight.detect.train import export_onnx as export_onnx
 from robosight.detect.train import train_yolo
 
-__all__ = [
-    "IMAGE_SUFFIXES",
-    "ConversionReport",
-    "SplitReport",
-    "coco_to_yolo",
-    "read_yolo_labels",
-    "split_dataset",
-    "train_yolo",
-    "voc_to_yolo",
-    "write_data_yaml",
-    "xyxy_to_yolo",
-    "yolo_to_xyxy",
-]
+# The package's names (one list, kept there) and the trainer.
+__all__ = ["train_yolo"]
+__all__ += _datasets.__all__

@@ -27,7 +27,7 @@ from robosight.detect.adapters.ultralytics import (
     class_names_from_mapping,
     from_ultralytics,
 )
-from robosight.detect.base import as_bgr_image, set_ultralytics_offline_env
+from robosight.detect.base import as_bgr_image, check_imgsz, set_ultralytics_offline_env
 from robosight.detect.detections import Detections
 from robosight.detect.onnx import StageTimes
 from robosight.errors import (
@@ -56,20 +56,6 @@ def _check_model_path(model_path: str | Path) -> Path:
     if path.suffix.lower() not in SUFFIXES:
         raise InputError(f"model file must be a .pt or .onnx file, got {path.name}")
     return path.resolve()
-
-
-def _check_imgsz(imgsz: int | tuple[int, int] | None) -> tuple[int, int] | None:
-    if imgsz is None:
-        return None
-    if isinstance(imgsz, (int, np.integer)) and not isinstance(imgsz, bool):
-        hw = (int(imgsz), int(imgsz))
-    elif isinstance(imgsz, (tuple, list)) and len(imgsz) == 2:
-        hw = (int(imgsz[0]), int(imgsz[1]))
-    else:
-        raise InputError(f"imgsz must be an int or (height, width), got {imgsz!r}")
-    if min(hw) < 32 or hw[0] % 32 or hw[1] % 32:
-        raise InputError(f"imgsz must be a multiple of 32 (>= 32), got {imgsz}")
-    return hw
 
 
 class UltralyticsDetector:
@@ -110,7 +96,7 @@ class UltralyticsDetector:
         max_det: int = 300,
     ) -> None:
         path = _check_model_path(model_path)
-        want_hw = _check_imgsz(imgsz)
+        want_hw = check_imgsz(imgsz)
         if not 0.0 <= float(conf) <= 1.0:
             raise InputError(f"conf must be in [0, 1], got {conf}")
         if not 0.0 <= float(iou) <= 1.0:

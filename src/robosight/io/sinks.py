@@ -183,7 +183,24 @@ class JsonlSink:
             f.discard()
 
 
-class VideoSink:
+class _ImageSink:
+    """What the video and image-folder sinks share: the optional ``annotate`` drawing, the overwrite
+    convention, the count of frames written and the list of files in place."""
+
+    def __init__(self, annotate: Callable[[Frame, Result], NDArray[np.uint8]] | None, overwrite: bool) -> None:
+        self._annotate = annotate
+        self.overwrite = overwrite
+        self.count = 0
+        self.written: list[Path] = []
+
+    def _image(self, frame: Frame, result: Result) -> NDArray[np.uint8] | None:
+        """The image to write for this frame (``annotate``'s drawing when given); None when it has none."""
+        if frame.image is None:
+            return None
+        return self._annotate(frame, result) if self._annotate else frame.image
+
+
+class VideoSink(_ImageSink):
     """Writes frames (optionally annotated by ``annotate(frame, result) -> image``) to a video file.
 
     ``codec`` (:mod:`robosight.io.video_writer`): ``"auto"`` (default) writes H.264 that browsers play
@@ -215,17 +232,14 @@ class VideoSink:
         self.path = check_writable(path, overwrite, make_parents=True)
         #: The codec this sink writes: ``"h264"`` or ``"mp4v"``.
         self.codec = resolve_codec(self.path, codec)
-        self.overwrite = overwrite
-        self._annotate = annotate
+        super().__init__(annotate, overwrite)
         self._writer: VideoWriter | None = None
         self._tmp: Path | None = None
-        self.count = 0
-        self.written: list[Path] = []
 
     def write(self, frame: Frame, result: Result) -> None:
-        if frame.image is None:
+        image = self._image(frame, result)
+        if image is None:
             return
-        image = self._annotate(frame, result) if self._annotate else frame.image
         if self._writer is None:
             self._tmp = temp_sibling(self.path, self.overwrite)  # keeps the suffix: the writers go by it
             h, w = image.shape[:2]
@@ -237,8 +251,9 @@ class VideoSink:
         self._writer.write(image)
         self.count += 1
 
-    def close(self) -> None:
-        """Finalise the container and move it into place (nothing is written if no frame came)."""
+    def _finish(self) -> Path | None:
+        """Finalise the container (when one is open) and let go of it; return its temporary file, which is
+        removed if finalising fails."""
         writer, tmp = self._writer, self._tmp
         self._writer = self._tmp = None
         try:
@@ -248,6 +263,11 @@ class VideoSink:
             if tmp is not None:
                 tmp.unlink(missing_ok=True)
             raise
+        return tmp
+
+    def close(self) -> None:
+        """Finalise the container and move it into place (nothing is written if no frame came)."""
+        tmp = self._finish()
         if tmp is not None:
             if self.count:
                 publish(tmp, self.path, self.overwrite)
@@ -256,14 +276,9 @@ class VideoSink:
                 tmp.unlink(missing_ok=True)
 
     def discard(self) -> None:
-        writer, tmp = self._writer, self._tmp
-        self._writer = self._tmp = None
-        try:
-            if writer is not None:
-                writer.close()
-        finally:
-            if tmp is not None:
-                tmp.unlink(missing_ok=True)
+        tmp = self._finish()
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
 
 
 def output_names(inputs: list[Path], suffix: str) -> dict[str, str]:
@@ -284,7 +299,7 @@ def output_names(inputs: list[Path], suffix: str) -> dict[str, str]:
     return names
 
 
-class ImageFolderSink:
+class ImageFolderSink(_ImageSink):
     """Writes each frame (optionally annotated) as an image named after its source file (or index),
     each atomically. ``inputs``: the source's files, so that names are unique per input
     (:func:`output_names`) and every target is checked before the run; ``overwrite`` as for
@@ -301,19 +316,16 @@ class ImageFolderSink:
         self.folder = Path(folder)
         if self.folder.exists() and not self.folder.is_dir():
             raise InputError(f"{self.folder} exists and is not a folder")
-        self._annotate = annotate
         self._suffix = suffix
-        self.overwrite = overwrite
         self._names = output_names(list(inputs), suffix) if inputs else {}
         for name in self._names.values():
             check_writable(self.folder / name, overwrite, make_parents=True)
-        self.count = 0
-        self.written: list[Path] = []
+        super().__init__(annotate, overwrite)
 
     def write(self, frame: Frame, result: Result) -> None:
-        if frame.image is None:
+        image = self._image(frame, result)
+        if image is None:
             return
-        image = self._annotate(frame, result) if self._annotate else frame.image
         name = self._names.get(frame.source or "")
         if name is None:
             stem = Path(frame.source).stem if frame.source else f"frame_{frame.index:06d}"

@@ -10,7 +10,6 @@ x to the right, y down as printed, z into the board; metres. Pixels are the libr
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, cast
@@ -21,21 +20,11 @@ from numpy.typing import NDArray
 
 from robosight.camera import CameraModel
 from robosight.checks import as_gray
-from robosight.errors import InputError, require_int
+from robosight.errors import InputError, require_int, require_length_m
 from robosight.markers.dictionary import get_dictionary
 
 #: The fewest chessboard corners from which a board pose (or a calibration view) is computed.
 MIN_CHARUCO_CORNERS = 4
-
-
-def _positive(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a positive number (metres), got {value!r}") from None
-    if not math.isfinite(v) or v <= 0:
-        raise InputError(f"{name} must be a positive number (metres), got {value!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -60,8 +49,8 @@ class CharucoBoard:
     def __post_init__(self) -> None:
         object.__setattr__(self, "squares_x", require_int("squares_x", self.squares_x, 2))
         object.__setattr__(self, "squares_y", require_int("squares_y", self.squares_y, 2))
-        object.__setattr__(self, "square_length_m", _positive("square_length_m", self.square_length_m))
-        object.__setattr__(self, "marker_length_m", _positive("marker_length_m", self.marker_length_m))
+        object.__setattr__(self, "square_length_m", require_length_m("square_length_m", self.square_length_m))
+        object.__setattr__(self, "marker_length_m", require_length_m("marker_length_m", self.marker_length_m))
         object.__setattr__(self, "legacy_pattern", bool(self.legacy_pattern))
         if self.marker_length_m >= self.square_length_m:
             raise InputError(f"marker_length_m ({self.marker_length_m:g}) must be smaller than "

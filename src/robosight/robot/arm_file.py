@@ -41,18 +41,8 @@ from typing import Any, cast
 
 import numpy as np
 
+from robosight import fileformat as ff
 from robosight.errors import FileFormatError, InputError, ParameterError
-from robosight.fileformat import (
-    Fields,
-    check_units,
-    check_version,
-    dump_yaml,
-    load_yaml_mapping,
-    pose_fields,
-    read_text_file,
-    tidy,
-    write_text_atomic,
-)
 from robosight.geometry import Transform
 from robosight.markers.body import body_from_fields, load_body
 from robosight.markers.dictionary import canonical_name, dictionary_size
@@ -90,8 +80,8 @@ def load_arm(path: str | Path, require_markers: bool = True) -> ArmDescription:
     ``format_version``, unknown units, a link or marker referenced that does not exist, duplicate ids,
     ids outside the dictionary, or an unmarked link.
     """
-    p, text = read_text_file(path, "arm file")
-    data = load_yaml_mapping(p, text, "arm")
+    p, text = ff.read_text_file(path, "arm file")
+    data = ff.load_yaml_mapping(p, text, "arm")
     arm = _arm_from_fields(p, data)
     if require_markers:
         missing = arm.unmarked_links()
@@ -117,20 +107,20 @@ class _Angles:
         return cls("angle_deg", math.radians) if unit == "deg" else cls("angle_rad", float)
 
 
-def _pose(f: Fields, key: str, xyz_check: str = "mount_xyz_m") -> Transform:
+def _pose(f: ff.Fields, key: str, xyz_check: str = "mount_xyz_m") -> Transform:
     """A pose field (``xyz_m`` + ``rpy_deg`` / ``quat_xyzw`` / ``matrix``); its translation is checked
     against ``xyz_check`` (``mount_xyz_m`` on a link, ``world_xyz_m`` for the base in the world)."""
     return f.pose(key, xyz_check=xyz_check, angle_check="angle_deg", quat_check="quat_xyzw", matrix=True)
 
 
 def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:
-    f = Fields(path, data)
+    f = ff.Fields(path, data)
     f.check_keys(_TOP)
     f.choice("format", (FORMAT,))
-    check_version(path, data, FORMAT_VERSION)
+    ff.check_version(path, data, FORMAT_VERSION)
     name = f.text("name")
     convention = cast(Convention, f.choice("convention", CONVENTIONS))
-    angles = _Angles.of(check_units(path, data, _UNITS, required=("length", "angle"))["angle"])
+    angles = _Angles.of(ff.check_units(path, data, _UNITS, required=("length", "angle"))["angle"])
     dictionary = _dictionary(f)
     links = _links(f, angles)
     extra: dict[str, Transform] = {}
@@ -157,20 +147,20 @@ def _arm_from_fields(path: Path, data: dict[str, Any]) -> ArmDescription:
         raise FileFormatError(path, None, str(exc)) from None
 
 
-def _dictionary(f: Fields) -> str:
+def _dictionary(f: ff.Fields) -> str:
     try:
         return canonical_name(str(f.need("dictionary")))
     except InputError as exc:
         f.fail("dictionary", str(exc))
 
 
-def _known_link(f: Fields, key: str, link: Any, names: tuple[str, ...]) -> str:
+def _known_link(f: ff.Fields, key: str, link: Any, names: tuple[str, ...]) -> str:
     if link not in names:
         f.fail(key, f"unknown link {link!r} (links: {', '.join(names)})")
     return str(link)
 
 
-def _links(f: Fields, angles: _Angles) -> list[DHLink]:
+def _links(f: ff.Fields, angles: _Angles) -> list[DHLink]:
     links: list[DHLink] = []
     for e in f.mapping_entries("links", "DH rows", _LINK, nonempty=True):
         lname = e.need("name")
@@ -182,7 +172,7 @@ def _links(f: Fields, angles: _Angles) -> list[DHLink]:
     return links
 
 
-def _link(e: Fields, name: str, angles: _Angles) -> DHLink:
+def _link(e: ff.Fields, name: str, angles: _Angles) -> DHLink:
     jtype = cast(JointType, e.choice("type", JOINT_TYPES, default="revolute"))
     a = e.num("a", DH_NUMBER_CHECKS["a"])
     alpha = angles.to_rad(e.num("alpha", angles.check))
@@ -204,7 +194,7 @@ def _link(e: Fields, name: str, angles: _Angles) -> DHLink:
         e.fail({"q_min": "limits[0]", "q_max": "limits[1]"}.get(exc.field, exc.field), exc.problem)
 
 
-def _marker_mounts(f: Fields, names: tuple[str, ...], dictionary: str, seen: dict[int, str]) -> list[Mount]:
+def _marker_mounts(f: ff.Fields, names: tuple[str, ...], dictionary: str, seen: dict[int, str]) -> list[Mount]:
     mounts: list[Mount] = []
     size = dictionary_size(dictionary)
     for e in f.mapping_entries("markers", "markers", _MARKER):
@@ -219,7 +209,7 @@ def _marker_mounts(f: Fields, names: tuple[str, ...], dictionary: str, seen: dic
     return mounts
 
 
-def _body_mounts(f: Fields, names: tuple[str, ...], dictionary: str, seen: dict[int, str]) -> list[Mount]:
+def _body_mounts(f: ff.Fields, names: tuple[str, ...], dictionary: str, seen: dict[int, str]) -> list[Mount]:
     mounts: list[Mount] = []
     for e in f.mapping_entries("bodies", "body mounts", _BODY):
         if ("file" in e) == ("inline" in e):
@@ -267,33 +257,34 @@ def arm_to_fields(arm: ArmDescription) -> dict[str, Any]:
         "units": {"length": "m", "angle": "rad"},
         "dictionary": arm.dictionary,
         "links": [
-            {"name": k.name, "a": tidy(k.a), "alpha": tidy(k.alpha), "d": tidy(k.d),
-             "theta_offset": tidy(k.theta_offset), "type": k.joint_type, "limits": [tidy(k.q_min), tidy(k.q_max)]}
+            {"name": k.name, "a": ff.tidy(k.a), "alpha": ff.tidy(k.alpha), "d": ff.tidy(k.d),
+             "theta_offset": ff.tidy(k.theta_offset), "type": k.joint_type,
+             "limits": [ff.tidy(k.q_min), ff.tidy(k.q_max)]}
             for k in chain.links
         ],
     }
     markers, bodies = [], []
     for m in arm.mounts:
         if isinstance(m, MarkerMount):
-            markers.append({"id": m.marker_id, "link": m.link, "length_m": tidy(m.marker_length_m),
-                            "T_link_marker": pose_fields(m.T_link_marker)})
+            markers.append({"id": m.marker_id, "link": m.link, "length_m": ff.tidy(m.marker_length_m),
+                            "T_link_marker": ff.pose_fields(m.T_link_marker)})
         else:
             inline = {
                 "name": m.body.name,
-                "markers": [{"id": int(mid), "length_m": tidy(L), **pose_fields(T)} for mid, (T, L) in m.body.markers.items()],
+                "markers": [{"id": int(mid), "length_m": ff.tidy(L), **ff.pose_fields(T)} for mid, (T, L) in m.body.markers.items()],
             }
-            bodies.append({"inline": inline, "link": m.link, "T_link_body": pose_fields(m.T_link_body)})
+            bodies.append({"inline": inline, "link": m.link, "T_link_body": ff.pose_fields(m.T_link_body)})
     data["markers"] = markers
     if bodies:
         data["bodies"] = bodies
     if np.any(arm.joint_zero_offsets != 0):
-        data["joint_zero_offsets"] = [tidy(v) for v in arm.joint_zero_offsets]
+        data["joint_zero_offsets"] = [ff.tidy(v) for v in arm.joint_zero_offsets]
     if arm.allow_unmarked:
         data["allow_unmarked"] = list(arm.allow_unmarked)
     if not np.array_equal(chain.T_world_base.matrix, np.eye(4)):
-        data["T_world_base"] = pose_fields(chain.T_world_base)
+        data["T_world_base"] = ff.pose_fields(chain.T_world_base)
     if not np.array_equal(chain.T_last_end.matrix, np.eye(4)):
-        data["T_last_end"] = pose_fields(chain.T_last_end)
+        data["T_last_end"] = ff.pose_fields(chain.T_last_end)
     return data
 
 
@@ -306,5 +297,5 @@ def save_arm(arm: ArmDescription, path: str | Path, header: str = "", overwrite:
     """
     if not isinstance(arm, ArmDescription):
         raise InputError(f"save_arm needs an ArmDescription, got {type(arm).__name__}")
-    text = dump_yaml(arm_to_fields(arm), "\n".join(h for h in (header, _HEADER) if h), width=120)
-    return write_text_atomic(path, text, "arm file", overwrite)
+    text = ff.dump_yaml(arm_to_fields(arm), "\n".join(h for h in (header, _HEADER) if h), width=120)
+    return ff.write_text_atomic(path, text, "arm file", overwrite)

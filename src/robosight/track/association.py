@@ -98,34 +98,46 @@ def linear_assignment(score: ArrayLike, threshold: float, gate: ArrayLike | None
     if n == 0 or m == 0:
         return _EMPTY, _EMPTY, np.arange(n), np.arange(m)  # type: ignore[return-value]
     valid = (s if gate is None else np.asarray(gate)) >= threshold
+    if n * m > _DIRECT_SIZE:
+        rows, cols = _match_large(s, valid)
+    else:
+        rows, cols = valid.nonzero()
+        k = rows.shape[0]
+        # Some row or column in two allowed pairs: the solver. Python sets rather than NumPy's row and
+        # column counts: on these few pairs a tenth of the cost.
+        if k and (len(set(rows.tolist())) < k or len(set(cols.tolist())) < k):
+            rows, cols = _hungarian(s, valid)
+    if rows.size == 0:
+        return _EMPTY, _EMPTY, np.arange(n), np.arange(m)  # type: ignore[return-value]
+    return rows, cols, _unused(rows, n), _unused(cols, m)  # type: ignore[return-value]
+
+
+def _unused(used: NDArray[np.intp], n: int) -> NDArray[np.intp]:
+    """``range(n)`` without ``used``, ascending."""
+    free = np.empty(n, dtype=bool)  # empty + fill: half the cost of np.ones at these sizes
+    free.fill(True)
+    free[used] = False
+    return free.nonzero()[0]
+
+
+def _match_large(s: NDArray[Any], valid: NDArray[np.bool_]) -> tuple[NDArray[Any], NDArray[Any]]:
+    """:func:`linear_assignment`'s matched pairs on a matrix of more than ``_DIRECT_SIZE`` entries."""
     row_count = np.add.reduce(valid, axis=1, dtype=np.intp)
     row_max = np.maximum.reduce(row_count)
     if row_max == 0:
-        return _EMPTY, _EMPTY, np.arange(n), np.arange(m)  # type: ignore[return-value]
+        return _EMPTY, _EMPTY
     col_count = np.add.reduce(valid, axis=0, dtype=np.intp)
     if row_max == 1 and np.maximum.reduce(col_count) == 1:
         # No row or column has two allowed partners: every allowed pair is matched.
         rows, cols = valid.nonzero()
-        return rows, cols, (row_count == 0).nonzero()[0], (col_count == 0).nonzero()[0]
-    rows, cols = _solve(s, valid, row_count, col_count)
-    if rows.size == 0:
-        return _EMPTY, _EMPTY, np.arange(n), np.arange(m)  # type: ignore[return-value]
-    row_free = np.empty(n, dtype=bool)  # empty + fill: half the cost of np.ones at these sizes
-    row_free.fill(True)
-    row_free[rows] = False
-    col_free = np.empty(m, dtype=bool)
-    col_free.fill(True)
-    col_free[cols] = False
-    return rows, cols, row_free.nonzero()[0], col_free.nonzero()[0]  # type: ignore[return-value]
+        return rows, cols
+    return _solve(s, valid, row_count, col_count)
 
 
 def _solve(
     s: NDArray[Any], valid: NDArray[np.bool_], row_count: NDArray[np.intp], col_count: NDArray[np.intp]
 ) -> tuple[NDArray[Any], NDArray[Any]]:
-    """The matching when some row or column has two allowed partners."""
-    n, m = s.shape
-    if n * m <= _DIRECT_SIZE:
-        return _hungarian(s, valid)
+    """The matching of a large matrix when some row or column has two allowed partners."""
     single = np.flatnonzero(row_count == 1)
     forced_r = _EMPTY
     forced_c = _EMPTY

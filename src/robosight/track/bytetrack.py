@@ -156,43 +156,54 @@ class ByteTrack(_BaseTracker):
                 SPEC = {**_Table.SPEC, **extra}
 
             self._table_type = Table
+        # The re-update keeps full covariances of its own (fixed_cov); see _BaseTracker._columns_ok.
+        thresholds = (cfg.match_threshold, cfg.second_match_threshold, cfg.tentative_match_threshold)
+        self._columns_ok = not cfg.reupdate and min(thresholds) > 0
+        self._keeps_box = cfg.reupdate or cfg.momentum > 0
+        self._update_hooks = self._keeps_box or cfg.max_age_confidence_power > 0
+        # The score thresholds as 0-d float32 arrays: the float32 comparison NumPy makes of the Python
+        # floats, without converting them on every call.
+        self._high, self._low, self._new = (
+            np.array(x, np.float32) for x in (cfg.high_threshold, cfg.low_threshold, cfg.new_track_threshold)
+        )
         super().__init__(cfg)
 
     def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         cfg = self.config
         t = self._t
         scores = dets.scores
-        is_high = scores >= cfg.high_threshold
+        is_high = scores >= self._high
         high = is_high.nonzero()[0]
         n_trk = t.track_id.shape[0]
         if n_trk == 0:
-            return _EMPTY, _EMPTY, high[scores[high] >= cfg.new_track_threshold]
-        # (scores < high) as ~is_high: the same for every score, NaN included (it fails the first test).
-        low = ((scores >= cfg.low_threshold) & ~is_high).nonzero()[0]
+            return _EMPTY, _EMPTY, high[scores[high] >= self._new]
+        # (scores < high) as ~is_high: the same for every score, NaN included (it fails the first test);
+        # a > b on booleans is a & ~b in one call.
+        low = ((scores >= self._low) > is_high).nonzero()[0]
         # One IoU matrix for the frame (every detection × every track); each stage takes its rows and columns.
         # In float32 from the start (the detections' own boxes, the predictions cast once): the same
         # values iou_matrix would cast them to.
-        pred = self._kf.to_xyxy(t.mean, out=np.empty((n_trk, 4), np.float32))
-        if cfg.buffer_ratio > 0 or cfg.height_iou:
-            det32 = self._det_xyxy32
-            if cfg.buffer_ratio > 0:
-                sim = iou_matrix(_buffered(det32, cfg.buffer_ratio), _buffered(pred, cfg.buffer_ratio))
-            else:
-                sim = iou_matrix(det32, pred)
-            if cfg.height_iou:
-                sim *= _height_iou(det32, pred)
-            iou = rows_of(sim)
+        pred = self._kalman_xyxy32()
+        det32 = self._det_xyxy32
+        if cfg.buffer_ratio > 0:
+            sim = iou_matrix(_buffered(det32, cfg.buffer_ratio), _buffered(pred, cfg.buffer_ratio))
         else:
-            iou = rows_of(iou_matrix(self._det_xyxy32, pred))
+            sim = iou_matrix(det32, pred)
+        if cfg.height_iou:
+            sim *= _height_iou(det32, pred)
+        iou = rows_of(sim)
+        # The first and third stages' IoU × confidence, for the whole matrix at once (elementwise: the
+        # same products as weighing each stage's rows).
+        fused = rows_of(sim * scores[:, None]) if cfg.fuse_score else iou
         confirmed = t.confirmed
         pool = confirmed.nonzero()[0]
 
         # 1: confident detections against confirmed (tracked and lost) tracks.
         if cfg.momentum > 0:
             self._prev = previous_observation(t.hist_box, t.hist_frame, t.box, self._frame)
-            d1, k1, high_left, pool_left = self._momentum_match(dets, high, pool, iou)
+            d1, k1, high_left, pool_left = self._momentum_match(dets, high, pool, fused)
         else:
-            d1, k1, high_left, pool_left = self._match(dets, high, pool, iou, cfg.match_threshold, cfg.fuse_score)
+            d1, k1, high_left, pool_left = self._match(dets, high, pool, fused, cfg.match_threshold)
 
         # 2: weak detections against tracks that were tracked until the last frame (not lost ones).
         d2 = k2 = _EMPTY
@@ -204,25 +215,23 @@ class ByteTrack(_BaseTracker):
         d3 = k3 = _EMPTY
         if high_left.size and pool.size < n_trk:
             tentative = (~confirmed).nonzero()[0]
-            d3, k3, high_left, _ = self._match(
-                dets, high_left, tentative, iou, cfg.tentative_match_threshold, cfg.fuse_score
-            )
+            d3, k3, high_left, _ = self._match(dets, high_left, tentative, fused, cfg.tentative_match_threshold)
 
-        new = high_left[scores[high_left] >= cfg.new_track_threshold]
+        new = high_left[scores[high_left] >= self._new]
         if d2.size == 0 and d3.size == 0:
             return d1, k1, new
         return np.concatenate((d1, d2, d3)), np.concatenate((k1, k2, k3)), new
 
     def _momentum_match(
-        self, dets: _FrameDetections, det: NDArray[np.intp], trk: NDArray[np.intp], iou: Any
+        self, dets: _FrameDetections, det: NDArray[np.intp], trk: NDArray[np.intp], fused: Any
     ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
-        """The first stage with OC-SORT's momentum term (see ``ByteTrackConfig.momentum``)."""
+        """The first stage with OC-SORT's momentum term (see ``ByteTrackConfig.momentum``); ``fused`` is
+        the first stage's :data:`~robosight.track.core.Similarity` (IoU, times confidence if
+        ``fuse_score``)."""
         cfg = self.config
         if det.size == 0 or trk.size == 0:
             return _EMPTY, _EMPTY, det, trk
-        gate = iou(det, trk)
-        if cfg.fuse_score:
-            gate = gate * dets.scores[det, None]
+        gate = fused(det, trk)
         if cfg.class_aware:
             self._gate_class(gate, dets.classes[det], trk)
         t = self._t
@@ -245,8 +254,9 @@ class ByteTrack(_BaseTracker):
             mean_conf = t.score_sum / t.hits
             age = cfg.max_age * mean_conf ** cfg.max_age_confidence_power
             return (self._frame - t.last_frame > age) | ~(t.confirmed | matched)
-        # Unmatched for over max_age frames, or tentative and unmatched in this frame.
-        return (t.last_frame < self._frame - cfg.max_age) | ~(t.confirmed | matched)
+        # Unmatched for over max_age frames, or tentative and unmatched in this frame (a >= b on booleans
+        # is a | ~b in one call).
+        return (t.last_frame < self._frame - cfg.max_age) >= (t.confirmed | matched)
 
     def _birth(self, rows: NDArray[np.intp], dets: _FrameDetections) -> None:
         super()._birth(rows, dets)

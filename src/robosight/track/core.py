@@ -38,7 +38,8 @@ def rows_of(matrix: NDArray[np.float32]) -> Similarity:
     """:data:`Similarity` taken from ``matrix`` (every detection × every track row, e.g. the frame's IoU
     computed once): its rows ``det`` and columns ``trk``. IoU is elementwise, so for IoU it is
     :func:`iou_of_boxes`'s matrix bit for bit."""
-    return lambda det, trk: matrix[det[:, None], trk]
+    # Two take() calls: the same entries as matrix[det[:, None], trk] at a third of its cost.
+    return lambda det, trk: matrix.take(det, 0).take(trk, 1)
 
 TENTATIVE = 0
 CONFIRMED = 1
@@ -128,7 +129,11 @@ class _ScoreSplitConfig(TrackerConfig):
 
 class _Table:
     """Struct of arrays, one row per live track. A subclass adds fields by extending ``SPEC`` (and
-    annotating them)."""
+    annotating them). A field named in ``COLUMNS`` (shape ``(k,)`` per track) is stored one column per
+    track: the attribute is still (T, k), the transposed view of a contiguous (k, T) array, so that
+    ``field.T`` is :class:`BoxKalman`'s column form at no cost."""
+
+    COLUMNS: ClassVar[frozenset[str]] = frozenset()
 
     mean: NDArray[np.float64]
     cov: NDArray[np.float64]
@@ -159,7 +164,10 @@ class _Table:
     def __init__(self) -> None:
         self.names = tuple(self.SPEC)
         for name, (shape, dtype) in self.SPEC.items():
-            setattr(self, name, np.zeros((0, *shape), dtype=dtype))
+            if name in self.COLUMNS:
+                setattr(self, name, np.zeros((*shape, 0), dtype=dtype).T)
+            else:
+                setattr(self, name, np.zeros((0, *shape), dtype=dtype))
 
     def __len__(self) -> int:
         return int(self.track_id.shape[0])
@@ -172,12 +180,28 @@ class _Table:
             if new is None:
                 shape, dtype = self.SPEC[name]
                 new = np.zeros((k, *shape), dtype=dtype)
-            setattr(self, name, np.concatenate([old, new]))
+            if name in self.COLUMNS:
+                setattr(self, name, np.concatenate((old.T, new.T), axis=1).T)
+            else:
+                setattr(self, name, np.concatenate((old, new)))
 
     def keep(self, mask: NDArray[np.bool_]) -> None:
-        rows = mask.nonzero()[0]  # one boolean scan, then plain row takes
+        rows = mask.nonzero()[0]  # one boolean scan, then plain row takes (take(): a quarter of a[rows])
         for name in self.names:
-            setattr(self, name, getattr(self, name)[rows])
+            a = getattr(self, name)
+            setattr(self, name, a.T.take(rows, 1).T if name in self.COLUMNS else a.take(rows, 0))
+
+
+def _column_table(base: type[_Table]) -> type[_Table]:
+    """``base`` with the Kalman states in :class:`BoxKalman`'s column form: ``mean`` (T, 8) and ``cov``
+    as its 2×2 blocks (T, 16) (``cov.reshape(-1, 64)[:, COV_BLOCKS]``), both stored one column per
+    track."""
+
+    class ColumnTable(base):  # type: ignore[valid-type,misc]
+        SPEC = {**base.SPEC, "cov": ((16,), np.float64)}
+        COLUMNS = frozenset({"mean", "cov"})
+
+    return ColumnTable
 
 
 def _filled(k: int, value: int) -> NDArray[np.int64]:
@@ -193,17 +217,36 @@ class _BaseTracker(ABC):
     _table_type: type[_Table] = _Table
     _uses_streak: ClassVar[bool] = False
     """Whether the tracker reads ``streak`` (consecutive matches); it is only kept up to date if so."""
+    _keeps_box: bool = True
+    """Whether the tracker reads ``box`` (the last matched box); it is only kept up to date if so."""
+    _update_hooks: bool = True
+    """Whether :meth:`_before_update` and :meth:`_after_update` do anything (they are only called if so)."""
+    _columns_ok: bool = False
+    """Whether the tracker's states may be kept in :class:`BoxKalman`'s column form (a subclass sets it
+    before ``__init__``): its hooks must not need full covariances, and no match threshold may be 0
+    (a zero-area track could then be matched and turn NaN, and NaN spreads differently through the
+    full form's matrix product than through the blocks)."""
 
     def __init__(self, config: TrackerConfig) -> None:
         self.config = config
         self._kf = BoxKalman(config.parametrization, config.std_weight_position, config.std_weight_velocity)
         self._cmc: Any = None
+        # The column form (states one column per track, covariances as their 2×2 blocks) gives the same
+        # bits with about 40 % less time in the filter, where NumPy's per-call overhead is the whole cost
+        # (MOT15's ~10 tracks). Camera-motion warps fill the rest of the covariance: never with cmc.
+        self._columns = self._columns_ok and config.cmc is None
+        if self._columns:
+            self._table_type = _column_table(self._table_type)
+        # Per-frame comparisons take 0-d arrays: the same comparison as with the Python number, without
+        # NumPy converting it on every call (half the cost of the call on these small arrays).
+        self._min_hits = np.array(config.min_hits, np.int64)
         self.reset()
 
     def reset(self) -> None:
         """Forget all tracks and restart frame and ID counting (a new video)."""
         self._t = self._table_type()
         self._det_xyxy32: NDArray[np.float32] = np.zeros((0, 4), np.float32)  # this frame's boxes, float32
+        self._det_z: NDArray[np.float64] = np.zeros((4, 0))  # column form: their measurements (4, N)
         self._frame = 0
         self._next_id = 1
         self._cmc = None
@@ -222,12 +265,17 @@ class _BaseTracker(ABC):
         t = self._t
         tsu = self._frame - t.last_frame
         state = np.where(t.confirmed, np.where(tsu == 0, CONFIRMED, LOST), TENTATIVE)
+        cov = t.cov
+        if self._columns:  # the blocks of the column form, as full covariances
+            full = np.zeros((cov.shape[0], 64))
+            full[:, COV_BLOCKS] = cov
+            cov = full.reshape(-1, 8, 8)
         return {
             "tracker_id": t.track_id.copy(),
             "state": state.astype(np.int8),
             "xyxy": self._kf.to_xyxy(t.mean),
             "mean": t.mean.copy(),
-            "cov": t.cov.copy(),
+            "cov": cov.copy(),
             "hits": t.hits.copy(),
             "frames_since_update": tsu,
         }
@@ -246,7 +294,11 @@ class _BaseTracker(ABC):
         self._frame += 1
         t = self._t
         self._det_xyxy32 = detections.xyxy  # float32; dets.boxes below is the same in float64
-        if t.track_id.shape[0]:
+        if self._columns:
+            if t.track_id.shape[0]:
+                mean_c, blocks_c = self._kf.predict_columns(t.mean.T, t.cov.T)
+                t.mean, t.cov = mean_c.T, blocks_c.T
+        elif t.track_id.shape[0]:
             mean, cov = self._kf.predict(t.mean, t.cov)
             if self.config.cmc is not None and frame is not None:
                 mean, cov = self._compensate(mean, cov, frame, detections.xyxy)
@@ -254,6 +306,8 @@ class _BaseTracker(ABC):
         elif self.config.cmc is not None and frame is not None:
             self._compensate(t.mean, t.cov, frame, detections.xyxy)  # keeps the estimator's previous frame
         dets = _FrameDetections(detections.xyxy.astype(np.float64), detections.confidence, detections.class_id)
+        if self._columns and dets.boxes.shape[0]:
+            self._det_z = self._kf.measure_columns(dets.boxes.T.copy())  # for the updates and births
         det_rows, trk_rows, new_rows = self._associate(dets)
         if det_rows.size:
             self._apply_matches(trk_rows, det_rows, dets)
@@ -296,6 +350,16 @@ class _BaseTracker(ABC):
     def _predicted_boxes(self) -> NDArray[np.float64]:
         return self._kf.to_xyxy(self._t.mean)
 
+    def _kalman_xyxy32(self, rows: NDArray[np.intp] | None = None) -> NDArray[np.float32]:
+        """The Kalman estimates of the table ``rows`` (every track if ``None``) as contiguous (len, 4)
+        float32 boxes: :meth:`BoxKalman.to_xyxy` computed in float64 and rounded once."""
+        t = self._t
+        if self._columns:
+            mean_c = t.mean.T
+            return self._kf.to_xyxy_columns(mean_c if rows is None else mean_c.take(rows, 1))
+        mean = t.mean if rows is None else t.mean[rows]
+        return self._kf.to_xyxy(mean, out=np.empty((mean.shape[0], 4), np.float32))
+
     def _gate_class(self, sim: NDArray[np.float32], classes: NDArray[np.int32], trk: NDArray[np.intp] | slice) -> None:
         """With ``class_aware``, zero ``sim`` (detections of ``classes`` × tracks ``trk``) in place where the
         classes differ."""
@@ -328,11 +392,17 @@ class _BaseTracker(ABC):
 
     def _apply_matches(self, trk: NDArray[np.intp], det: NDArray[np.intp], dets: _FrameDetections) -> None:
         t = self._t
-        b = dets.boxes[det]
-        self._before_update(trk, b)
+        b = dets.boxes.take(det, 0)
+        if self._update_hooks:
+            self._before_update(trk, b)
         cov = t.cov
         scale = nsa_noise_scale(dets.scores[det]) if self.config.nsa_kalman else None
-        if self.config.cmc is None and cov.flags.c_contiguous:
+        if self._columns:
+            mean_c, blocks_c = t.mean.T, t.cov.T  # views of the table's storage: written in place
+            mean_c[:, trk], blocks_c[:, trk] = self._kf.update_columns(
+                mean_c.take(trk, 1), blocks_c.take(trk, 1), self._det_z.take(det, 1), scale
+            )
+        elif self.config.cmc is None and cov.flags.c_contiguous:
             # Without camera-motion warps every covariance is zero outside its 2×2 blocks: update those
             # entries only (BoxKalman.update's block form: the same bits, a third of the NumPy calls).
             flat = cov.reshape(-1, 64)  # a view (contiguous)
@@ -345,11 +415,13 @@ class _BaseTracker(ABC):
             t.streak[trk] = np.where(consecutive, t.streak[trk] + 1, 1)
         t.hits[trk] += 1
         t.last_frame[trk] = self._frame
-        t.box[trk] = b
+        if self._keeps_box:
+            t.box[trk] = b
         t.score[trk] = dets.scores[det]
         t.class_id[trk] = dets.classes[det]
         t.det_row[trk] = det
-        self._after_update(trk, b)
+        if self._update_hooks:
+            self._after_update(trk, b)
 
     # Optional hooks, deliberately concrete no-ops (not abstract): most trackers do not override them.
     def _before_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:  # noqa: B027
@@ -361,13 +433,18 @@ class _BaseTracker(ABC):
     def _birth_fields(
         self, boxes: NDArray[np.float64], mean: NDArray[np.float64], cov: NDArray[np.float64]
     ) -> dict[str, NDArray[Any]]:
-        """A subclass's own fields for new tracks."""
+        """A subclass's own fields for new tracks (``mean`` (K, 8) and ``cov`` in the table's form: (K, 8, 8),
+        or the (K, 16) blocks of the column form)."""
         return {}
 
     def _birth(self, rows: NDArray[np.intp], dets: _FrameDetections) -> None:
-        boxes = dets.boxes[rows]
+        boxes = dets.boxes.take(rows, 0)
         k = boxes.shape[0]
-        mean, cov = self._kf.initiate(boxes, check=False)
+        if self._columns:
+            mean_c, blocks_c = self._kf.initiate_columns(self._det_z.take(rows, 1))
+            mean, cov = mean_c.T, blocks_c.T
+        else:
+            mean, cov = self._kf.initiate(boxes, check=False)
         self._t.append(
             mean=mean,
             cov=cov,
@@ -385,12 +462,13 @@ class _BaseTracker(ABC):
     def _finish_frame(self) -> NDArray[np.intp]:
         """Confirms tracks, deletes expired ones; returns the table rows to output."""
         t = self._t
-        if len(t) == 0:
+        if t.track_id.shape[0] == 0:
             return np.zeros(0, np.intp)
         matched = t.last_frame == self._frame
         out = self._output_mask(matched)
+        # out > confirmed is out & ~confirmed (False < True) in one NumPy call instead of two; and
         # nonzero()[0].size rather than .any(): a fifth of the cost on arrays this small.
-        idx = (out & ~t.confirmed).nonzero()[0]
+        idx = (out > t.confirmed).nonzero()[0]
         if idx.size:
             t.confirmed[idx] = True
             t.track_id[idx] = np.arange(self._next_id, self._next_id + idx.size)
@@ -410,7 +488,7 @@ class _BaseTracker(ABC):
         t = self._t
         if self._frame <= self.config.min_hits:
             return matched
-        return matched & (t.confirmed | (t.hits >= self.config.min_hits))
+        return matched & (t.confirmed | (t.hits >= self._min_hits))
 
     def _dead_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
         """Tracks to delete (``matched``: those matched this frame); run after confirmation."""
@@ -420,7 +498,7 @@ class _BaseTracker(ABC):
         t = self._t
         idx = t.det_row[rows]
         if self.config.output_box == "filtered":
-            xyxy = self._kf.to_xyxy(t.mean[rows], out=np.empty((rows.shape[0], 4), np.float32))
+            xyxy = self._kalman_xyxy32(rows)
         else:
             xyxy = detections.xyxy[idx]
         data = {k: v[idx] for k, v in detections.data.items()}

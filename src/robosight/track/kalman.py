@@ -8,7 +8,8 @@ width for the x/w entries in ``"xywh"``), so one setting serves near and far obj
 
 Every method takes and returns stacked arrays, ``mean`` (T, 8) and ``cov`` (T, 8, 8), float64, and never
 writes into its inputs; there is no per-track Python loop. Time is in frames: ``predict`` advances one
-frame.
+frame. The ``*_columns`` methods are the same filter in the trackers' transposed layout (one column per
+track, covariances as their 2×2 blocks), unchecked, bit for bit the same numbers.
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ _ASPECT_PROCESS_VAR = (1e-2**2, 1e-5**2)
 ``1e-2``, ``1e-5`` standard deviations; the aspect ratio has no pixel size to scale with)."""
 _ASPECT_MEASUREMENT_VAR = 1e-1**2
 """``"xyah"``: the fixed measurement-noise variance of the aspect ratio (DeepSORT's ``1e-1`` std)."""
+_HALF = np.array(0.5)
+_ZERO = np.array(0.0)
 
 
 def _boxes(boxes_xyxy: ArrayLike) -> NDArray[np.float64]:
@@ -84,6 +87,10 @@ class BoxKalman:
         self._w_predict = np.array([wp] * 4 + [wv] * 4)
         self._w_initiate = np.array([2 * wp] * 4 + [10 * wv] * 4)
         self._w_measure = np.array([wp] * 4)
+        # The column form's weights as 0-d arrays: the same float64 factors, and NumPy multiplies by a 0-d
+        # array in about half the time it takes to convert a Python float on every call.
+        self._c_wp, self._c_wv = np.array(wp), np.array(wv)
+        self._c_wp_initiate, self._c_wv_initiate = np.array(2 * wp), np.array(10 * wv)
 
     def __repr__(self) -> str:
         return (
@@ -265,6 +272,109 @@ class BoxKalman:
                 m = m + dm
                 p = p - dp
         return m, 0.5 * (p + p.transpose(0, 2, 1))
+
+    # --- column form: the trackers' per-frame path ------------------------------------------------------
+    # The trackers keep their states one column per track: ``mean_c`` (8, T) is ``mean.T`` and, for
+    # covariances zero outside the COV_BLOCKS (no camera-motion warps), ``blocks_c`` (16, T) is the block
+    # form ``cov.reshape(-1, 64)[:, COV_BLOCKS].T`` (rows 0-3 P_ii, 4-7 P_i,i+4, 8-11 P_i+4,i, 12-15
+    # P_i+4,i+4 for i = 0..3). Every operation then runs on whole contiguous rows: at a few tracks NumPy's
+    # per-call overhead is the entire cost, and it is two to four times higher on the strided columns of
+    # (T, 8) arrays. Each method does the floating-point operations of its row-form counterpart, in the
+    # same order, so the bits are the same (tests/track/test_kalman.py checks it). Nothing is checked.
+
+    def measure_columns(self, boxes_c: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`to_measurement` in column form: xyxy boxes (4, K) float64 to measurements (4, K)."""
+        wh = boxes_c[2:] - boxes_c[:2]
+        centre = boxes_c[:2] + _HALF * wh
+        if self._xyah:
+            w, h = wh
+            aspect = np.where(h > 0, w / np.maximum(h, 1e-12), 0.0)
+            return np.concatenate((centre, aspect[None], h[None]))
+        return np.concatenate((centre, wh))
+
+    def initiate_columns(self, z_c: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`initiate` in column form, from measurements ``z_c`` (4, K): ``mean_c`` (8, K) and
+        ``blocks_c`` (16, K)."""
+        k = z_c.shape[1]
+        mean = np.zeros((8, k))
+        mean[:4] = z_c
+        size = z_c.take(self._size_index4, 0)  # the size that scales each entry's noise (_variances)
+        blocks = np.zeros((16, k))
+        var_p = np.multiply(size, self._c_wp_initiate, out=blocks[:4])
+        var_p *= var_p
+        var_v = np.multiply(size, self._c_wv_initiate, out=blocks[12:])
+        var_v *= var_v
+        if self._xyah:
+            var_p[2] = _ASPECT_PROCESS_VAR[0]
+            var_v[2] = _ASPECT_PROCESS_VAR[1]
+        return mean, blocks
+
+    def predict_columns(
+        self, mean_c: NDArray[np.float64], blocks_c: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`predict` in column form (new arrays). ``F P F^T`` within each 2×2 block
+        ``[[a, b], [c, d]]`` is ``[[(a + c) + (b + d), b + d], [c + d, d]]``: the two-term sums the
+        matrix product forms (its other terms are exact zeros)."""
+        new = mean_c.copy()
+        new[:4] += mean_c[4:]
+        if (new[2:4] <= _ZERO).nonzero()[0].size:
+            # A size velocity that would make the size <= 0 (rare): zero it first, as predict does.
+            m = mean_c.copy()
+            m[6:8][m[2:4] + m[6:8] <= 0] = 0.0
+            new = m.copy()
+            new[:4] += m[4:]
+        size = mean_c.take(self._size_index4, 0)  # positions only: the same before and after the zeroing
+        var_p = size * self._c_wp
+        var_p *= var_p
+        var_v = size * self._c_wv
+        var_v *= var_v
+        if self._xyah:
+            var_p[2] = _ASPECT_PROCESS_VAR[0]
+            var_v[2] = _ASPECT_PROCESS_VAR[1]
+        b = blocks_c.reshape(4, 4, -1)  # a, b, c, d: each (4, T)
+        out = np.empty_like(blocks_c)
+        o = out.reshape(4, 4, -1)
+        np.add(b[1:3], b[3], out=o[1:3])
+        np.add(b[0], b[2], out=o[0])
+        o[0] += o[1]
+        o[0] += var_p
+        np.add(b[3], var_v, out=o[3])
+        return new, out
+
+    def update_columns(
+        self, mean_c: NDArray[np.float64], blocks_c: NDArray[np.float64], z_c: NDArray[np.float64],
+        noise_scale: NDArray[np.float64] | None = None,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`update` of the block form in column form: ``mean_c`` (8, K), ``blocks_c`` (16, K)
+        corrected by measurements ``z_c`` (4, K) (:meth:`measure_columns`), ``noise_scale`` (K,) or
+        ``None``. New arrays; see :func:`_update_blocks` for why the four blocks are independent."""
+        k = mean_c.shape[1]
+        var = mean_c.take(self._size_index4, 0) * self._c_wp
+        var *= var
+        if self._xyah:
+            var[2] = _ASPECT_MEASUREMENT_VAR
+        if noise_scale is not None:
+            var *= noise_scale
+        b = blocks_c.reshape(4, 4, k)
+        col = b[0::2]  # (P_ii, P_i+4,i): column i of P within its block
+        gain = col / (b[0] + var)  # (2, 4, K): gain of entry i and of its velocity
+        mean = mean_c + (gain * (z_c - mean_c[:4])).reshape(8, k)
+        new = b - (gain[:, None] * col[None]).reshape(4, 4, k)
+        off = new[1] + new[2]  # symmetrized as 0.5 (P + P^T); the diagonal entries are unchanged by it
+        off *= _HALF
+        new[1] = off
+        new[2] = off
+        return mean, new.reshape(16, k)
+
+    def to_xyxy_columns(self, mean_c: NDArray[np.float64]) -> NDArray[np.float32]:
+        """:meth:`to_xyxy` of states ``mean_c`` (8, T) in column form, as contiguous (T, 4) float32 boxes
+        (computed in float64 and rounded once, as ``to_xyxy(mean, out=float32 array)``)."""
+        half = np.maximum(mean_c[2:4], _ZERO)
+        half *= _HALF
+        if self._xyah:
+            half[0] *= np.maximum(mean_c[3], _ZERO)
+        centre = mean_c[:2]
+        return np.concatenate((centre - half, centre + half), dtype=np.float32).T.copy()
 
 
 def _update_blocks(

@@ -11,7 +11,8 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.track.core import _EMPTY, OutputBox, TrackerConfig, _BaseTracker, _FrameDetections, iou_of_boxes
+from robosight.track.association import iou_matrix, linear_assignment
+from robosight.track.core import _EMPTY, OutputBox, TrackerConfig, _BaseTracker, _FrameDetections
 
 
 @dataclass(frozen=True)
@@ -51,24 +52,35 @@ class SORT(_BaseTracker):
 
     config: SORTConfig
     _uses_streak = True
+    _keeps_box = False
+    _update_hooks = False
 
     def __init__(self, config: SORTConfig | None = None) -> None:
-        super().__init__(config or SORTConfig())
+        cfg = config or SORTConfig()
+        self._columns_ok = cfg.iou_threshold > 0  # see _BaseTracker._columns_ok
+        super().__init__(cfg)
 
     def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         cfg = self.config
         scores = dets.scores
-        cand = (scores >= cfg.min_confidence).nonzero()[0] if cfg.min_confidence > 0 else np.arange(len(scores))
-        if len(self._t) == 0:
+        det32 = self._det_xyxy32
+        if cfg.min_confidence > 0:
+            cand = (scores >= cfg.min_confidence).nonzero()[0]
+            det32 = det32.take(cand, 0)
+        else:
+            cand = np.arange(scores.shape[0])
+        if self._t.track_id.shape[0] == 0 or cand.size == 0:
             return _EMPTY, _EMPTY, cand
-        every = np.arange(len(self._t))
-        sim = iou_of_boxes(dets.boxes, self._predicted_boxes())
-        d, trk, free, _ = self._match(dets, cand, every, sim, cfg.iou_threshold)
-        return d, trk, free
+        # Every candidate against every track: the IoU of the float32 boxes, which iou_matrix would cast
+        # the float64 ones to.
+        sim = iou_matrix(det32, self._kalman_xyxy32())
+        self._gate_class(sim, dets.classes[cand], slice(None))
+        d, trk, free, _ = linear_assignment(sim, cfg.iou_threshold)
+        return cand[d], trk, cand[free]
 
     def _output_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
         # SORT's rule: after a missed frame a track needs min_hits consecutive matches again.
         t = self._t
         if self._frame <= self.config.min_hits:
             return matched
-        return matched & (t.streak >= self.config.min_hits)
+        return matched & (t.streak >= self._min_hits)

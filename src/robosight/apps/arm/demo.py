@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -14,16 +14,17 @@ from numpy.typing import NDArray
 from robosight.apps.arm.score import ArmScorer, JointRow, joint_rows
 from robosight.apps.arm.sinks import ArmViewerSink, arm_record
 from robosight.apps.arm.stage import ArmTrackStage
-from robosight.environment import environment
+from robosight.apps.synthetic_run import SyntheticRunFigures, run_figures, speed_lines
 from robosight.frames import Frame, Result
 from robosight.pipeline import RunStats, run_pipeline
 from robosight.tables import finite_percentile, format_cell
 
 
 @dataclass
-class ArmSummary:
+class ArmSummary(SyntheticRunFigures):
     """Accuracy and speed of one run: per joint (frames scored, median / p95 / max error in degrees),
-    end-effector errors (mm, base frame from ``q`` and camera frame), fps of the stage alone."""
+    end-effector errors (mm, base frame from ``q`` and camera frame); the run's speed (fps of the stage alone)
+    and state from :class:`SyntheticRunFigures`."""
 
     method: str
     frames: int
@@ -36,18 +37,9 @@ class ArmSummary:
     frames_without_markers: int
     frames_without_estimate: int
     occlusion_jumps_deg: dict[str, list[float]]
-    pipeline_fps: float
-    pipeline_ms_per_frame: float
-    render_ms_per_frame: float
-    wall_time_s: float
-    frames_skipped: int
-    interrupted: bool
-    signal: int | None = None  # SIGINT or SIGTERM when interrupted
-    environment: dict[str, str] = field(default_factory=dict)
 
 
 def summarize_arm(scorer: ArmScorer, stats: RunStats, stage: ArmTrackStage, render_time_s: float) -> ArmSummary:
-    n = max(stats.frames_processed, 1)
     ee_b = np.array(scorer.ee_base_err_mm)
     ee_c = np.array(scorer.ee_cam_err_mm)
     jumps = {k: [round(float(x), 4) for x in v] for k, v in scorer.occlusion_jumps_deg().items()}
@@ -61,14 +53,7 @@ def summarize_arm(scorer: ArmScorer, stats: RunStats, stage: ArmTrackStage, rend
         frames_without_markers=stage.frames_without_markers,
         frames_without_estimate=scorer.frames_without_estimate,
         occlusion_jumps_deg=jumps,
-        pipeline_fps=stats.pipeline_fps,
-        pipeline_ms_per_frame=1000.0 * stats.processing_time_s / n,
-        render_ms_per_frame=1000.0 * render_time_s / max(stats.frames_read, 1),
-        wall_time_s=stats.wall_time_s,
-        frames_skipped=stats.frames_skipped,
-        interrupted=stats.interrupted,
-        signal=stats.signal,
-        environment=environment(),
+        **run_figures(stats, render_time_s),
     )
 
 
@@ -103,13 +88,7 @@ def summary_markdown(summary: ArmSummary, scene_text: str) -> str:
     for link, jumps in summary.occlusion_jumps_deg.items():
         lines.append(f"- occlusion of {link}: largest frame-to-frame jump beyond the truth's, per joint: "
                      + ", ".join(f"q{j + 1} {format_cell(x, 2)}°" for j, x in enumerate(jumps)))
-    lines += [
-        f"- arm stage (detection + estimate): {summary.pipeline_ms_per_frame:.1f} ms/frame = "
-        f"{summary.pipeline_fps:.0f} frames/s; rendering {summary.render_ms_per_frame:.1f} ms/frame; wall "
-        f"{summary.wall_time_s:.1f} s",
-        "- " + ", ".join(f"{k} {v}" for k, v in summary.environment.items()),
-        "",
-    ]
+    lines += [*speed_lines(summary, "arm stage (detection + estimate)"), ""]
     return "\n".join(lines)
 
 

@@ -22,6 +22,7 @@ Stages: ``markers`` (ids, corners and, with ``marker_length_m`` and a camera, po
 Every value is validated when the config is made; errors name the YAML path (``stages[1].conf``).
 """
 
+from robosight.apps.compose import config
 from robosight.apps.compose.build import (
     Pipeline,
     RunSummary,
@@ -33,38 +34,11 @@ from robosight.apps.compose.build import (
     run_config,
 )
 from robosight.apps.compose.camera import first_image, load_camera_for
-from robosight.apps.compose.config import (
-    ArmStageConfig,
-    BagSinkConfig,
-    DdsSinkConfig,
-    DetectStageConfig,
-    FoxgloveSinkConfig,
-    ImagesSinkConfig,
-    JointStreamSinkConfig,
-    LiveSinkConfig,
-    LocateStageConfig,
-    MarkersStageConfig,
-    McapSinkConfig,
-    PipelineConfig,
-    RecordsSinkConfig,
-    SinkConfig,
-    SourceConfig,
-    StageConfig,
-    TrackStageConfig,
-    UndistortStageConfig,
-    VideoSinkConfig,
-    ViewerSinkConfig,
-    config_from_data,
-    describe_graph,
-    load_config,
-    source_kind,
-)
+from robosight.apps.compose.config import *  # noqa: F403
 
+# The config models and their readers are listed once, in config.py.
 __all__ = [
-    "ArmStageConfig", "BagSinkConfig", "DdsSinkConfig", "FoxgloveSinkConfig", "LiveSinkConfig", "McapSinkConfig",
-    "source_kind", "DetectStageConfig", "ImagesSinkConfig", "JointStreamSinkConfig", "LocateStageConfig",
-    "MarkersStageConfig", "Pipeline", "PipelineConfig", "RecordsSinkConfig", "RunSummary", "SinkConfig",
-    "SourceConfig", "StageConfig", "Tally", "TrackStageConfig", "TrailAnnotator", "UndistortStageConfig",
-    "VideoSinkConfig", "ViewerSinkConfig", "build_pipeline", "config_from_data", "describe_graph", "first_image",
-    "frames_within", "load_camera_for", "load_config", "open_config_source", "run_config",
+    "Pipeline", "RunSummary", "Tally", "TrailAnnotator", "build_pipeline", "first_image", "frames_within",
+    "load_camera_for", "open_config_source", "run_config",
 ]
+__all__ += config.__all__

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, ClassVar, Literal, Union
 
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
     ValidationError,
+    ValidationInfo,
     field_validator,
     model_validator,
 )
@@ -18,9 +19,13 @@ from pydantic import (
 from robosight.checks import check_number
 from robosight.errors import FileFormatError, InputError, RobosightError
 
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+__all__ = [
+    "ArmStageConfig", "BagSinkConfig", "DdsSinkConfig", "DetectStageConfig", "FoxgloveSinkConfig", "ImagesSinkConfig",
+    "JointStreamSinkConfig", "LiveSinkConfig", "LocateStageConfig", "MarkersStageConfig", "McapSinkConfig",
+    "PipelineConfig", "RecordsSinkConfig", "SinkConfig", "SourceConfig", "StageConfig", "TrackStageConfig",
+    "UndistortStageConfig", "VideoSinkConfig", "ViewerSinkConfig", "config_from_data", "describe_graph",
+    "load_config", "source_kind",
+]
 
 
 def _number(name: str, value: Any, check: str | None = None) -> Any:
@@ -30,6 +35,31 @@ def _number(name: str, value: Any, check: str | None = None) -> Any:
         return check_number(check or name, value)
     except RobosightError as exc:
         raise ValueError(getattr(exc, "problem", str(exc))) from None
+
+
+#: The :func:`~robosight.checks.check_number` check of a config field that has another name.
+_CHECK_OF_FIELD = {"conf": "confidence", "iou": "iou_threshold"}
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    #: The fields a model's :func:`~robosight.checks.check_number` checks (``None`` passes).
+    _numbers: ClassVar[tuple[str, ...]] = ()
+    #: Whole-number fields with their range, ``(lowest, highest or None)``, and the problem outside it.
+    _ranges: ClassVar[dict[str, tuple[int, int | None, str]]] = {}
+
+    @field_validator("*")
+    @classmethod
+    def _check_numbers(cls, v: Any, info: ValidationInfo) -> Any:
+        name = info.field_name
+        if name in cls._numbers:
+            return _number(name, v, _CHECK_OF_FIELD.get(name))
+        if name in cls._ranges:
+            lowest, highest, problem = cls._ranges[name]
+            if v < lowest or (highest is not None and v > highest):
+                raise ValueError(problem)
+        return v
 
 
 #: URL schemes of network stream sources (:mod:`robosight.io.streams`).
@@ -70,11 +100,7 @@ class SourceConfig(_Model):
     duration_s: float | None = None
     topic: str | None = None
     depth_topic: str | None = None
-
-    @field_validator("width", "height", "max_frames", "fps", "duration_s")
-    @classmethod
-    def _numbers(cls, v: Any, info: Any) -> Any:
-        return _number(info.field_name, v)
+    _numbers = ("width", "height", "max_frames", "fps", "duration_s")
 
     @model_validator(mode="after")
     def _kind_fields(self) -> SourceConfig:
@@ -102,11 +128,7 @@ class MarkersStageConfig(_Model):
     video_mode: bool = True
     smooth: bool = False
     bodies: list[Path] = Field(default_factory=list)
-
-    @field_validator("marker_length_m")
-    @classmethod
-    def _length(cls, v: Any) -> Any:
-        return _number("marker_length_m", v)
+    _numbers = ("marker_length_m",)
 
 
 class DetectStageConfig(_Model):
@@ -120,26 +142,7 @@ class DetectStageConfig(_Model):
     classes: list[str] | None = None
     names: Path | None = None
     threads: int = 1
-
-    @field_validator("imgsz")
-    @classmethod
-    def _imgsz(cls, v: Any) -> Any:
-        return _number("imgsz", v)
-
-    @field_validator("conf")
-    @classmethod
-    def _conf(cls, v: Any) -> Any:
-        return _number("confidence", v)
-
-    @field_validator("iou")
-    @classmethod
-    def _iou(cls, v: Any) -> Any:
-        return _number("iou_threshold", v)
-
-    @field_validator("threads")
-    @classmethod
-    def _threads(cls, v: Any) -> Any:
-        return _number("threads", v)
+    _numbers = ("imgsz", "conf", "iou", "threads")
 
 
 class LocateStageConfig(_Model):
@@ -152,11 +155,7 @@ class LocateStageConfig(_Model):
     depth_scale_m: float | None = None
     object_width_m: float | None = None
     handeye: Path | None = None
-
-    @field_validator("depth_scale_m", "object_width_m")
-    @classmethod
-    def _numbers(cls, v: Any, info: Any) -> Any:
-        return _number(info.field_name, v)
+    _numbers = ("depth_scale_m", "object_width_m")
 
     @model_validator(mode="after")
     def _one_way(self) -> LocateStageConfig:
@@ -182,20 +181,7 @@ class TrackStageConfig(_Model):
     offline: bool = False
     max_gap: int = 20
     smooth: Literal["gsi", "linear"] = "gsi"
-
-    @field_validator("trail")
-    @classmethod
-    def _trail(cls, v: int) -> int:
-        if v < 0:
-            raise ValueError("must be >= 0 frames")
-        return v
-
-    @field_validator("max_gap")
-    @classmethod
-    def _max_gap(cls, v: int) -> int:
-        if v < 1:
-            raise ValueError("must be >= 1 frame")
-        return v
+    _ranges = {"trail": (0, None, "must be >= 0 frames"), "max_gap": (1, None, "must be >= 1 frame")}
 
 
 class UndistortStageConfig(_Model):
@@ -234,11 +220,7 @@ class VideoSinkConfig(_Model):
     path: Path
     fps: float | None = None
     codec: Literal["auto", "h264", "mp4v"] = "auto"
-
-    @field_validator("fps")
-    @classmethod
-    def _fps(cls, v: Any) -> Any:
-        return _number("fps", v)
+    _numbers = ("fps",)
 
 
 class ImagesSinkConfig(_Model):
@@ -264,13 +246,7 @@ class _ServerSinkConfig(_Model):
     host: str = "127.0.0.1"
     port: int = 0
     token: str | None = None
-
-    @field_validator("port")
-    @classmethod
-    def _port(cls, v: int) -> int:
-        if not 0 <= v <= 65535:
-            raise ValueError("must be a port number 0..65535")
-        return v
+    _ranges = {"port": (0, 65535, "must be a port number 0..65535")}
 
 
 class JointStreamSinkConfig(_ServerSinkConfig):
@@ -290,13 +266,7 @@ class LiveSinkConfig(_ServerSinkConfig):
     quality: int = 80
     max_width: int | None = None
     keep_serving: bool = False
-
-    @field_validator("quality")
-    @classmethod
-    def _quality(cls, v: int) -> int:
-        if not 1 <= v <= 100:
-            raise ValueError("must be a JPEG quality 1..100")
-        return v
+    _ranges = {**_ServerSinkConfig._ranges, "quality": (1, 100, "must be a JPEG quality 1..100")}
 
 
 class FoxgloveSinkConfig(_ServerSinkConfig):
@@ -337,13 +307,7 @@ class DdsSinkConfig(_Model):
     compressed: Literal["jpeg", "png"] | None = None
     domain_id: int = 0
     loopback: bool = True
-
-    @field_validator("domain_id")
-    @classmethod
-    def _domain(cls, v: int) -> int:
-        if not 0 <= v <= 232:
-            raise ValueError("must be a DDS domain id 0..232")
-        return v
+    _ranges = {"domain_id": (0, 232, "must be a DDS domain id 0..232")}
 
 
 SinkConfig = Annotated[

@@ -29,7 +29,7 @@ from robosight.bench.markers.common import (
 from robosight.bench.scenes import bench_camera, marker_views
 from robosight.camera import CameraModel
 from robosight.checks import as_gray
-from robosight.environment import environment
+from robosight.environment import environment, environment_line
 from robosight.errors import InputError
 from robosight.markers import solve_marker_pose
 from robosight.tables import finite_percentile, format_cell
@@ -314,5 +314,5 @@ def format_report(rep: MarkerBenchReport) -> str:
     lines += ["", "Ratios are method / robosight (below 1: the method is faster or more accurate). "
               "Pose for every method: robosight's IPPE on that method's corners. Detections match true "
               f"markers by id and location (every corner within {MATCH_MAX_PX:g} px).",
-              "", "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()), ""]
+              "", environment_line(rep.environment), ""]
     return "\n".join(lines)

@@ -21,7 +21,7 @@ from robosight.bench.markers.common import (
 )
 from robosight.camera import CameraModel
 from robosight.checks import as_gray
-from robosight.environment import environment
+from robosight.environment import environment, environment_line
 from robosight.tables import format_cell
 
 
@@ -127,5 +127,5 @@ def format_crowd_report(rep: CrowdBenchReport) -> str:
     lines += ["", "A detection counts when its id is right and every corner is within "
               f"{MATCH_MAX_PX:g} px of a true marker's (each true marker matched once). ms: median per frame; "
               "ratio: method / OpenCV default, both timed on the same views in alternating order.",
-              "", "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()), ""]
+              "", environment_line(rep.environment), ""]
     return "\n".join(lines)

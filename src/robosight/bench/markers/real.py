@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.bench.markers.common import opencv_method
-from robosight.environment import environment
+from robosight.environment import environment, environment_line
 from robosight.errors import InputError
 from robosight.markers import MarkerDetector
 
@@ -112,5 +112,5 @@ def format_real_photo_report(rep: RealPhotoReport) -> str:
               "runs; ratio robosight / OpenCV."]
     if rep.skipped:
         lines += ["", "Skipped: " + ", ".join(rep.skipped) + "."]
-    lines += ["", "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()), ""]
+    lines += ["", environment_line(rep.environment), ""]
     return "\n".join(lines)

@@ -22,7 +22,7 @@ from robosight.bench.markers.common import (
 )
 from robosight.camera import CameraModel
 from robosight.checks import as_gray
-from robosight.environment import environment
+from robosight.environment import environment, environment_line
 from robosight.errors import InputError
 from robosight.markers import MarkerDetector, solve_marker_pose
 from robosight.tables import finite_percentile, format_cell
@@ -85,7 +85,7 @@ def format_tracking_report(rep: TrackingBenchReport) -> str:
         "",
         f"Speed-up (mean): {f / t:.2f}x; (median): {fm / tm:.2f}x. ROI-only frames: {rep.roi_frames}.",
         "",
-        "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()),
+        environment_line(rep.environment),
         "",
     ])
 
@@ -269,5 +269,5 @@ def format_video_speed_report(rep: VideoSpeedReport) -> str:
     lines += ["", f"frames/s = 1000 / mean ms; ms ratio: median ms / OpenCV default's. Detection only (frames "
               f"rendered beforehand). Video mode searched the full frame {rep.full_frames} times and only "
               f"predicted boxes {rep.roi_frames} times.",
-              "", "- " + ", ".join(f"{k} {v}" for k, v in rep.environment.items()), ""]
+              "", environment_line(rep.environment), ""]
     return "\n".join(lines)

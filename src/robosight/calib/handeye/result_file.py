@@ -9,18 +9,9 @@ from typing import Any
 
 import numpy as np
 
+from robosight import fileformat as ff
 from robosight.calib.handeye.results import SETUPS, HandEyeResult, MethodResult
 from robosight.errors import InputError
-from robosight.fileformat import (
-    Fields,
-    check_units,
-    check_version,
-    dump_yaml,
-    load_yaml_mapping,
-    pose_fields,
-    read_text_file,
-    write_text_atomic,
-)
 from robosight.geometry import Transform
 
 FORMAT_VERSION = 1
@@ -33,10 +24,10 @@ UNITS: dict[str, str] = {"length": "m", "residual_rotation": "deg", "residual_tr
 # Result files
 # ===================================================================================================
 def _transform_fields(T: Transform) -> dict[str, Any]:
-    return {"to_frame": T.to_frame, "from_frame": T.from_frame, **pose_fields(T, "quat_xyzw", exact=True)}
+    return {"to_frame": T.to_frame, "from_frame": T.from_frame, **ff.pose_fields(T, "quat_xyzw", exact=True)}
 
 
-def _transform_from(f: Fields, key: str) -> Transform:
+def _transform_from(f: ff.Fields, key: str) -> Transform:
     """The pose in field ``key`` (``{to_frame, from_frame, xyz_m, quat_xyzw}``) with its frame names."""
     T = f.pose(key, extra=("to_frame", "from_frame"))
     sub = f.sub(key)
@@ -47,7 +38,7 @@ def _transform_from(f: Fields, key: str) -> Transform:
     return Transform(T.matrix, frames[0], frames[1])
 
 
-def _floats(f: Fields, key: str) -> np.ndarray:
+def _floats(f: ff.Fields, key: str) -> np.ndarray:
     """A list of numbers (NaN allowed: a residual that could not be computed)."""
     value = f.need(key)
     try:
@@ -98,23 +89,23 @@ def save_hand_eye(result: HandEyeResult, path: str | Path, overwrite: bool = Fal
     }
     header = (f"robosight hand-eye calibration: {x_name} (p_{x_name.split('_')[1]} = T @ p_{x_name.split('_')[2]}), "
               "metres, quaternion x, y, z, w")
-    return write_text_atomic(path, dump_yaml(data, header, flow_scalars=True), "hand-eye file", overwrite)
+    return ff.write_text_atomic(path, ff.dump_yaml(data, header, flow_scalars=True), "hand-eye file", overwrite)
 
 
 def load_hand_eye(path: str | Path) -> HandEyeResult:
     """Read a file written by :func:`save_hand_eye`. Raises :class:`InputError` for a missing file and
     :class:`FileFormatError` (naming the field) for a malformed one or a newer ``format_version``."""
-    p, text = read_text_file(path, "hand-eye file")
-    data = load_yaml_mapping(p, text, "hand-eye result")
-    check_version(p, data, FORMAT_VERSION)
-    check_units(p, data, UNITS, required=("length",))
-    f = Fields(p, data)
+    p, text = ff.read_text_file(path, "hand-eye file")
+    data = ff.load_yaml_mapping(p, text, "hand-eye result")
+    ff.check_version(p, data, FORMAT_VERSION)
+    ff.check_units(p, data, UNITS, required=("length",))
+    f = ff.Fields(p, data)
     setup = f.choice("setup", SETUPS)
     x_name = "T_gripper_cam" if setup == "eye_in_hand" else "T_base_cam"
     y_name = "T_base_target" if setup == "eye_in_hand" else "T_gripper_target"
     residuals = f.sub("residuals")
     methods = {}
-    listed = f.sub("methods", default={}) if f.get("methods") is not None else Fields(p, {}, "methods")
+    listed = f.sub("methods", default={}) if f.get("methods") is not None else ff.Fields(p, {}, "methods")
     for name in listed.data:
         mf = listed.sub(name)
         methods[name] = MethodResult(

@@ -11,23 +11,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.errors import InputError, require_int
+from robosight.errors import require_int, require_length_m
 from robosight.markers.charuco import CharucoBoard
 
 
 # ====================================================================================================
 # Patterns
 # ====================================================================================================
-def _positive(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a positive number (metres), got {value!r}") from None
-    if not np.isfinite(v) or v <= 0:
-        raise InputError(f"{name} must be a positive number (metres), got {value!r}")
-    return v
-
-
 @dataclass(frozen=True)
 class ChessboardPattern:
     """A chessboard with ``cols`` x ``rows`` *inner* corners and squares ``square_m`` metres wide.
@@ -45,7 +35,7 @@ class ChessboardPattern:
     def __post_init__(self) -> None:
         object.__setattr__(self, "cols", require_int("cols (inner corners per row)", self.cols, 2))
         object.__setattr__(self, "rows", require_int("rows (inner corners per column)", self.rows, 2))
-        object.__setattr__(self, "square_m", _positive("square_m", self.square_m))
+        object.__setattr__(self, "square_m", require_length_m("square_m", self.square_m))
 
     @property
     def object_points(self) -> NDArray[np.float64]:

@@ -9,14 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from robosight.detect.datasets.yolo import (
-    ConversionReport,
-    check_class_names,
-    check_decimals,
-    claim_label_file,
-    label_text,
-    xyxy_to_yolo,
-)
+from robosight.detect.datasets import yolo
 from robosight.errors import FileFormatError, InputError
 from robosight.files import atomic_write
 
@@ -55,7 +48,7 @@ def coco_to_yolo(  # noqa: C901
     *,
     include_crowd: bool = False,
     decimals: int = 6,
-) -> ConversionReport:
+) -> yolo.ConversionReport:
     """Convert a COCO instances JSON file into YOLO label files; returns the report and, in it, the names.
 
     Every entry of ``images`` gets ``out_labels_dir/STEM.txt`` (``STEM`` from its ``file_name``, folders
@@ -70,7 +63,7 @@ def coco_to_yolo(  # noqa: C901
     a required field is missing, an id is duplicated or an annotation refers to an unknown image or
     category.
     """
-    d = check_decimals(decimals)
+    d = yolo.check_decimals(decimals)
     path = Path(json_path)
     if not path.is_file():
         raise InputError(f"COCO annotation file not found: {path}")
@@ -98,7 +91,7 @@ def coco_to_yolo(  # noqa: C901
     sorted_ids = sorted(cat_names)
     class_of = {cid: k for k, cid in enumerate(sorted_ids)}
     try:
-        class_names = check_class_names([cat_names[c] for c in sorted_ids], "category names")
+        class_names = yolo.check_class_names([cat_names[c] for c in sorted_ids], "category names")
     except InputError as exc:
         raise FileFormatError(path, "categories", str(exc)) from None
 
@@ -122,7 +115,7 @@ def coco_to_yolo(  # noqa: C901
         image_row[iid] = i
         sizes[i] = (w, h)
         stem = Path(file_name.replace("\\", "/")).stem
-        label_paths.append(claim_label_file(out, stem, f"images[{i}] ({file_name})", taken))
+        label_paths.append(yolo.claim_label_file(out, stem, f"images[{i}] ({file_name})", taken))
 
     annotations = _coco_list(path, data, "annotations")
     rows: list[int] = []
@@ -158,7 +151,7 @@ def coco_to_yolo(  # noqa: C901
 
     row = np.asarray(rows, dtype=np.int64)
     cls = np.asarray(classes, dtype=np.int64)
-    cxcywh, valid, clipped = xyxy_to_yolo(boxes, sizes[row, 0], sizes[row, 1])
+    cxcywh, valid, clipped = yolo.xyxy_to_yolo(boxes, sizes[row, 0], sizes[row, 1])
     # Group the kept boxes by image (stable, so each file keeps the annotations' order).
     keep = np.flatnonzero(valid)
     keep = keep[np.argsort(row[keep], kind="stable")]
@@ -167,8 +160,8 @@ def coco_to_yolo(  # noqa: C901
     out.mkdir(parents=True, exist_ok=True)
     for i, label_path in enumerate(label_paths):
         sel = keep[starts[i] : starts[i + 1]]
-        atomic_write(label_path, label_text(cls[sel], cxcywh[sel], d), overwrite=True)  # fresh folder
-    return ConversionReport(
+        atomic_write(label_path, yolo.label_text(cls[sel], cxcywh[sel], d), overwrite=True)  # fresh folder
+    return yolo.ConversionReport(
         class_names=class_names,
         label_files=tuple(label_paths),
         n_boxes=int(keep.size),

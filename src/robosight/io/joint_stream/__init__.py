@@ -66,6 +66,7 @@ from robosight.io.joint_stream.protocol import (
     json_nesting_depth,
     parse_joint_line,
     parse_token_line,
+    server_token,
     token_line,
     validate_joint_message,
 )
@@ -109,6 +110,7 @@ __all__ = [
     "logger",
     "parse_joint_line",
     "parse_token_line",
+    "server_token",
     "token_line",
     "validate_joint_message",
 ]

@@ -325,6 +325,18 @@ def check_token(token: object) -> str:
     return token
 
 
+def server_token(host: str, token: object, server: str, how: str) -> str | None:
+    """The token a server on ``host`` uses: ``token`` checked by :func:`check_token` when given, None on a
+    loopback host without one. Any other host without a token is an :class:`InputError`: "``server``: host
+    ... is not a loopback address, so ``how``; binding 127.0.0.1, ::1 or localhost needs none"."""
+    if token is not None:
+        return check_token(token)
+    if not is_loopback_host(host):
+        raise InputError(f"{server}: host {host!r} is not a loopback address, so {how}; "
+                         "binding 127.0.0.1, ::1 or localhost needs none")
+    return None
+
+
 def token_line(token: str) -> bytes:
     """The first line a client sends to a server that needs a token: ``{"token": "..."}`` and a newline."""
     return json.dumps({"token": check_token(token)}).encode("utf-8") + b"\n"

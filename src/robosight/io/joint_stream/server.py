@@ -18,11 +18,10 @@ from robosight.io.joint_stream.protocol import (
     MAX_CLIENT_BYTES,
     MAX_TOKEN_LINE_BYTES,
     SEND_BUFFER_BYTES,
-    check_token,
     encode_message,
-    is_loopback_host,
     parse_joint_line,
     parse_token_line,
+    server_token,
 )
 from robosight.io.joint_stream.sockets import (
     close_quietly,
@@ -104,14 +103,8 @@ class JointStreamServer:
     ) -> None:
         if queue_size < 1 or max_clients < 1 or not send_timeout_s > 0 or not handshake_timeout_s > 0:
             raise InputError("queue_size and max_clients must be >= 1, send_timeout_s and handshake_timeout_s > 0")
-        if token is not None:
-            token = check_token(token)
-        elif not is_loopback_host(host):
-            raise InputError(
-                f"joint stream: host {host!r} is not a loopback address, so clients must authenticate: "
-                "pass token (a shared secret, e.g. secrets.token_urlsafe()) to the server and to each receiver; "
-                "binding 127.0.0.1, ::1 or localhost needs none"
-            )
+        token = server_token(host, token, "joint stream", "clients must authenticate: pass token (a shared "
+                             "secret, e.g. secrets.token_urlsafe()) to the server and to each receiver")
         self.host = host
         self.queue_size = int(queue_size)
         self.send_timeout_s = float(send_timeout_s)

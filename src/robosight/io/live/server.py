@@ -21,7 +21,7 @@ from urllib.parse import quote
 
 from robosight.errors import InputError, MissingDependencyError, RobosightError, require_float, require_int
 from robosight.frames import Frame, Result
-from robosight.io.joint_stream import check_token, is_loopback_host
+from robosight.io.joint_stream import server_token
 from robosight.io.live.access import abort_connection, limit_send_buffer, refusal, url_host
 from robosight.io.live.clients import ClientCounters, RateMeter
 from robosight.io.live.encode import EncodedItem, FrameEncoder, Published, to_json
@@ -93,14 +93,8 @@ class LiveServer:
     ) -> None:
         if not isinstance(host, str):
             raise InputError(f"live view host must be a string, got {host!r}")
-        if token is not None:
-            token = check_token(token)
-        elif not is_loopback_host(host):
-            raise InputError(
-                f"live view: host {host!r} is not a loopback address, so the page needs a token: pass token "
-                "(a shared secret, e.g. secrets.token_urlsafe()) and open the URL with ?token=...; binding "
-                "127.0.0.1, ::1 or localhost needs none"
-            )
+        token = server_token(host, token, "live view", "the page needs a token: pass token (a shared secret, "
+                             "e.g. secrets.token_urlsafe()) and open the URL with ?token=...")
         self._port_wanted = require_int("port", port, 0)
         if self._port_wanted > 65535:
             raise InputError(f"port must be in 0..65535, got {port!r}")

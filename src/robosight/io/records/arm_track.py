@@ -13,15 +13,7 @@ from typing import Any, Literal
 
 from pydantic import Field, StrictBool, StrictInt, model_validator
 
-from robosight.io.records.base import (
-    CameraEntry,
-    HeaderModel,
-    Matrix4,
-    RecordFormat,
-    RecordModel,
-    Vec3,
-    Vec4,
-)
+from robosight.io.records.base import CameraEntry, HeaderModel, Matrix4, RecordFormat, RecordModel, Vec3, Vec4
 
 #: The per-joint lists of an :class:`ArmEntry`: each has one item per joint.
 JOINT_LISTS = ("q_rad", "q_deg", "q_std_deg", "held", "observable", "joint_names", "q_relative_deg")

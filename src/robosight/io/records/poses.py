@@ -17,16 +17,7 @@ from typing import Any, Literal
 from pydantic import Field, StrictBool, StrictInt
 
 from robosight.errors import FileFormatError
-from robosight.io.records.base import (
-    CameraEntry,
-    Corners,
-    HeaderModel,
-    Matrix4,
-    RecordFormat,
-    RecordModel,
-    Vec3,
-    Vec4,
-)
+from robosight.io.records.base import CameraEntry, Corners, HeaderModel, Matrix4, RecordFormat, RecordModel, Vec3, Vec4
 
 #: The pose fields of a marker entry, present when a pose was solved for that marker.
 POSE_FIELDS = ("T_cam_marker", "xyz_m", "quat_xyzw", "rpy_deg", "distance_m", "reprojection_error_px",

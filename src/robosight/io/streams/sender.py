@@ -17,7 +17,7 @@ from typing import Any, cast
 
 from robosight.errors import FrameError, InputError, RobosightError
 from robosight.frames import Frame
-from robosight.io.joint_stream.protocol import check_token, is_loopback_host
+from robosight.io.joint_stream.protocol import server_token
 from robosight.io.streams.jpeg import check_quality_scale, encode_jpeg
 from robosight.io.streams.latest import query_token
 from robosight.io.streams.wire import encode_frame
@@ -59,13 +59,8 @@ def check_server_options(host: str, port: int, token: str | None, scale: float, 
         raise InputError(f"fps must be in [0, 1000] (0 = as fast as possible), got {fps!r}")
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
         raise InputError(f"port must be an integer in [0, 65535], got {port!r}")
-    if token is not None:
-        return check_token(token)
-    if not is_loopback_host(host):
-        raise InputError(f"stream server: host {host!r} is not a loopback address, so clients must "
-                         "authenticate: give a token (a shared secret, e.g. secrets.token_urlsafe()); "
-                         "binding 127.0.0.1, ::1 or localhost needs none")
-    return None
+    return server_token(host, token, "stream server", "clients must authenticate: give a token (a shared "
+                        "secret, e.g. secrets.token_urlsafe())")
 
 
 class StreamServer:

@@ -186,6 +186,34 @@ def _split_bytes(raw: memoryview, cursor: _Cursor) -> tuple[bytes, bytes]:
     return bytes(raw[:start]) + b"\0\0\0\0", bytes(raw[cursor.pos:cursor.pos + n])
 
 
+# The fast byte path of a message whose last field is ``data: sequence[uint8]`` (see the module): the
+# class takes these two as its ``serialize`` and ``deserialize`` and says in ``_skip_to_data`` how to
+# step over the fields between the header and ``data``. (Not a mixin base: cyclonedds' type builder
+# reads a struct's first base as its IDL base type.)
+
+
+def _serialize_payload(self: Any, buffer: Any = None, endianness: Any = None,
+                       use_version_2: bool | None = None) -> bytes:
+    """The CDR bytes (with the 4-byte encapsulation header), as ROS 2 writes them."""
+    generic = IdlStruct.serialize(dataclasses.replace(self, data=b""), buffer, endianness, use_version_2)
+    return _splice_bytes(generic, self.data)
+
+
+def _deserialize_payload(cls: Any, data: Any, has_header: bool = True, use_version_2: bool | None = None) -> Any:
+    """Decode CDR bytes with a header; ``data`` comes back as ``bytes``. :class:`InputError` if truncated."""
+    generic = super(cls, cls).deserialize  # IdlStruct's, bound to the message class
+    if not has_header:
+        return generic(data, has_header, use_version_2)
+    raw = memoryview(data).cast("B")
+    cur = _Cursor(raw)
+    cur.skip_header()
+    cls._skip_to_data(cur)
+    prefix, payload = _split_bytes(raw, cur)
+    msg = generic(prefix)
+    msg.data = payload
+    return msg
+
+
 @dataclass
 class Image(IdlStruct, typename=_dds("sensor_msgs/msg/Image")):
     """sensor_msgs/Image: ``height`` rows of ``step`` bytes in ``data`` (fast byte path, see the module)."""
@@ -198,27 +226,15 @@ class Image(IdlStruct, typename=_dds("sensor_msgs/msg/Image")):
     step: uint32 = 0
     data: sequence[uint8] = field(default_factory=bytes)
 
-    def serialize(self, buffer: Any = None, endianness: Any = None, use_version_2: bool | None = None) -> bytes:
-        """The CDR bytes (with the 4-byte encapsulation header), as ROS 2 writes them."""
-        generic = super(Image, dataclasses.replace(self, data=b"")).serialize(buffer, endianness, use_version_2)
-        return _splice_bytes(generic, self.data)
+    serialize = _serialize_payload
+    deserialize = classmethod(_deserialize_payload)
 
-    @classmethod
-    def deserialize(cls, data: Any, has_header: bool = True, use_version_2: bool | None = None) -> "Image":
-        """Decode CDR bytes with a header; ``data`` comes back as ``bytes``. :class:`InputError` if truncated."""
-        if not has_header:
-            return super().deserialize(data, has_header, use_version_2)
-        raw = memoryview(data).cast("B")
-        cur = _Cursor(raw)
-        cur.skip_header()
+    @staticmethod
+    def _skip_to_data(cur: _Cursor) -> None:
         cur.skip(8)  # height, width
         cur.skip_string()  # encoding
         cur.skip(1)  # is_bigendian
         cur.u32()  # step
-        prefix, payload = _split_bytes(raw, cur)
-        msg = super().deserialize(prefix)
-        msg.data = payload
-        return msg
 
 
 @dataclass
@@ -230,26 +246,12 @@ class CompressedImage(IdlStruct, typename=_dds("sensor_msgs/msg/CompressedImage"
     format: str = ""
     data: sequence[uint8] = field(default_factory=bytes)
 
-    def serialize(self, buffer: Any = None, endianness: Any = None, use_version_2: bool | None = None) -> bytes:
-        """The CDR bytes (with the 4-byte encapsulation header), as ROS 2 writes them."""
-        generic = super(CompressedImage, dataclasses.replace(self, data=b"")).serialize(
-            buffer, endianness, use_version_2)
-        return _splice_bytes(generic, self.data)
+    serialize = _serialize_payload
+    deserialize = classmethod(_deserialize_payload)
 
-    @classmethod
-    def deserialize(cls, data: Any, has_header: bool = True,
-                    use_version_2: bool | None = None) -> "CompressedImage":
-        """Decode CDR bytes with a header; ``data`` comes back as ``bytes``. :class:`InputError` if truncated."""
-        if not has_header:
-            return super().deserialize(data, has_header, use_version_2)
-        raw = memoryview(data).cast("B")
-        cur = _Cursor(raw)
-        cur.skip_header()
+    @staticmethod
+    def _skip_to_data(cur: _Cursor) -> None:
         cur.skip_string()  # format
-        prefix, payload = _split_bytes(raw, cur)
-        msg = super().deserialize(prefix)
-        msg.data = payload
-        return msg
 
 
 @dataclass

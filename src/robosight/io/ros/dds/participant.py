@@ -17,15 +17,18 @@ in this process is an :class:`InputError`.
 from __future__ import annotations
 
 import threading
+import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from robosight.errors import InputError, MissingDependencyError, require_int
+from robosight.errors import InputError, MissingDependencyError, require_float, require_int
 
 if TYPE_CHECKING:
     from cyclonedds.domain import DomainParticipant
     from cyclonedds.qos import Qos
 
-__all__ = ["LOOPBACK_CONFIG", "dds_topic_name", "loopback_config", "open_participant", "ros2_default_qos"]
+__all__ = ["LOOPBACK_CONFIG", "dds_topic_name", "loopback_config", "open_participant", "ros2_default_qos",
+           "open_topic", "require_message_type", "wait_for_matches"]
 
 #: Cyclone DDS configuration (11.x schema) confining discovery and data to 127.0.0.1.
 LOOPBACK_CONFIG = (
@@ -115,3 +118,29 @@ def open_participant(domain_id: int = 0, loopback: bool = True) -> DomainPartici
     dds = cyclonedds()
     _ensure_domain(dds, domain_id, bool(loopback))
     return dds.domain.DomainParticipant(domain_id)
+
+
+def wait_for_matches(matched: Callable[[], int], count: int, timeout_s: float) -> bool:
+    """Poll ``matched()`` (a reader's or writer's matched count) every 10 ms until it reaches ``count``,
+    for at most ``timeout_s``; whether it did."""
+    deadline = time.monotonic() + require_float("timeout_s", timeout_s, 0.0)
+    while matched() < count:
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+def require_message_type(msg_type: type) -> None:
+    """:class:`InputError` unless ``msg_type`` is a DDS message class (one of :mod:`robosight.io.ros.dds.idl`)."""
+    if not hasattr(msg_type, "__idl_typename__"):
+        raise InputError(f"{msg_type!r} is not a DDS message type (use robosight.io.ros.dds.idl)")
+
+
+def open_topic(topic: str, msg_type: type, qos: Qos, participant: DomainParticipant | None, domain_id: int,
+               loopback: bool) -> tuple[Any, Any]:
+    """``(participant, DDS topic)`` of ROS 2 topic ``topic`` carrying ``msg_type``: on ``participant``, or on
+    a new one of ``domain_id`` (see :func:`open_participant`) when it is None."""
+    dds = cyclonedds()
+    p = participant if participant is not None else open_participant(domain_id, loopback)
+    return p, dds.topic.Topic(p, dds_topic_name(topic), msg_type, qos=qos)

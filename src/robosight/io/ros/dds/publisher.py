@@ -13,7 +13,14 @@ from typing import TYPE_CHECKING, Any
 
 from robosight.errors import InputError, require_float
 from robosight.frames import Frame, Result
-from robosight.io.ros.dds.participant import cyclonedds, dds_topic_name, open_participant, ros2_default_qos
+from robosight.io.ros.dds.participant import (
+    cyclonedds,
+    open_participant,
+    open_topic,
+    require_message_type,
+    ros2_default_qos,
+    wait_for_matches,
+)
 
 if TYPE_CHECKING:
     from cyclonedds.domain import DomainParticipant
@@ -33,14 +40,12 @@ class Ros2Publisher:
     def __init__(self, topic: str, msg_type: type, *, domain_id: int = 0, participant: DomainParticipant | None = None,
                  qos: Qos | None = None, loopback: bool = True) -> None:
         dds = cyclonedds()
-        if not hasattr(msg_type, "__idl_typename__"):
-            raise InputError(f"{msg_type!r} is not a DDS message type (use robosight.io.ros.dds.idl)")
+        require_message_type(msg_type)
         self.topic = topic
         self.msg_type = msg_type
         self.count = 0
         qos = qos if qos is not None else ros2_default_qos()
-        self._participant: Any = participant if participant is not None else open_participant(domain_id, loopback)
-        self._topic: Any = dds.topic.Topic(self._participant, dds_topic_name(topic), msg_type, qos=qos)
+        self._participant, self._topic = open_topic(topic, msg_type, qos, participant, domain_id, loopback)
         self._writer: Any = dds.pub.DataWriter(self._participant, self._topic, qos=qos)
 
     def publish(self, msg: Any) -> None:
@@ -61,12 +66,7 @@ class Ros2Publisher:
 
     def wait_for_subscribers(self, count: int = 1, timeout_s: float = 5.0) -> bool:
         """Wait (at most ``timeout_s``) until ``count`` readers match; whether they did."""
-        deadline = time.monotonic() + require_float("timeout_s", timeout_s, 0.0)
-        while self.subscriber_count < count:
-            if time.monotonic() >= deadline:
-                return False
-            time.sleep(0.01)
-        return True
+        return wait_for_matches(lambda: self.subscriber_count, count, timeout_s)
 
     def wait_for_acks(self, timeout_s: float = 1.0) -> bool:
         """Wait (at most ``timeout_s``) until every matched reliable reader acknowledged what was written."""

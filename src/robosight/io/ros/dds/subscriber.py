@@ -10,7 +10,13 @@ from typing import TYPE_CHECKING, Any
 
 from robosight.errors import FrameError, InputError, require_float, require_int
 from robosight.frames import Frame
-from robosight.io.ros.dds.participant import cyclonedds, dds_topic_name, open_participant, ros2_default_qos
+from robosight.io.ros.dds.participant import (
+    cyclonedds,
+    open_topic,
+    require_message_type,
+    ros2_default_qos,
+    wait_for_matches,
+)
 
 if TYPE_CHECKING:
     from cyclonedds.domain import DomainParticipant
@@ -45,13 +51,11 @@ class Ros2Subscriber:
     def __init__(self, topic: str, msg_type: type, *, domain_id: int = 0, participant: DomainParticipant | None = None,
                  qos: Qos | None = None, loopback: bool = True, depth: int = 10) -> None:
         dds = cyclonedds()
-        if not hasattr(msg_type, "__idl_typename__"):
-            raise InputError(f"{msg_type!r} is not a DDS message type (use robosight.io.ros.dds.idl)")
+        require_message_type(msg_type)
         self.topic = topic
         self.msg_type = msg_type
         qos = qos if qos is not None else ros2_default_qos(depth)
-        self._participant: Any = participant if participant is not None else open_participant(domain_id, loopback)
-        self._topic: Any = dds.topic.Topic(self._participant, dds_topic_name(topic), msg_type, qos=qos)
+        self._participant, self._topic = open_topic(topic, msg_type, qos, participant, domain_id, loopback)
         self._reader: Any = dds.sub.DataReader(self._participant, self._topic, qos=qos)
         self._waitset: Any = dds.core.WaitSet(self._participant)
         self._waitset.attach(dds.core.ReadCondition(
@@ -109,12 +113,7 @@ class Ros2Subscriber:
 
     def wait_for_publishers(self, count: int = 1, timeout_s: float = 5.0) -> bool:
         """Wait (at most ``timeout_s``) until ``count`` writers match; whether they did."""
-        deadline = time.monotonic() + require_float("timeout_s", timeout_s, 0.0)
-        while self.publisher_count < count:
-            if time.monotonic() >= deadline:
-                return False
-            time.sleep(0.01)
-        return True
+        return wait_for_matches(lambda: self.publisher_count, count, timeout_s)
 
     def matched_writers(self) -> list[tuple[str, str]]:
         """(DDS topic name, DDS type name) of every writer matched now, as that writer announced them."""
