@@ -69,7 +69,7 @@ def test_missing_peers_are_skipped_with_a_note(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_peers)
     notes: list[str] = []
     runners = make_runners(None, notes)
-    assert [r.key for r in runners] == ["sort", "bytetrack", "botsort", "ocsort"]
+    assert [r.key for r in runners] == ["sort", "bytetrack", "botsort", "botsort-ideas", "ocsort"]
     assert any("not installed" in n for n in notes)
 
 

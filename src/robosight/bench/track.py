@@ -477,22 +477,7 @@ def format_track_report(res: TrackBenchResult) -> str:
                          "in this run. \"p99 ms\" pools every frame of every pass; \"best of passes\" takes each "
                          "frame's fastest pass first (what the work costs without other processes' preemption).")
             lines.append("")
-        ours = [t for t in s.timings if t.key in OURS]
-        if ref is not None:
-            floor = " and ≥ 4,000 fps" if s.name == "mot15" else ""
-            for t in ours:
-                if t.key not in ("bytetrack", "botsort"):
-                    continue
-                ratio = t.fps / ref.fps
-                ok = ratio >= 2 and (s.name != "mot15" or t.fps >= 4000)
-                goal_lines.append(f"- {s.name}: ≥ 2× the fastest peer ByteTrack{floor}: {t.label} {_fmt(t.fps)} "
-                                  f"fps = {ratio:.2f}× {ref.label} → {'met' if ok else 'NOT met'}")
-        if s.name == "200":
-            for t in ours:
-                ok = t.fps >= 1000 and t.percentile_ms(99) <= 5
-                goal_lines.append(f"- 200 objects: ≥ 1,000 fps and p99 ≤ 5 ms: {t.label} {_fmt(t.fps)} fps, p99 "
-                                  f"{t.percentile_ms(99):.2f} ms (best of passes {t.best_of_passes_ms(99):.2f} ms) "
-                                  f"→ {'met' if ok else 'NOT met'}")
+        goal_lines += _scene_goals(s, ref)
     if res.panning is not None:
         cmc_lines, cmc_goal = _cmc_section(res.panning)
         lines += cmc_lines
@@ -505,6 +490,37 @@ def format_track_report(res: TrackBenchResult) -> str:
     lines += [f"Note: {n}" for n in res.notes]
     lines.append("Note: timings are wall-clock on a possibly shared machine; compare ratios within one run.")
     return "\n".join(lines) + "\n"
+
+
+def _scene_goals(s: SceneResult, ref: TrackerTiming | None) -> list[str]:
+    """The goal lines of one scene: speed against the fastest peer ByteTrack and the fastest peer, and the
+    200-object floor."""
+    goals: list[str] = []
+    ours = [t for t in s.timings if t.key in OURS]
+    if ref is not None:
+        floor = " and ≥ 4,000 fps" if s.name == "mot15" else ""
+        for t in ours:
+            if t.key not in ("bytetrack", "botsort"):
+                continue
+            ratio = t.fps / ref.fps
+            ok = ratio >= 2 and (s.name != "mot15" or t.fps >= 4000)
+            goals.append(f"- {s.name}: ≥ 2× the fastest peer ByteTrack{floor}: {t.label} {_fmt(t.fps)} "
+                              f"fps = {ratio:.2f}× {ref.label} → {'met' if ok else 'NOT met'}")
+    peers = [t for t in s.timings if t.key not in OURS]
+    if s.name == "mot15" and peers:
+        fastest = max(peers, key=lambda t: t.fps)
+        for t in ours:
+            if t.key in ("botsort", "botsort-ideas"):
+                ratio = t.fps / fastest.fps
+                goals.append(f"- mot15: ≥ 3× the fastest peer's throughput: {t.label} {_fmt(t.fps)} fps = "
+                                  f"{ratio:.2f}× {fastest.label} → {'met' if ratio >= 3 else 'NOT met'}")
+    if s.name == "200":
+        for t in ours:
+            ok = t.fps >= 1000 and t.percentile_ms(99) <= 5
+            goals.append(f"- 200 objects: ≥ 1,000 fps and p99 ≤ 5 ms: {t.label} {_fmt(t.fps)} fps, p99 "
+                              f"{t.percentile_ms(99):.2f} ms (best of passes {t.best_of_passes_ms(99):.2f} ms) "
+                              f"→ {'met' if ok else 'NOT met'}")
+    return goals
 
 
 def _cmc_section(p: PanningResult) -> tuple[list[str], str]:

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from robosight.detect.detections import Detections
 from robosight.errors import InputError
 
-OURS = ("sort", "bytetrack", "botsort", "ocsort")
+OURS = ("sort", "bytetrack", "botsort", "botsort-ideas", "ocsort")
 PEERS = ("sv-bytetrack", "trackers-bytetrack", "trackers-sort", "trackers-botsort", "trackers-ocsort")
 TRACKER_KEYS = OURS + PEERS
 """Tracker keys for ``only=``."""
@@ -23,6 +23,7 @@ LABELS = {
     "sort": "robosight SORT",
     "bytetrack": "robosight ByteTrack",
     "botsort": "robosight BoT-SORT (default)",
+    "botsort-ideas": "robosight BoT-SORT, every ablation switch on",
     "ocsort": "robosight OC-SORT",
     "sv-bytetrack": "supervision ByteTrack",
     "trackers-bytetrack": "trackers ByteTrack",
@@ -31,6 +32,13 @@ LABELS = {
     "trackers-ocsort": "trackers OC-SORT",
 }
 BYTETRACK_PEERS = ("sv-bytetrack", "trackers-bytetrack")
+
+#: ``botsort-ideas``: BoT-SORT with every switch of the cross-validated ablation on (``docs/bench/track.md``;
+#: each is off by default), to show what the ideas cost together.
+ALL_IDEAS: dict[str, Any] = {
+    "buffer_ratio": 0.1, "height_iou": True, "second_stage_lost": True, "confirm_threshold": 0.95,
+    "max_age_confidence_power": 4.0, "reupdate": True, "momentum": 0.2, "nsa_kalman": True,
+}
 
 
 # --- adapters ---------------------------------------------------------------------------------------------
@@ -67,13 +75,17 @@ def _strip(d: Detections) -> Detections:
 
 class OursRunner(Runner):
     def __init__(self, key: str) -> None:
-        from robosight.track import OCSORT, SORT, BoTSORT, ByteTrack
+        from robosight.track import OCSORT, SORT, BoTSORT, BoTSORTConfig, ByteTrack
 
         self.key = key
-        self._cls = {"sort": SORT, "bytetrack": ByteTrack, "botsort": BoTSORT, "ocsort": OCSORT}[key]
+        makers: dict[str, Callable[[], Any]] = {
+            "sort": SORT, "bytetrack": ByteTrack, "botsort": BoTSORT, "ocsort": OCSORT,
+            "botsort-ideas": lambda: BoTSORT(BoTSORTConfig(**ALL_IDEAS)),
+        }
+        self._make = makers[key]
 
     def make(self) -> Any:
-        return self._cls()
+        return self._make()
 
 
 class PeerRunner(Runner):

@@ -172,7 +172,7 @@ def bench_track(
     scenes: Annotated[str, typer.Option("--scenes", help="Comma-separated: mot15, 10, 50, 200 (synthetic objects per frame), panning (CMC).")] = "mot15,10,50,200,panning",
     frames: Annotated[int, typer.Option("--frames", help="Frames per synthetic scene (MOT15 is always complete; panning at most 150).")] = 300,
     repeats: Annotated[int, typer.Option("--repeats", help="Timed passes per tracker and scene (round-robin).")] = 3,
-    only: Annotated[Optional[str], typer.Option("--only", help="Comma-separated tracker keys, e.g. 'botsort,bytetrack,trackers-bytetrack' (ours: sort, bytetrack, botsort, ocsort; peers: sv-bytetrack, trackers-bytetrack, trackers-sort, trackers-botsort, trackers-ocsort).")] = None,
+    only: Annotated[Optional[str], typer.Option("--only", help="Comma-separated tracker keys, e.g. 'botsort,bytetrack,trackers-bytetrack' (ours: sort, bytetrack, botsort, botsort-ideas, ocsort; peers: sv-bytetrack, trackers-bytetrack, trackers-sort, trackers-botsort, trackers-ocsort).")] = None,
     mot_dir: MotDir = None,
     accuracy: Annotated[bool, typer.Option("--accuracy/--no-accuracy", help="Score MOT15 with TrackEval (when installed).")] = True,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the synthetic scenes.")] = 0,
