@@ -20,7 +20,7 @@ from robosight.synth import demo_scene  # noqa: E402
 
 
 def test_markers_detect_on_a_websocket_stream_gives_the_senders_poses_and_times(tmp_path, capsys):
-    scene = demo_scene(duration_s=1.0, fps=10.0, seed=3)
+    scene = demo_scene(duration_s=2.0, fps=10.0, seed=3)  # 20 frames: a slow first frame (JIT) still leaves several
     save_camera(scene.camera, tmp_path / "cam.yaml")
     truth = {i: {t.marker_id: t for t in scene.frame(i)[1].truth if t.in_view and t.visible_fraction > 0.99}
              for i in range(scene.n_frames)}
