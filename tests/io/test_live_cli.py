@@ -44,6 +44,21 @@ def test_live_flag_prints_the_page_address_and_the_run_completes(marker_video, t
     assert (out / "poses.jsonl").exists()
 
 
+def test_every_pipeline_command_prints_the_live_page_address(marker_video, tmp_path, capsys):
+    from robosight.camera import save_camera
+
+    cam = tmp_path / "cam.yaml"
+    save_camera(demo_scene(duration_s=0.5, fps=10.0, seed=3).camera, cam)
+    commands = {
+        "undistort": ["undistort", str(marker_video), "--camera", str(cam)],
+        "detect": ["detect", str(marker_video), "--model", "color:red", "--no-progress"],
+        "track run": ["track", "run", str(marker_video), "--model", "color:red", "--no-progress"],
+    }
+    for name, args in commands.items():
+        assert main([*args, "--live", "--out", str(tmp_path / name.replace(" ", "_"))]) == 0, name
+        assert "live view: http://127.0.0.1:" in capsys.readouterr().out, name
+
+
 @pytest.mark.parametrize("args, message", [
     (["--live", "--live-host", "0.0.0.0"], "token"),
     (["--live-port", "8123"], "need --live"),

@@ -95,7 +95,8 @@ def undistort(
     config = opts.config(src_cfg, [UndistortStageConfig()], opts.sinks(src_cfg, out, None, "_undistorted"))
     if opts.print_yaml(config):
         return
-    summary = run_config(config)
+    summary = run_config(config, on_ready=common.announce_servers)  # prints the live page's address
+    common.report_stream(summary.pipeline.source)
     stats = summary.stats
     typer.echo(f"undistorted {stats.frames_processed} frames (skipped {stats.frames_skipped})")
     common.finish_run(stats, summary.pipeline.sinks, source, out)
