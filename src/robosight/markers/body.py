@@ -47,18 +47,8 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from robosight import fileformat as ff
 from robosight.errors import InputError
-from robosight.fileformat import (
-    Fields,
-    check_units,
-    check_version,
-    dump_yaml,
-    load_yaml_mapping,
-    pose_fields,
-    read_text_file,
-    tidy,
-    write_text_atomic,
-)
 from robosight.geometry import Transform
 from robosight.markers.dictionary import (
     DICTIONARY_NAMES,
@@ -340,8 +330,8 @@ def load_body(path: str | Path) -> MarkerBody:
     the dictionary is unknown, ``units`` disagree with ``{length: m, angles: deg}``, or ``format_version``
     is newer than :data:`FORMAT_VERSION`.
     """
-    p, text = read_text_file(path, "body file")
-    return body_from_fields(p, load_yaml_mapping(p, text, "body"))
+    p, text = ff.read_text_file(path, "body file")
+    return body_from_fields(p, ff.load_yaml_mapping(p, text, "body"))
 
 
 def save_body(body: MarkerBody, path: str | Path, rotation: RotationField = "rpy_deg", overwrite: bool = False) -> Path:
@@ -356,24 +346,24 @@ def save_body(body: MarkerBody, path: str | Path, rotation: RotationField = "rpy
     """
     if not isinstance(body, MarkerBody):
         raise InputError(f"save_body needs a MarkerBody, got {type(body).__name__}")
-    markers = [{"id": int(mid), "length_m": tidy(length), **pose_fields(T, rotation)}
+    markers = [{"id": int(mid), "length_m": ff.tidy(length), **ff.pose_fields(T, rotation)}
                for mid, (T, length) in body.markers.items()]
     data = {"format_version": FORMAT_VERSION, "units": dict(UNITS), "name": body.name,
             "dictionary": body.dictionary, "markers": markers}
-    text = dump_yaml(data, "robosight marker body: T_body_marker per marker (xyz_m metres; rpy_deg intrinsic Z-Y-X "
+    text = ff.dump_yaml(data, "robosight marker body: T_body_marker per marker (xyz_m metres; rpy_deg intrinsic Z-Y-X "
                            "degrees\nor quat_xyzw), marker frame x right / y up as printed / z out of the face; "
                            "length_m = black square.")
-    return write_text_atomic(path, text, "body file", overwrite)
+    return ff.write_text_atomic(path, text, "body file", overwrite)
 
 
 def body_from_fields(path: Path, data: dict[str, Any], where: str = "") -> MarkerBody:
     """A :class:`MarkerBody` from the already parsed fields of a body file (``path`` names it in errors,
     ``where`` the fields' own path in it); also used for bodies written inline in an arm file.
     :class:`FileFormatError` on bad fields."""
-    f = Fields(path, data, where)
+    f = ff.Fields(path, data, where)
     f.check_keys(_TOP_FIELDS)
-    check_version(path, data, FORMAT_VERSION, where=where)
-    check_units(path, data, UNITS, where=where)
+    ff.check_version(path, data, FORMAT_VERSION, where=where)
+    ff.check_units(path, data, UNITS, where=where)
     name = f.text("name")
     dictionary = _dictionary_field(f)
     default_length = f.positive("marker_length_m") if "marker_length_m" in f else None
@@ -394,7 +384,7 @@ def body_from_fields(path: Path, data: dict[str, Any], where: str = "") -> Marke
     return MarkerBody(name, dictionary, markers)
 
 
-def _dictionary_field(f: Fields) -> str:
+def _dictionary_field(f: ff.Fields) -> str:
     """The canonical name of the ``dictionary`` field's dictionary."""
     dictionary = f.need("dictionary")
     if not isinstance(dictionary, str):
