@@ -55,11 +55,16 @@ class Cdp:
         self._ws = websocket.create_connection(ws_url, timeout=10.0, suppress_origin=True)
         self._ids = itertools.count(1)
 
+    #: How long one command may take (bounded; above the pages' own 20 s limits, so those fail with their
+    #: message first). A busy 2-core CI machine decoding video in software needed more than the 10 s once.
+    CALL_TIMEOUT_S = 40.0
+
     def call(self, method: str, **params: Any) -> dict[str, Any]:
         msg_id = next(self._ids)
         self._ws.send(json.dumps({"id": msg_id, "method": method, "params": params}))
-        deadline = time.monotonic() + 15.0
+        deadline = time.monotonic() + self.CALL_TIMEOUT_S
         while time.monotonic() < deadline:
+            self._ws.settimeout(max(0.1, deadline - time.monotonic()))
             reply = json.loads(self._ws.recv())
             if reply.get("id") == msg_id:
                 if "error" in reply:
