@@ -226,6 +226,16 @@ def bench_stream(
     return lambda: format_stream_report(run_stream_bench(seconds, repeats, progress=progress))
 
 
+def _whole(flag: str, value: int, lo: int, hi: int | None = None) -> None:
+    """:class:`InputError` naming ``flag`` unless ``lo <= value`` (and ``<= hi``): the bench functions check
+    their parameters too, but their messages name parameters, not flags."""
+    from robosight.errors import InputError
+
+    if value < lo or (hi is not None and value > hi):
+        bound = f"in {lo}..{hi}" if hi is not None else f">= {lo}"
+        raise InputError(f"{flag} must be {bound}, got {value}")
+
+
 @bench_command("joint-stream", TABLE_HELP)
 def bench_joint_stream(
     messages: Annotated[int, typer.Option("--messages", help="Messages sent to each server (>= 10).")] = 2000,
@@ -233,6 +243,9 @@ def bench_joint_stream(
     payload_bytes: Annotated[int, typer.Option("--payload-bytes", help="Padding per message, bytes (0-500000).")] = 20_000,
 ) -> Report:
     """Joint-stream send time with stalled clients against a server without them (same run, loopback)."""
+    _whole("--messages", messages, 10)
+    _whole("--stalled", stalled, 1, 63)
+    _whole("--payload-bytes", payload_bytes, 0, 500_000)
     from robosight.bench.joint_stream import (
         format_joint_stream_report,
         run_joint_stream_bench,
@@ -247,6 +260,8 @@ def bench_bag(
     repeat: Annotated[int, typer.Option("--repeat", help="Reads of each bag by each reader, alternating; the best counts.")] = 3,
 ) -> Report:
     """ROS bag reading: BagSource against rosbags' bare AnyReader loop on the same bags (same run)."""
+    _whole("--images", images, 10)
+    _whole("--repeat", repeat, 1)
     from robosight.bench.ros import format_bag_report, run_bag_bench
 
     return lambda: format_bag_report(run_bag_bench(images, repeat=repeat))
@@ -276,6 +291,8 @@ def bench_run(
     repeats: Annotated[int, typer.Option("--repeats", help="Runs of each path, alternating.")] = 5,
 ) -> Report:
     """Per-frame cost of the config path (robosight run) against the direct API, same run."""
+    _whole("--frames", frames, 5)
+    _whole("--repeats", repeats, 1)
     from robosight.bench.compose import format_compose_report, run_compose_bench
 
     return lambda: format_compose_report(run_compose_bench(frames, repeats))
