@@ -36,7 +36,7 @@ def test_bench_dds_delivers_every_reliable_message(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["bench", "dds", "--rate", "0"], "--rate and --duration"),
     (["bench", "dds", "--domain", "400"], "--domain"),
-    (["bench", "bag", "--images", "3"], "n_images"),
+    (["bench", "bag", "--images", "3"], "--images must be >= 10"),
 ])
 def test_bench_ros_flags_are_checked(capsys, args, message):
     assert main(args) == 2
