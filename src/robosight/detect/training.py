@@ -20,11 +20,11 @@ The code lives in :mod:`robosight.detect.datasets` (VOC, COCO, the split) and
 :mod:`robosight.detect.train`; this module keeps the names it has always had.
 """
 
-from robosight.detect import datasets as _datasets
+from robosight.detect import datasets
 from robosight.detect.datasets import *  # noqa: F403
 from robosight.detect.train import export_onnx as export_onnx
 from robosight.detect.train import train_yolo
 
 # The package's names (one list, kept there) and the trainer.
 __all__ = ["train_yolo"]
-__all__ += _datasets.__all__
+__all__ += datasets.__all__
