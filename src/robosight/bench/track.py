@@ -24,7 +24,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,6 +41,9 @@ from robosight.bench.track_runners import (  # noqa: F401
 from robosight.detect.detections import Detections
 from robosight.environment import environment
 from robosight.errors import InputError
+
+if TYPE_CHECKING:
+    from robosight.synth.boxes import BoxScene
 
 MOT15_DIR = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mot" / "MOT15-train"
 """``../shared/data/mot/MOT15-train`` beside the repository (the default MOT15 data)."""
@@ -176,6 +179,18 @@ CAMERA_MOTIONS: dict[str, tuple[tuple[float, float], float, float]] = {
 }
 
 
+def panning_box_scene(n_frames: int = 150, seed: int = 0, camera: str = "pan") -> BoxScene:
+    """The :class:`~robosight.synth.boxes.BoxScene` behind :func:`panning_scene` (its truth and renders)."""
+    from robosight.synth.boxes import BoxScene
+
+    if camera not in CAMERA_MOTIONS:
+        raise InputError(f"camera must be one of {', '.join(CAMERA_MOTIONS)}, got {camera!r}")
+    velocity, shake, roll = CAMERA_MOTIONS[camera]
+    return BoxScene(60, n_frames, seed=seed, camera_velocity_px=velocity, camera_shake_px=shake,
+                    camera_rotation_deg=roll, width_px=(12.0, 24.0), height_px=(16.0, 36.0),
+                    speed_px=(1.0, 4.0), initial_fraction=0.6)
+
+
 def panning_scene(n_frames: int = 150, seed: int = 0, camera: str = "pan"
                   ) -> tuple[list[NDArray[np.uint8]], list[Detections], str]:
     """The scene of the CMC proof: 640x480 rendered frames, 60 small (12-24 x 16-36 px) objects entering
@@ -183,14 +198,7 @@ def panning_scene(n_frames: int = 150, seed: int = 0, camera: str = "pan"
     ``camera`` (:data:`CAMERA_MOTIONS`): ``"pan"`` (20, 5) px/frame, rolling 0.2 deg/frame and shaking
     5 px; ``"still"``, a fixed camera; ``"shake"``, a fixed camera shaking 3 px (a hand-held or
     vibrating mount)."""
-    from robosight.synth.boxes import BoxScene
-
-    if camera not in CAMERA_MOTIONS:
-        raise InputError(f"camera must be one of {', '.join(CAMERA_MOTIONS)}, got {camera!r}")
-    velocity, shake, roll = CAMERA_MOTIONS[camera]
-    scene = BoxScene(60, n_frames, seed=seed, camera_velocity_px=velocity, camera_shake_px=shake,
-                     camera_rotation_deg=roll, width_px=(12.0, 24.0), height_px=(16.0, 36.0),
-                     speed_px=(1.0, 4.0), initial_fraction=0.6)
+    scene = panning_box_scene(n_frames, seed, camera)
     images = [scene.render_frame(i).image for i in range(n_frames)]
     rng = np.random.default_rng(seed)
     dets = [scene.detections(i, rng, miss_rate=0.1, fp_rate=0.1, box_noise_px=1.0) for i in range(n_frames)]

@@ -78,6 +78,28 @@ def track_run(
     common.finish_run(stats, summary.pipeline.sinks, source, out)
 
 
+def eval_cmc(data: Path, names: Optional[list[str]], tracker: str, cmc: Optional[bool]) -> tuple[bool, str]:
+    """Whether ``track eval`` tracks with the sequences' images (camera-motion compensation), and the line
+    that says so. ``--cmc`` without every image is one clear error; by default CMC is on exactly when
+    the tracker has it and every frame of every sequence has its image."""
+    from robosight.errors import InputError
+    from robosight.track.evaluate import check_images
+    from robosight.track.factory import resolve_cmc
+    from robosight.track.mot import list_sequences
+
+    common.make_tracker_factory(tracker)  # the --tracker error first
+    wanted = resolve_cmc(tracker, cmc)  # --cmc against the tracker
+    if not wanted:
+        why = "--no-cmc" if cmc is False else f"{tracker.strip().lower()} has none"
+        return False, f"camera-motion compensation: off ({why})"
+    missing = check_images(list_sequences(data, names))
+    if missing is None:
+        return True, "camera-motion compensation: on (every frame's image found; --no-cmc to track boxes alone)"
+    if cmc:
+        raise InputError(f"--cmc needs every frame's image, but {missing}; leave out --cmc to track without images")
+    return False, f"camera-motion compensation: off (no images: {missing})"
+
+
 @track_app.command("eval")
 def track_eval(
     data: Annotated[Path, typer.Option("--data", help="MOTChallenge folder of sequences (seqinfo.ini, det/det.txt, gt/gt.txt).")],
@@ -85,6 +107,7 @@ def track_eval(
     sequences: Annotated[Optional[str], typer.Option("--sequences", help="Comma-separated sequence names (default: all).")] = None,
     benchmark: Annotated[Optional[str], typer.Option("--benchmark", help="Scoring protocol: auto (from the ground truth's columns), MOT15, MOT16, MOT17 or MOT20 (any case).")] = None,
     conf: Annotated[Optional[float], typer.Option("--conf", help="Drop detections below this score first (any number: det.txt scores need not be 0-1).")] = None,
+    cmc: Annotated[Optional[bool], typer.Option("--cmc/--no-cmc", help="Camera-motion compensation from the sequences' images (seqinfo.ini's imDir, img1/ by default). On by default when every frame has its image and the tracker has CMC (all but ocsort); off when the images are missing (MOT15's public release has none). --cmc insists; --no-cmc tracks boxes alone.", show_default=False)] = None,
     offline: Offline = False,
     smooth: Smooth = "gsi",
     max_gap: MaxGap = 20,
@@ -100,12 +123,13 @@ def track_eval(
     common.check_out(out, overwrite)  # before the run, not after it
     if min_conf is not None:
         common.check_flag("--conf", min_conf, "mot_min_confidence")
-    make_tracker = common.make_tracker_factory(tracker)
     try:
         import trackeval  # noqa: F401
     except ImportError:
         raise MissingDependencyError("trackeval", extra="eval", purpose="Scoring trackers with HOTA / MOTA / IDF1") from None
     names = [s.strip() for s in sequences.split(",") if s.strip()] if sequences else None
+    use_images, cmc_line = eval_cmc(data, names, tracker, cmc)
+    make_tracker = common.make_tracker_factory(tracker, use_images)
     postprocess = None
     if offline:
         import functools
@@ -115,7 +139,8 @@ def track_eval(
         smooth = check_offline_flags(smooth, max_gap)
         postprocess = functools.partial(interpolate_tracks, max_gap=max_gap, smooth=GSI_TAU if smooth == "gsi" else None)
     scores = evaluate_mot(data, make_tracker, names, benchmark=benchmark, min_confidence=min_conf, postprocess=postprocess,
-                          name=tracker.strip().lower())
-    text = (scores.table(("HOTA", "MOTA", "IDF1", "IDSW", "DetA", "AssA"))
-            + f"\n\n{tracker.strip().lower()}: {scores.frames} frames, tracker-only {scores.fps:,.0f} fps")
+                          name=tracker.strip().lower(), images=use_images)
+    text = (scores.table(("HOTA", "MOTA", "IDF1", "IDSW", "DetA", "AssA")) + f"\n{cmc_line}"
+            + f"\n\n{tracker.strip().lower()}: {scores.frames} frames, tracker-only {scores.fps:,.0f} fps of CPU time"
+            + (" (camera-motion compensation included, image reading not)" if use_images else ""))
     common.print_table(text, out, overwrite)

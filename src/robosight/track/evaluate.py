@@ -26,7 +26,7 @@ import contextlib
 import io
 import tempfile
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -66,8 +66,8 @@ class Tracker(Protocol):
 @dataclass(frozen=True)
 class MOTScores:
     """TrackEval figures per sequence and combined (``"COMBINED"``), each a dict over :data:`METRICS`;
-    ``tracker_seconds`` is the time spent in ``update`` alone (no file reading or scoring) over
-    ``frames`` frames. ``benchmark`` is the protocol used and ``protocol`` says why; ``warnings`` lists
+    ``tracker_seconds`` is the CPU time spent in ``update`` alone (no file or image reading, no scoring)
+    over ``frames`` frames. ``benchmark`` is the protocol used and ``protocol`` says why; ``warnings`` lists
     what may make the figures misleading (sparse ground truth, sequences without tracks)."""
 
     per_sequence: dict[str, dict[str, float]]
@@ -82,7 +82,7 @@ class MOTScores:
 
     @property
     def fps(self) -> float:
-        """Tracker-only frames per second."""
+        """Tracker-only frames per CPU second."""
         return self.frames / self.tracker_seconds if self.tracker_seconds > 0 else float("nan")
 
     def table(
@@ -282,18 +282,33 @@ def _check_track_keys(seqs: Sequence[MOTSequence], tracks: Mapping[str, Any]) ->
 # --- running --------------------------------------------------------------------------------------------
 
 
-def run_tracker(tracker: Tracker, frames: Sequence[Detections]) -> tuple[list[Detections], float]:
-    """``tracker.update`` over ``frames`` (one Detections per frame, in order); returns the outputs and
-    the seconds spent inside ``update``."""
+def run_tracker(
+    tracker: Tracker, frames: Sequence[Detections], images: Iterable[NDArray[np.uint8]] | None = None
+) -> tuple[list[Detections], float]:
+    """``tracker.update`` over ``frames`` (one Detections per frame, in order), with the frame's image
+    from ``images`` (same order; for camera-motion compensation) when given; returns the outputs and the
+    CPU seconds (this process, all threads) spent inside ``update``. Reading the images is not counted."""
     out: list[Detections] = []
-    clock = time.perf_counter
+    clock = time.process_time
     total = 0.0
+    pictures = iter(images) if images is not None else None
     for det in frames:
+        image = next(pictures) if pictures is not None else None
         t0 = clock()
-        res = tracker.update(det)
+        res = tracker.update(det) if image is None else tracker.update(det, image)
         total += clock() - t0
         out.append(res)
     return out, total
+
+
+def check_images(seqs: Sequence[MOTSequence]) -> str | None:
+    """Why the sequences cannot be tracked with their images (the first missing file), or None when every
+    frame of every sequence has one."""
+    for s in seqs:
+        missing = s.missing_image()
+        if missing is not None:
+            return f"sequence {s.name} has no image {missing} (seqinfo.ini's imDir/imExt)"
+    return None
 
 
 def _detections(seq: MOTSequence, min_confidence: float | None) -> list[Detections]:
@@ -319,6 +334,7 @@ def evaluate_mot(
     min_confidence: float | None = None,
     name: str = "tracker",
     postprocess: Callable[[list[Detections]], list[Detections]] | None = None,
+    images: bool = False,
 ) -> MOTScores:
     """Run a fresh ``tracker_factory()`` over each sequence's ``det/det.txt`` (all of ``data_dir``'s
     sequences, or those named; sequences one folder down, as in ``MOT17/train``, are found) and score the
@@ -327,7 +343,9 @@ def evaluate_mot(
     before tracking. ``postprocess``, if given, maps each sequence's tracker output (one Detections per
     frame) to the tracks scored, e.g. offline gap interpolation
     (``functools.partial(robosight.track.offline.interpolate_tracks, smooth=10.0)``); its time is not
-    in ``tracker_seconds``.
+    in ``tracker_seconds``. ``images``: hand each frame's image (``img1/000001.jpg`` ..., read as grey)
+    to ``update`` as well, for trackers with camera-motion compensation; every image must exist
+    (:func:`check_images`; :class:`InputError` naming the first missing one).
 
     Everything is validated before any tracker runs. Raises :class:`MissingDependencyError` without
     trackeval; :class:`InputError` for a missing folder or sequence, a bad parameter, a ``benchmark``
@@ -349,11 +367,13 @@ def evaluate_mot(
     protocol, why = choose_protocol(bench, {n: gt_format(r.values.shape[1]) for n, r in gts.items()})
     warnings = [w for s in seqs for w in check_ground_truth(s, gts[s.name], protocol)]
     dets = {s.name: _detections(s, min_confidence) for s in seqs}
+    if images and (missing := check_images(seqs)) is not None:
+        raise InputError(f"cannot track with images: {missing}")
     results: dict[str, list[Detections]] = {}
     seconds = 0.0
     frames = 0
     for seq in seqs:
-        out, dt = run_tracker(tracker_factory(), dets[seq.name])
+        out, dt = run_tracker(tracker_factory(), dets[seq.name], seq.images() if images else None)
         if postprocess is not None:
             out = list(postprocess(out))
         results[seq.name] = check_tracks(seq, out)

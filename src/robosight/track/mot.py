@@ -16,7 +16,8 @@ from 1). Blank lines are skipped, a trailing comma is allowed; everything else m
 from __future__ import annotations
 
 import configparser
-from collections.abc import Iterable, Sequence
+import re
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -70,13 +71,17 @@ class MOTRows:
 @dataclass(frozen=True)
 class MOTSequence:
     """One MOTChallenge sequence folder: ``name``, ``path``, ``frame_rate`` (frames/s), ``length``
-    (frames), ``image_size`` (width, height) in pixels."""
+    (frames), ``image_size`` (width, height) in pixels; ``image_dir`` and ``image_ext``
+    (``seqinfo.ini``'s ``imDir`` and ``imExt``; default ``img1`` and ``.jpg``) say where frame ``f``'s
+    image would be: ``image_dir/{f:06d}{image_ext}`` (MOT15's public release has none; MOT16/17/20's do)."""
 
     name: str
     path: Path
     frame_rate: float
     length: int
     image_size: tuple[int, int]
+    image_dir: str = "img1"
+    image_ext: str = ".jpg"
 
     @property
     def det_path(self) -> Path:
@@ -99,6 +104,35 @@ class MOTSequence:
     def ground_truth_rows(self) -> MOTRows:
         """``gt/gt.txt``'s validated rows (frames within ``length``), see :func:`read_mot_rows`."""
         return read_mot_rows(self.gt_path, self.length, ground_truth=True)
+
+    def image_path(self, frame: int) -> Path:
+        """Where frame ``frame``'s (1-based) image is, by the MOTChallenge naming (whether or not it exists)."""
+        return self.path / self.image_dir / f"{int(frame):06d}{self.image_ext}"
+
+    def missing_image(self) -> Path | None:
+        """The first frame image that is not a file (None: every one of the ``length`` frames has one)."""
+        for f in range(1, self.length + 1):
+            p = self.image_path(f)
+            if not p.is_file():
+                return p
+        return None
+
+    def images(self) -> Iterator[NDArray[np.uint8]]:
+        """The frames' images in order, read one at a time as grey (what camera-motion compensation uses;
+        decoding grey skips the colour conversion). :class:`FileFormatError` for a missing file, one
+        OpenCV cannot read, or one whose size is not ``image_size``."""
+        import cv2
+
+        for f in range(1, self.length + 1):
+            p = self.image_path(f)
+            img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) if p.is_file() else None
+            if img is None:
+                raise FileFormatError(p, None, "missing or not an image OpenCV can read (frame "
+                                      f"{f} of sequence {self.name}; pass --no-cmc to track without images)")
+            if (img.shape[1], img.shape[0]) != self.image_size:
+                raise FileFormatError(p, None, f"is {img.shape[1]}x{img.shape[0]} but seqinfo.ini says "
+                                      f"{self.image_size[0]}x{self.image_size[1]}")
+            yield img
 
 
 # --- seqinfo.ini and sequence folders -------------------------------------------------------------------
@@ -135,7 +169,23 @@ def read_sequence(path: str | Path) -> MOTSequence:
         frame_rate=float(number("frameRate", "fps")),
         length=int(number("seqLength", "seq_length")),
         image_size=(int(number("imWidth", "width")), int(number("imHeight", "height"))),
+        image_dir=_image_dir(ini, sec.get("imdir", "img1").strip()),
+        image_ext=_image_ext(ini, sec.get("imext", ".jpg").strip()),
     )
+
+
+def _image_dir(ini: Path, value: str) -> str:
+    """``imDir``: one folder name inside the sequence folder (never a path out of it)."""
+    if not value or value in (".", "..") or any(c in value for c in "/\\:"):
+        raise FileFormatError(ini, "imDir", f"must be one folder name inside the sequence folder, got {value!r}")
+    return value
+
+
+def _image_ext(ini: Path, value: str) -> str:
+    """``imExt``: a file suffix such as ``.jpg``."""
+    if not re.fullmatch(r"\.[A-Za-z0-9]{1,8}", value):
+        raise FileFormatError(ini, "imExt", f"must be a file suffix such as .jpg, got {value!r}")
+    return value
 
 
 def _sequence_section(ini: Path) -> dict[str, str]:
