@@ -13,6 +13,7 @@ import pytest
 
 from robosight.bench.track import panning_box_scene
 from robosight.cli import main
+from robosight.errors import FileFormatError
 from robosight.track.mot import read_sequence
 
 pytest.importorskip("trackeval")
@@ -110,17 +111,21 @@ def test_a_missing_middle_image_or_a_wrong_size_one_is_named(tmp_path, capsys):
 
 @pytest.mark.parametrize("line, problem", [("imDir=../escape", "imDir"), ("imDir=a/b", "imDir"),
                                             ("imExt=jpg", "imExt"), ("imExt=.j/pg", "imExt")])
-def test_seqinfo_image_fields_cannot_point_out_of_the_sequence(tmp_path, line, problem):
-    from robosight.errors import FileFormatError
-
-    seq = tmp_path / "S"
-    seq.mkdir()
+def test_seqinfo_image_fields_cannot_point_out_of_the_sequence(tmp_path, capsys, line, problem):
+    """A bad imDir/imExt does not stop scoring without images (MOT15-style data never needs them), turns
+    CMC off by default with the reason, and --cmc refuses it in one line."""
+    root = write_panning_sequence(tmp_path, n_frames=10)
+    ini = root / "PAN-01" / "seqinfo.ini"
     key = line.split("=")[0]
-    text = SEQINFO.format(name="S", n=3)
-    text = re.sub(rf"^{key}=.*$", line, text, flags=re.M)
-    (seq / "seqinfo.ini").write_text(text)
+    ini.write_text(re.sub(rf"^{key}=.*$", line, ini.read_text(), flags=re.M))
+    seq = read_sequence(root / "PAN-01")
     with pytest.raises(FileFormatError, match=problem):
-        read_sequence(seq)
+        seq.image_path(1)
+    code, text = _eval(capsys, ["--data", str(root)])
+    assert code == 0, text
+    assert f"camera-motion compensation: off (no images: sequence PAN-01's seqinfo.ini: {problem} must" in text
+    code, text = _eval(capsys, ["--data", str(root), "--cmc"])
+    assert code == 2 and problem in text and len(text.strip().splitlines()) == 1
 
 
 def test_image_path_follows_seqinfo(tmp_path):

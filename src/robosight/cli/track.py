@@ -117,7 +117,7 @@ def track_eval(
 ) -> None:
     """Track the sequences' public detections and score them with TrackEval: HOTA, MOTA, IDF1, IDSW per sequence and combined."""
     from robosight.errors import MissingDependencyError
-    from robosight.track.evaluate import evaluate_mot
+    from robosight.track.evaluate import check_benchmark, evaluate_mot
 
     min_conf = common.renamed_flag("--conf", conf, "--min-conf", old_min_conf)
     common.check_out(out, overwrite)  # before the run, not after it
@@ -128,6 +128,7 @@ def track_eval(
     except ImportError:
         raise MissingDependencyError("trackeval", extra="eval", purpose="Scoring trackers with HOTA / MOTA / IDF1") from None
     names = [s.strip() for s in sequences.split(",") if s.strip()] if sequences else None
+    check_benchmark(benchmark)  # the flags before the data
     use_images, cmc_line = eval_cmc(data, names, tracker, cmc)
     make_tracker = common.make_tracker_factory(tracker, use_images)
     postprocess = None

@@ -43,6 +43,7 @@ from robosight.track.mot import (
     MOTRows,
     MOTSequence,
     gt_format,
+    image_fields_problem,
     list_sequences,
     read_mot_rows,
 )
@@ -302,9 +303,12 @@ def run_tracker(
 
 
 def check_images(seqs: Sequence[MOTSequence]) -> str | None:
-    """Why the sequences cannot be tracked with their images (the first missing file), or None when every
-    frame of every sequence has one."""
+    """Why the sequences cannot be tracked with their images (a bad ``imDir``/``imExt``, or the first
+    missing file), or None when every frame of every sequence has one."""
     for s in seqs:
+        problem = image_fields_problem(s.image_dir, s.image_ext)
+        if problem is not None:
+            return f"sequence {s.name}'s seqinfo.ini: {problem}"
         missing = s.missing_image()
         if missing is not None:
             return f"sequence {s.name} has no image {missing} (seqinfo.ini's imDir/imExt)"

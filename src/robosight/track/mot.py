@@ -106,11 +106,16 @@ class MOTSequence:
         return read_mot_rows(self.gt_path, self.length, ground_truth=True)
 
     def image_path(self, frame: int) -> Path:
-        """Where frame ``frame``'s (1-based) image is, by the MOTChallenge naming (whether or not it exists)."""
+        """Where frame ``frame``'s (1-based) image is, by the MOTChallenge naming (whether or not it exists).
+        :class:`FileFormatError` for an ``imDir`` or ``imExt`` that :func:`image_fields_problem` refuses."""
+        problem = image_fields_problem(self.image_dir, self.image_ext)
+        if problem is not None:
+            raise FileFormatError(self.path / "seqinfo.ini", problem.split()[0], problem.split(" ", 1)[1])
         return self.path / self.image_dir / f"{int(frame):06d}{self.image_ext}"
 
     def missing_image(self) -> Path | None:
-        """The first frame image that is not a file (None: every one of the ``length`` frames has one)."""
+        """The first frame image that is not a file (None: every one of the ``length`` frames has one).
+        :class:`FileFormatError` as :meth:`image_path`."""
         for f in range(1, self.length + 1):
             p = self.image_path(f)
             if not p.is_file():
@@ -132,7 +137,7 @@ class MOTSequence:
             if (img.shape[1], img.shape[0]) != self.image_size:
                 raise FileFormatError(p, None, f"is {img.shape[1]}x{img.shape[0]} but seqinfo.ini says "
                                       f"{self.image_size[0]}x{self.image_size[1]}")
-            yield img
+            yield np.asarray(img, dtype=np.uint8)
 
 
 # --- seqinfo.ini and sequence folders -------------------------------------------------------------------
@@ -169,23 +174,19 @@ def read_sequence(path: str | Path) -> MOTSequence:
         frame_rate=float(number("frameRate", "fps")),
         length=int(number("seqLength", "seq_length")),
         image_size=(int(number("imWidth", "width")), int(number("imHeight", "height"))),
-        image_dir=_image_dir(ini, sec.get("imdir", "img1").strip()),
-        image_ext=_image_ext(ini, sec.get("imext", ".jpg").strip()),
+        image_dir=sec.get("imdir", "img1").strip(),  # checked where images are used (image_fields_problem)
+        image_ext=sec.get("imext", ".jpg").strip(),
     )
 
 
-def _image_dir(ini: Path, value: str) -> str:
-    """``imDir``: one folder name inside the sequence folder (never a path out of it)."""
-    if not value or value in (".", "..") or any(c in value for c in "/\\:"):
-        raise FileFormatError(ini, "imDir", f"must be one folder name inside the sequence folder, got {value!r}")
-    return value
-
-
-def _image_ext(ini: Path, value: str) -> str:
-    """``imExt``: a file suffix such as ``.jpg``."""
-    if not re.fullmatch(r"\.[A-Za-z0-9]{1,8}", value):
-        raise FileFormatError(ini, "imExt", f"must be a file suffix such as .jpg, got {value!r}")
-    return value
+def image_fields_problem(image_dir: str, image_ext: str) -> str | None:
+    """What is wrong with ``seqinfo.ini``'s ``imDir`` (one folder name inside the sequence folder, never a
+    path out of it) or ``imExt`` (a suffix such as ``.jpg``), or None."""
+    if not image_dir or image_dir in (".", "..") or any(c in image_dir for c in "/\\:"):
+        return f"imDir must be one folder name inside the sequence folder, got {image_dir!r}"
+    if not re.fullmatch(r"\.[A-Za-z0-9]{1,8}", image_ext):
+        return f"imExt must be a file suffix such as .jpg, got {image_ext!r}"
+    return None
 
 
 def _sequence_section(ini: Path) -> dict[str, str]:
