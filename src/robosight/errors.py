@@ -49,6 +49,19 @@ class FrameError(RobosightError):
     """One frame could not be processed (corrupt, wrong shape). The runner skips it and counts it."""
 
 
+class RejectedMessageError(InputError):
+    """A message a socket reader refused: ``reason`` is the short code it is counted under (each protocol
+    module lists its own), ``detail`` says what was wrong. Each protocol subclasses it and names its
+    messages in :attr:`what` (the message reads ``"<what> rejected (<reason>): <detail>"``)."""
+
+    what = "message"
+
+    def __init__(self, reason: str, detail: str) -> None:
+        self.reason = reason
+        self.detail = detail
+        super().__init__(f"{self.what} rejected ({reason}): {detail}")
+
+
 class ParameterError(InputError):
     """A named parameter has a bad value; ``field`` is its name (used to point into files)."""
 

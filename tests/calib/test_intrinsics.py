@@ -249,7 +249,7 @@ def test_run_calibration_saves_camera_and_report_and_skips_corrupt_image(tmp_pat
     (folder / "broken.jpg").write_bytes(b"\xff\xd8\xff\xe0 this is not really a jpeg")
     out = tmp_path / "camera.yml"
     rep = tmp_path / "report"
-    r = run_calibrate(folder, "chessboard", 9, 6, 1.0, out_path=out, report_dir=rep)
+    r = run_calibrate(folder, pattern="chessboard", cols=9, rows=6, square_m=1.0, out_path=out, report_dir=rep)
     assert any("broken.jpg" in n and "skipped" in n for n in r.notes)
     assert r.n_views_used == 13
     cam = load_camera(out)
@@ -283,7 +283,7 @@ def test_video_input_samples_every_kth_frame_and_selects(tmp_path):
     vw.release()
     names = [n for n, _ in read_views(path, every=2)]
     assert len(names) == len(images) and names[1] == "board.avi#000002"
-    r = run_calibrate(path, "chessboard", 9, 6, 0.03, every=2, max_views=15)
+    r = run_calibrate(path, pattern="chessboard", cols=9, rows=6, square_m=0.03, every=2, max_views=15)
     assert r.n_views_used <= 15
     assert r.camera.fx == pytest.approx(600.0, rel=0.01)
 
@@ -292,7 +292,7 @@ def test_pattern_not_found_in_any_image_is_a_clear_error(tmp_path):
     for i in range(3):
         cv2.imwrite(str(tmp_path / f"blank_{i}.png"), np.full((120, 160), 128, np.uint8))
     with pytest.raises(InputError, match=r"pattern not found in any of 3 images: check cols and rows \(the inner corners"):
-        run_calibrate(tmp_path, "chessboard", 9, 6, 0.025)
+        run_calibrate(tmp_path, pattern="chessboard", cols=9, rows=6, square_m=0.025)
 
 
 def test_corrupt_image_among_good_ones_is_skipped_and_reported(tmp_path):
@@ -317,7 +317,7 @@ def test_unknown_dictionary_is_an_error():
     with pytest.raises(InputError, match="unknown marker dictionary"):
         CharucoBoard(5, 7, 0.04, 0.02, "7x7_9999")
     with pytest.raises(InputError, match="unknown marker dictionary"):
-        run_calibration([], "charuco", 5, 7, 0.04, marker_m=0.02, dictionary="nonsense")
+        run_calibration([], pattern="charuco", cols=5, rows=7, square_m=0.04, marker_m=0.02, dictionary="nonsense")
 
 
 @pytest.mark.parametrize(
@@ -328,13 +328,39 @@ def test_unknown_dictionary_is_an_error():
         lambda: ChessboardPattern(1, 6, 0.02),
         lambda: CharucoBoard(5, 7, 0.04, 0.0),
         lambda: CharucoBoard(5, 7, 0.02, 0.04),
-        lambda: run_calibration(".", "chessboard", 9, 6, 0.0),
+        lambda: run_calibration(".", pattern="chessboard", cols=9, rows=6, square_m=0.0),
     ],
     ids=["zero-square", "negative-square", "one-column", "zero-marker", "marker-bigger-than-square", "cli-zero"],
 )
 def test_bad_sizes_are_errors(make):
     with pytest.raises(InputError):
         make()
+
+
+def test_calibration_options_have_one_default_each_and_unknown_names_are_type_errors(tmp_path):
+    from robosight.calib import CALIBRATION_DEFAULTS, CalibrationOptions, calibration_options
+
+    assert set(CALIBRATION_DEFAULTS) == CalibrationOptions.__optional_keys__
+    assert calibration_options({}) == dict(CALIBRATION_DEFAULTS)
+    assert calibration_options({"cols": 5})["cols"] == 5
+    with pytest.raises(TypeError, match="^run_calibration\\(\\) got an unexpected keyword argument 'colz'$"):
+        run_calibration([], colz=5)  # type: ignore[call-arg]
+    # The app's own name, before any input is looked at (the folder does not exist).
+    with pytest.raises(TypeError, match="^run_calibrate\\(\\) got an unexpected keyword argument 'square'$"):
+        run_calibrate(tmp_path / "nope", square=0.03)  # type: ignore[call-arg]
+
+
+def test_run_calibrate_passes_its_options_on_as_given(tmp_path, monkeypatch):
+    import robosight.calib
+
+    calls: list[dict] = []
+    monkeypatch.setattr(robosight.calib, "run_calibration", lambda views, **kwargs: calls.append(kwargs))
+    run_calibrate(tmp_path, cols=5, rows=7, max_views=3, overwrite=True)
+    run_calibrate(tmp_path, select=False, pattern="charuco", marker_m=0.02)
+    assert calls == [
+        {"select": True, "skipped": [], "cols": 5, "rows": 7, "max_views": 3, "overwrite": True},
+        {"select": False, "skipped": [], "pattern": "charuco", "marker_m": 0.02},
+    ]
 
 
 def test_bad_model_and_distortion_count_are_errors():

@@ -114,6 +114,6 @@ def test_image_suffixes_are_images_to_calibration_and_io(tmp_path, suffix):
 
 def test_calib_takes_views_not_paths(tmp_path):
     with pytest.raises(InputError, match="read_views"):
-        run_calibration(tmp_path, "chessboard", 9, 6, 0.03)
+        run_calibration(tmp_path, pattern="chessboard", cols=9, rows=6, square_m=0.03)
     with pytest.raises(InputError, match="no input images given"):
         list(read_views([]))

@@ -29,7 +29,12 @@ from robosight.calib.intrinsics.patterns import (
     ChessboardPattern,
     Pattern,
 )
-from robosight.calib.intrinsics.run import run_calibration
+from robosight.calib.intrinsics.run import (
+    CALIBRATION_DEFAULTS,
+    CalibrationOptions,
+    calibration_options,
+    run_calibration,
+)
 from robosight.calib.intrinsics.selection import (
     COVERAGE_GRID,
     ViewDecision,
@@ -50,10 +55,12 @@ from robosight.calib.intrinsics.views import to_gray
 from robosight.markers.charuco import CharucoBoard
 
 __all__ = [
+    "CALIBRATION_DEFAULTS",
     "CHARUCO_MIN_CORNERS",
     "COVERAGE_GRID",
     "FISHEYE_PARAM_NAMES",
     "PINHOLE_PARAM_NAMES",
+    "CalibrationOptions",
     "CalibrationResult",
     "CharucoBoard",
     "ChessboardPattern",
@@ -64,6 +71,7 @@ __all__ = [
     "ViewResult",
     "ViewSelection",
     "calibrate",
+    "calibration_options",
     "coverage_fraction",
     "detect_pattern",
     "detect_views",

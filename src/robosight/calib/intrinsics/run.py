@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Literal
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, Literal, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,30 +22,64 @@ from robosight.errors import InputError
 from robosight.files import atomic_write, check_all_writable
 from robosight.markers.charuco import CharucoBoard
 
+if TYPE_CHECKING:
+    from typing import Unpack  # only read by type checkers: Python 3.10 has no typing.Unpack
+
+
+# ====================================================================================================
+# Options
+# ====================================================================================================
+class CalibrationOptions(TypedDict, total=False):
+    """The keyword options of :func:`run_calibration` (see there for their meaning), stated once: the
+    app's :func:`robosight.apps.calibrate.run_calibrate` takes the same ones and passes them on, so the
+    two signatures cannot drift apart. An option left out takes its value in :data:`CALIBRATION_DEFAULTS`."""
+
+    pattern: Literal["chessboard", "charuco"]
+    cols: int
+    rows: int
+    square_m: float
+    marker_m: float | None
+    dictionary: str | None
+    model: ModelName
+    n_dist: int | None
+    max_views: int | None
+    reject_outliers: bool
+    out_path: str | Path | None
+    report_dir: str | Path | None
+    flavour: str
+    sb: bool
+    flags: int
+    overwrite: bool
+
+
+_DEFAULTS = CalibrationOptions(
+    pattern="chessboard", cols=9, rows=6, square_m=1.0, marker_m=None, dictionary=None, model="pinhole",
+    n_dist=None, max_views=None, reject_outliers=False, out_path=None, report_dir=None, flavour="opencv",
+    sb=False, flags=0, overwrite=False,
+)
+#: The value of every :class:`CalibrationOptions` option that a call leaves out (read-only).
+CALIBRATION_DEFAULTS: Mapping[str, Any] = MappingProxyType(_DEFAULTS)
+
+
+def calibration_options(options: CalibrationOptions, caller: str = "run_calibration") -> CalibrationOptions:
+    """``options`` with every option they leave out at its default (:data:`CALIBRATION_DEFAULTS`). A name
+    that is no option raises :class:`TypeError`, worded as Python words an unknown keyword of ``caller``
+    (what the explicit signatures these options replace raised)."""
+    unknown = [name for name in options if name not in _DEFAULTS]
+    if unknown:
+        raise TypeError(f"{caller}() got an unexpected keyword argument '{unknown[0]}'")
+    return {**_DEFAULTS, **options}
+
 
 # ====================================================================================================
 # Top level
 # ====================================================================================================
 def run_calibration(
     views: Iterable[tuple[str, NDArray[np.uint8]]],
-    pattern: Literal["chessboard", "charuco"] = "chessboard",
-    cols: int = 9,
-    rows: int = 6,
-    square_m: float = 1.0,
-    marker_m: float | None = None,
-    dictionary: str | None = None,
-    model: ModelName = "pinhole",
-    n_dist: int | None = None,
-    max_views: int | None = None,
-    reject_outliers: bool = False,
-    out_path: str | Path | None = None,
-    report_dir: str | Path | None = None,
-    flavour: str = "opencv",
-    sb: bool = False,
+    *,
     select: bool | None = None,
-    flags: int = 0,
-    overwrite: bool = False,
     skipped: Sequence[tuple[str, str]] = (),
+    **options: Unpack[CalibrationOptions],
 ) -> CalibrationResult:
     """Detect, select, calibrate, save and report in one call (what ``robosight calibrate`` runs).
 
@@ -58,22 +93,28 @@ def run_calibration(
     ``max_views`` is given; the app also selects for video input) runs :func:`select_views`. The camera
     is written to ``out_path`` with :func:`robosight.camera.save_camera`
     (``flavour``), the report (``report.md`` and PNGs) into ``report_dir``. Every output is checked
-    before any image is read (existing files refused unless ``overwrite``) and written atomically.
+    before any image is read (existing files refused unless ``overwrite``) and written atomically. The
+    keyword options and their types are those of :class:`CalibrationOptions`, their defaults
+    :data:`CALIBRATION_DEFAULTS` (chessboard, 9 x 6, ``square_m=1``: one square as the unit, pinhole).
 
     Raises :class:`InputError` when the pattern is found in no image, on bad sizes or an unknown
     dictionary.
     """
     from robosight.calib.report import report_markdown, save_report_images
 
+    o = calibration_options(options)
+    pattern, out_path, report_dir, overwrite = o["pattern"], o["out_path"], o["report_dir"], o["overwrite"]
     spec: Pattern
     if pattern == "chessboard":
-        spec = ChessboardPattern(cols, rows, square_m, sb=sb)
+        spec = ChessboardPattern(o["cols"], o["rows"], o["square_m"], sb=o["sb"])
     elif pattern == "charuco":
+        marker_m = o["marker_m"]
         if marker_m is None:
             raise InputError("a ChArUco board needs marker_m (the marker side, metres)")
-        spec = CharucoBoard(cols, rows, square_m, marker_m, dictionary or "6x6_250")
+        spec = CharucoBoard(o["cols"], o["rows"], o["square_m"], marker_m, o["dictionary"] or "6x6_250")
     else:
         raise InputError(f"unknown pattern '{pattern}' (chessboard or charuco)")
+    flavour = o["flavour"]
     if flavour not in ("opencv", "ros", "json"):
         raise InputError(f"unknown camera file flavour '{flavour}' (opencv, ros or json)")
     report_files = [Path(report_dir) / n for n in ("report.md", "coverage.png", "view_errors.png")] if report_dir else []
@@ -89,11 +130,12 @@ def run_calibration(
         extra = f" ({len(skipped)} more could not be read)" if skipped else ""
         raise InputError(f"pattern not found in any of {n_images} images{extra}: {hint}")
     selection = None
+    max_views = o["max_views"]
     if select if select is not None else max_views is not None:
         selection = select_views(observations, max_views=max_views or 40)
         observations = list(selection.kept)
-    result = calibrate(observations, None, model=model, n_dist=n_dist, flags=flags,
-                       reject_outliers=reject_outliers)
+    result = calibrate(observations, None, model=o["model"], n_dist=o["n_dist"], flags=o["flags"],
+                       reject_outliers=o["reject_outliers"])
     notes = [f"pattern: {spec.describe()}", (f"images read: {n_images}, pattern found in "
              f"{sum(f for _, f, _ in log)}")]
     notes += [f"skipped {name}: {why}" for name, why in skipped]

@@ -31,7 +31,9 @@ Boxes of candidates that are not finite or have a negative width or height are a
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Literal
 
 import numpy as np
@@ -59,6 +61,20 @@ class Candidates:
     score: NDArray[np.float32]
     class_id: NDArray[np.int32]
     mask_coef: NDArray[np.float32] | None = None
+
+
+@dataclass(frozen=True)
+class DecodeOptions:
+    """What every layout's decoder is told besides the raw output: the model has ``nc`` classes; keep the
+    candidates whose confidence is ``> conf``, of ``classes`` only (class ids; None: every class), reading
+    the score channels as ``scores`` (see the module). ``input_hw``: the network input (h, w), which only
+    the raw YOLOX head needs (its grid cells); the other layouts carry input pixels already."""
+
+    nc: int
+    conf: float
+    classes: NDArray[np.int32] | None = None
+    scores: ScoreKind = "probability"
+    input_hw: tuple[int, int] = (416, 416)
 
 
 def grid_cells(input_hw: tuple[int, int], strides: tuple[int, ...] = STRIDES) -> int:
@@ -97,15 +113,10 @@ def _class_filter(cls: NDArray[np.int32], classes: NDArray[np.int32] | None) -> 
     return None if classes is None else np.isin(cls, classes)
 
 
-def decode_ultralytics(
-    out: NDArray[np.float32],
-    nc: int,
-    conf: float,
-    classes: NDArray[np.int32] | None = None,
-    scores: ScoreKind = "probability",
-) -> Candidates:
+def decode_ultralytics(out: NDArray[np.float32], options: DecodeOptions) -> Candidates:
     """``(1, 4 + nc [+ nm], A)`` -> candidates with max class probability ``> conf``; :class:`FrameError`
     for scores that are not probabilities (see the module docstring)."""
+    nc, conf, classes, scores = options.nc, options.conf, options.classes, options.scores
     x = out[0]
     probs = x[4 : 4 + nc]
     raw_best = probs.max(axis=0)  # (A,) - reduce before transposing: only candidates are gathered
@@ -130,19 +141,14 @@ def decode_ultralytics(
     )
 
 
-def decode_end2end(
-    out: NDArray[np.float32],
-    nc: int,
-    conf: float,
-    classes: NDArray[np.int32] | None = None,
-    scores: ScoreKind = "probability",
-) -> Candidates:
+def decode_end2end(out: NDArray[np.float32], options: DecodeOptions) -> Candidates:
     """``(1, K, 6 [+ nm])`` already-suppressed boxes -> those with score ``> conf``; :class:`FrameError`
     for scores that are not probabilities and for a kept row whose class is not a whole number in
     ``0..nc-1``."""
+    nc = options.nc
     x = out[0]
-    score = as_confidence(x[:, 4], scores, "scores")
-    keep = score > np.float32(conf)
+    score = as_confidence(x[:, 4], options.scores, "scores")
+    keep = score > np.float32(options.conf)
     raw_cls = x[keep, 5]
     whole = np.isfinite(raw_cls) & (raw_cls == np.round(raw_cls)) & (raw_cls >= 0) & (raw_cls <= nc - 1)
     if not whole.all():
@@ -150,7 +156,7 @@ def decode_end2end(
         raise FrameError(f"class values must be whole numbers in 0..{nc - 1}, got {bad:g}")
     cls = np.zeros(x.shape[0], np.int32)
     cls[keep] = raw_cls.astype(np.int32)
-    extra = _class_filter(cls, classes)
+    extra = _class_filter(cls, options.classes)
     if extra is not None:
         keep &= extra
     x, cls, score = x[keep], cls[keep], score[keep]
@@ -159,8 +165,10 @@ def decode_end2end(
 
 
 def _decode_objectness(
-    x: NDArray[np.float32], nc: int, conf: float, classes: NDArray[np.int32] | None, scores: ScoreKind
+    x: NDArray[np.float32], options: DecodeOptions
 ) -> tuple[NDArray[np.intp], NDArray[np.float32], NDArray[np.int32]]:
+    """(anchor index, objectness x class score, class) of the candidates of a ``(A, 5 + nc ...)`` head."""
+    nc, conf, classes, scores = options.nc, options.conf, options.classes, options.scores
     channels = x[:, 4 : 5 + nc]
     if scores == "logits":
         require_no_nan(channels, "objectness and class scores")
@@ -182,17 +190,12 @@ def _decode_objectness(
     return idx[keep], score[keep], cls[keep]
 
 
-def decode_yolov5(
-    out: NDArray[np.float32],
-    nc: int,
-    conf: float,
-    classes: NDArray[np.int32] | None = None,
-    scores: ScoreKind = "probability",
-) -> Candidates:
+def decode_yolov5(out: NDArray[np.float32], options: DecodeOptions) -> Candidates:
     """``(1, A, 5 + nc [+ nm])`` -> candidates with objectness x class probability ``> conf``;
     :class:`FrameError` for scores that are not probabilities."""
+    nc = options.nc
     x = out[0]
-    idx, score, cls = _decode_objectness(x, nc, conf, classes, scores)
+    idx, score, cls = _decode_objectness(x, options)
     c = x[idx]
     coef = c[:, 5 + nc :].astype(np.float32) if x.shape[1] > 5 + nc else None
     return Candidates(_xywh_to_xyxy(c[:, 0], c[:, 1], c[:, 2], c[:, 3]), score, cls, coef)
@@ -218,23 +221,17 @@ def _yolox_grid(input_hw: tuple[int, int]) -> tuple[NDArray[np.float32], NDArray
     return _GRID_CACHE[input_hw]
 
 
-def decode_yolox(
-    out: NDArray[np.float32],
-    nc: int,
-    conf: float,
-    classes: NDArray[np.int32] | None = None,
-    input_hw: tuple[int, int] = (416, 416),
-    scores: ScoreKind = "probability",
-) -> Candidates:
-    """Raw YOLOX head ``(1, A, 5 + nc)`` -> candidates with obj x cls ``> conf`` (grid-decoded boxes);
-    :class:`FrameError` for scores that are not probabilities."""
+def decode_yolox(out: NDArray[np.float32], options: DecodeOptions) -> Candidates:
+    """Raw YOLOX head ``(1, A, 5 + nc)`` -> candidates with obj x cls ``> conf`` (grid-decoded boxes for
+    the input ``options.input_hw``); :class:`FrameError` for scores that are not probabilities."""
+    input_hw = options.input_hw
     x = out[0]
     grid, stride = _yolox_grid(input_hw)
     if grid.shape[0] != x.shape[0]:
         raise InputError(
             f"YOLOX output has {x.shape[0]} cells but an input of {input_hw} has {grid.shape[0]}"
         )
-    idx, score, cls = _decode_objectness(x, nc, conf, classes, scores)
+    idx, score, cls = _decode_objectness(x, options)
     c, g, s = x[idx], grid[idx], stride[idx]
     cx = (c[:, 0] + g[:, 0]) * s
     cy = (c[:, 1] + g[:, 1]) * s
@@ -242,6 +239,12 @@ def decode_yolox(
         w = np.exp(c[:, 2]) * s
         h = np.exp(c[:, 3]) * s
     return Candidates(_xywh_to_xyxy(cx, cy, w, h), score, cls, None)
+
+
+#: The decoder of each layout (read-only; all take the raw output and :class:`DecodeOptions`).
+DECODERS: Mapping[str, Callable[[NDArray[np.float32], DecodeOptions], Candidates]] = MappingProxyType({
+    "ultralytics": decode_ultralytics, "end2end": decode_end2end, "yolov5": decode_yolov5, "yolox": decode_yolox,
+})
 
 
 def check_boxes(cand: Candidates) -> Candidates:
@@ -263,14 +266,9 @@ def decode(
     input_hw: tuple[int, int],
     scores: ScoreKind = "probability",
 ) -> Candidates:
-    """Dispatch to the decoder of ``layout``; the candidates' boxes are checked (:func:`check_boxes`).
-    :class:`FrameError` for bad scores or boxes (see the module docstring)."""
-    if layout == "ultralytics":
-        return check_boxes(decode_ultralytics(out, nc, conf, classes, scores))
-    if layout == "end2end":
-        return check_boxes(decode_end2end(out, nc, conf, classes, scores))
-    if layout == "yolov5":
-        return check_boxes(decode_yolov5(out, nc, conf, classes, scores))
-    if layout == "yolox":
-        return check_boxes(decode_yolox(out, nc, conf, classes, input_hw, scores))
-    raise InputError(f"unknown layout {layout!r}; use one of {', '.join(LAYOUTS)}")
+    """Dispatch to the decoder of ``layout`` (:data:`DECODERS`) with these :class:`DecodeOptions`; the
+    candidates' boxes are checked (:func:`check_boxes`). :class:`FrameError` for bad scores or boxes (see
+    the module docstring)."""
+    if layout not in LAYOUTS:
+        raise InputError(f"unknown layout {layout!r}; use one of {', '.join(LAYOUTS)}")
+    return check_boxes(DECODERS[layout](out, DecodeOptions(nc, conf, classes, scores, input_hw)))

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robosight.errors import InputError
+from robosight.errors import InputError, RejectedMessageError
 
 FORMAT_VERSION = 1
 REQUIRED_FIELDS = ("t", "index", "q_rad", "joint_names")
@@ -55,13 +55,10 @@ SERVER_ERROR = "server_error"  # the server explained why it refused or cut us (
 UNEXPECTED_ERROR = "unexpected_error"  # an exception no check foresaw: counted, never fatal
 
 
-class MessageError(InputError):
+class MessageError(RejectedMessageError):
     """A joint message breaks the schema; ``reason`` is one of the module's rejection reasons."""
 
-    def __init__(self, reason: str, detail: str) -> None:
-        self.reason = reason
-        self.detail = detail
-        super().__init__(f"joint message rejected ({reason}): {detail}")
+    what = "joint message"
 
 
 @dataclass(frozen=True)

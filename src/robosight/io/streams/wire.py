@@ -25,7 +25,7 @@ import math
 import struct
 from dataclasses import dataclass
 
-from robosight.errors import InputError
+from robosight.errors import InputError, RejectedMessageError
 
 MAGIC = b"RSJF"
 FORMAT_VERSION = 1
@@ -42,13 +42,10 @@ NOT_A_FRAME = "not_a_frame"  # neither a framed message nor a bare JPEG, or a he
 BAD_HEADER = "bad_header"  # our magic but an unknown version or a non-finite time
 
 
-class WireError(InputError):
+class WireError(RejectedMessageError):
     """A message that is not a frame; ``reason`` is one of the module's rejection reasons."""
 
-    def __init__(self, reason: str, detail: str) -> None:
-        self.reason = reason
-        self.detail = detail
-        super().__init__(f"stream message rejected ({reason}): {detail}")
+    what = "stream message"
 
 
 @dataclass(frozen=True)
