@@ -17,7 +17,7 @@ from scipy.optimize import linear_sum_assignment
 # The one IoU implementation lives with the box container; the trackers know it by this name.
 from robosight.detect.detections import box_iou as iou_matrix
 
-__all__ = ["Match", "direction_consistency", "iou_matrix", "linear_assignment"]
+__all__ = ["Match", "direction_consistency", "iou_matrix", "linear_assignment", "matched_pairs", "unmatched"]
 
 Match = tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]
 """(rows, cols, unmatched rows, unmatched cols)."""
@@ -83,10 +83,14 @@ def observed_direction(previous_xyxy: NDArray[np.float64], xyxy: NDArray[np.floa
     return np.stack([dx / norm, dy / norm], axis=1)
 
 
-def linear_assignment(score: ArrayLike, threshold: float, gate: ArrayLike | None = None) -> Match:
+def linear_assignment(
+    score: ArrayLike, threshold: float | NDArray[np.floating[Any]], gate: ArrayLike | None = None
+) -> Match:
     """Optimal one-to-one matching of rows to columns maximising the summed ``score`` over the allowed
     pairs: those with ``gate >= threshold`` (``gate`` defaults to ``score``; OC-SORT gates on IoU but
     scores IoU plus a direction term). Allowed pairs whose score is not positive count as a tiny gain.
+    ``threshold`` is a number or a 0-d array: the trackers pass their thresholds as 0-d float32 arrays,
+    the comparison NumPy makes of a Python float with their float32 scores, at half the cost of the call.
 
     Returns ``(rows, cols, unmatched_rows, unmatched_cols)`` as int arrays (``rows[k]`` is matched to
     ``cols[k]``, sorted by row). When no row or column has two allowed partners the answer is read off
@@ -94,26 +98,38 @@ def linear_assignment(score: ArrayLike, threshold: float, gate: ArrayLike | None
     that row allowed) are taken without the solver, which runs on what is left only.
     """
     s = np.asarray(score)
+    rows, cols = matched_pairs(s, threshold, gate)
+    n, m = s.shape
+    return rows, cols, unmatched(rows, n), unmatched(cols, m)
+
+
+def matched_pairs(
+    score: ArrayLike, threshold: float | NDArray[np.floating[Any]], gate: ArrayLike | None = None
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """The matched ``(rows, cols)`` of :func:`linear_assignment` alone, for callers that need not all of
+    the unmatched rows and columns (:func:`unmatched` gives them)."""
+    s = np.asarray(score)
     n, m = s.shape
     if n == 0 or m == 0:
-        return _EMPTY, _EMPTY, np.arange(n), np.arange(m)  # type: ignore[return-value]
+        return _EMPTY, _EMPTY
     valid = (s if gate is None else np.asarray(gate)) >= threshold
     if n * m > _DIRECT_SIZE:
-        rows, cols = _match_large(s, valid)
-    else:
-        rows, cols = valid.nonzero()
-        k = rows.shape[0]
-        # Some row or column in two allowed pairs: the solver. Python sets rather than NumPy's row and
-        # column counts: on these few pairs a tenth of the cost.
-        if k and (len(set(rows.tolist())) < k or len(set(cols.tolist())) < k):
-            rows, cols = _hungarian(s, valid)
-    if rows.size == 0:
-        return _EMPTY, _EMPTY, np.arange(n), np.arange(m)  # type: ignore[return-value]
-    return rows, cols, _unused(rows, n), _unused(cols, m)  # type: ignore[return-value]
+        return _match_large(s, valid)
+    rows, cols = valid.nonzero()
+    k = rows.shape[0]
+    # Some row or column in two allowed pairs: the solver. Python sets rather than NumPy's row and
+    # column counts: on these few pairs a tenth of the cost.
+    if k and (len(set(rows.tolist())) < k or len(set(cols.tolist())) < k):
+        return _hungarian(s, valid)
+    return rows, cols
 
 
-def _unused(used: NDArray[np.intp], n: int) -> NDArray[np.intp]:
-    """``range(n)`` without ``used``, ascending."""
+def unmatched(used: NDArray[np.intp], n: int) -> NDArray[np.intp]:
+    """``range(n)`` without ``used`` (distinct indices), ascending."""
+    if used.shape[0] == n:
+        return _EMPTY  # every one used (half the detection sides of MOT15's matches): no NumPy call
+    if used.shape[0] == 0:
+        return np.arange(n)
     free = np.empty(n, dtype=bool)  # empty + fill: half the cost of np.ones at these sizes
     free.fill(True)
     free[used] = False
@@ -142,7 +158,7 @@ def _solve(
     forced_r = _EMPTY
     forced_c = _EMPTY
     if single.size:
-        c = valid[single].argmax(axis=1)
+        c = valid.take(single, 0).argmax(axis=1)  # take(): a third of the cost of fancy indexing
         ok = col_count[c] == 1
         forced_r, forced_c = single[ok], c[ok]
     rest_r = row_count > 0
@@ -154,7 +170,7 @@ def _solve(
         return forced_r[order], forced_c[order]
     rr = np.flatnonzero(rest_r)
     cc = np.flatnonzero(rest_c)
-    sub_r, sub_c = _hungarian(s[rr][:, cc], valid[rr][:, cc])
+    sub_r, sub_c = _hungarian(s.take(rr, 0).take(cc, 1), valid.take(rr, 0).take(cc, 1))
     all_r = np.concatenate([forced_r, rr[sub_r]])
     all_c = np.concatenate([forced_c, cc[sub_c]])
     order = np.argsort(all_r)
@@ -170,8 +186,11 @@ def _hungarian(s: NDArray[Any], valid: NDArray[np.bool_]) -> tuple[NDArray[Any],
         i = int(np.argmax(np.where(valid[:, 0], s[:, 0], -np.inf)))
         return (np.array([i]), np.zeros(1, np.intp)) if valid[i, 0] else (_EMPTY, _EMPTY)
     # Disallowed pairs weigh 0 and are dropped afterwards, so the solver's complete matching restricted to
-    # allowed pairs is a maximum-weight matching over them.
-    w = np.where(valid, np.maximum(s, 1e-9), 0.0).astype(np.float64, copy=False)
+    # allowed pairs is a maximum-weight matching over them. np.where(valid, np.maximum(s, 1e-9), 0.0) as
+    # float64 in two calls instead of three: the maximum in s's own precision (1e-9 a Python number),
+    # written as float64 where allowed.
+    w = np.zeros(s.shape)
+    np.maximum(s, 1e-9, out=w, where=valid)
     r, c = linear_sum_assignment(w, maximize=True)
     keep = valid[r, c]
     return r[keep], c[keep]

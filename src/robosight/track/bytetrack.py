@@ -160,12 +160,17 @@ class ByteTrack(_BaseTracker):
         thresholds = (cfg.match_threshold, cfg.second_match_threshold, cfg.tentative_match_threshold)
         self._columns_ok = not cfg.reupdate and min(thresholds) > 0
         self._keeps_box = cfg.reupdate or cfg.momentum > 0
+        self._keeps_score = cfg.confirm_threshold is not None or cfg.max_age_confidence_power > 0
         self._update_hooks = self._keeps_box or cfg.max_age_confidence_power > 0
-        # The score thresholds as 0-d float32 arrays: the float32 comparison NumPy makes of the Python
-        # floats, without converting them on every call.
+        # The score and match thresholds as 0-d float32 arrays: the float32 comparison NumPy makes of the
+        # Python floats with the float32 scores and similarities, without converting them on every call.
         self._high, self._low, self._new = (
             np.array(x, np.float32) for x in (cfg.high_threshold, cfg.low_threshold, cfg.new_track_threshold)
         )
+        self._match_min, self._second_min, self._tentative_min = (np.array(x, np.float32) for x in thresholds)
+        # What the frame's end needs of this frame's association: whether it matched every tentative
+        # track (_dead_mask), and whether it matched none (_confirms_none).
+        self._tentatives_matched = self._no_tentative_matched = True
         super().__init__(cfg)
 
     def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
@@ -176,6 +181,7 @@ class ByteTrack(_BaseTracker):
         high = is_high.nonzero()[0]
         n_trk = t.track_id.shape[0]
         if n_trk == 0:
+            self._tentatives_matched = self._no_tentative_matched = True
             return _EMPTY, _EMPTY, high[scores[high] >= self._new]
         # (scores < high) as ~is_high: the same for every score, NaN included (it fails the first test);
         # a > b on booleans is a & ~b in one call.
@@ -203,21 +209,32 @@ class ByteTrack(_BaseTracker):
             self._prev = previous_observation(t.hist_box, t.hist_frame, t.box, self._frame)
             d1, k1, high_left, pool_left = self._momentum_match(dets, high, pool, fused)
         else:
-            d1, k1, high_left, pool_left = self._match(dets, high, pool, fused, cfg.match_threshold)
+            # The tracks left over only go on to the second stage, which needs weak detections.
+            d1, k1, high_left, pool_left = self._match(
+                dets, high, pool, fused, self._match_min, unmatched_tracks=low.size > 0
+            )
 
         # 2: weak detections against tracks that were tracked until the last frame (not lost ones).
         d2 = k2 = _EMPTY
         if low.size and pool_left.size:
-            recent = pool_left if cfg.second_stage_lost else pool_left[t.last_frame[pool_left] == self._frame - 1]
-            d2, k2, _, _ = self._match(dets, low, recent, iou, cfg.second_match_threshold)
+            recent = pool_left if cfg.second_stage_lost else pool_left[t.last_frame[pool_left] == self._previous]
+            d2, k2, _, _ = self._match(
+                dets, low, recent, iou, self._second_min, unmatched_detections=False, unmatched_tracks=False
+            )
 
         # 3: tentative tracks get the confident detections left over.
         d3 = k3 = _EMPTY
         if high_left.size and pool.size < n_trk:
             tentative = (~confirmed).nonzero()[0]
-            d3, k3, high_left, _ = self._match(dets, high_left, tentative, fused, cfg.tentative_match_threshold)
+            d3, k3, high_left, _ = self._match(
+                dets, high_left, tentative, fused, self._tentative_min, unmatched_tracks=False
+            )
 
-        new = high_left[scores[high_left] >= self._new]
+        # Only the third stage matches tentative tracks, each to its own detection.
+        self._tentatives_matched = d3.size == n_trk - pool.size
+        self._no_tentative_matched = d3.size == 0
+        # Usually every confident detection found a track: then no NumPy calls for the births.
+        new = high_left[scores[high_left] >= self._new] if high_left.size else _EMPTY
         if d2.size == 0 and d3.size == 0:
             return d1, k1, new
         return np.concatenate((d1, d2, d3)), np.concatenate((k1, k2, k3)), new
@@ -233,12 +250,18 @@ class ByteTrack(_BaseTracker):
             return _EMPTY, _EMPTY, det, trk
         gate = fused(det, trk)
         if cfg.class_aware:
-            self._gate_class(gate, dets.classes[det], trk)
+            gate = self._gate_class(gate, dets.classes[det], trk)
         t = self._t
         dc = direction_consistency(t.velocity[trk], self._prev[trk], dets.boxes[det]).T
         score = gate + (cfg.momentum * dets.scores[det, None]) * dc
-        d, k, free_d, free_k = linear_assignment(score, cfg.match_threshold, gate=gate)
+        d, k, free_d, free_k = linear_assignment(score, self._match_min, gate=gate)
         return det[d], trk[k], det[free_d], trk[free_k]
+
+    def _confirms_none(self) -> bool:
+        # The only unconfirmed tracks matched were born this frame (no tentative track was), and one hit
+        # confirms none of them (after the first min_hits frames): four frames in five on MOT15.
+        cfg = self.config
+        return cfg.confirm_threshold is None and self._no_tentative_matched and self._frame > cfg.min_hits > 1
 
     def _output_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
         out = super()._output_mask(matched)
@@ -254,9 +277,11 @@ class ByteTrack(_BaseTracker):
             mean_conf = t.score_sum / t.hits
             age = cfg.max_age * mean_conf ** cfg.max_age_confidence_power
             return (self._frame - t.last_frame > age) | ~(t.confirmed | matched)
-        # Unmatched for over max_age frames, or tentative and unmatched in this frame (a >= b on booleans
-        # is a | ~b in one call).
-        return (t.last_frame < self._frame - cfg.max_age) >= (t.confirmed | matched)
+        old = t.last_frame < self._oldest_alive  # unmatched for over max_age frames
+        if self._tentatives_matched:
+            return old  # no track is tentative and unmatched (five frames in six on MOT15): only age kills
+        # ... or tentative and unmatched in this frame (a >= b on booleans is a | ~b in one call).
+        return old >= (t.confirmed | matched)
 
     def _birth(self, rows: NDArray[np.intp], dets: _FrameDetections) -> None:
         super()._birth(rows, dets)

@@ -17,15 +17,17 @@ from numpy.typing import NDArray
 
 from robosight.detect.detections import Detections
 from robosight.errors import InputError, ParameterError
-from robosight.track.association import Match, iou_matrix, linear_assignment
+from robosight.track.association import Match, iou_matrix, matched_pairs, unmatched
 from robosight.track.kalman import COV_BLOCKS, BoxKalman, Parametrization, nsa_noise_scale
 
 _EMPTY = np.zeros(0, dtype=np.intp)
+_NO_BOXES = np.zeros((0, 4))
+_ONE = np.array(1, np.int64)  # a 0-d array: NumPy adds it without converting a Python int on every call
 
 Similarity = Callable[[NDArray[np.intp], NDArray[np.intp]], NDArray[np.float32]]
-"""A matching stage's scores: ``similarity(det, trk)`` is a new (len(det), len(trk)) float32 array
-(higher is better) of detection rows ``det`` against track rows ``trk``; :meth:`_BaseTracker._match`
-changes it in place."""
+"""A matching stage's scores: ``similarity(det, trk)`` is a (len(det), len(trk)) float32 array (higher is
+better) of detection rows ``det`` against track rows ``trk`` (each ascending and distinct); it may be a
+matrix the stages share, so it is read, never written into."""
 
 
 def iou_of_boxes(det_boxes: NDArray[np.float64], track_boxes: NDArray[np.float64]) -> Similarity:
@@ -38,8 +40,16 @@ def rows_of(matrix: NDArray[np.float32]) -> Similarity:
     """:data:`Similarity` taken from ``matrix`` (every detection × every track row, e.g. the frame's IoU
     computed once): its rows ``det`` and columns ``trk``. IoU is elementwise, so for IoU it is
     :func:`iou_of_boxes`'s matrix bit for bit."""
-    # Two take() calls: the same entries as matrix[det[:, None], trk] at a third of its cost.
-    return lambda det, trk: matrix.take(det, 0).take(trk, 1)
+    n, m = matrix.shape
+
+    def take(det: NDArray[np.intp], trk: NDArray[np.intp]) -> NDArray[np.float32]:
+        # All the rows (or columns), ascending and distinct, are the matrix itself: no copy (half of
+        # MOT15's first stages take all of both). Two take() calls: the same entries as
+        # matrix[det[:, None], trk] at a third of its cost.
+        rows = matrix if det.shape[0] == n else matrix.take(det, 0)
+        return rows if trk.shape[0] == m else rows.take(trk, 1)
+
+    return take
 
 TENTATIVE = 0
 CONFIRMED = 1
@@ -185,23 +195,27 @@ class _Table:
             else:
                 setattr(self, name, np.concatenate((old, new)))
 
-    def keep(self, mask: NDArray[np.bool_]) -> None:
-        rows = mask.nonzero()[0]  # one boolean scan, then plain row takes (take(): a quarter of a[rows])
+    def keep(self, rows: NDArray[np.intp]) -> None:
+        """Keep the tracks ``rows`` (ascending), in order. Plain row takes: take() costs a quarter of
+        a[rows] on these small 2-D arrays."""
         for name in self.names:
             a = getattr(self, name)
             setattr(self, name, a.T.take(rows, 1).T if name in self.COLUMNS else a.take(rows, 0))
 
 
-def _column_table(base: type[_Table]) -> type[_Table]:
-    """``base`` with the Kalman states in :class:`BoxKalman`'s column form: ``mean`` (T, 8) and ``cov``
-    as its 2×2 blocks (T, 16) (``cov.reshape(-1, 64)[:, COV_BLOCKS]``), both stored one column per
-    track."""
+def _table_subset(base: type[_Table], drop: frozenset[str], columns: bool) -> type[_Table]:
+    """``base`` without the fields ``drop``, and, if ``columns``, with the Kalman states in
+    :class:`BoxKalman`'s column form: ``mean`` (T, 8) and ``cov`` as its 2×2 blocks (T, 16)
+    (``cov.reshape(-1, 64)[:, COV_BLOCKS]``), both stored one column per track."""
+    spec = {name: v for name, v in base.SPEC.items() if name not in drop}
+    if columns:
+        spec["cov"] = ((16,), np.float64)
 
-    class ColumnTable(base):  # type: ignore[valid-type,misc]
-        SPEC = {**base.SPEC, "cov": ((16,), np.float64)}
-        COLUMNS = frozenset({"mean", "cov"})
+    class Table(base):  # type: ignore[valid-type,misc]
+        SPEC = spec
+        COLUMNS = frozenset({"mean", "cov"}) if columns else base.COLUMNS
 
-    return ColumnTable
+    return Table
 
 
 def _filled(k: int, value: int) -> NDArray[np.int64]:
@@ -216,9 +230,12 @@ class _BaseTracker(ABC):
 
     _table_type: type[_Table] = _Table
     _uses_streak: ClassVar[bool] = False
-    """Whether the tracker reads ``streak`` (consecutive matches); it is only kept up to date if so."""
+    """Whether the tracker reads ``streak`` (consecutive matches); the table only has the field if so."""
     _keeps_box: bool = True
-    """Whether the tracker reads ``box`` (the last matched box); it is only kept up to date if so."""
+    """Whether the tracker reads ``box`` (the last matched box); the table only has the field if so."""
+    _keeps_score: bool = False
+    """Whether the tracker reads ``score`` (the last matched confidence); the table only has the field if
+    so. (``class_id``, the last matched class, is there only with ``class_aware``, the one reader.)"""
     _update_hooks: bool = True
     """Whether :meth:`_before_update` and :meth:`_after_update` do anything (they are only called if so)."""
     _columns_ok: bool = False
@@ -235,11 +252,21 @@ class _BaseTracker(ABC):
         # bits with about 40 % less time in the filter, where NumPy's per-call overhead is the whole cost
         # (MOT15's ~10 tracks). Camera-motion warps fill the rest of the covariance: never with cmc.
         self._columns = self._columns_ok and config.cmc is None
-        if self._columns:
-            self._table_type = _column_table(self._table_type)
+        # Only the fields this configuration reads: every field costs a NumPy call or two on each match,
+        # birth and deletion (the default BoT-SORT reads 7 of the 11).
+        optional = {"streak": self._uses_streak, "box": self._keeps_box, "score": self._keeps_score,
+                    "class_id": config.class_aware}
+        drop = frozenset(name for name, used in optional.items() if not used)
+        if drop or self._columns:
+            self._table_type = _table_subset(self._table_type, drop, self._columns)
+        self._reads_boxes = self._keeps_box or self._update_hooks or not self._columns
+        self._copies_fields = bool({"box", "score", "class_id"} - drop)  # see _detection_fields
         # Per-frame comparisons take 0-d arrays: the same comparison as with the Python number, without
         # NumPy converting it on every call (half the cost of the call on these small arrays).
         self._min_hits = np.array(config.min_hits, np.int64)
+        # Likewise the frame numbers compared with last_frame, set in place at the start of every frame: this
+        # frame, the previous one, and the oldest last match a track outlives (frame - max_age).
+        self._now, self._previous, self._oldest_alive = (np.zeros((), np.int64) for _ in range(3))
         self.reset()
 
     def reset(self) -> None:
@@ -292,6 +319,9 @@ class _BaseTracker(ABC):
         if not isinstance(detections, Detections):
             raise InputError(f"update() takes a Detections, got {type(detections).__name__}")
         self._frame += 1
+        self._now[...] = self._frame
+        self._previous[...] = self._frame - 1
+        self._oldest_alive[...] = self._frame - self.config.max_age
         t = self._t
         self._det_xyxy32 = detections.xyxy  # float32; dets.boxes below is the same in float64
         if self._columns:
@@ -305,9 +335,16 @@ class _BaseTracker(ABC):
             t.mean, t.cov = mean, cov
         elif self.config.cmc is not None and frame is not None:
             self._compensate(t.mean, t.cov, frame, detections.xyxy)  # keeps the estimator's previous frame
-        dets = _FrameDetections(detections.xyxy.astype(np.float64), detections.confidence, detections.class_id)
-        if self._columns and dets.boxes.shape[0]:
-            self._det_z = self._kf.measure_columns(dets.boxes.T.copy())  # for the updates and births
+        if self._columns:
+            # One conversion, straight to the (4, N) float64 columns the filter measures; the (N, 4) boxes
+            # are their transposed view (the same values, read only where a box is needed).
+            boxes_c = detections.xyxy.T.astype(np.float64, order="C")
+            boxes = boxes_c.T
+            if boxes_c.shape[1]:
+                self._det_z = self._kf.measure_columns(boxes_c)  # for the updates and births
+        else:
+            boxes = detections.xyxy.astype(np.float64)
+        dets = _FrameDetections(boxes, detections.confidence, detections.class_id)
         det_rows, trk_rows, new_rows = self._associate(dets)
         if det_rows.size:
             self._apply_matches(trk_rows, det_rows, dets)
@@ -351,20 +388,25 @@ class _BaseTracker(ABC):
         return self._kf.to_xyxy(self._t.mean)
 
     def _kalman_xyxy32(self, rows: NDArray[np.intp] | None = None) -> NDArray[np.float32]:
-        """The Kalman estimates of the table ``rows`` (every track if ``None``) as contiguous (len, 4)
-        float32 boxes: :meth:`BoxKalman.to_xyxy` computed in float64 and rounded once."""
+        """The Kalman estimates of the table ``rows`` (every track if ``None``, then not always contiguous)
+        as (len, 4) float32 boxes: :meth:`BoxKalman.to_xyxy` computed in float64 and rounded once."""
         t = self._t
         if self._columns:
-            mean_c = t.mean.T
-            return self._kf.to_xyxy_columns(mean_c if rows is None else mean_c.take(rows, 1))
+            # Every track's boxes, then the rows' (a take() makes them contiguous): one call fewer than
+            # taking the rows' states first and copying their boxes into rows.
+            boxes = self._kf.to_xyxy_columns(t.mean.T)
+            return boxes if rows is None else boxes.take(rows, 0)
         mean = t.mean if rows is None else t.mean[rows]
         return self._kf.to_xyxy(mean, out=np.empty((mean.shape[0], 4), np.float32))
 
-    def _gate_class(self, sim: NDArray[np.float32], classes: NDArray[np.int32], trk: NDArray[np.intp] | slice) -> None:
-        """With ``class_aware``, zero ``sim`` (detections of ``classes`` × tracks ``trk``) in place where the
-        classes differ."""
+    def _gate_class(
+        self, sim: NDArray[np.float32], classes: NDArray[np.int32], trk: NDArray[np.intp] | slice
+    ) -> NDArray[np.float32]:
+        """With ``class_aware``, ``sim`` (detections of ``classes`` × tracks ``trk``) with zeros where the
+        classes differ, a new array; else ``sim`` itself."""
         if self.config.class_aware:
-            sim *= classes[:, None] == self._t.class_id[trk][None, :]
+            return sim * (classes[:, None] == self._t.class_id[trk][None, :])
+        return sim
 
     def _match(
         self,
@@ -372,27 +414,34 @@ class _BaseTracker(ABC):
         det: NDArray[np.intp],
         trk: NDArray[np.intp],
         similarity: Similarity,
-        threshold: float,
+        threshold: float | NDArray[np.float32],
         fuse_score: bool = False,
+        *,
+        unmatched_detections: bool = True,
+        unmatched_tracks: bool = True,
     ) -> Match:
         """One assignment stage: the detection rows ``det`` against the track rows ``trk``, scored by
         ``similarity(det, trk)`` (see :func:`iou_of_boxes`, :func:`rows_of`), weighed by confidence if
         ``fuse_score``, class-gated, least score ``threshold``. Returns (matched detection rows, their
         track rows, unmatched detection rows, unmatched track rows), all as rows of the full detection
-        and track tables."""
+        and track tables; the unmatched ones are only worked out where asked for (else empty): a stage
+        whose leftovers go nowhere saves the NumPy calls."""
         if det.size == 0 or trk.size == 0:
             return _EMPTY, _EMPTY, det, trk
         sim = similarity(det, trk)
         if fuse_score:
-            sim *= dets.scores[det, None]
+            sim = sim * dets.scores[det, None]
         if self.config.class_aware:
-            self._gate_class(sim, dets.classes[det], trk)
-        d, k, free_d, free_k = linear_assignment(sim, threshold)
-        return det[d], trk[k], det[free_d], trk[free_k]
+            sim = self._gate_class(sim, dets.classes[det], trk)
+        d, k = matched_pairs(sim, threshold)
+        free_d = det[unmatched(d, det.shape[0])] if unmatched_detections else _EMPTY
+        free_k = trk[unmatched(k, trk.shape[0])] if unmatched_tracks else _EMPTY
+        return det[d], trk[k], free_d, free_k
 
     def _apply_matches(self, trk: NDArray[np.intp], det: NDArray[np.intp], dets: _FrameDetections) -> None:
         t = self._t
-        b = dets.boxes.take(det, 0)
+        # The matched boxes, where anything reads them (the row-form filter, the hooks, the box field).
+        b = dets.boxes.take(det, 0) if self._reads_boxes else _NO_BOXES
         if self._update_hooks:
             self._before_update(trk, b)
         cov = t.cov
@@ -411,15 +460,14 @@ class _BaseTracker(ABC):
         else:
             t.mean[trk], cov[trk] = self._kf.update(t.mean[trk], cov[trk], b, scale, check=False)
         if self._uses_streak:
-            consecutive = t.last_frame[trk] == self._frame - 1
-            t.streak[trk] = np.where(consecutive, t.streak[trk] + 1, 1)
-        t.hits[trk] += 1
-        t.last_frame[trk] = self._frame
-        if self._keeps_box:
-            t.box[trk] = b
-        t.score[trk] = dets.scores[det]
-        t.class_id[trk] = dets.classes[det]
+            consecutive = t.last_frame[trk] == self._previous
+            t.streak[trk] = np.where(consecutive, t.streak[trk] + _ONE, _ONE)
+        t.hits[trk] += _ONE
+        t.last_frame[trk] = self._now
         t.det_row[trk] = det
+        if self._copies_fields:
+            for name, value in self._detection_fields(dets, det, b).items():
+                getattr(t, name)[trk] = value
         if self._update_hooks:
             self._after_update(trk, b)
 
@@ -437,6 +485,20 @@ class _BaseTracker(ABC):
         or the (K, 16) blocks of the column form)."""
         return {}
 
+    def _detection_fields(
+        self, dets: _FrameDetections, rows: NDArray[np.intp], boxes: NDArray[np.float64]
+    ) -> dict[str, NDArray[Any]]:
+        """The optional fields the table has that come from the detections ``rows`` (whose boxes are
+        ``boxes``): ``box``, ``score``, ``class_id``; see ``_keeps_box``, ``_keeps_score``."""
+        fields: dict[str, NDArray[Any]] = {}
+        if self._keeps_box:
+            fields["box"] = boxes
+        if self._keeps_score:
+            fields["score"] = dets.scores[rows]
+        if self.config.class_aware:
+            fields["class_id"] = dets.classes[rows]
+        return fields
+
     def _birth(self, rows: NDArray[np.intp], dets: _FrameDetections) -> None:
         boxes = dets.boxes.take(rows, 0)
         k = boxes.shape[0]
@@ -445,17 +507,17 @@ class _BaseTracker(ABC):
             mean, cov = mean_c.T, blocks_c.T
         else:
             mean, cov = self._kf.initiate(boxes, check=False)
+        fields = self._detection_fields(dets, rows, boxes)
+        if self._uses_streak:
+            fields["streak"] = _filled(k, 1)
         self._t.append(
             mean=mean,
             cov=cov,
             track_id=_filled(k, -1),
             hits=_filled(k, 1),
-            streak=_filled(k, 1),
             last_frame=_filled(k, self._frame),
-            box=boxes,
-            score=dets.scores[rows],
-            class_id=dets.classes[rows],
             det_row=rows.astype(np.int64),
+            **fields,
             **self._birth_fields(boxes, mean, cov),
         )
 
@@ -464,24 +526,32 @@ class _BaseTracker(ABC):
         t = self._t
         if t.track_id.shape[0] == 0:
             return np.zeros(0, np.intp)
-        matched = t.last_frame == self._frame
-        out = self._output_mask(matched)
-        # out > confirmed is out & ~confirmed (False < True) in one NumPy call instead of two; and
-        # nonzero()[0].size rather than .any(): a fifth of the cost on arrays this small.
-        idx = (out > t.confirmed).nonzero()[0]
-        if idx.size:
-            t.confirmed[idx] = True
-            t.track_id[idx] = np.arange(self._next_id, self._next_id + idx.size)
-            self._next_id += idx.size
+        matched = t.last_frame == self._now
+        if self._confirms_none():
+            out = matched & t.confirmed  # the output rule comes down to this: one NumPy call, none to confirm
+        else:
+            out = self._output_mask(matched)
+            # out > confirmed is out & ~confirmed (False < True) in one NumPy call instead of two; and
+            # nonzero()[0].size rather than .any(): a fifth of the cost on arrays this small.
+            idx = (out > t.confirmed).nonzero()[0]
+            if idx.size:
+                t.confirmed[idx] = True
+                t.track_id[idx] = np.arange(self._next_id, self._next_id + idx.size)
+                self._next_id += idx.size
         out_rows = out.nonzero()[0]
         dead = self._dead_mask(matched)
         if dead.nonzero()[0].size:
-            alive = ~dead
+            alive = (~dead).nonzero()[0]
             # Output rows were matched this frame, so none of them is deleted: they are out's rows among
             # the survivors.
-            out_rows = out[alive].nonzero()[0]
+            out_rows = out.take(alive).nonzero()[0]
             t.keep(alive)
         return out_rows
+
+    def _confirms_none(self) -> bool:
+        """Whether this frame's association leaves no track to become confirmed, so that the tracks to
+        output are the confirmed ones matched (a subclass that knows it says so; the base never does)."""
+        return False
 
     def _output_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
         """Tracks matched this frame (``matched``) that are (or now become) confirmed."""
@@ -492,7 +562,7 @@ class _BaseTracker(ABC):
 
     def _dead_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
         """Tracks to delete (``matched``: those matched this frame); run after confirmation."""
-        return self._t.last_frame < self._frame - self.config.max_age  # unmatched for over max_age frames
+        return self._t.last_frame < self._oldest_alive  # unmatched for over max_age frames
 
     def _output(self, detections: Detections, rows: NDArray[np.intp]) -> Detections:
         t = self._t

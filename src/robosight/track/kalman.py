@@ -42,6 +42,7 @@ _ASPECT_MEASUREMENT_VAR = 1e-1**2
 """``"xyah"``: the fixed measurement-noise variance of the aspect ratio (DeepSORT's ``1e-1`` std)."""
 _HALF = np.array(0.5)
 _ZERO = np.array(0.0)
+_MIN_HEIGHT = np.array(1e-12)  # the least height an aspect ratio divides by
 
 
 def _boxes(boxes_xyxy: ArrayLike) -> NDArray[np.float64]:
@@ -288,7 +289,7 @@ class BoxKalman:
         centre = boxes_c[:2] + _HALF * wh
         if self._xyah:
             w, h = wh
-            aspect = np.where(h > 0, w / np.maximum(h, 1e-12), 0.0)
+            aspect = np.where(h > _ZERO, w / np.maximum(h, _MIN_HEIGHT), _ZERO)  # 0-d: as the floats, faster
             return np.concatenate((centre, aspect[None], h[None]))
         return np.concatenate((centre, wh))
 
@@ -315,8 +316,11 @@ class BoxKalman:
         """:meth:`predict` in column form (new arrays). ``F P F^T`` within each 2×2 block
         ``[[a, b], [c, d]]`` is ``[[(a + c) + (b + d), b + d], [c + d, d]]``: the two-term sums the
         matrix product forms (its other terms are exact zeros)."""
+        # In-place steps go through views bound to names: ``a[i] += x`` would also write a[i] back onto
+        # itself, a call more.
         new = mean_c.copy()
-        new[:4] += mean_c[4:]
+        position = new[:4]
+        position += mean_c[4:]
         if (new[2:4] <= _ZERO).nonzero()[0].size:
             # A size velocity that would make the size <= 0 (rare): zero it first, as predict does.
             m = mean_c.copy()
@@ -335,9 +339,9 @@ class BoxKalman:
         out = np.empty_like(blocks_c)
         o = out.reshape(4, 4, -1)
         np.add(b[1:3], b[3], out=o[1:3])
-        np.add(b[0], b[2], out=o[0])
-        o[0] += o[1]
-        o[0] += var_p
+        o0 = np.add(b[0], b[2], out=o[0])
+        o0 += o[1]
+        o0 += var_p
         np.add(b[3], var_v, out=o[3])
         return new, out
 
@@ -360,21 +364,23 @@ class BoxKalman:
         gain = col / (b[0] + var)  # (2, 4, K): gain of entry i and of its velocity
         mean = mean_c + (gain * (z_c - mean_c[:4])).reshape(8, k)
         new = b - (gain[:, None] * col[None]).reshape(4, 4, k)
-        off = new[1] + new[2]  # symmetrized as 0.5 (P + P^T); the diagonal entries are unchanged by it
+        off = new[1]  # symmetrized as 0.5 (P + P^T), in place; the diagonal entries are unchanged by it
+        off += new[2]
         off *= _HALF
-        new[1] = off
         new[2] = off
         return mean, new.reshape(16, k)
 
     def to_xyxy_columns(self, mean_c: NDArray[np.float64]) -> NDArray[np.float32]:
-        """:meth:`to_xyxy` of states ``mean_c`` (8, T) in column form, as contiguous (T, 4) float32 boxes
-        (computed in float64 and rounded once, as ``to_xyxy(mean, out=float32 array)``)."""
+        """:meth:`to_xyxy` of states ``mean_c`` (8, T) in column form, as (T, 4) float32 boxes (computed in
+        float64 and rounded once, as ``to_xyxy(mean, out=float32 array)``): the transposed view of a
+        contiguous (4, T) array, not copied into rows (an IoU does not need them)."""
         half = np.maximum(mean_c[2:4], _ZERO)
         half *= _HALF
         if self._xyah:
-            half[0] *= np.maximum(mean_c[3], _ZERO)
+            half_width = half[0]  # a view bound to a name: *= writes no copy back (see predict_columns)
+            half_width *= np.maximum(mean_c[3], _ZERO)
         centre = mean_c[:2]
-        return np.concatenate((centre - half, centre + half), dtype=np.float32).T.copy()
+        return np.concatenate((centre - half, centre + half), dtype=np.float32).T
 
 
 def _update_blocks(

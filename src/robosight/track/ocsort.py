@@ -126,7 +126,7 @@ class OCSORT(_BaseTracker):
         # 1: confident detections, IoU with the prediction plus the direction term.
         hb = boxes[high]
         iou = iou_matrix(hb, pred)
-        self._gate_class(iou, classes[high], slice(None))
+        iou = self._gate_class(iou, classes[high], slice(None))
         score = iou * scores[high, None] if cfg.fuse_score else iou.copy()
         if cfg.inertia > 0 and high.size:
             score += (cfg.inertia * scores[high, None]) * direction_consistency(t.velocity, prev, hb).T

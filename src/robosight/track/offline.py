@@ -14,6 +14,7 @@ is matched again after a few missed frames, those frames are holes in the track.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +22,27 @@ from numpy.typing import NDArray
 from robosight.detect.detections import Detections
 from robosight.errors import ParameterError
 from robosight.track.core import check_tracked
+
+
+class _Rows(NamedTuple):
+    """Rows of a tracker's output as flat arrays, one entry per row: ``frame`` (index from 0),
+    ``tracker_id``, ``xyxy`` (K, 4) float64, ``confidence`` float64 and ``class_id``."""
+
+    frame: NDArray[np.int64]
+    tracker_id: NDArray[np.int64]
+    xyxy: NDArray[np.float64]
+    confidence: NDArray[np.float64]
+    class_id: NDArray[np.int64]
+
+    @staticmethod
+    def empty() -> _Rows:
+        z = np.zeros(0, np.int64)
+        return _Rows(z, z, np.zeros((0, 4)), np.zeros(0), z)
+
+    def take(self, rows: NDArray[np.intp]) -> _Rows:
+        return _Rows(self.frame[rows], self.tracker_id[rows], self.xyxy[rows], self.confidence[rows],
+                     self.class_id[rows])
+
 
 GSI_TAU = 10.0
 """StrongSORT's ``tau`` for Gaussian-smoothed interpolation (the length-scale base, in frames)."""
@@ -82,53 +104,31 @@ def interpolate_tracks(
                                or not np.isfinite(smooth) or smooth <= 0):
         raise ParameterError("smooth", f"must be None or a number > 0, got {smooth!r}")
     frames = list(frames_of_detections)
-    frame_idx, ids, boxes, conf, cls, in_index = _gather(frames)
-    n_frames = len(frames)
-    out_xyxy = boxes.copy()
-    new_f: list[NDArray[np.int64]] = []
-    new_id: list[NDArray[np.int64]] = []
-    new_box: list[NDArray[np.float64]] = []
-    new_conf: list[NDArray[np.float64]] = []
-    new_cls: list[NDArray[np.int64]] = []
-    if ids.size:
-        order = np.lexsort((frame_idx, ids))
-        ids_s, f_s = ids[order], frame_idx[order]
+    observed, in_index = _gather(frames)
+    out_xyxy = observed.xyxy.copy()
+    filled: list[_Rows] = []
+    if observed.tracker_id.size:
+        order = np.lexsort((observed.frame, observed.tracker_id))
+        ids_s = observed.tracker_id[order]
         starts = np.flatnonzero(np.r_[True, ids_s[1:] != ids_s[:-1]])
         ends = np.r_[starts[1:], ids_s.size]
         for a, b in zip(starts.tolist(), ends.tolist()):
             rows = order[a:b]
-            f = f_s[a:b]
-            gaps = np.diff(f) - 1
-            fill = (gaps >= 1) & (gaps <= max_gap)
-            # The track's frames after filling, split into segments at the holes left open.
-            seg_breaks = np.flatnonzero(gaps > max_gap) + 1
-            filled_f, filled_box, filled_conf, filled_cls = _fill(f, boxes[rows], conf[rows], cls[rows], gaps, fill)
+            track = observed.take(rows)
+            gaps = np.diff(track.frame) - 1
+            new = _fill(track, gaps, (gaps >= 1) & (gaps <= max_gap))
             if smooth is not None:
-                all_f = np.concatenate([f, filled_f])
-                all_box = np.concatenate([boxes[rows], filled_box])
-                srt = np.argsort(all_f, kind="stable")
-                sm = np.empty_like(all_box)
-                seg_of_obs = np.searchsorted(f[seg_breaks] if seg_breaks.size else np.zeros(0, f.dtype),
-                                             all_f[srt], side="right")
-                for s in np.unique(seg_of_obs).tolist():
-                    sel = srt[seg_of_obs == s]
-                    sm[sel] = _smooth_segment(all_f[sel].astype(np.float64), all_box[sel], float(smooth))
-                out_xyxy[rows] = sm[: f.size]
-                filled_box = sm[f.size:]
-            if filled_f.size:
-                new_f.append(filled_f)
-                new_id.append(np.full(filled_f.size, ids_s[a], np.int64))
-                new_box.append(filled_box)
-                new_conf.append(filled_conf)
-                new_cls.append(filled_cls)
-    return _assemble(frames, n_frames, frame_idx, ids, out_xyxy, conf, cls, in_index,
-                     new_f, new_id, new_box, new_conf, new_cls)
+                # The track's frames after filling, split into segments at the holes left open.
+                seg_breaks = np.flatnonzero(gaps > max_gap) + 1
+                out_xyxy[rows], smoothed = _smooth_track(track, new, seg_breaks, float(smooth))
+                new = new._replace(xyxy=smoothed)
+            if new.frame.size:
+                filled.append(new)
+    return _assemble(frames, observed._replace(xyxy=out_xyxy), in_index, filled)
 
 
-def _gather(frames: Sequence[Detections]) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64],
-                                                    NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
-    """All rows of all frames as flat arrays: frame index (from 0), id, xyxy, confidence, class, input
-    index."""
+def _gather(frames: Sequence[Detections]) -> tuple[_Rows, NDArray[np.int64]]:
+    """All rows of all frames, and each row's input index."""
     fi, ids, boxes, conf, cls, idx = [], [], [], [], [], []
     for i, d in enumerate(frames):
         tid = check_tracked(d, f"frame {i}")
@@ -142,25 +142,19 @@ def _gather(frames: Sequence[Detections]) -> tuple[NDArray[np.int64], NDArray[np
         given = d.data.get("input_index")
         idx.append(np.asarray(given, np.int64) if given is not None else np.arange(len(d), dtype=np.int64))
     if not fi:
-        z = np.zeros(0, np.int64)
-        return z, z, np.zeros((0, 4)), np.zeros(0), z, z
-    return (np.concatenate(fi), np.concatenate(ids), np.concatenate(boxes), np.concatenate(conf),
-            np.concatenate(cls), np.concatenate(idx))
+        return _Rows.empty(), np.zeros(0, np.int64)
+    rows = _Rows(np.concatenate(fi), np.concatenate(ids), np.concatenate(boxes), np.concatenate(conf),
+                 np.concatenate(cls))
+    return rows, np.concatenate(idx)
 
 
-def _fill(
-    f: NDArray[np.int64],
-    box: NDArray[np.float64],
-    conf: NDArray[np.float64],
-    cls: NDArray[np.int64],
-    gaps: NDArray[np.int64],
-    fill: NDArray[np.bool_],
-) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
-    """Linear interpolation over the holes ``fill`` marks (one track, frames ``f`` in order): the filled
-    frames, boxes, confidences and classes."""
+def _fill(track: _Rows, gaps: NDArray[np.int64], fill: NDArray[np.bool_]) -> _Rows:
+    """Linear interpolation over the holes ``fill`` marks in one ``track`` (its rows in frame order, with
+    the ``gaps`` between them): the filled rows (confidences interpolated, the earlier end's class)."""
     left = np.flatnonzero(fill)
     if left.size == 0:
-        return np.zeros(0, np.int64), np.zeros((0, 4)), np.zeros(0), np.zeros(0, np.int64)
+        return _Rows.empty()
+    f, box, conf = track.frame, track.xyxy, track.confidence
     counts = gaps[left]
     which = np.repeat(left, counts)  # the hole's left end, per filled frame
     step = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + 1  # 1..gap per hole
@@ -168,7 +162,24 @@ def _fill(
     w = (step / span)[:, None]
     boxes = box[which] * (1 - w) + box[which + 1] * w
     confs = conf[which] * (1 - w[:, 0]) + conf[which + 1] * w[:, 0]
-    return f[which] + step, boxes, confs, cls[which]
+    return _Rows(f[which] + step, track.tracker_id[which], boxes, confs, track.class_id[which])
+
+
+def _smooth_track(
+    track: _Rows, filled: _Rows, seg_breaks: NDArray[np.intp], tau: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """GSI of one track with its ``filled`` rows, each segment (the track split before its rows
+    ``seg_breaks``) on its own: the smoothed boxes of the track's rows, then of the filled ones."""
+    f = track.frame
+    all_f = np.concatenate([f, filled.frame])
+    all_box = np.concatenate([track.xyxy, filled.xyxy])
+    srt = np.argsort(all_f, kind="stable")
+    sm = np.empty_like(all_box)
+    seg_of_obs = np.searchsorted(f[seg_breaks] if seg_breaks.size else np.zeros(0, f.dtype), all_f[srt], side="right")
+    for s in np.unique(seg_of_obs).tolist():
+        sel = srt[seg_of_obs == s]
+        sm[sel] = _smooth_segment(all_f[sel].astype(np.float64), all_box[sel], tau)
+    return sm[: f.size], sm[f.size:]
 
 
 def _smooth_segment(t: NDArray[np.float64], box: NDArray[np.float64], tau: float) -> NDArray[np.float64]:
@@ -200,43 +211,27 @@ def _smooth_segment(t: NDArray[np.float64], box: NDArray[np.float64], tau: float
 
 
 def _assemble(
-    frames: Sequence[Detections],
-    n_frames: int,
-    frame_idx: NDArray[np.int64],
-    ids: NDArray[np.int64],
-    xyxy: NDArray[np.float64],
-    conf: NDArray[np.float64],
-    cls: NDArray[np.int64],
-    in_index: NDArray[np.int64],
-    new_f: list[NDArray[np.int64]],
-    new_id: list[NDArray[np.int64]],
-    new_box: list[NDArray[np.float64]],
-    new_conf: list[NDArray[np.float64]],
-    new_cls: list[NDArray[np.int64]],
+    frames: Sequence[Detections], observed: _Rows, in_index: NDArray[np.int64], filled: list[_Rows]
 ) -> list[Detections]:
-    """One Detections per frame: the input rows (in their order), then the filled rows by id."""
-    nf = np.concatenate(new_f) if new_f else np.zeros(0, np.int64)
-    all_f = np.concatenate([frame_idx, nf])
-    all_id = np.concatenate([ids, *new_id]) if new_id else ids
-    all_box = np.concatenate([xyxy, *new_box]) if new_box else xyxy
-    all_conf = np.concatenate([conf, *new_conf]) if new_conf else conf
-    all_cls = np.concatenate([cls, *new_cls]) if new_cls else cls
-    all_idx = np.concatenate([in_index, np.full(nf.size, -1, np.int64)])
-    interp = np.concatenate([np.zeros(frame_idx.size, bool), np.ones(nf.size, bool)])
+    """One Detections per frame: the ``observed`` rows (in their order), then the ``filled`` rows by id."""
+    all_f, all_id, all_box, all_conf, all_cls = (np.concatenate(column) for column in zip(observed, *filled))
+    n_observed = observed.frame.size
+    n_filled = all_f.size - n_observed
+    all_idx = np.concatenate([in_index, np.full(n_filled, -1, np.int64)])
+    interp = np.concatenate([np.zeros(n_observed, bool), np.ones(n_filled, bool)])
     # Input rows keep their order (position in the flat array); filled rows follow, by id.
     key2 = np.where(interp, all_id, np.arange(all_f.size))
     order = np.lexsort((key2, interp, all_f))
-    bounds = np.searchsorted(all_f[order], np.arange(n_frames + 1))
+    bounds = np.searchsorted(all_f[order], np.arange(len(frames) + 1))
     out: list[Detections] = []
-    for i in range(n_frames):
+    for i, frame in enumerate(frames):
         r = order[bounds[i]:bounds[i + 1]]
-        names = frames[i].class_names if i < len(frames) else ()
         out.append(Detections(
             xyxy=all_box[r].astype(np.float32),
             confidence=all_conf[r].astype(np.float32),
             class_id=all_cls[r].astype(np.int32),
             tracker_id=all_id[r],
             data={"input_index": all_idx[r], "interpolated": interp[r]},
-            class_names=names,
+            class_names=frame.class_names,
         ))
     return out

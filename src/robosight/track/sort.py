@@ -11,7 +11,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.track.association import iou_matrix, linear_assignment
+from robosight.track.association import iou_matrix, matched_pairs, unmatched
 from robosight.track.core import _EMPTY, OutputBox, TrackerConfig, _BaseTracker, _FrameDetections
 
 
@@ -58,6 +58,7 @@ class SORT(_BaseTracker):
     def __init__(self, config: SORTConfig | None = None) -> None:
         cfg = config or SORTConfig()
         self._columns_ok = cfg.iou_threshold > 0  # see _BaseTracker._columns_ok
+        self._iou_min = np.array(cfg.iou_threshold, np.float32)  # see linear_assignment's threshold
         super().__init__(cfg)
 
     def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
@@ -74,9 +75,9 @@ class SORT(_BaseTracker):
         # Every candidate against every track: the IoU of the float32 boxes, which iou_matrix would cast
         # the float64 ones to.
         sim = iou_matrix(det32, self._kalman_xyxy32())
-        self._gate_class(sim, dets.classes[cand], slice(None))
-        d, trk, free, _ = linear_assignment(sim, cfg.iou_threshold)
-        return cand[d], trk, cand[free]
+        sim = self._gate_class(sim, dets.classes[cand], slice(None))
+        d, trk = matched_pairs(sim, self._iou_min)  # the tracks left over are not needed
+        return cand[d], trk, cand[unmatched(d, cand.shape[0])]
 
     def _output_mask(self, matched: NDArray[np.bool_]) -> NDArray[np.bool_]:
         # SORT's rule: after a missed frame a track needs min_hits consecutive matches again.
