@@ -21,10 +21,12 @@ pytest.importorskip("trackeval")
 SEQINFO = "[Sequence]\nname={name}\nimDir=img1\nframeRate=30\nseqLength={n}\nimWidth=640\nimHeight=480\nimExt=.jpg\n"
 
 
-def write_panning_sequence(root: Path, n_frames: int = 80, seed: int = 0, images: bool = True) -> Path:
-    """A MOTChallenge sequence from the rendered panning scene: img1/*.jpg, det.txt (10 % misses, box noise,
-    a few false positives) and the exact MOT15-layout gt.txt."""
-    scene = panning_box_scene(n_frames, seed, "pan")
+def write_panning_sequence(root: Path, n_frames: int = 80, seed: int = 0, images: bool = True,
+                           camera: str = "pan") -> Path:
+    """A MOTChallenge sequence from the rendered panning scene (``camera``: pan, still or shake, see
+    ``robosight.bench.track.CAMERA_MOTIONS``): img1/*.jpg, det.txt (10 % misses, box noise, a few false
+    positives) and the exact MOT15-layout gt.txt."""
+    scene = panning_box_scene(n_frames, seed, camera)
     seq = root / "PAN-01"
     (seq / "det").mkdir(parents=True)
     (seq / "gt").mkdir()
@@ -67,7 +69,12 @@ def test_images_turn_cmc_on_by_default_and_it_cuts_id_switches(panning_folder, c
     code, on = _eval(capsys, ["--data", str(panning_folder)])
     assert code == 0, on
     assert "camera-motion compensation: on" in on
-    assert "(camera-motion compensation included, image reading not)" in on
+    share = re.search(r"tracker-only ([\d,]+) fps of CPU time \(camera-motion compensation included: "
+                      r"([\d.]+) ms/frame of it; the rest ([\d,]+) fps; image reading not counted\)", on)
+    assert share, on
+    total_ms = 1e3 / float(share[1].replace(",", ""))
+    cmc_ms, rest_ms = float(share[2]), 1e3 / float(share[3].replace(",", ""))
+    assert 0 < cmc_ms < total_ms and abs(cmc_ms + rest_ms - total_ms) <= 0.02 * total_ms + 0.01
     code, off = _eval(capsys, ["--data", str(panning_folder), "--no-cmc"])
     assert code == 0, off
     assert "camera-motion compensation: off (--no-cmc)" in off

@@ -100,6 +100,15 @@ def eval_cmc(data: Path, names: Optional[list[str]], tracker: str, cmc: Optional
     return False, f"camera-motion compensation: off (no images: {missing})"
 
 
+def eval_cmc_share(scores) -> str:
+    """What camera-motion compensation took of ``track eval``'s tracker CPU time."""
+    frames = max(scores.frames, 1)
+    boxes = scores.tracker_seconds - scores.cmc_seconds
+    boxes_fps = f"{frames / boxes:,.0f}" if boxes > 0 else "n/a"
+    return (f" (camera-motion compensation included: {scores.cmc_seconds * 1e3 / frames:.2f} ms/frame of it; "
+            f"the rest {boxes_fps} fps; image reading not counted)")
+
+
 @track_app.command("eval")
 def track_eval(
     data: Annotated[Path, typer.Option("--data", help="MOTChallenge folder of sequences (seqinfo.ini, det/det.txt, gt/gt.txt).")],
@@ -143,5 +152,5 @@ def track_eval(
                           name=tracker.strip().lower(), images=use_images)
     text = (scores.table(("HOTA", "MOTA", "IDF1", "IDSW", "DetA", "AssA")) + f"\n{cmc_line}"
             + f"\n\n{tracker.strip().lower()}: {scores.frames} frames, tracker-only {scores.fps:,.0f} fps of CPU time"
-            + (" (camera-motion compensation included, image reading not)" if use_images else ""))
+            + (eval_cmc_share(scores) if use_images else ""))
     common.print_table(text, out, overwrite)

@@ -14,6 +14,7 @@ the difference is ``0.5 (I - A[:, :2])``, below 0.01 px for rotations under 1 de
 
 from __future__ import annotations
 
+import time
 from typing import Any, Literal
 
 import cv2
@@ -48,8 +49,8 @@ class CameraMotionEstimator:
     ``estimator(image_bgr, exclude_xyxy=None)`` returns the (2, 3) float64 affine mapping the previous
     frame's pixel coordinates to this frame's (see the module docstring for the coordinate convention).
     It returns the identity on the first frame and whenever estimation fails (too few features or
-    matches, a degenerate fit); :attr:`failures` counts those failures (the first frame is not one), and
-    :attr:`frames` counts calls.
+    matches, a degenerate fit); :attr:`failures` counts those failures (the first frame is not one),
+    :attr:`frames` counts calls and :attr:`cpu_seconds` sums their CPU time (this process, all threads).
 
     Methods:
 
@@ -114,6 +115,7 @@ class CameraMotionEstimator:
         self.frames = 0
         self.failures = 0
         self.last_inliers = 0
+        self.cpu_seconds = 0.0
         self.reset()
 
     def reset(self) -> None:
@@ -131,11 +133,13 @@ class CameraMotionEstimator:
         self.frames += 1
         if self.method == "none":
             return _identity()
-        grey = self._prepare(image)
-        boxes = self._boxes_small(exclude_xyxy)
-        if self.method == "orb":
-            return self._step_orb(grey, boxes)
-        return self._step_flow(grey, boxes)
+        t0 = time.process_time()
+        try:
+            grey = self._prepare(image)
+            boxes = self._boxes_small(exclude_xyxy)
+            return self._step_orb(grey, boxes) if self.method == "orb" else self._step_flow(grey, boxes)
+        finally:
+            self.cpu_seconds += time.process_time() - t0
 
     # --- internals ------------------------------------------------------------------------------------
 

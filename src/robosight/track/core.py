@@ -285,6 +285,12 @@ class _BaseTracker(ABC):
         """Frames seen so far (the last ``update`` was frame ``frame_index``, counted from 1)."""
         return self._frame
 
+    @property
+    def camera_motion(self) -> Any:
+        """The :class:`~robosight.track.cmc.CameraMotionEstimator` in use (its ``frames``, ``failures`` and
+        ``cpu_seconds``), or None: without ``cmc``, or before the first frame given with an image."""
+        return self._cmc
+
     def track_states(self) -> dict[str, NDArray[Any]]:
         """A copy of every live track (tentative ones included): ``tracker_id`` (-1 while tentative),
         ``state`` (TENTATIVE / CONFIRMED / LOST), ``xyxy`` (Kalman estimate), ``mean`` (T, 8), ``cov``

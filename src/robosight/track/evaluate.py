@@ -68,13 +68,14 @@ class Tracker(Protocol):
 class MOTScores:
     """TrackEval figures per sequence and combined (``"COMBINED"``), each a dict over :data:`METRICS`;
     ``tracker_seconds`` is the CPU time spent in ``update`` alone (no file or image reading, no scoring)
-    over ``frames`` frames. ``benchmark`` is the protocol used and ``protocol`` says why; ``warnings`` lists
+    over ``frames`` frames, ``cmc_seconds`` the part of it spent estimating camera motion (0 without). ``benchmark`` is the protocol used and ``protocol`` says why; ``warnings`` lists
     what may make the figures misleading (sparse ground truth, sequences without tracks)."""
 
     per_sequence: dict[str, dict[str, float]]
     combined: dict[str, float]
     frames: int = 0
     tracker_seconds: float = 0.0
+    cmc_seconds: float = 0.0
     name: str = "tracker"
     benchmark: str = "MOT15"
     extra: dict[str, Any] = field(default_factory=dict)
@@ -376,8 +377,12 @@ def evaluate_mot(
     results: dict[str, list[Detections]] = {}
     seconds = 0.0
     frames = 0
+    cmc_seconds = 0.0
     for seq in seqs:
-        out, dt = run_tracker(tracker_factory(), dets[seq.name], seq.images() if images else None)
+        tracker = tracker_factory()
+        out, dt = run_tracker(tracker, dets[seq.name], seq.images() if images else None)
+        estimator = getattr(tracker, "camera_motion", None)
+        cmc_seconds += float(getattr(estimator, "cpu_seconds", 0.0))
         if postprocess is not None:
             out = list(postprocess(out))
         results[seq.name] = check_tracks(seq, out)
@@ -390,6 +395,7 @@ def evaluate_mot(
         extra=scores.extra,
         frames=frames,
         tracker_seconds=seconds,
+        cmc_seconds=cmc_seconds,
         name=name,
         benchmark=protocol,
         protocol=why,
