@@ -25,10 +25,10 @@ from robosight.track.core import (
     _BaseTracker,
     _FrameDetections,
     _ScoreSplitConfig,
-    _Table,
     reupdate_states,
     rows_of,
 )
+from robosight.track.table import TrackTable
 
 
 @dataclass(frozen=True)
@@ -116,7 +116,7 @@ def _height_iou(a: NDArray[np.float32], b: NDArray[np.float32]) -> NDArray[np.fl
     return (inter / np.maximum(union, np.float32(1e-6))).astype(np.float32, copy=False)
 
 
-class _ByteTable(_Table):
+class _ByteTable(TrackTable):
     score_sum: NDArray[np.float64]  # summed matched confidences (max_age_confidence_power)
     fixed_mean: NDArray[np.float64]  # filter state right after the last matched update (reupdate)
     fixed_cov: NDArray[np.float64]
@@ -153,7 +153,7 @@ class ByteTrack(_BaseTracker):
         if extra:
             # The switches' own fields only when they are on: the default table stays as small as it was.
             class Table(_ByteTable):
-                SPEC = {**_Table.SPEC, **extra}
+                SPEC = {**TrackTable.SPEC, **extra}
 
             self._table_type = Table
         # The re-update keeps full covariances of its own (fixed_cov); see _BaseTracker._columns_ok.

@@ -33,10 +33,10 @@ from robosight.track.core import (
     _BaseTracker,
     _FrameDetections,
     _ScoreSplitConfig,
-    _Table,
     iou_of_boxes,
     reupdate_states,
 )
+from robosight.track.table import TrackTable
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,7 @@ class OCSORTConfig(_ScoreSplitConfig):
             raise ParameterError("inertia", f"must be >= 0, got {self.inertia!r}")
 
 
-class _OCTable(_Table):
+class _OCTable(TrackTable):
     velocity: NDArray[np.float64]  # unit direction (dx, dy) of observed motion, 0 until known
     fixed_mean: NDArray[np.float64]  # filter state right after the last matched update (for ORU)
     fixed_cov: NDArray[np.float64]
@@ -77,7 +77,7 @@ class _OCTable(_Table):
     hist_frame: NDArray[np.int64]
 
     SPEC = {
-        **_Table.SPEC,
+        **TrackTable.SPEC,
         "velocity": ((2,), np.float64),
         "fixed_mean": ((8,), np.float64),
         "fixed_cov": ((8, 8), np.float64),
