@@ -68,8 +68,9 @@ class Tracker(Protocol):
 class MOTScores:
     """TrackEval figures per sequence and combined (``"COMBINED"``), each a dict over :data:`METRICS`;
     ``tracker_seconds`` is the CPU time spent in ``update`` alone (no file or image reading, no scoring)
-    over ``frames`` frames, ``cmc_seconds`` the part of it spent estimating camera motion (0 without). ``benchmark`` is the protocol used and ``protocol`` says why; ``warnings`` lists
-    what may make the figures misleading (sparse ground truth, sequences without tracks)."""
+    over ``frames`` frames, ``cmc_seconds`` the part of it spent estimating camera motion (0 without).
+    ``benchmark`` is the protocol used and ``protocol`` says why; ``warnings`` lists what may make the
+    figures misleading (sparse ground truth, sequences without tracks)."""
 
     per_sequence: dict[str, dict[str, float]]
     combined: dict[str, float]
