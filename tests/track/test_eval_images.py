@@ -127,7 +127,7 @@ def test_seqinfo_image_fields_cannot_point_out_of_the_sequence(tmp_path, capsys,
     ini.write_text(re.sub(rf"^{key}=.*$", line, ini.read_text(), flags=re.M))
     seq = read_sequence(root / "PAN-01")
     with pytest.raises(FileFormatError, match=problem):
-        seq.image_path(1)
+        seq.image_paths()
     code, text = _eval(capsys, ["--data", str(root)])
     assert code == 0, text
     assert f"camera-motion compensation: off (no images: sequence PAN-01's seqinfo.ini: {problem} must" in text
@@ -141,5 +141,5 @@ def test_image_path_follows_seqinfo(tmp_path):
     (seq / "seqinfo.ini").write_text(SEQINFO.format(name="S", n=3).replace("imDir=img1", "imDir=frames")
                                      .replace("imExt=.jpg", "imExt=.png"))
     s = read_sequence(seq)
-    assert s.image_path(2) == seq / "frames" / "000002.png"
+    assert s.image_paths() == [seq / "frames" / f"00000{f}.png" for f in (1, 2, 3)]
     assert s.missing_image() == seq / "frames" / "000001.png"

@@ -310,7 +310,7 @@ def check_images(seqs: Sequence[MOTSequence]) -> str | None:
     for s in seqs:
         problem = image_fields_problem(s.image_dir, s.image_ext)
         if problem is not None:
-            return f"sequence {s.name}'s seqinfo.ini: {problem}"
+            return f"sequence {s.name}'s seqinfo.ini: {problem[0]} {problem[1]}"
         missing = s.missing_image()
         if missing is not None:
             return f"sequence {s.name} has no image {missing} (seqinfo.ini's imDir/imExt)"

@@ -105,22 +105,20 @@ class MOTSequence:
         """``gt/gt.txt``'s validated rows (frames within ``length``), see :func:`read_mot_rows`."""
         return read_mot_rows(self.gt_path, self.length, ground_truth=True)
 
-    def image_path(self, frame: int) -> Path:
-        """Where frame ``frame``'s (1-based) image is, by the MOTChallenge naming (whether or not it exists).
-        :class:`FileFormatError` for an ``imDir`` or ``imExt`` that :func:`image_fields_problem` refuses."""
+    def image_paths(self) -> list[Path]:
+        """Where each frame's image is (index 0 = frame 1), by the MOTChallenge naming, whether or not the
+        files exist. :class:`FileFormatError` naming the field for an ``imDir`` or ``imExt`` that
+        :func:`image_fields_problem` refuses (checked once, here)."""
         problem = image_fields_problem(self.image_dir, self.image_ext)
         if problem is not None:
-            raise FileFormatError(self.path / "seqinfo.ini", problem.split()[0], problem.split(" ", 1)[1])
-        return self.path / self.image_dir / f"{int(frame):06d}{self.image_ext}"
+            raise FileFormatError(self.path / "seqinfo.ini", *problem)
+        folder = self.path / self.image_dir
+        return [folder / f"{f:06d}{self.image_ext}" for f in range(1, self.length + 1)]
 
     def missing_image(self) -> Path | None:
         """The first frame image that is not a file (None: every one of the ``length`` frames has one).
-        :class:`FileFormatError` as :meth:`image_path`."""
-        for f in range(1, self.length + 1):
-            p = self.image_path(f)
-            if not p.is_file():
-                return p
-        return None
+        :class:`FileFormatError` as :meth:`image_paths`."""
+        return next((p for p in self.image_paths() if not p.is_file()), None)
 
     def images(self) -> Iterator[NDArray[np.uint8]]:
         """The frames' images in order, read one at a time as grey (what camera-motion compensation uses;
@@ -128,8 +126,7 @@ class MOTSequence:
         OpenCV cannot read, or one whose size is not ``image_size``."""
         import cv2
 
-        for f in range(1, self.length + 1):
-            p = self.image_path(f)
+        for f, p in enumerate(self.image_paths(), start=1):
             img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) if p.is_file() else None
             if img is None:
                 raise FileFormatError(p, None, "missing or not an image OpenCV can read (frame "
@@ -179,13 +176,13 @@ def read_sequence(path: str | Path) -> MOTSequence:
     )
 
 
-def image_fields_problem(image_dir: str, image_ext: str) -> str | None:
-    """What is wrong with ``seqinfo.ini``'s ``imDir`` (one folder name inside the sequence folder, never a
-    path out of it) or ``imExt`` (a suffix such as ``.jpg``), or None."""
+def image_fields_problem(image_dir: str, image_ext: str) -> tuple[str, str] | None:
+    """``(field, problem)`` for ``seqinfo.ini``'s ``imDir`` (one folder name inside the sequence folder,
+    never a path out of it) or ``imExt`` (a suffix such as ``.jpg``), or None when both are sound."""
     if not image_dir or image_dir in (".", "..") or any(c in image_dir for c in "/\\:"):
-        return f"imDir must be one folder name inside the sequence folder, got {image_dir!r}"
+        return "imDir", f"must be one folder name inside the sequence folder, got {image_dir!r}"
     if not re.fullmatch(r"\.[A-Za-z0-9]{1,8}", image_ext):
-        return f"imExt must be a file suffix such as .jpg, got {image_ext!r}"
+        return "imExt", f"must be a file suffix such as .jpg, got {image_ext!r}"
     return None
 
 
