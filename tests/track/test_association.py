@@ -9,7 +9,13 @@ import pytest
 from scipy.optimize import linear_sum_assignment
 
 from robosight.detect.detections import box_iou
-from robosight.track.association import direction_consistency, iou_matrix, linear_assignment
+from robosight.track.association import (
+    direction_consistency,
+    direction_consistency_pairs,
+    iou_matrix,
+    linear_assignment,
+    nonzero_pairs,
+)
 
 
 def test_iou_matrix_hand_values():
@@ -148,3 +154,32 @@ def test_iou_small_and_planar_paths_give_the_same_bits(n, m):
     got = iou_matrix(a, b)
     assert got.dtype == np.float32 and got.shape == (n, m)
     np.testing.assert_array_equal(got, _iou_planar_reference(a, b))
+
+
+def test_direction_consistency_pairs_are_the_matrix_entries():
+    rng = np.random.default_rng(3)
+    t, n = 7, 9
+    velocity = rng.normal(size=(t, 2))
+    velocity /= np.linalg.norm(velocity, axis=1, keepdims=True)
+    velocity[2] = 0.0  # a track without a direction yet
+    xy = rng.uniform(0, 100, (t, 2))
+    prev = np.concatenate([xy, xy + 10], axis=1)
+    dxy = rng.uniform(0, 100, (n, 2))
+    det = np.concatenate([dxy, dxy + 10], axis=1)
+    full = direction_consistency(velocity, prev, det)
+    ti, di = np.meshgrid(np.arange(t), np.arange(n), indexing="ij")
+    ti, di = ti.ravel(), di.ravel()
+    pairs = direction_consistency_pairs(velocity[ti], prev[ti], det[di])
+    np.testing.assert_array_equal(pairs, full.ravel())  # the same numbers, bit for bit
+    assert np.all(pairs[ti == 2] == 0.0)
+
+
+@pytest.mark.parametrize("shape", [(3, 4), (20, 20), (21, 20), (200, 180), (0, 5), (5, 0)])
+def test_nonzero_pairs_is_numpys_nonzero(shape):
+    rng = np.random.default_rng(shape[0])
+    mask = rng.random(shape) < 0.05
+    for m in (mask, mask.T, mask[::2]):  # non-contiguous views too
+        want = m.nonzero()
+        got = nonzero_pairs(m)
+        for g, w in zip(got, want):
+            np.testing.assert_array_equal(g, w)

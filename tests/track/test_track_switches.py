@@ -72,6 +72,17 @@ def test_height_iou_is_the_iou_of_the_vertical_extents():
     np.testing.assert_allclose(_height_iou(a, b), [[1.0, 0.0], [0.5, 0.0]])
 
 
+def test_height_iou_of_pairs_is_the_matrix_entries():
+    from robosight.track.bytetrack import _height_iou, _height_iou_pairs
+
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(0, 200, (9, 2)).astype(np.float32)
+    a = np.concatenate([xy, xy + rng.uniform(5, 80, (9, 2)).astype(np.float32)], axis=1)
+    b = a[::-1] + np.float32(3.0)
+    i, j = np.meshgrid(np.arange(9), np.arange(9), indexing="ij")
+    np.testing.assert_array_equal(_height_iou_pairs(a[i.ravel()], b[j.ravel()]), _height_iou(a, b).ravel())
+
+
 def test_confident_detection_confirms_a_track_at_once():
     frames = [Detections.empty()] * 5 + [box(100.0, conf=0.95), box(102.0, conf=0.95)]
     _, plain = run(BoTSORTConfig(confirm_threshold=None), frames)

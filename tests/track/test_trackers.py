@@ -262,9 +262,19 @@ def test_config_errors_name_the_field():
         OCSORT(OCSORTConfig(cmc="sparse_flow"))
 
 
-@pytest.mark.parametrize("name", ["sort", "bytetrack", "botsort"])
+_ALL_SWITCHES = {
+    "buffer_ratio": 0.1, "height_iou": True, "second_stage_lost": True, "confirm_threshold": 0.95,
+    "max_age_confidence_power": 4.0, "reupdate": True, "momentum": 0.2, "nsa_kalman": True,
+}
+
+
 @pytest.mark.parametrize(
-    "over", [{}, {"class_aware": True}, {"nsa_kalman": True}, {"output_box": "detection"}], ids=lambda o: str(o)
+    "name, over",
+    [(name, over) for name in ("sort", "bytetrack", "botsort")
+     for over in ({}, {"class_aware": True}, {"nsa_kalman": True}, {"output_box": "detection"})]
+    + [(name, over) for name in ("bytetrack", "botsort")
+       for over in ({"reupdate": True}, {"momentum": 0.2}, {"height_iou": True}, _ALL_SWITCHES)],
+    ids=lambda o: str(o),
 )
 def test_column_form_and_full_covariances_give_the_same_bits(name, over):
     """Without camera-motion compensation the trackers keep their states in BoxKalman's column form; a
@@ -290,8 +300,8 @@ def test_column_form_and_full_covariances_give_the_same_bits(name, over):
 
 @pytest.mark.parametrize("make", [lambda: SORT(SORTConfig(iou_threshold=0.0)),
                                   lambda: BoTSORT(BoTSORTConfig(match_threshold=0.0)),
-                                  lambda: BoTSORT(BoTSORTConfig(reupdate=True))])
-def test_zero_thresholds_and_the_reupdate_keep_full_covariances(make):
+                                  lambda: OCSORT(OCSORTConfig(iou_threshold=0.0))])
+def test_zero_thresholds_keep_full_covariances(make):
     # A zero threshold lets a zero-area track be matched (its filter turns NaN, and NaN spreads differently
-    # through the blocks); the re-update keeps full covariances of its own.
+    # through the blocks).
     assert not make()._columns

@@ -17,7 +17,10 @@ from scipy.optimize import linear_sum_assignment
 # The one IoU implementation lives with the box container; the trackers know it by this name.
 from robosight.detect.detections import box_iou as iou_matrix
 
-__all__ = ["Match", "direction_consistency", "iou_matrix", "linear_assignment", "matched_pairs", "unmatched"]
+__all__ = [
+    "Match", "direction_consistency", "direction_consistency_pairs", "iou_matrix", "linear_assignment", "matched_pairs",
+    "nonzero_pairs", "unmatched",
+]
 
 Match = tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]
 """(rows, cols, unmatched rows, unmatched cols)."""
@@ -41,17 +44,30 @@ def direction_consistency(
     v = np.asarray(track_velocity, dtype=np.float64).reshape(-1, 2)
     prev = np.asarray(track_previous_xyxy, dtype=np.float64).reshape(-1, 4)
     d = np.asarray(det_xyxy, dtype=np.float64).reshape(-1, 4)
-    pcx = (prev[:, 0:1] + prev[:, 2:3]) * 0.5
-    pcy = (prev[:, 1:2] + prev[:, 3:4]) * 0.5
-    dx = (d[:, 0] + d[:, 2]) * 0.5 - pcx
-    dy = (d[:, 1] + d[:, 3]) * 0.5 - pcy
+    return _consistency(v[:, None], prev[:, None], d[None])
+
+
+def direction_consistency_pairs(
+    track_velocity: NDArray[np.float64], track_previous_xyxy: NDArray[np.float64], det_xyxy: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`direction_consistency` of K (track, detection) pairs only: row ``k`` of each (K, 2), (K, 4),
+    (K, 4) float64 argument is one pair; returns (K,), the same numbers as the matrix's entries (the
+    trackers need the term only where a pair passes the IoU gate: a few per track, not T × N)."""
+    return _consistency(track_velocity, track_previous_xyxy, det_xyxy)
+
+
+def _consistency(v: NDArray[np.float64], prev: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The momentum term of arrays whose last axis is (dx, dy) / xyxy and whose leading axes broadcast."""
+    pcx = (prev[..., 0] + prev[..., 2]) * 0.5
+    pcy = (prev[..., 1] + prev[..., 3]) * 0.5
+    dx = (d[..., 0] + d[..., 2]) * 0.5 - pcx
+    dy = (d[..., 1] + d[..., 3]) * 0.5 - pcy
     norm = np.sqrt(dx * dx + dy * dy) + 1e-6
-    cos = (v[:, 0:1] * dx + v[:, 1:2] * dy) / norm
+    cos = (v[..., 0] * dx + v[..., 1] * dy) / norm
     np.clip(cos, -1.0, 1.0, out=cos)
     angle = np.arccos(cos)
     out = (np.pi / 2 - np.abs(angle)) / np.pi
-    known = (v[:, 0] != 0) | (v[:, 1] != 0)
-    out *= known[:, None]
+    out *= (v[..., 0] != 0) | (v[..., 1] != 0)  # no direction yet: 0
     return out
 
 
@@ -124,6 +140,18 @@ def matched_pairs(
     return rows, cols
 
 
+def nonzero_pairs(mask: NDArray[np.bool_]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """``mask.nonzero()`` of a 2-D boolean array: the (rows, cols) of its True entries in row-major order.
+    Above ``_DIRECT_SIZE`` entries through the flat indices, since NumPy's 2-D ``nonzero`` costs about
+    ten times the 1-D one (70 against 7 µs on 200 × 200)."""
+    n, m = mask.shape
+    if n * m <= _DIRECT_SIZE:
+        return mask.nonzero()  # type: ignore[return-value]
+    flat = mask.ravel().nonzero()[0]
+    rows = flat // m
+    return rows, flat - rows * m
+
+
 def unmatched(used: NDArray[np.intp], n: int) -> NDArray[np.intp]:
     """``range(n)`` without ``used`` (distinct indices), ascending."""
     if used.shape[0] == n:
@@ -145,8 +173,7 @@ def _match_large(s: NDArray[Any], valid: NDArray[np.bool_]) -> tuple[NDArray[Any
     col_count = np.add.reduce(valid, axis=0, dtype=np.intp)
     if row_max == 1 and np.maximum.reduce(col_count) == 1:
         # No row or column has two allowed partners: every allowed pair is matched.
-        rows, cols = valid.nonzero()
-        return rows, cols
+        return nonzero_pairs(valid)
     return _solve(s, valid, row_count, col_count)
 
 

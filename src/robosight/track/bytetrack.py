@@ -13,9 +13,10 @@ from numpy.typing import NDArray
 
 from robosight.errors import ParameterError
 from robosight.track.association import (
-    direction_consistency,
+    direction_consistency_pairs,
     iou_matrix,
     linear_assignment,
+    nonzero_pairs,
     observed_direction,
     previous_observation,
 )
@@ -25,9 +26,9 @@ from robosight.track.core import (
     _BaseTracker,
     _FrameDetections,
     _ScoreSplitConfig,
-    reupdate_states,
     rows_of,
 )
+from robosight.track.reupdate import reupdate_states, reupdate_states_columns
 from robosight.track.table import TrackTable
 
 
@@ -109,8 +110,18 @@ class ByteTrackConfig(_ScoreSplitConfig):
 
 def _height_iou(a: NDArray[np.float32], b: NDArray[np.float32]) -> NDArray[np.float32]:
     """(N, M) IoU of the vertical extents [y1, y2] of boxes ``a`` (N, 4) and ``b`` (M, 4) (Hybrid-SORT)."""
-    y1a, y2a = a[:, 1:2], a[:, 3:4]
-    y1b, y2b = b[None, :, 1], b[None, :, 3]
+    return _vertical_iou(a[:, 1:2], a[:, 3:4], b[None, :, 1], b[None, :, 3])
+
+
+def _height_iou_pairs(a: NDArray[np.float32], b: NDArray[np.float32]) -> NDArray[np.float32]:
+    """:func:`_height_iou` of K pairs, row ``k`` of ``a`` and of ``b`` (both (K, 4)): (K,), the matrix's
+    entries."""
+    return _vertical_iou(a[:, 1], a[:, 3], b[:, 1], b[:, 3])
+
+
+def _vertical_iou(
+    y1a: NDArray[np.float32], y2a: NDArray[np.float32], y1b: NDArray[np.float32], y2b: NDArray[np.float32]
+) -> NDArray[np.float32]:
     inter = np.clip(np.minimum(y2a, y2b) - np.maximum(y1a, y1b), 0.0, None)
     union = np.maximum(y2a, y2b) - np.minimum(y1a, y1b)
     return (inter / np.maximum(union, np.float32(1e-6))).astype(np.float32, copy=False)
@@ -154,11 +165,12 @@ class ByteTrack(_BaseTracker):
             # The switches' own fields only when they are on: the default table stays as small as it was.
             class Table(_ByteTable):
                 SPEC = {**TrackTable.SPEC, **extra}
+                KALMAN_STATES = (("mean", "cov"), ("fixed_mean", "fixed_cov")) if cfg.reupdate else (("mean", "cov"),)
 
             self._table_type = Table
-        # The re-update keeps full covariances of its own (fixed_cov); see _BaseTracker._columns_ok.
+        # The re-update's own states (fixed_mean, fixed_cov) take the column form with the others.
         thresholds = (cfg.match_threshold, cfg.second_match_threshold, cfg.tentative_match_threshold)
-        self._columns_ok = not cfg.reupdate and min(thresholds) > 0
+        self._columns_ok = min(thresholds) > 0
         self._keeps_box = cfg.reupdate or cfg.momentum > 0
         self._keeps_score = cfg.confirm_threshold is not None or cfg.max_age_confidence_power > 0
         self._update_hooks = self._keeps_box or cfg.max_age_confidence_power > 0
@@ -196,7 +208,10 @@ class ByteTrack(_BaseTracker):
         else:
             sim = iou_matrix(det32, pred)
         if cfg.height_iou:
-            sim *= _height_iou(det32, pred)
+            # Only where the boxes overlap: elsewhere the IoU is 0 and stays 0.
+            di, ti = nonzero_pairs(sim > 0)
+            if di.size:
+                sim[di, ti] *= _height_iou_pairs(det32[di], pred[ti])
         iou = rows_of(sim)
         # The first and third stages' IoU × confidence, for the whole matrix at once (elementwise: the
         # same products as weighing each stage's rows).
@@ -251,9 +266,15 @@ class ByteTrack(_BaseTracker):
         gate = fused(det, trk)
         if cfg.class_aware:
             gate = self._gate_class(gate, dets.classes[det], trk)
+        # The direction term only where a pair passes the gate (the score of any other pair is never read).
+        di, ti = nonzero_pairs(gate >= self._match_min)
+        if di.size == 0:
+            return _EMPTY, _EMPTY, det, trk
         t = self._t
-        dc = direction_consistency(t.velocity[trk], self._prev[trk], dets.boxes[det]).T
-        score = gate + (cfg.momentum * dets.scores[det, None]) * dc
+        rows = trk[ti]
+        dc = direction_consistency_pairs(t.velocity[rows], self._prev[rows], dets.boxes[det[di]])
+        score = np.zeros(gate.shape)
+        score[di, ti] = gate[di, ti] + (cfg.momentum * dets.scores[det[di]]) * dc
         d, k, free_d, free_k = linear_assignment(score, self._match_min, gate=gate)
         return det[d], trk[k], det[free_d], trk[free_k]
 
@@ -302,16 +323,22 @@ class ByteTrack(_BaseTracker):
     def _before_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
         t = self._t
         if self.config.momentum > 0:
-            # The direction of motion from the delta_t-back observation to this one (tracks that took
-            # part in the first stage have it in self._prev; the others are looked up now).
-            prev = previous_observation(t.hist_box[trk], t.hist_frame[trk], t.box[trk], self._frame)
-            t.velocity[trk] = observed_direction(prev, boxes)
+            # The direction of motion from the delta_t-back observation to this one: self._prev holds
+            # every track's, looked up this frame before the first stage (the history changes only after
+            # the updates).
+            t.velocity[trk] = observed_direction(self._prev.take(trk, 0), boxes)
         if not self.config.reupdate:
             return
         gap = self._frame - t.last_frame[trk]
         refound = (gap > 1).nonzero()[0]
         if refound.size:
             rows = trk[refound]
+            if self._columns:
+                t.mean.T[:, rows], t.cov.T[:, rows] = reupdate_states_columns(
+                    self._kf, t.fixed_mean.T.take(rows, 1), t.fixed_cov.T.take(rows, 1), t.box[rows],
+                    boxes[refound], gap[refound],
+                )
+                return
             t.mean[rows], t.cov[rows] = reupdate_states(
                 self._kf, t.fixed_mean[rows], t.fixed_cov[rows], t.box[rows], boxes[refound], gap[refound]
             )

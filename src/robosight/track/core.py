@@ -512,42 +512,6 @@ class _BaseTracker(ABC):
         )
 
 
-def reupdate_states(
-    kf: BoxKalman,
-    mean: NDArray[np.float64],
-    cov: NDArray[np.float64],
-    last_box: NDArray[np.float64],
-    new_box: NDArray[np.float64],
-    gap: NDArray[np.int64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """OC-SORT's observation-centric re-update (ORU) of tracks found again after ``gap`` > 1 frames:
-    from each track's state ``mean``/``cov`` fixed right after its last observation ``last_box`` (xyxy),
-    predict and update along the straight line to ``new_box`` through the missed frames. Returns the
-    states predicted to the current frame, ready for the update with ``new_box`` itself."""
-    mean, cov = kf.predict(mean, cov)
-    z0 = cxcywh(last_box)
-    step = (cxcywh(new_box) - z0) / gap[:, None]
-    for s in range(1, int(gap.max())):
-        active = np.flatnonzero(gap > s)
-        virtual = cxcywh_to_xyxy(z0[active] + s * step[active])
-        m, c = kf.update(mean[active], cov[active], virtual)
-        m, c = kf.predict(m, c)
-        mean[active] = m
-        cov[active] = c
-    return mean, cov
-
-
-def cxcywh(b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """xyxy boxes (N, 4) as (centre x, centre y, width, height)."""
-    return np.stack([(b[:, 0] + b[:, 2]) * 0.5, (b[:, 1] + b[:, 3]) * 0.5, b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]], axis=1)
-
-
-def cxcywh_to_xyxy(z: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(centre x, centre y, width, height) boxes (N, 4) as xyxy."""
-    half = z[:, 2:] * 0.5
-    return np.concatenate([z[:, :2] - half, z[:, :2] + half], axis=1)
-
-
 def check_tracked(det: Any, where: str) -> NDArray[np.int64] | None:
     """The tracker ids of ``det``, one frame of a tracker's output (None for an empty frame);
     :class:`InputError` starting with ``where`` ("frame 3") for something that is not a

@@ -23,9 +23,10 @@ from numpy.typing import NDArray
 
 from robosight.errors import ParameterError
 from robosight.track.association import (
-    direction_consistency,
+    direction_consistency_pairs,
     iou_matrix,
     linear_assignment,
+    nonzero_pairs,
     observed_direction,
     previous_observation,
 )
@@ -34,8 +35,8 @@ from robosight.track.core import (
     _FrameDetections,
     _ScoreSplitConfig,
     iou_of_boxes,
-    reupdate_states,
 )
+from robosight.track.reupdate import reupdate_states, reupdate_states_columns
 from robosight.track.table import TrackTable
 
 
@@ -101,8 +102,11 @@ class OCSORT(_BaseTracker):
 
         class Table(_OCTable):
             SPEC = {**_OCTable.SPEC, "hist_box": ((d, 4), np.float64), "hist_frame": ((d,), np.int64)}
+            KALMAN_STATES = (("mean", "cov"), ("fixed_mean", "fixed_cov"))
 
         self._table_type = Table
+        # States in the column form (see _BaseTracker._columns_ok), the re-update's snapshots too.
+        self._columns_ok = cfg.iou_threshold > 0
         super().__init__(cfg)
 
     def _previous_observation(self) -> NDArray[np.float64]:
@@ -129,7 +133,11 @@ class OCSORT(_BaseTracker):
         iou = self._gate_class(iou, classes[high], slice(None))
         score = iou * scores[high, None] if cfg.fuse_score else iou.copy()
         if cfg.inertia > 0 and high.size:
-            score += (cfg.inertia * scores[high, None]) * direction_consistency(t.velocity, prev, hb).T
+            # The direction term only where the IoU gate lets a pair through (no other score is read).
+            di, ti = nonzero_pairs(iou >= cfg.iou_threshold)
+            if di.size:
+                dc = direction_consistency_pairs(t.velocity[ti], prev[ti], hb[di])
+                score[di, ti] += (cfg.inertia * scores[high[di]]) * dc
         d, k, free_d, free_k = linear_assignment(score, cfg.iou_threshold, gate=iou)
         det_parts.append(high[d])
         trk_parts.append(k)
@@ -164,6 +172,11 @@ class OCSORT(_BaseTracker):
         """ORU: from the state fixed at the last observation, predict and update along the straight line
         to the new box through the missed frames; the caller then updates with the new box itself."""
         t = self._t
+        if self._columns:
+            t.mean.T[:, rows], t.cov.T[:, rows] = reupdate_states_columns(
+                self._kf, t.fixed_mean.T.take(rows, 1), t.fixed_cov.T.take(rows, 1), t.box[rows], boxes, gap
+            )
+            return
         t.mean[rows], t.cov[rows] = reupdate_states(self._kf, t.fixed_mean[rows], t.fixed_cov[rows], t.box[rows], boxes, gap)
 
     def _after_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:

@@ -16,6 +16,8 @@ class TrackTable:
     ``field.T`` is :class:`BoxKalman`'s column form at no cost."""
 
     COLUMNS: ClassVar[frozenset[str]] = frozenset()
+    KALMAN_STATES: ClassVar[tuple[tuple[str, str], ...]] = (("mean", "cov"),)
+    """The (mean, covariance) field pairs that :func:`table_subset` puts in the column form."""
 
     mean: NDArray[np.float64]
     cov: NDArray[np.float64]
@@ -76,15 +78,18 @@ class TrackTable:
 
 
 def table_subset(base: type[TrackTable], drop: frozenset[str], columns: bool) -> type[TrackTable]:
-    """``base`` without the fields ``drop``, and, if ``columns``, with the Kalman states in
-    :class:`BoxKalman`'s column form: ``mean`` (T, 8) and ``cov`` as its 2×2 blocks (T, 16)
-    (``cov.reshape(-1, 64)[:, COV_BLOCKS]``), both stored one column per track."""
+    """``base`` without the fields ``drop``, and, if ``columns``, with the Kalman states (each pair of
+    ``base.KALMAN_STATES``) in :class:`BoxKalman`'s column form: ``mean`` (T, 8) and ``cov`` as its 2×2
+    blocks (T, 16) (``cov.reshape(-1, 64)[:, COV_BLOCKS]``), both stored one column per track."""
     spec = {name: v for name, v in base.SPEC.items() if name not in drop}
+    states = frozenset(name for pair in base.KALMAN_STATES for name in pair if name in spec)
     if columns:
-        spec["cov"] = ((16,), np.float64)
+        for _, cov in base.KALMAN_STATES:
+            if cov in spec:
+                spec[cov] = ((16,), np.float64)
 
     class Table(base):  # type: ignore[valid-type,misc]
         SPEC = spec
-        COLUMNS = frozenset({"mean", "cov"}) if columns else base.COLUMNS
+        COLUMNS = states if columns else base.COLUMNS
 
     return Table
