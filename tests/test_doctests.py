@@ -58,7 +58,7 @@ MUST_HAVE_EXAMPLES: dict[str, tuple[str, ...]] = {
     "robosight.detect.color": ("ColorBlobDetector",),
     "robosight.track.sort": ("SORT",),
     "robosight.track.botsort": ("BoTSORT",),
-    "robosight.track.offline": ("interpolate_tracks",),
+    "robosight.track.offline": ("interpolate_tracks", "link_tracklets"),
     "robosight.io.sinks": ("JsonlSink",),
     "robosight.io.records.reader": ("read_records",),
     "robosight.io.streams.wire": ("encode_frame", "decode_message"),

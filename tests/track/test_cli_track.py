@@ -103,7 +103,7 @@ def test_track_run_offline_fills_the_frames_the_detector_missed(tmp_path, capsys
                  "--max-gap", "8", "--out", str(offline), "--no-progress"]) == 0
     _, on = records(online / "tracks.jsonl")
     header, off = records(offline / "tracks.jsonl")
-    assert header["offline"] is True and header["max_gap"] == 8 and header["smooth"] == "linear"
+    assert header["offline"] is True and header["max_gap"] == 8 and header["smooth"] == "linear" and header["link"] is True
     assert header["format_version"] == 2
     seen_on, seen_off = _boxes_of(on, truth, 0), _boxes_of(off, truth, 0)
     assert not set(gap) & set(seen_on)  # online: the hidden frames have no box of object 0
@@ -233,4 +233,19 @@ def test_track_eval_offline_fills_gaps_and_scores_higher_on_real_data(tmp_path, 
 
     online, offline = hota([]), hota(["--offline"])
     assert offline > online + 1.0  # gap interpolation + GSI on recorded data (2.7 HOTA here)
+
+
+def test_track_eval_offline_links_tracks_broken_by_occlusion_on_real_data(capsys):
+    # PETS09-S2L1: a static camera, people crossing behind each other and a lamp post for long stretches.
+    if not (MOT15 / "PETS09-S2L1").is_dir():
+        pytest.skip("MOT15-train not in ../shared/data/mot")
+
+    def scores(args):
+        assert main(["track", "eval", "--data", str(MOT15), "--sequences", "PETS09-S2L1", "--offline", *args]) == 0
+        line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("COMBINED"))
+        return float(line.split()[1]), int(line.split()[4])  # HOTA, IDSW
+
+    (linked, linked_sw), (plain, plain_sw) = scores([]), scores(["--no-link"])
+    assert linked > plain + 1.5  # +3.2 HOTA here
+    assert linked_sw <= plain_sw
     assert main(["track", "eval", "--data", str(MOT15), "--offline", "--smooth", "spline"]) == 2

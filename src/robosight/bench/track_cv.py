@@ -55,7 +55,29 @@ OFFLINE_MODES: dict[str, dict[str, Any]] = {
     "gsi": {"smooth": 10.0},
 }
 """Offline post-processing modes: keyword arguments of :func:`robosight.track.offline.interpolate_tracks`
-(``max_gap`` comes from :func:`run_track_cv`)."""
+(``max_gap`` comes from :func:`run_track_cv`). A name ``"link{G}x{D}[x{R}]+{mode}"`` (``link80x0.5x0.5+gsi``)
+first links tracklets (:func:`robosight.track.offline.link_tracklets` with ``max_gap`` G, ``max_distance``
+D and ``distinct`` R, None where not given), then runs ``mode``; see :func:`offline_steps`."""
+
+
+def offline_steps(name: str) -> tuple[dict[str, Any] | None, dict[str, Any]]:
+    """(:func:`~robosight.track.offline.link_tracklets` keyword arguments or None, those of
+    :func:`~robosight.track.offline.interpolate_tracks`) of the offline mode ``name``; :class:`InputError`
+    for an unknown one."""
+    link: dict[str, Any] | None = None
+    rest = name
+    if name.startswith("link") and "+" in name:
+        head, rest = name.split("+", 1)
+        try:
+            gap, dist, *distinct = head[4:].split("x")
+            link = {"max_gap": int(gap), "max_distance": float(dist),
+                    "distinct": float(distinct[0]) if distinct else None}
+        except ValueError:
+            raise InputError(f"offline mode {name!r}: write the linking as link<max_gap>x<max_distance>+<mode>") from None
+    if rest not in OFFLINE_MODES:
+        raise InputError(f"unknown offline mode {name!r}; choose from {', '.join(OFFLINE_MODES)} "
+                         "(optionally after link<max_gap>x<max_distance>+)")
+    return link, OFFLINE_MODES[rest]
 
 DEFAULT_ABLATIONS: dict[str, dict[str, Any]] = {"NSA Kalman": {"nsa_kalman": True}}
 """Ablations, by name: :class:`~robosight.track.BoTSORTConfig` overrides applied on top of the default
@@ -102,15 +124,18 @@ def track_sequences(data_dir: str | Path, overrides: Mapping[str, Any], offline:
     post-processed by the named :data:`OFFLINE_MODES` entry if ``offline``: tracks by sequence name."""
     from robosight.track import BoTSORT
     from robosight.track.evaluate import run_tracker
-    from robosight.track.offline import interpolate_tracks
+    from robosight.track.offline import interpolate_tracks, link_tracklets
 
     seqs, dets = mot_sequences(str(data_dir))
     cfg = make_config(overrides)
+    link, interpolation = offline_steps(offline) if offline is not None else (None, {})
     out: dict[str, list[Detections]] = {}
     for s in seqs:
         tracks = run_tracker(BoTSORT(cfg), dets[s.name])[0]
+        if link is not None:
+            tracks = link_tracklets(tracks, **link)
         if offline is not None:
-            tracks = interpolate_tracks(tracks, max_gap=max_gap, **OFFLINE_MODES[offline])
+            tracks = interpolate_tracks(tracks, max_gap=max_gap, **interpolation)
         out[s.name] = tracks
     return out
 
@@ -237,9 +262,8 @@ def run_track_cv(  # noqa: C901
         raise InputError(f"grid: unknown BoTSORTConfig field(s) {', '.join(bad)}")
     for c in configs:
         make_config(c)  # validates every value before anything runs
-    unknown = [m for m in (*offline, *([mode] if mode is not None else [])) if m not in OFFLINE_MODES]
-    if unknown:
-        raise InputError(f"unknown offline mode(s) {', '.join(unknown)}; choose from {', '.join(OFFLINE_MODES)}")
+    for m in (*offline, *([mode] if mode is not None else [])):
+        offline_steps(m)  # InputError for an unknown mode
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InputError(f"workers must be an integer >= 1, got {workers!r}")
     ablations = dict(DEFAULT_ABLATIONS if ablations is None else ablations)

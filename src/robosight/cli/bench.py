@@ -304,9 +304,15 @@ def bench_track_cv(
     workers: Annotated[int, typer.Option("--workers", help="Processes scoring configurations.")] = 2,
     cache_dir: Annotated[Optional[Path], typer.Option("--cache-dir", help="Cache of per-sequence scores (clear it when the tracker changes).")] = None,
     ablation: Annotated[Optional[list[str]], typer.Option("--ablation", help="Instead: the cross-validated ablation of these ideas (repeatable; 'all' for every one): biou, hmiou, second-stage, confident-birth, confidence-death, oru, ocm.")] = None,
+    link: Annotated[bool, typer.Option("--link", help="Instead: the cross-validated choice of the offline mode's tracklet linking.")] = False,
 ) -> Report:
     """Leave-one-sequence-out cross-validation of the tracker's settings on MOT15-train, with the offline
-    mode and ablations (minutes: 96 configurations x 11 sequences); with --ablation, the ablation table."""
+    mode and ablations (minutes: 96 configurations x 11 sequences); with --ablation, the ablation table;
+    with --link, the tracklet linking's."""
+    if link:
+        from robosight.bench.track_link import format_link_report, run_link_cv
+
+        return lambda: format_link_report(run_link_cv(mot_dir, workers=workers, cache_dir=cache_dir))
     if ablation:
         from robosight.bench.track_ablation import ABLATION_GRIDS, ablation_report
         from robosight.errors import InputError

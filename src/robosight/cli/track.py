@@ -13,6 +13,7 @@ from robosight.cli.app import track_app
 Offline = Annotated[bool, typer.Option("--offline/--online", help="Recorded data: track the whole recording, then fill each track's gaps (and smooth) before writing.")]
 Smooth = Annotated[str, typer.Option("--smooth", help="Offline: gsi (Gaussian-smoothed interpolation) or linear.")]
 MaxGap = Annotated[int, typer.Option("--max-gap", help="Offline: longest gap filled, frames.")]
+Link = Annotated[bool, typer.Option("--link/--no-link", help="Offline: first join tracks broken by a long occlusion (up to 80 frames), by motion alone.")]
 # The names TrackStageConfig takes (checked by make_tracker_factory / check_offline_flags before use).
 _TrackerName = Literal["botsort", "bytetrack", "sort", "ocsort"]
 _SmoothName = Literal["gsi", "linear"]
@@ -45,6 +46,7 @@ def track_run(
     offline: Offline = False,
     smooth: Smooth = "gsi",
     max_gap: MaxGap = 20,
+    link: Link = True,
     *,
     opts: common.RunOptions,
 ) -> None:
@@ -67,7 +69,7 @@ def track_run(
     stages: list[StageConfig] = [
         DetectStageConfig(model=model, imgsz=imgsz, conf=conf, classes=common.split_classes(classes)),
         TrackStageConfig(tracker=cast(_TrackerName, tracker.strip().lower()), cmc=cmc, trail=trail, offline=offline,
-                         max_gap=max_gap, smooth=cast(_SmoothName, smooth))]
+                         max_gap=max_gap, smooth=cast(_SmoothName, smooth), link=link)]
     config = opts.config(src_cfg, stages, opts.sinks(src_cfg, out, "tracks.jsonl", "_tracks"))
     if opts.print_yaml(config):
         return
@@ -120,6 +122,7 @@ def track_eval(
     offline: Offline = False,
     smooth: Smooth = "gsi",
     max_gap: MaxGap = 20,
+    link: Link = True,
     out: Annotated[Optional[Path], typer.Option("--out", help="Also write the table to this file.")] = None,
     overwrite: common.Overwrite = False,
     old_min_conf: Annotated[Optional[float], common.old_flag("--min-conf")] = None,
@@ -144,10 +147,11 @@ def track_eval(
     if offline:
         import functools
 
-        from robosight.track.offline import GSI_TAU, interpolate_tracks
+        from robosight.track.offline import GSI_TAU, offline_postprocess
 
         smooth = check_offline_flags(smooth, max_gap)
-        postprocess = functools.partial(interpolate_tracks, max_gap=max_gap, smooth=GSI_TAU if smooth == "gsi" else None)
+        postprocess = functools.partial(offline_postprocess, max_gap=max_gap, smooth=GSI_TAU if smooth == "gsi" else None,
+                                        link=link)
     scores = evaluate_mot(data, make_tracker, names, benchmark=benchmark, min_confidence=min_conf, postprocess=postprocess,
                           name=tracker.strip().lower(), images=use_images)
     text = (scores.table(("HOTA", "MOTA", "IDF1", "IDSW", "DetA", "AssA")) + f"\n{cmc_line}"

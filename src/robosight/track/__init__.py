@@ -1,7 +1,7 @@
 """Multi-object tracking: a batched constant-velocity box Kalman filter, association, the SORT, ByteTrack
-BoT-SORT and OC-SORT trackers (per-track state in arrays, one ID counter per tracker instance), offline gap
-interpolation and smoothing of a recorded tracker output (:func:`interpolate_tracks`), MOTChallenge file
-reading and TrackEval scoring (:mod:`robosight.track.evaluate`, optional ``eval`` extra).
+BoT-SORT and OC-SORT trackers (per-track state in arrays, one ID counter per tracker instance), offline
+post-processing of a recorded tracker output (tracklet linking :func:`link_tracklets`, gap interpolation and
+smoothing :func:`interpolate_tracks`, both :func:`offline_postprocess`), MOTChallenge file reading and TrackEval scoring (:mod:`robosight.track.evaluate`, optional ``eval`` extra).
 
 Every tracker's ``update(detections, frame=None)`` returns a new :class:`~robosight.detect.Detections`
 of the confirmed tracks matched in that frame, with ``tracker_id`` and ``data["input_index"]``; it never
@@ -13,7 +13,7 @@ from robosight.track.bytetrack import ByteTrack, ByteTrackConfig
 from robosight.track.core import CONFIRMED, LOST, TENTATIVE, TrackerConfig
 from robosight.track.kalman import BoxKalman
 from robosight.track.ocsort import OCSORT, OCSORTConfig
-from robosight.track.offline import interpolate_tracks
+from robosight.track.offline import interpolate_tracks, link_tracklets, offline_postprocess
 from robosight.track.sort import SORT, SORTConfig
 
 DefaultTracker = BoTSORT
@@ -34,4 +34,6 @@ __all__ = [
     "SORTConfig",
     "TrackerConfig",
     "interpolate_tracks",
+    "link_tracklets",
+    "offline_postprocess",
 ]

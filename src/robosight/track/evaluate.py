@@ -384,11 +384,15 @@ def evaluate_mot(
         out, dt = run_tracker(tracker, dets[seq.name], seq.images() if images else None)
         estimator = getattr(tracker, "camera_motion", None)
         cmc_seconds += float(getattr(estimator, "cpu_seconds", 0.0))
-        if postprocess is not None:
-            out = list(postprocess(out))
-        results[seq.name] = check_tracks(seq, out)
+        results[seq.name] = out
         seconds += dt
         frames += len(out)
+    # Post-processing after all the tracking: its BLAS threads (GSI's eigendecompositions) spin on for a
+    # while after each call, and the CPU-time clock of a tracker run right after would count them (the
+    # tracker-only figure read half its value with them).
+    for seq in seqs:
+        out = results[seq.name]
+        results[seq.name] = check_tracks(seq, list(postprocess(out)) if postprocess is not None else out)
     scores = _score(trackeval, seqs, gts, results, protocol, name)
     return MOTScores(
         per_sequence=scores.per_sequence,

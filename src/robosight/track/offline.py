@@ -1,5 +1,6 @@
-"""Offline post-processing of a recorded tracker output: filling the frames a track coasted through
-(linear gap interpolation) and Gaussian smoothing of each track's boxes (StrongSORT's GSI, Du et al. 2023).
+"""Offline post-processing of a recorded tracker output: joining tracks broken by a long occlusion
+(tracklet linking by motion), filling the frames a track coasted through (linear gap interpolation) and
+Gaussian smoothing of each track's boxes (StrongSORT's GSI, Du et al. 2023).
 
 These work on the whole output of a tracker, a list with one :class:`~robosight.detect.Detections` per
 frame (each with ``tracker_id``), so they need the future and are for recorded data only. They are pure:
@@ -21,6 +22,7 @@ from numpy.typing import NDArray
 
 from robosight.detect.detections import Detections
 from robosight.errors import ParameterError
+from robosight.track.association import linear_assignment
 from robosight.track.core import check_tracked
 
 
@@ -125,6 +127,157 @@ def interpolate_tracks(
             if new.frame.size:
                 filled.append(new)
     return _assemble(frames, observed._replace(xyxy=out_xyxy), in_index, filled)
+
+
+def offline_postprocess(
+    frames_of_detections: Sequence[Detections], max_gap: int = 20, smooth: float | None = GSI_TAU, link: bool = True,
+) -> list[Detections]:
+    """robosight's offline mode on a tracker's whole output: :func:`link_tracklets` (if ``link``, with its
+    defaults), then :func:`interpolate_tracks` with ``max_gap`` and ``smooth``. What ``track run
+    --offline``, the ``track`` stage with ``offline: true`` and ``track eval --offline`` apply."""
+    frames = link_tracklets(frames_of_detections) if link else frames_of_detections
+    return interpolate_tracks(frames, max_gap=max_gap, smooth=smooth)
+
+
+LINK_WINDOW = 10
+"""Frames at each end of a track that :func:`link_tracklets` fits its motion to."""
+
+
+def link_tracklets(
+    frames_of_detections: Sequence[Detections],
+    max_gap: int = 80,
+    max_distance: float = 0.5,
+    max_height_ratio: float = 1.5,
+    distinct: float | None = 0.5,
+) -> list[Detections]:
+    """A tracker's per-frame output with tracks that are one object under two ids joined (appearance-free
+    tracklet linking, by motion alone).
+
+    A track that ends and a track that starts ``1 .. max_gap + 1`` frames later (at most ``max_gap``
+    missing frames between them) are the same object when both of their motions agree across the gap:
+    the first track's constant-velocity motion (a straight line fitted to the centres of its last
+    :data:`LINK_WINDOW` boxes) carried forward to the second's first frame, and the second's carried
+    back to the first's last frame, land on average within ``max_distance`` box heights (the mean of the
+    two end boxes') of the other end's centre, and the two end boxes' heights differ by at most
+    ``max_height_ratio``. With ``distinct`` (a number in (0, 1]; ``None``: off) a pair is only linked when
+    it is the nearest candidate of both tracks and every other candidate of either is at least
+    1 / ``distinct`` times as far: where several tracks end and start close together (a crowd, a moving
+    camera) no guess is made. Among the pairs left the links are a one-to-one assignment of ending to
+    starting tracks with the least total distance (Hungarian), so chains form (A then B then C) but a
+    track is never joined to two. The later track takes the earlier one's ``tracker_id``; boxes,
+    confidences and data are unchanged. :func:`interpolate_tracks` then fills the holes of up to its own
+    ``max_gap`` frames.
+
+    The defaults (80 frames, half a box height, ``distinct`` 0.5) were chosen by leave-one-sequence-out
+    cross-validation on MOT15-train (``robosight.bench.track_link``; ``docs/bench/track.md``).
+
+    Returns a new list of the same length; the input is not modified. Raises :class:`InputError` for a
+    frame that is not a tracker's output (see :func:`interpolate_tracks`) and :class:`ParameterError` for
+    a bad parameter.
+
+    >>> import numpy as np
+    >>> from robosight.detect import Detections
+    >>> box = lambda x, i: Detections(np.array([[x, 0, x + 10, 20]], np.float32), np.ones(1, np.float32),
+    ...                               np.zeros(1, np.int32), tracker_id=np.array([i]))
+    >>> frames = [box(2 * f, 1) for f in range(5)] + [Detections.empty()] * 5 + [box(2 * f, 2) for f in range(10, 15)]
+    >>> linked = link_tracklets(frames, max_gap=10)
+    >>> frames[10].tracker_id.tolist(), linked[10].tracker_id.tolist(), linked[14].tracker_id.tolist()
+    ([2], [1], [1])
+    """
+    if isinstance(max_gap, bool) or not isinstance(max_gap, (int, np.integer)) or max_gap < 0:
+        raise ParameterError("max_gap", f"must be an integer >= 0, got {max_gap!r}")
+    for name, value, least in (("max_distance", max_distance, 0.0), ("max_height_ratio", max_height_ratio, 1.0)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < least:
+            raise ParameterError(name, f"must be a finite number >= {least:g}, got {value!r}")
+    frames = list(frames_of_detections)
+    observed, _ = _gather(frames)
+    if distinct is not None and (isinstance(distinct, bool) or not isinstance(distinct, (int, float))
+                                 or not 0.0 < distinct <= 1.0):
+        raise ParameterError("distinct", f"must be None or a number in (0, 1], got {distinct!r}")
+    new_id = _linked_ids(observed, int(max_gap), float(max_distance), float(max_height_ratio),
+                         None if distinct is None else float(distinct))
+    if new_id is None:
+        return [d.with_fields() for d in frames]
+    old, new = new_id
+    out = []
+    for d in frames:
+        if len(d) == 0:
+            out.append(d.with_fields())
+            continue
+        tid = np.asarray(d.tracker_id, np.int64)
+        out.append(d.with_fields(tracker_id=new[np.searchsorted(old, tid)]))
+    return out
+
+
+def _end_motion(f: NDArray[np.float64], c: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Velocity (2,) of centres ``c`` (K, 2) at frames ``f`` (K,): the least-squares line's slope (0 for
+    one frame)."""
+    if f.size < 2:
+        return np.zeros(2)
+    ft = f - f.mean()
+    return (ft @ (c - c.mean(0))) / (ft @ ft)  # type: ignore[no-any-return]
+
+
+def _unambiguous(dist: NDArray[np.float64], ratio: float) -> NDArray[np.bool_]:
+    """Pairs that are the nearest of both their row and their column, with every other candidate of that
+    row and column at least 1 / ``ratio`` times as far (``dist`` inf where not a candidate)."""
+    n, m = dist.shape
+    big = np.inf
+    row2 = np.partition(dist, 1, axis=1)[:, 1] if m > 1 else np.full(n, big)
+    col2 = np.partition(dist, 1, axis=0)[1] if n > 1 else np.full(m, big)
+    best = (dist == dist.min(axis=1, keepdims=True)) & (dist == dist.min(axis=0, keepdims=True))
+    return best & (dist <= ratio * row2[:, None]) & (dist <= ratio * col2[None, :]) & np.isfinite(dist)
+
+
+def _linked_ids(
+    rows: _Rows, max_gap: int, max_distance: float, max_height_ratio: float, distinct: float | None = None
+) -> tuple[NDArray[np.int64], NDArray[np.int64]] | None:
+    """(every tracker id, sorted; the id each one gets after linking), or None when nothing is linked."""
+    if rows.tracker_id.size == 0:
+        return None
+    order = np.lexsort((rows.frame, rows.tracker_id))
+    ids_s = rows.tracker_id[order]
+    starts = np.flatnonzero(np.r_[True, ids_s[1:] != ids_s[:-1]])
+    ends = np.r_[starts[1:], ids_s.size]
+    n = starts.size
+    first, last = np.empty(n, np.int64), np.empty(n, np.int64)
+    c_first, c_last, v_first, v_last = (np.empty((n, 2)) for _ in range(4))
+    h_first, h_last = np.empty(n), np.empty(n)
+    for k, (a, b) in enumerate(zip(starts.tolist(), ends.tolist())):
+        r = order[a:b]
+        f = rows.frame[r].astype(np.float64)
+        box = rows.xyxy[r]
+        c = (box[:, :2] + box[:, 2:]) * 0.5
+        h = box[:, 3] - box[:, 1]
+        first[k], last[k] = rows.frame[r[0]], rows.frame[r[-1]]
+        c_first[k], c_last[k], h_first[k], h_last[k] = c[0], c[-1], h[0], h[-1]
+        w = min(LINK_WINDOW, r.size)
+        v_first[k], v_last[k] = _end_motion(f[:w], c[:w]), _end_motion(f[-w:], c[-w:])
+    dt = (first[None, :] - last[:, None]).astype(np.float64)  # ending track (row) to starting track (column)
+    allowed = (dt >= 1) & (dt <= max_gap + 1)
+    if not allowed.any():
+        return None
+    forward = c_last[:, None] + v_last[:, None] * dt[..., None] - c_first[None]
+    backward = c_first[None] - v_first[None] * dt[..., None] - c_last[:, None]
+    height = 0.5 * (h_last[:, None] + h_first[None])
+    dist = 0.5 * (np.linalg.norm(forward, axis=2) + np.linalg.norm(backward, axis=2)) / np.maximum(height, 1e-6)
+    ratio = np.maximum(h_last[:, None], h_first[None]) / np.maximum(np.minimum(h_last[:, None], h_first[None]), 1e-6)
+    allowed &= (dist <= max_distance) & (ratio <= max_height_ratio)
+    if distinct is not None and allowed.any():
+        allowed &= _unambiguous(np.where(allowed, dist, np.inf), distinct)
+    # The least total distance: maximise (max_distance - distance) over allowed pairs.
+    gain = np.where(allowed, max_distance - dist, -1.0)
+    src, dst, _, _ = linear_assignment(gain, 0.5, gate=allowed.astype(np.float64))
+    if src.size == 0:
+        return None
+    parent = np.full(n, -1, np.intp)
+    parent[dst] = src
+    root = np.arange(n)
+    for k in np.argsort(first, kind="stable").tolist():  # a parent starts before its child: roots first
+        if parent[k] >= 0:
+            root[k] = root[parent[k]]
+    track_ids = ids_s[starts]  # ascending
+    return track_ids, track_ids[root]
 
 
 def _gather(frames: Sequence[Detections]) -> tuple[_Rows, NDArray[np.int64]]:

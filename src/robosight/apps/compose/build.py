@@ -248,7 +248,7 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
                       "model": header.get("model"), "class_names": header.get("class_names"),
                       "tracker": s.tracker, "cmc": cmc}
             if s.offline:
-                header.update(offline=True, max_gap=s.max_gap, smooth=s.smooth)
+                header.update(offline=True, max_gap=s.max_gap, smooth=s.smooth, link=s.link)
     return stages, record, header, annotate, extras
 
 

@@ -172,7 +172,9 @@ class TrackStageConfig(_Model):
     ``trail``: frames of trail drawn in annotated outputs. ``offline``
     (recorded data only): track the whole recording first, then fill each track's gaps of at most
     ``max_gap`` frames and, with ``smooth: gsi``, smooth its boxes (StrongSORT's GSI; ``linear``: gap
-    filling only) before anything is written (:mod:`robosight.apps.compose.offline`)."""
+    filling only) before anything is written (:mod:`robosight.apps.compose.offline`); first, with
+    ``link`` (the default), tracks broken by a long occlusion are joined by motion
+    (:func:`robosight.track.offline.link_tracklets`)."""
 
     type: Literal["track"] = "track"
     tracker: Literal["botsort", "bytetrack", "sort", "ocsort"] = "botsort"
@@ -181,6 +183,7 @@ class TrackStageConfig(_Model):
     offline: bool = False
     max_gap: int = 20
     smooth: Literal["gsi", "linear"] = "gsi"
+    link: bool = True
     _ranges = {"trail": (0, None, "must be >= 0 frames"), "max_gap": (1, None, "must be >= 1 frame")}
 
 

@@ -79,7 +79,7 @@ def run_offline(config: PipelineConfig, track: TrackStageConfig, progress: bool,
         open_config_source,
     )
     from robosight.pipeline import run_pipeline
-    from robosight.track.offline import GSI_TAU, interpolate_tracks
+    from robosight.track.offline import GSI_TAU, offline_postprocess
 
     if config.source.is_live:
         raise InputError("offline tracking needs recorded data (a video or an image folder), not a live camera: "
@@ -99,8 +99,8 @@ def run_offline(config: PipelineConfig, track: TrackStageConfig, progress: bool,
         pipe.close()  # nothing is written: the outputs need the whole recording
         return RunSummary(first, pipe)
     t0 = time.perf_counter()
-    fill = functools.partial(interpolate_tracks, max_gap=track.max_gap,
-                             smooth=GSI_TAU if track.smooth == "gsi" else None)
+    fill = functools.partial(offline_postprocess, max_gap=track.max_gap,
+                             smooth=GSI_TAU if track.smooth == "gsi" else None, link=track.link)
     tracks = fill(collector.sequence())
     interpolate_s = time.perf_counter() - t0
     source, _, _ = open_config_source(config.source)
