@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from robosight.track.kalman import COV_BLOCKS, BoxKalman
-from robosight.track.reupdate import reupdate_states, reupdate_states_columns
+from robosight.track.reupdate import reupdate_states
 
 
 def _box(cx: float, cy: float = 200.0, w: float = 40.0, h: float = 100.0) -> np.ndarray:
@@ -61,7 +61,7 @@ def test_the_column_form_gives_the_row_forms_bits():
     gap = np.array([2, 7, 3, 7, 2, 12])  # mixed gaps, ties, out of order
     m_row, c_row = reupdate_states(kf, mean.copy(), cov.copy(), boxes, new_box, gap)
     blocks = cov.reshape(-1, 64)[:, COV_BLOCKS]
-    m_col, b_col = reupdate_states_columns(kf, mean.T.copy(), blocks.T.copy(), boxes, new_box, gap)
+    m_col, b_col = reupdate_states(kf, mean.T.copy(), blocks.T.copy(), boxes, new_box, gap, columns=True)
     np.testing.assert_array_equal(m_col.T, m_row)
     np.testing.assert_array_equal(b_col.T, c_row.reshape(-1, 64)[:, COV_BLOCKS])
     # Entries outside the blocks stay zero in the row form, so the blocks are the whole covariance.

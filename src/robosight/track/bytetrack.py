@@ -28,7 +28,7 @@ from robosight.track.core import (
     _ScoreSplitConfig,
     rows_of,
 )
-from robosight.track.reupdate import reupdate_states, reupdate_states_columns
+from robosight.track.reupdate import reupdate_states
 from robosight.track.table import TrackTable
 
 
@@ -334,9 +334,9 @@ class ByteTrack(_BaseTracker):
         if refound.size:
             rows = trk[refound]
             if self._columns:
-                t.mean.T[:, rows], t.cov.T[:, rows] = reupdate_states_columns(
+                t.mean.T[:, rows], t.cov.T[:, rows] = reupdate_states(
                     self._kf, t.fixed_mean.T.take(rows, 1), t.fixed_cov.T.take(rows, 1), t.box[rows],
-                    boxes[refound], gap[refound],
+                    boxes[refound], gap[refound], columns=True,
                 )
                 return
             t.mean[rows], t.cov[rows] = reupdate_states(

@@ -36,7 +36,7 @@ from robosight.track.core import (
     _ScoreSplitConfig,
     iou_of_boxes,
 )
-from robosight.track.reupdate import reupdate_states, reupdate_states_columns
+from robosight.track.reupdate import reupdate_states
 from robosight.track.table import TrackTable
 
 
@@ -173,8 +173,9 @@ class OCSORT(_BaseTracker):
         to the new box through the missed frames; the caller then updates with the new box itself."""
         t = self._t
         if self._columns:
-            t.mean.T[:, rows], t.cov.T[:, rows] = reupdate_states_columns(
-                self._kf, t.fixed_mean.T.take(rows, 1), t.fixed_cov.T.take(rows, 1), t.box[rows], boxes, gap
+            t.mean.T[:, rows], t.cov.T[:, rows] = reupdate_states(
+                self._kf, t.fixed_mean.T.take(rows, 1), t.fixed_cov.T.take(rows, 1), t.box[rows], boxes, gap,
+                columns=True,
             )
             return
         t.mean[rows], t.cov[rows] = reupdate_states(self._kf, t.fixed_mean[rows], t.fixed_cov[rows], t.box[rows], boxes, gap)

@@ -5,6 +5,8 @@ line to the new box, so the velocity it drifted on while unobserved is replaced 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -18,12 +20,24 @@ def reupdate_states(
     last_box: NDArray[np.float64],
     new_box: NDArray[np.float64],
     gap: NDArray[np.int64],
+    *,
+    columns: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The re-update of tracks found again after ``gap`` > 1 frames: from each track's state
     ``mean`` (K, 8) / ``cov`` (K, 8, 8) fixed right after its last observation
     ``last_box`` (K, 4) xyxy, predict and update along the straight line to ``new_box`` through the missed
     frames. Returns the states predicted to the current frame, ready for the update with ``new_box`` itself.
-    The inputs are not written into."""
+    The inputs are not written into.
+
+    ``columns``: the states are in the column form instead (``mean`` (8, K), ``cov`` the (16, K) blocks; the
+    boxes (K, 4) as above), a tracker's layout without camera-motion warps: the same floating-point
+    operations on every entry, so the same bits. The virtual measurements of every missed frame are then
+    made at once, and the tracks ordered by gap so that each step's tracks are the first columns (views,
+    not gathers)."""
+    return (_reupdate_columns if columns else _reupdate_rows)(kf, mean, cov, last_box, new_box, gap)
+
+
+def _reupdate_rows(kf: BoxKalman, mean: Any, cov: Any, last_box: Any, new_box: Any, gap: Any) -> tuple[Any, Any]:
     mean, cov = kf.predict(mean, cov)
     z0 = cxcywh(last_box)
     step = (cxcywh(new_box) - z0) / gap[:, None]
@@ -37,18 +51,7 @@ def reupdate_states(
     return mean, cov
 
 
-def reupdate_states_columns(
-    kf: BoxKalman,
-    mean_c: NDArray[np.float64],
-    blocks_c: NDArray[np.float64],
-    last_box: NDArray[np.float64],
-    new_box: NDArray[np.float64],
-    gap: NDArray[np.int64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`reupdate_states` in the column form (``mean_c`` (8, K), ``blocks_c`` (16, K); the boxes
-    (K, 4) as there): the same floating-point operations on every entry, so the same bits, with a
-    tracker's states kept as columns. The virtual measurements of every missed frame are made at once, and
-    the tracks are ordered by gap so that each step's tracks are the first columns (views, not gathers)."""
+def _reupdate_columns(kf: BoxKalman, mean_c: Any, blocks_c: Any, last_box: Any, new_box: Any, gap: Any) -> tuple[Any, Any]:
     mean_c, blocks_c = kf.predict_columns(mean_c, blocks_c)
     n_steps = int(gap.max()) - 1
     if n_steps <= 0:
