@@ -19,7 +19,7 @@ from robosight.detect.detections import box_iou as iou_matrix
 
 __all__ = [
     "Match", "direction_consistency", "direction_consistency_pairs", "iou_matrix", "linear_assignment", "matched_pairs",
-    "nonzero_pairs", "unmatched",
+    "momentum_terms", "nonzero_pairs", "unmatched",
 ]
 
 Match = tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]
@@ -54,6 +54,26 @@ def direction_consistency_pairs(
     (K, 4) float64 argument is one pair; returns (K,), the same numbers as the matrix's entries (the
     trackers need the term only where a pair passes the IoU gate: a few per track, not T × N)."""
     return _consistency(track_velocity, track_previous_xyxy, det_xyxy)
+
+
+def momentum_terms(
+    allowed: NDArray[np.bool_],
+    track_velocity: NDArray[np.float64],
+    track_previous_xyxy: NDArray[np.float64],
+    det_xyxy: NDArray[np.float64],
+    det_confidence: NDArray[np.float32],
+    weight: float,
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
+    """OC-SORT's momentum term of a matching stage, only where ``allowed`` (detections × tracks) lets a
+    pair through (the score of any other pair is never read): ``(rows, cols, term)`` with ``term`` =
+    ``weight`` × the detection's confidence × :func:`direction_consistency` of the pair. The tracks'
+    ``track_velocity`` (T, 2) and ``track_previous_xyxy`` (T, 4), the detections' ``det_xyxy`` (N, 4) and
+    ``det_confidence`` (N,) are those of the stage's rows and columns."""
+    di, ti = nonzero_pairs(allowed)
+    if di.size == 0:
+        return di, ti, np.zeros(0)
+    dc = _consistency(track_velocity[ti], track_previous_xyxy[ti], det_xyxy[di])
+    return di, ti, (weight * det_confidence[di]) * dc
 
 
 def _consistency(v: NDArray[np.float64], prev: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -13,9 +13,9 @@ from numpy.typing import NDArray
 
 from robosight.errors import ParameterError
 from robosight.track.association import (
-    direction_consistency_pairs,
     iou_matrix,
     linear_assignment,
+    momentum_terms,
     nonzero_pairs,
     observed_direction,
     previous_observation,
@@ -266,15 +266,12 @@ class ByteTrack(_BaseTracker):
         gate = fused(det, trk)
         if cfg.class_aware:
             gate = self._gate_class(gate, dets.classes[det], trk)
-        # The direction term only where a pair passes the gate (the score of any other pair is never read).
-        di, ti = nonzero_pairs(gate >= self._match_min)
+        di, ti, term = momentum_terms(gate >= self._match_min, self._t.velocity[trk], self._prev[trk],
+                                      dets.boxes[det], dets.scores[det], cfg.momentum)
         if di.size == 0:
             return _EMPTY, _EMPTY, det, trk
-        t = self._t
-        rows = trk[ti]
-        dc = direction_consistency_pairs(t.velocity[rows], self._prev[rows], dets.boxes[det[di]])
         score = np.zeros(gate.shape)
-        score[di, ti] = gate[di, ti] + (cfg.momentum * dets.scores[det[di]]) * dc
+        score[di, ti] = gate[di, ti] + term
         d, k, free_d, free_k = linear_assignment(score, self._match_min, gate=gate)
         return det[d], trk[k], det[free_d], trk[free_k]
 

@@ -23,10 +23,9 @@ from numpy.typing import NDArray
 
 from robosight.errors import ParameterError
 from robosight.track.association import (
-    direction_consistency_pairs,
     iou_matrix,
     linear_assignment,
-    nonzero_pairs,
+    momentum_terms,
     observed_direction,
     previous_observation,
 )
@@ -133,11 +132,8 @@ class OCSORT(_BaseTracker):
         iou = self._gate_class(iou, classes[high], slice(None))
         score = iou * scores[high, None] if cfg.fuse_score else iou.copy()
         if cfg.inertia > 0 and high.size:
-            # The direction term only where the IoU gate lets a pair through (no other score is read).
-            di, ti = nonzero_pairs(iou >= cfg.iou_threshold)
-            if di.size:
-                dc = direction_consistency_pairs(t.velocity[ti], prev[ti], hb[di])
-                score[di, ti] += (cfg.inertia * scores[high[di]]) * dc
+            di, ti, term = momentum_terms(iou >= cfg.iou_threshold, t.velocity, prev, hb, scores[high], cfg.inertia)
+            score[di, ti] += term
         d, k, free_d, free_k = linear_assignment(score, cfg.iou_threshold, gate=iou)
         det_parts.append(high[d])
         trk_parts.append(k)
