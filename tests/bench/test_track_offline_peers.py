@@ -52,8 +52,10 @@ def _result() -> top.OfflinePeersResult:
         return {"HOTA": h, "IDF1": h + 10, "MOTA": h - 1, "AssA": h + 1, "DetA": h - 2, "IDSW": idsw}
 
     rows = [top.OfflinePeerRow(k, top.LABELS[k], {"online": s(38.0 - i, 400), "robosight": s(39.5 - i, 300),
+                                                   "robosight-link": s(40.0 - i, 280),
                                                    "boxmot-gsi": s(39.25 - i, 310), "boxmot-gsi-float": s(39.4 - i, 305)},
-                               1000 * (i + 1), {"robosight": 40.0, "boxmot-gsi": 60.0, "boxmot-gsi-float": 45.0})
+                               1000 * (i + 1), {"robosight": 40.0, "robosight-link": 50.0, "boxmot-gsi": 60.0,
+                                                "boxmot-gsi-float": 45.0})
             for i, k in enumerate(top.TRACKERS)]
     return top.OfflinePeersResult("/x/MOT15-train", ["A", "B"], rows, {"interval": 20, "tau": 10}, repeats=3,
                                   seconds=12.0, environment={"boxmot": "25.0.0"})
@@ -61,8 +63,9 @@ def _result() -> top.OfflinePeersResult:
 
 def test_report_has_one_row_per_tracker_and_the_gains():
     text = top.format_offline_peers_report(_result())
-    assert "| robosight BoT-SORT (default) | 38.00 | 48.00 | 400 | 39.50 | 49.50 | 300 | 39.25 | 49.25 | 310 | 40.0 | 60.0 |" in text
-    assert "| boxmot ByteTrack | +1.50 / +1.50 / -100 | +1.25 / +1.25 / -90 | +1.40 / +1.40 / -95 |" in text
+    assert ("| robosight BoT-SORT (default) | 38.00 | 48.00 | 400 | 39.50 | 49.50 | 300 | 40.00 | 50.00 | 280 "
+            "| 39.25 | 49.25 | 310 | 40.0 | 50.0 | 60.0 |") in text
+    assert "| boxmot ByteTrack | +1.50 / +1.50 / -100 | +2.00 / +2.00 / -120 | +1.25 / +1.25 / -90 | +1.40 / +1.40 / -95 |" in text
     assert "boxmot BoT-SORT (no CMC, no ReID)" in text and "interval 20, tau 10" in text
     assert "best of 3 pass(es)" in text and "boxmot 25.0.0" in text
     assert text.count("\n| ") == 3 + 3 + 3 * len(top.POSTS) + 3  # three tables' heads and rows

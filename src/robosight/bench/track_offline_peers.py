@@ -9,7 +9,9 @@ The *same* online tracks of each tracker are then post-processed two ways:
 
 - robosight: :func:`robosight.track.offline.interpolate_tracks` with ``max_gap=20`` and the ``"gsi"`` mode of
   :data:`robosight.bench.track_cv.OFFLINE_MODES` (linear gap filling, then StrongSORT's Gaussian smoothing,
-  tau 10), exactly the "offline gsi" rows of ``docs/bench/track.md``;
+  tau 10), exactly the "offline gsi" rows of ``docs/bench/track.md``: like for like with boxmot's GSI;
+  and robosight's whole offline mode, :func:`robosight.track.offline.offline_postprocess` (tracklet
+  linking first, then the same), what ``--offline`` runs;
 - boxmot: its GSI (``boxmot.postprocessing.gsi``, StrongSORT's linear interpolation + Gaussian-process
   smoothing) with the defaults of its ``GSIPostprocessor`` (``interval`` 20, ``tau`` 10), on a MOT results
   file written as boxmot writes its own (``frame,id,x,y,w,h,conf,cls,det_index``, floats ``%.8g``): the
@@ -55,13 +57,15 @@ LABELS = {
     "boxmot-botsort": "boxmot BoT-SORT (no CMC, no ReID)",
 }
 
-POSTS = ("online", "robosight", "boxmot-gsi", "boxmot-gsi-float")
-"""Post-processing keys: none, robosight's offline GSI, boxmot's GSI as its file worker writes it (boxes
-rounded to whole pixels), and boxmot's GSI functions on the array (no rounding)."""
+POSTS = ("online", "robosight", "robosight-link", "boxmot-gsi", "boxmot-gsi-float")
+"""Post-processing keys: none, robosight's gap filling + GSI, robosight's whole offline mode (linking first),
+boxmot's GSI as its file worker writes it (boxes rounded to whole pixels), and boxmot's GSI functions on
+the array (no rounding)."""
 
 POST_LABELS = {
     "online": "online",
-    "robosight": "+ robosight offline (interpolate_tracks max_gap 20 + GSI tau 10)",
+    "robosight": "+ robosight gaps + GSI (interpolate_tracks max_gap 20 + GSI tau 10, `--offline --no-link`)",
+    "robosight-link": "+ robosight offline (offline_postprocess: link_tracklets, then the same; `--offline`)",
     "boxmot-gsi": "+ boxmot GSI (defaults, its file worker)",
     "boxmot-gsi-float": "+ boxmot GSI functions, no whole-pixel rounding",
 }
@@ -191,12 +195,14 @@ def _run_boxmot(make: Callable[[], Any], dets: Sequence[Detections], seq: Any) -
 # --- post-processing ------------------------------------------------------------------------------------
 
 
-def robosight_offline(tracks: Sequence[Detections]) -> list[Detections]:
-    """robosight's offline mode of the bench: ``interpolate_tracks(max_gap=20)`` + GSI (track_cv's "gsi")."""
+def robosight_offline(tracks: Sequence[Detections], link: bool = False) -> list[Detections]:
+    """robosight's post-processing of the bench: ``interpolate_tracks(max_gap=20)`` + GSI (track_cv's
+    "gsi"), after :func:`~robosight.track.offline.link_tracklets` if ``link`` (the offline mode's
+    :func:`~robosight.track.offline.offline_postprocess`)."""
     from robosight.bench.track_cv import OFFLINE_MODES
-    from robosight.track.offline import interpolate_tracks
+    from robosight.track.offline import offline_postprocess
 
-    return interpolate_tracks(tracks, max_gap=MAX_GAP, **OFFLINE_MODES["gsi"])
+    return offline_postprocess(tracks, max_gap=MAX_GAP, smooth=OFFLINE_MODES["gsi"]["smooth"], link=link)
 
 
 def boxmot_gsi_defaults(boxmot: Any) -> dict[str, Any]:
@@ -324,6 +330,9 @@ def run_offline_peers(
                     t = time.process_time()
                     post["robosight"][s.name] = robosight_offline(online[s.name])
                     spent["robosight"] += time.process_time() - t
+                    t = time.process_time()
+                    post["robosight-link"][s.name] = robosight_offline(online[s.name], link=True)
+                    spent["robosight-link"] += time.process_time() - t
                     rows = tracks_to_boxmot_rows(online[s.name])
                     back, c = boxmot_gsi_file(rows, folder)
                     spent["boxmot-gsi"] += c
@@ -363,32 +372,36 @@ def format_offline_peers_report(res: OfflinePeersResult) -> str:
     lines = [
         (f"{Path(res.data_dir).name}, {len(res.sequences)} sequences, public detections; TrackEval combined "
          "(in-sample: every setting at its default, nothing tuned here). Each tracker's online tracks are "
-         f"post-processed by robosight's offline mode (`interpolate_tracks(max_gap={res.max_gap})` + GSI, "
-         f"tau 10) and by boxmot's GSI (its defaults: interval {g.get('interval')}, tau {g.get('tau')})."),
+         f"post-processed by robosight's gap filling and GSI (`interpolate_tracks(max_gap={res.max_gap})` + GSI, "
+         "tau 10), by robosight's whole offline mode (tracklet linking first) and by boxmot's GSI (its defaults: "
+         f"interval {g.get('interval')}, tau {g.get('tau')})."),
         "",
-        ("| tracker | online HOTA | IDF1 | IDSW | + robosight offline HOTA | IDF1 | IDSW | + boxmot GSI HOTA "
-         "| IDF1 | IDSW | post-processing CPU ms / 1,000 rows: robosight | boxmot GSI |"),
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ("| tracker | online HOTA | IDF1 | IDSW | + robosight gaps + GSI HOTA | IDF1 | IDSW | + robosight offline "
+         "(linking) HOTA | IDF1 | IDSW | + boxmot GSI HOTA | IDF1 | IDSW | post-processing CPU ms / 1,000 rows: "
+         "robosight gaps + GSI | robosight offline | boxmot GSI |"),
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in res.rows:
-        s = r.scores
-        lines.append(f"| {r.label} | {_cells(s['online'])} | {_cells(s['robosight'])} | {_cells(s['boxmot-gsi'])} "
-                     f"| {r.cpu_ms_per_1000['robosight']:.1f} | {r.cpu_ms_per_1000['boxmot-gsi']:.1f} |")
+        s, ms = r.scores, r.cpu_ms_per_1000
+        lines.append(f"| {r.label} | {_cells(s['online'])} | {_cells(s['robosight'])} | {_cells(s['robosight-link'])} "
+                     f"| {_cells(s['boxmot-gsi'])} | {ms['robosight']:.1f} | {ms['robosight-link']:.1f} "
+                     f"| {ms['boxmot-gsi']:.1f} |")
     lines += ["", "Gain over the same tracker's online tracks (HOTA / IDF1 / IDSW):", "",
-              "| tracker | + robosight offline | + boxmot GSI | + boxmot GSI functions, no rounding |",
-              "|---|---|---|---|"]
+              ("| tracker | + robosight gaps + GSI | + robosight offline (linking) | + boxmot GSI "
+               "| + boxmot GSI functions, no rounding |"),
+              "|---|---|---|---|---|"]
     for r in res.rows:
         s = r.scores
-        lines.append(f"| {r.label} | {_gain(s['robosight'], s['online'])} | {_gain(s['boxmot-gsi'], s['online'])} "
-                     f"| {_gain(s['boxmot-gsi-float'], s['online'])} |")
+        lines.append(f"| {r.label} | {_gain(s['robosight'], s['online'])} | {_gain(s['robosight-link'], s['online'])} "
+                     f"| {_gain(s['boxmot-gsi'], s['online'])} | {_gain(s['boxmot-gsi-float'], s['online'])} |")
     lines += ["", "| tracker | post-processing | HOTA | IDF1 | MOTA | AssA | DetA | IDSW | CPU ms / 1,000 rows |",
               "|---|---|---|---|---|---|---|---|---|"]
     for r in res.rows:
         for p in POSTS:
             m = r.scores[p]
-            ms = f"{r.cpu_ms_per_1000[p]:.1f}" if p in r.cpu_ms_per_1000 else ""
+            cost = f"{r.cpu_ms_per_1000[p]:.1f}" if p in r.cpu_ms_per_1000 else ""
             lines.append(f"| {r.label} | {POST_LABELS[p]} | {m['HOTA']:.2f} | {m['IDF1']:.2f} | {m['MOTA']:.2f} | "
-                         f"{m['AssA']:.2f} | {m['DetA']:.2f} | {m['IDSW']:.0f} | {ms} |")
+                         f"{m['AssA']:.2f} | {m['DetA']:.2f} | {m['IDSW']:.0f} | {cost} |")
     rows = ", ".join(f"{r.label} {r.rows:,}" for r in res.rows)
     lines += ["", (f"Online rows: {rows}. CPU time is `time.process_time` (all threads), the best of "
                    f"{res.repeats} pass(es) over all sequences; boxmot GSI's includes reading and writing its "
