@@ -205,3 +205,43 @@ def test_bench_track_cv_ablation_names_are_checked_before_any_work(capsys, tmp_p
     assert main(["bench", "track-cv", "--ablation", "nope", "--mot-dir", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "--ablation must be all or one of biou" in err and "ocm" in err
+
+
+def test_offline_mode_names_parse_to_the_linking_and_interpolation_steps():
+    from robosight.bench.track_cv import offline_steps
+    from robosight.bench.track_link import candidate_modes
+
+    assert offline_steps("gsi") == (None, {"smooth": 10.0})
+    assert offline_steps("link80x0.5x0.5+gsi") == ({"max_gap": 80, "max_distance": 0.5, "distinct": 0.5}, {"smooth": 10.0})
+    assert offline_steps("link40x1.0+linear") == ({"max_gap": 40, "max_distance": 1.0, "distinct": None}, {"smooth": None})
+    for bad in ("spline", "link80+gsi", "linkAxB+gsi", "link80x0.5+spline"):
+        with pytest.raises(InputError, match="offline mode"):
+            offline_steps(bad)
+    modes = candidate_modes({"max_gap": (40,), "max_distance": (0.5, 1.0), "distinct": (None, 0.5)})
+    assert modes == ["gsi", "link40x0.5+gsi", "link40x0.5x0.5+gsi", "link40x1.0+gsi", "link40x1.0x0.5+gsi"]
+
+
+def test_link_cv_chooses_each_folds_linking_on_the_other_sequences(mot_folder, tmp_path):
+    pytest.importorskip("trackeval")
+    from robosight.bench.track_cv import ScoreCache, cache_key
+    from robosight.bench.track_link import format_link_report, run_link_cv
+    from robosight.track.evaluate import combine_scores
+
+    grid = {"max_gap": (10, 40), "max_distance": (0.5, 2.0), "distinct": (None,)}
+    res = run_link_cv(mot_folder, grid, workers=1, cache_dir=tmp_path / "c", synthetic=False)
+    cache = ScoreCache(tmp_path / "c")
+    counts = {m: cache[cache_key({}, m, 20)]["counts"] for m in res.modes}
+    for name in res.sequences:
+        others = [n for n in res.sequences if n != name]
+        best = max(combine_scores({n: counts[m][n] for n in others})["HOTA"] for m in res.modes)
+        assert combine_scores({n: counts[res.chosen[name]][n] for n in others})["HOTA"] == pytest.approx(best)
+    held = combine_scores({n: counts[res.chosen[n]][n] for n in res.sequences})
+    assert res.held_out["HOTA"] == pytest.approx(held["HOTA"])
+    from robosight.bench.track_cv import track_sequences
+    from robosight.track.evaluate import score_mot
+    from robosight.track.mot import list_sequences
+
+    direct = score_mot(list_sequences(mot_folder), track_sequences(mot_folder, {}, offline="link40x2.0+gsi")).combined
+    assert res.in_sample["link40x2.0+gsi"]["HOTA"] == pytest.approx(direct["HOTA"])
+    text = format_link_report(res)
+    assert "held out" in text and "link40x2.0+gsi" in text and res.scored == len(res.modes) + 1

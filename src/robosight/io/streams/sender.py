@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import hmac
+import inspect
 import logging
 import socket
 import threading
@@ -163,10 +164,12 @@ class StreamServer:
         self._stop.set()
         aloop = self._aloop
         if aloop is not None and not aloop.is_closed():
+            shutdown = self._shutdown()
             try:
-                asyncio.run_coroutine_threadsafe(self._shutdown(), aloop).result(timeout_s)
+                asyncio.run_coroutine_threadsafe(shutdown, aloop).result(timeout_s)
             except Exception:  # the loop is gone or stuck: the daemon threads die with the process
-                pass
+                if aloop.is_closed() and inspect.getcoroutinestate(shutdown) == inspect.CORO_CREATED:
+                    shutdown.close()  # the loop closed before running it: no "never awaited" warning
         for thread in (self._producer, self._loop_thread):
             if thread.is_alive() and thread is not threading.current_thread():
                 thread.join(timeout_s)
