@@ -38,8 +38,15 @@ def test_the_reupdate_is_the_filter_run_on_the_straight_line_through_the_gap(par
         m_ref, c_ref = kf.predict(*kf.update(m_ref, c_ref, virtual))
     np.testing.assert_allclose(m_oru, m_ref, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(c_oru, c_ref, rtol=1e-12, atol=1e-9)
-    # The virtual boxes pull the velocity off the old 5 px/frame towards the line's 1 px/frame.
-    assert 1.0 < m_oru[0, 4] < 3.0
+    # The virtual boxes pull the state onto the line: predicted to frame 25 near the box found there (180 px),
+    # not where ten frames at the old 4.8 px/frame would carry it (218 px), and the velocity off the old value
+    # towards the line's 1 px/frame.
+    plain = mean
+    for _ in range(10):
+        plain = kf.predict(plain, cov)[0]
+    assert abs(plain[0, 0] - 218.3) < 0.1
+    assert abs(m_oru[0, 0] - 180.0) < 3.0
+    assert m_oru[0, 4] < mean[0, 4] - 2.0
     # A track seen in the frame before (gap 1) is only predicted.
     m1, c1 = reupdate_states(kf, mean, cov, last, found, np.array([1]))
     np.testing.assert_array_equal(m1, kf.predict(mean, cov)[0])

@@ -28,7 +28,7 @@ from robosight.track.core import (
     _ScoreSplitConfig,
     rows_of,
 )
-from robosight.track.reupdate import reupdate_states
+from robosight.track.reupdate import reupdate_table_rows
 from robosight.track.table import TrackTable
 
 
@@ -329,16 +329,7 @@ class ByteTrack(_BaseTracker):
         gap = self._frame - t.last_frame[trk]
         refound = (gap > 1).nonzero()[0]
         if refound.size:
-            rows = trk[refound]
-            if self._columns:
-                t.mean.T[:, rows], t.cov.T[:, rows] = reupdate_states(
-                    self._kf, t.fixed_mean.T.take(rows, 1), t.fixed_cov.T.take(rows, 1), t.box[rows],
-                    boxes[refound], gap[refound], columns=True,
-                )
-                return
-            t.mean[rows], t.cov[rows] = reupdate_states(
-                self._kf, t.fixed_mean[rows], t.fixed_cov[rows], t.box[rows], boxes[refound], gap[refound]
-            )
+            reupdate_table_rows(self._kf, t, trk[refound], boxes[refound], gap[refound], self._columns)
 
     def _after_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
         cfg = self.config

@@ -35,7 +35,7 @@ from robosight.track.core import (
     _ScoreSplitConfig,
     iou_of_boxes,
 )
-from robosight.track.reupdate import reupdate_states
+from robosight.track.reupdate import reupdate_table_rows
 from robosight.track.table import TrackTable
 
 
@@ -167,14 +167,7 @@ class OCSORT(_BaseTracker):
     def _reupdate(self, rows: NDArray[np.intp], gap: NDArray[np.int64], boxes: NDArray[np.float64]) -> None:
         """ORU: from the state fixed at the last observation, predict and update along the straight line
         to the new box through the missed frames; the caller then updates with the new box itself."""
-        t = self._t
-        if self._columns:
-            t.mean.T[:, rows], t.cov.T[:, rows] = reupdate_states(
-                self._kf, t.fixed_mean.T.take(rows, 1), t.fixed_cov.T.take(rows, 1), t.box[rows], boxes, gap,
-                columns=True,
-            )
-            return
-        t.mean[rows], t.cov[rows] = reupdate_states(self._kf, t.fixed_mean[rows], t.fixed_cov[rows], t.box[rows], boxes, gap)
+        reupdate_table_rows(self._kf, self._t, rows, boxes, gap, self._columns)
 
     def _after_update(self, trk: NDArray[np.intp], boxes: NDArray[np.float64]) -> None:
         t = self._t

@@ -37,6 +37,22 @@ def reupdate_states(
     return (_reupdate_columns if columns else _reupdate_rows)(kf, mean, cov, last_box, new_box, gap)
 
 
+def reupdate_table_rows(
+    kf: BoxKalman, table: Any, rows: NDArray[np.intp], new_box: NDArray[np.float64], gap: NDArray[np.int64],
+    columns: bool,
+) -> None:
+    """:func:`reupdate_states` of a tracker's table ``rows`` (found again after ``gap`` frames at
+    ``new_box``), from their ``fixed_mean`` / ``fixed_cov`` snapshots and last ``box``, written into their
+    ``mean`` / ``cov`` in place; ``columns``: the table keeps its Kalman states in the column form."""
+    t = table
+    if columns:
+        t.mean.T[:, rows], t.cov.T[:, rows] = reupdate_states(
+            kf, t.fixed_mean.T.take(rows, 1), t.fixed_cov.T.take(rows, 1), t.box[rows], new_box, gap, columns=True
+        )
+    else:
+        t.mean[rows], t.cov[rows] = reupdate_states(kf, t.fixed_mean[rows], t.fixed_cov[rows], t.box[rows], new_box, gap)
+
+
 def _reupdate_rows(kf: BoxKalman, mean: Any, cov: Any, last_box: Any, new_box: Any, gap: Any) -> tuple[Any, Any]:
     mean, cov = kf.predict(mean, cov)
     z0 = cxcywh(last_box)
