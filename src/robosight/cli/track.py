@@ -10,7 +10,7 @@ import typer
 from robosight.cli import common
 from robosight.cli.app import track_app
 
-Offline = Annotated[bool, typer.Option("--offline/--online", help="Recorded data: track the whole recording, then fill each track's gaps (and smooth) before writing.")]
+Offline = Annotated[bool, typer.Option("--offline/--online", help="Recorded data: track the whole recording, then join tracks broken by occlusion, fill each track's gaps (and smooth) before writing.")]
 Smooth = Annotated[str, typer.Option("--smooth", help="Offline: gsi (Gaussian-smoothed interpolation) or linear.")]
 MaxGap = Annotated[int, typer.Option("--max-gap", help="Offline: longest gap filled, frames.")]
 Link = Annotated[bool, typer.Option("--link/--no-link", help="Offline: first join tracks broken by a long occlusion (up to 80 frames), by motion alone.")]
