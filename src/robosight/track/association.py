@@ -72,7 +72,7 @@ def momentum_terms(
     di, ti = nonzero_pairs(allowed)
     if di.size == 0:
         return di, ti, np.zeros(0)
-    dc = _consistency(track_velocity[ti], track_previous_xyxy[ti], det_xyxy[di])
+    dc = direction_consistency_pairs(track_velocity[ti], track_previous_xyxy[ti], det_xyxy[di])
     return di, ti, (weight * det_confidence[di]) * dc
 
 
