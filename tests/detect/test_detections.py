@@ -52,6 +52,17 @@ def test_construction_dtypes_and_validation():
     assert len(e) == 0 and e.xyxy.shape == (0, 4) and e.class_names == NAMES
 
 
+def test_unchecked_holds_the_arrays_it_is_given_and_equals_the_checked_container():
+    d = sample(with_mask=True)
+    ids = np.array([7, 8, 9, 10], np.int64)
+    u = Detections.unchecked(d.xyxy, d.confidence, d.class_id, ids, d.mask, dict(d.data), d.class_names)
+    checked = Detections(d.xyxy, d.confidence, d.class_id, ids, d.mask, dict(d.data), d.class_names)
+    assert u.xyxy is d.xyxy and u.tracker_id is ids  # nothing copied
+    for field in ("xyxy", "confidence", "class_id", "tracker_id", "mask"):
+        np.testing.assert_array_equal(getattr(u, field), getattr(checked, field))
+    assert u.names == checked.names and u[1:3].data["depth_m"].tolist() == [1.0, 2.0]
+
+
 def test_indexing_by_int_slice_bool_and_index_arrays():
     d = sample(with_mask=True)
     one = d[1]

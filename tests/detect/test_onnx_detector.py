@@ -187,7 +187,7 @@ def test_preprocessing_matches_letterbox_by_hand(constant_model):
     det = OnnxDetector(path)
     img = image()
     blob, box = det.preprocess(img)
-    echo = det._run(blob)[-1].reshape(1, 3, 320, 320)
+    echo = det.infer(blob)[-1].reshape(1, 3, 320, 320)
     assert box.scale == 0.5 and (box.pad_x, box.pad_y) == (0.0, 40.0)
     expected = np.full((320, 320, 3), 114, np.uint8)
     expected[40:280] = cv2.resize(img, (320, 240), interpolation=cv2.INTER_LINEAR)

@@ -84,7 +84,7 @@ def test_a_symbolic_channel_count_is_fed_three_channels(constant_model):  # type
     det = OnnxDetector(path)
     blob, _ = det.preprocess(image())
     assert blob.shape == (1, 3, 320, 320)
-    assert det._run(blob)[-1].shape == (1, 3 * 320 * 320)
+    assert det.infer(blob)[-1].shape == (1, 3 * 320 * 320)
     check_boxes(det(image()))
 
 
@@ -108,7 +108,7 @@ def test_a_uint8_input_gets_the_unscaled_letterboxed_pixels(constant_model):  # 
     img = image()
     blob, _ = det.preprocess(img)
     assert blob.dtype == np.uint8
-    echo = det._run(blob)[-1].reshape(1, 3, 320, 320)
+    echo = det.infer(blob)[-1].reshape(1, 3, 320, 320)
     expected = np.full((320, 320, 3), 114, np.uint8)
     expected[40:280] = cv2.resize(img, (320, 240), interpolation=cv2.INTER_LINEAR)
     np.testing.assert_array_equal(echo, expected[..., ::-1].transpose(2, 0, 1)[None])  # RGB, 0..255
@@ -121,7 +121,7 @@ def test_a_float16_input_is_fed_float16(constant_model):  # type: ignore[no-unty
     det = OnnxDetector(path)
     blob, _ = det.preprocess(image())
     assert blob.dtype == np.float16 and det.input_dtype == np.float16
-    echo = det._run(blob)[-1]
+    echo = det.infer(blob)[-1]
     assert echo.dtype == np.float32 and 0.0 <= echo.min() and echo.max() <= 1.0
     check_boxes(det(image()))
 

@@ -100,7 +100,7 @@ def _wait_until_served(rx: JointStreamReceiver, server: JointStreamServer) -> No
 
 def test_server_binds_to_loopback_by_default(server: JointStreamServer) -> None:
     assert server.host == "127.0.0.1"
-    assert server._sock.getsockname()[0] == "127.0.0.1"
+    assert server.address == ("127.0.0.1", server.port)
     assert server.port > 0
 
 
@@ -324,8 +324,7 @@ def test_receiver_without_reconnect_stops_after_the_server_goes() -> None:
     with JointStreamReceiver("127.0.0.1", srv.port, reconnect=False) as rx:
         assert rx.wait_connected(WAIT_S)
         srv.close()
-        rx._thread.join(WAIT_S)
-        assert not rx._thread.is_alive() and rx.connections == 1
+        assert rx.join(WAIT_S) and not rx.reading and rx.connections == 1
 
 
 def test_a_failing_callback_is_counted_and_the_receiver_keeps_reading(server: JointStreamServer) -> None:
@@ -356,7 +355,7 @@ def test_an_over_long_line_is_dropped_without_buffering_it_and_the_reader_resync
     dec.feed(encode_message(_msg(1)))
     for _ in range(100):  # 100 kB without a newline, in 1 kB chunks
         dec.feed(b"y" * 1000)
-        assert len(dec._buf) <= limit  # memory per line stays bounded
+        assert dec.pending_bytes <= limit  # memory per line stays bounded
     dec.feed(b"y" * 10 + b"\n" + encode_message(_msg(2)))
     assert dec.rejections == {LINE_TOO_LONG: 1}  # counted once, however many chunks it took
     assert dec.received == 2 and dec.latest is not None and dec.latest.index == 2
@@ -505,7 +504,7 @@ def test_hostile_bytes_over_a_socket_never_end_the_receiver_and_it_reconnects() 
         with conn:
             conn.sendall(encode_message(_msg(99)))
             assert rx.wait_for(3, WAIT_S)
-        assert rx._thread.is_alive() and rx.connections == 2 and rx.errors == 0
+        assert rx.reading and rx.connections == 2 and rx.errors == 0
     assert rx.latest is not None and rx.latest.index == 99
     assert rx.rejected >= len(HOSTILE_LINES) and rx.rejections[UNEXPECTED_ERROR] == 0
 
@@ -526,7 +525,7 @@ def test_an_unforeseen_error_in_the_reader_is_counted_and_it_reconnects(server: 
         server.send(_msg(0))
         assert rx.wait_connected(WAIT_S, connections=2)  # the supervisor caught it and reconnected
         _send_until(server, rx, 1, 1)
-        assert rx.errors == 1 and "a bug in the reader" in rx.last_error and rx._thread.is_alive()
+        assert rx.errors == 1 and "a bug in the reader" in rx.last_error and rx.reading
 
 
 # ----- the server: reaping, cutting and refusing, each logged -------------------------------------------

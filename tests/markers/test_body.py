@@ -177,6 +177,21 @@ def test_object_points_of_an_unknown_id_raise():
         CUBE.object_points([0, 17])
 
 
+def test_normals_and_centres_are_each_faces_axis_and_middle():
+    # The 6 cm cube: face +z (id 0) is 3 cm out along +z, face +x (id 2) along +x; normals point outwards.
+    np.testing.assert_allclose(CUBE.normals([0, 2]), [[0, 0, 1], [1, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(CUBE.centres([2, 0]), [[0.03, 0, 0], [0, 0, 0.03]], atol=1e-12)
+    # Both agree with the corners: the centre is the corners' mean, the normal their plane's.
+    pts = CUBE.object_points()
+    np.testing.assert_allclose(CUBE.centres(), pts.mean(axis=1), atol=1e-15)
+    across = np.cross(pts[:, 1] - pts[:, 0], pts[:, 3] - pts[:, 0])  # TR-TL x BL-TL: into the face
+    np.testing.assert_allclose(CUBE.normals(), -across / np.linalg.norm(across, axis=1, keepdims=True), atol=1e-12)
+    with pytest.raises(InputError, match="not on body"):
+        CUBE.normals([17])
+    with pytest.raises(InputError, match="not on body"):
+        CUBE.centres([0, 17])
+
+
 # ----- boards and OpenCV -----------------------------------------------------------------------------
 @pytest.mark.parametrize("cols,rows,length,sep,first_id", [(4, 3, 0.04, 0.01, 0), (5, 7, 0.033, 0.0071, 20), (1, 1, 0.1, 0.005, 3)])
 def test_grid_board_body_matches_opencv_grid_board(cols, rows, length, sep, first_id):

@@ -94,11 +94,11 @@ def test_linking_cuts_id_switches_behind_pillars():
     """30 objects walking behind 4 pillars (the synthetic check of bench track-cv): the default tracker's
     tracks, linked, switch ids less often against the truth."""
     from robosight.bench.track import id_switches
-    from robosight.bench.track_cv import _occlusion_frames
+    from robosight.bench.track_cv import occlusion_frames
     from robosight.track import BoTSORT
 
     tracker = BoTSORT()
-    outs = [tracker.update(d) for d in _occlusion_frames()]
+    outs = [tracker.update(d) for d in occlusion_frames()]
     linked = link_tracklets(outs)
     before = id_switches([(d.data["truth_id"], d.tracker_id) for d in outs])
     after = id_switches([(d.data["truth_id"], d.tracker_id) for d in linked])

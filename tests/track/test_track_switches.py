@@ -64,23 +64,31 @@ def test_buffered_iou_matches_a_fast_box_that_does_not_overlap_its_prediction():
     assert buffered[-1].tracker_id.tolist() == buffered[-2].tracker_id.tolist()
 
 
+def test_buffered_boxes_grow_by_the_ratio_of_their_own_size_on_each_side():
+    from robosight.track.association import buffered_boxes
+
+    boxes = np.array([[10, 20, 30, 60], [0, 0, 0, 0]], np.float32)  # 20 x 40, and a point
+    np.testing.assert_array_equal(buffered_boxes(boxes, 0.25), [[5, 10, 35, 70], [0, 0, 0, 0]])
+    assert buffered_boxes(boxes, 0.25).dtype == np.float32
+
+
 def test_height_iou_is_the_iou_of_the_vertical_extents():
-    from robosight.track.bytetrack import _height_iou
+    from robosight.track.association import height_iou
 
     a = np.array([[0, 0, 10, 100], [0, 50, 10, 100]], np.float32)
     b = np.array([[500, 0, 510, 100], [0, 200, 10, 300]], np.float32)
-    np.testing.assert_allclose(_height_iou(a, b), [[1.0, 0.0], [0.5, 0.0]])
+    np.testing.assert_allclose(height_iou(a, b), [[1.0, 0.0], [0.5, 0.0]])
 
 
 def test_height_iou_of_pairs_is_the_matrix_entries():
-    from robosight.track.bytetrack import _height_iou, _height_iou_pairs
+    from robosight.track.association import height_iou, height_iou_pairs
 
     rng = np.random.default_rng(5)
     xy = rng.uniform(0, 200, (9, 2)).astype(np.float32)
     a = np.concatenate([xy, xy + rng.uniform(5, 80, (9, 2)).astype(np.float32)], axis=1)
     b = a[::-1] + np.float32(3.0)
     i, j = np.meshgrid(np.arange(9), np.arange(9), indexing="ij")
-    np.testing.assert_array_equal(_height_iou_pairs(a[i.ravel()], b[j.ravel()]), _height_iou(a, b).ravel())
+    np.testing.assert_array_equal(height_iou_pairs(a[i.ravel()], b[j.ravel()]), height_iou(a, b).ravel())
 
 
 def test_confident_detection_confirms_a_track_at_once():

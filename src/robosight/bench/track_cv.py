@@ -371,8 +371,8 @@ class ScoreCache:
 # --- synthetic scenes -------------------------------------------------------------------------------------
 
 
-def _occlusion_frames(n_frames: int = 300, seed: int = 0) -> list[Detections]:
-    """30 objects walking behind 4 static pillars (640x480; 5 % misses, 0.5 false positives a frame)."""
+def occlusion_frames(n_frames: int = 300, seed: int = 0) -> list[Detections]:
+    """30 objects walking behind 4 static pillars (960x540; 5 % misses, 0.5 false positives a frame)."""
     from robosight.synth.boxes import BoxScene
 
     scene = BoxScene(30, n_frames, image_size=(960, 540), seed=seed, boundary="bounce", n_occluders=4,
@@ -389,7 +389,7 @@ def synthetic_scenes() -> dict[str, tuple[list[Detections], list[Any] | None]]:
 
     images, dets, _ = panning_scene()
     return {
-        "occlusion": (_occlusion_frames(), None),
+        "occlusion": (occlusion_frames(), None),
         "panning (CMC)": (dets, images),
         "crowd": (synthetic_frames(200, 300)[0], None),
     }

@@ -98,7 +98,7 @@ class Detections:
     # --- construction -------------------------------------------------------------------------------
 
     @classmethod
-    def _trusted(
+    def unchecked(
         cls,
         xyxy: NDArray[np.float32],
         confidence: NDArray[np.float32],
@@ -108,11 +108,13 @@ class Detections:
         data: dict[str, NDArray[Any]],
         class_names: tuple[str, ...],
     ) -> Detections:
-        """Library-internal constructor without validation, for arrays robosight built itself from an
-        already validated :class:`Detections` (e.g. a tracker's output rows): contiguous (N, 4) float32
-        ``xyxy``, (N,) float32 / int32 / int64 vectors, bool ``mask``, a fresh ``data`` dict of length-N
-        arrays with ``str`` keys and a tuple of ``str`` ``class_names``. The caller guarantees all of that;
-        nothing is checked or copied. The public constructor still validates everything."""
+        """A container built **without validation**, for hot loops that make their arrays from an already
+        validated :class:`Detections` (a tracker's output rows, one call per frame): contiguous (N, 4)
+        float32 ``xyxy`` with x1 <= x2 and y1 <= y2, (N,) float32 / int32 / int64 vectors, bool ``mask``,
+        a fresh ``data`` dict of length-N arrays with ``str`` keys and a tuple of ``str`` ``class_names``.
+        The caller guarantees all of that; nothing is checked or copied, and a broken promise shows up
+        later as wrong results, not as an error here. Everything else should call the constructor, which
+        validates every field."""
         obj = object.__new__(cls)
         set_ = object.__setattr__
         set_(obj, "xyxy", xyxy)

@@ -243,7 +243,7 @@ class OnnxDetector:
         # One run on a blank input: whatever onnxruntime cannot execute fails here, with the file named,
         # and the real output shapes (symbolic ones included) are known from now on.
         try:
-            probe = self._run(self._blank())
+            probe = self.infer(self._blank())
         except Exception as exc:  # noqa: BLE001 - onnxruntime's Fail/InvalidArgument/RuntimeException
             raise FileFormatError(
                 path, "inputs", f"onnxruntime cannot run it on a blank {self.input_dtype} input "
@@ -352,8 +352,10 @@ class OnnxDetector:
     def _blank(self) -> NDArray[Any]:
         return np.zeros((1, 3, *self.input_hw), self.input_dtype)
 
-    def _run(self, blob: NDArray[Any]) -> list[NDArray[Any]]:
-        """Outputs of one run; float16 and float64 outputs come back as float32."""
+    def infer(self, blob: NDArray[Any]) -> list[NDArray[Any]]:
+        """The model's raw outputs for one :meth:`preprocess` blob, in the graph's output order (float16
+        and float64 outputs come back as float32): the middle step of ``detector(image)``, between
+        :meth:`preprocess` and :meth:`postprocess`, for inspecting a model's head."""
         outs = self._session.run(self._output_names, {self._input_name: blob})
         return [o.astype(np.float32) if o.dtype in (np.float16, np.float64) else o for o in outs]
 
@@ -411,7 +413,7 @@ class OnnxDetector:
         t0 = time.perf_counter()
         blob, box = self.preprocess(image)
         t1 = time.perf_counter()
-        outputs = self._run(blob)
+        outputs = self.infer(blob)
         t2 = time.perf_counter()
         result = self.postprocess(outputs, box)
         t3 = time.perf_counter()

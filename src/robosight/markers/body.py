@@ -165,6 +165,16 @@ class MarkerBody:
             return self._corners.copy()
         return self._corners[self._index(ids)]
 
+    def normals(self, ids: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Unit normals (N, 3) in the body frame of each marker in ``ids`` (N,), default all (sorted): the
+        marker's z axis, pointing out of its printed face. :class:`InputError` for an id not on the body."""
+        return self._normals.copy() if ids is None else self._normals[self._index(ids)]
+
+    def centres(self, ids: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Centres (N, 3) in the body frame (metres) of each marker in ``ids`` (N,), default all (sorted).
+        :class:`InputError` for an id not on the body."""
+        return self._centres.copy() if ids is None else self._centres[self._index(ids)]
+
     def contains(self, ids: ArrayLike) -> NDArray[np.bool_]:
         """Which of ``ids`` (N,) are markers of this body, (N,) bool."""
         q = np.asarray(ids, dtype=np.int64).reshape(-1)

@@ -118,10 +118,9 @@ def solve_body_pose(
         return None
     ids = detections.ids[det_idx].astype(np.int64)
     obs = detections.corners[det_idx]  # (M, 4, 2)
-    sel = body._index(ids)
-    pts = body._corners[sel]  # (M, 4, 3)
-    normals = body._normals[sel]
-    centres = body._centres[sel]
+    pts = body.object_points(ids)  # (M, 4, 3)
+    normals = body.normals(ids)
+    centres = body.centres(ids)
 
     # ---- hypotheses: both IPPE solutions of every marker -----------------------------------------
     hyps: list[tuple[Transform, int]] = []  # (T_cam_body, index of the marker that proposed it)

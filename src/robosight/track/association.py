@@ -18,14 +18,16 @@ from scipy.optimize import linear_sum_assignment
 from robosight.detect.detections import box_iou as iou_matrix
 
 __all__ = [
-    "Match", "direction_consistency", "direction_consistency_pairs", "iou_matrix", "linear_assignment", "matched_pairs",
-    "momentum_terms", "nonzero_pairs", "unmatched",
+    "NO_ROWS", "Match", "buffered_boxes", "direction_consistency", "direction_consistency_pairs", "height_iou",
+    "height_iou_pairs", "iou_matrix", "linear_assignment", "matched_pairs", "momentum_terms", "nonzero_pairs",
+    "unmatched",
 ]
 
 Match = tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]
 """(rows, cols, unmatched rows, unmatched cols)."""
 
-_EMPTY = np.zeros(0, dtype=np.intp)
+NO_ROWS = np.zeros(0, dtype=np.intp)
+"""No rows: the (0,) index array the matching functions and trackers return for "none"."""
 # Below this many entries the solver is called directly: splitting off forced pairs costs more than it saves.
 _DIRECT_SIZE = 400
 
@@ -74,6 +76,33 @@ def momentum_terms(
         return di, ti, np.zeros(0)
     dc = direction_consistency_pairs(track_velocity[ti], track_previous_xyxy[ti], det_xyxy[di])
     return di, ti, (weight * det_confidence[di]) * dc
+
+
+def height_iou(a: NDArray[np.float32], b: NDArray[np.float32]) -> NDArray[np.float32]:
+    """(N, M) IoU of the vertical extents [y1, y2] of boxes ``a`` (N, 4) and ``b`` (M, 4) (Hybrid-SORT's
+    height-modulated IoU multiplies the box IoU by it: two boxes side by side at the same height keep 1)."""
+    return _vertical_iou(a[:, 1:2], a[:, 3:4], b[None, :, 1], b[None, :, 3])
+
+
+def height_iou_pairs(a: NDArray[np.float32], b: NDArray[np.float32]) -> NDArray[np.float32]:
+    """:func:`height_iou` of K pairs, row ``k`` of ``a`` and of ``b`` (both (K, 4)): (K,), the matrix's
+    entries."""
+    return _vertical_iou(a[:, 1], a[:, 3], b[:, 1], b[:, 3])
+
+
+def _vertical_iou(
+    y1a: NDArray[np.float32], y2a: NDArray[np.float32], y1b: NDArray[np.float32], y2b: NDArray[np.float32]
+) -> NDArray[np.float32]:
+    inter = np.clip(np.minimum(y2a, y2b) - np.maximum(y1a, y1b), 0.0, None)
+    union = np.maximum(y2a, y2b) - np.minimum(y1a, y1b)
+    return (inter / np.maximum(union, np.float32(1e-6))).astype(np.float32, copy=False)
+
+
+def buffered_boxes(boxes: NDArray[np.float32], ratio: float) -> NDArray[np.float32]:
+    """xyxy boxes widened by ``ratio`` of their width (height) on each side (C-BIoU's buffer: the IoU of
+    buffered boxes matches a fast object whose box no longer overlaps its prediction)."""
+    wh = (boxes[:, 2:] - boxes[:, :2]) * np.float32(ratio)
+    return np.concatenate([boxes[:, :2] - wh, boxes[:, 2:] + wh], axis=1)
 
 
 def _consistency(v: NDArray[np.float64], prev: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -147,7 +176,7 @@ def matched_pairs(
     s = np.asarray(score)
     n, m = s.shape
     if n == 0 or m == 0:
-        return _EMPTY, _EMPTY
+        return NO_ROWS, NO_ROWS
     valid = (s if gate is None else np.asarray(gate)) >= threshold
     if n * m > _DIRECT_SIZE:
         return _match_large(s, valid)
@@ -175,7 +204,7 @@ def nonzero_pairs(mask: NDArray[np.bool_]) -> tuple[NDArray[np.intp], NDArray[np
 def unmatched(used: NDArray[np.intp], n: int) -> NDArray[np.intp]:
     """``range(n)`` without ``used`` (distinct indices), ascending."""
     if used.shape[0] == n:
-        return _EMPTY  # every one used (half the detection sides of MOT15's matches): no NumPy call
+        return NO_ROWS  # every one used (half the detection sides of MOT15's matches): no NumPy call
     if used.shape[0] == 0:
         return np.arange(n)
     free = np.empty(n, dtype=bool)  # empty + fill: half the cost of np.ones at these sizes
@@ -189,7 +218,7 @@ def _match_large(s: NDArray[Any], valid: NDArray[np.bool_]) -> tuple[NDArray[Any
     row_count = np.add.reduce(valid, axis=1, dtype=np.intp)
     row_max = np.maximum.reduce(row_count)
     if row_max == 0:
-        return _EMPTY, _EMPTY
+        return NO_ROWS, NO_ROWS
     col_count = np.add.reduce(valid, axis=0, dtype=np.intp)
     if row_max == 1 and np.maximum.reduce(col_count) == 1:
         # No row or column has two allowed partners: every allowed pair is matched.
@@ -202,8 +231,8 @@ def _solve(
 ) -> tuple[NDArray[Any], NDArray[Any]]:
     """The matching of a large matrix when some row or column has two allowed partners."""
     single = np.flatnonzero(row_count == 1)
-    forced_r = _EMPTY
-    forced_c = _EMPTY
+    forced_r = NO_ROWS
+    forced_c = NO_ROWS
     if single.size:
         c = valid.take(single, 0).argmax(axis=1)  # take(): a third of the cost of fancy indexing
         ok = col_count[c] == 1
@@ -228,10 +257,10 @@ def _hungarian(s: NDArray[Any], valid: NDArray[np.bool_]) -> tuple[NDArray[Any],
     n, m = s.shape
     if n == 1:
         j = int(np.argmax(np.where(valid[0], s[0], -np.inf)))
-        return (np.zeros(1, np.intp), np.array([j])) if valid[0, j] else (_EMPTY, _EMPTY)
+        return (np.zeros(1, np.intp), np.array([j])) if valid[0, j] else (NO_ROWS, NO_ROWS)
     if m == 1:
         i = int(np.argmax(np.where(valid[:, 0], s[:, 0], -np.inf)))
-        return (np.array([i]), np.zeros(1, np.intp)) if valid[i, 0] else (_EMPTY, _EMPTY)
+        return (np.array([i]), np.zeros(1, np.intp)) if valid[i, 0] else (NO_ROWS, NO_ROWS)
     # Disallowed pairs weigh 0 and are dropped afterwards, so the solver's complete matching restricted to
     # allowed pairs is a maximum-weight matching over them. np.where(valid, np.maximum(s, 1e-9), 0.0) as
     # float64 in two calls instead of three: the maximum in s's own precision (1e-9 a Python number),

@@ -13,6 +13,9 @@ from numpy.typing import NDArray
 
 from robosight.errors import ParameterError
 from robosight.track.association import (
+    NO_ROWS,
+    buffered_boxes,
+    height_iou_pairs,
     iou_matrix,
     linear_assignment,
     momentum_terms,
@@ -21,11 +24,10 @@ from robosight.track.association import (
     previous_observation,
 )
 from robosight.track.core import (
-    _EMPTY,
+    BaseTracker,
+    FrameDetections,
     OutputBox,
-    _BaseTracker,
-    _FrameDetections,
-    _ScoreSplitConfig,
+    ScoreSplitConfig,
     rows_of,
 )
 from robosight.track.reupdate import reupdate_table_rows
@@ -33,7 +35,7 @@ from robosight.track.table import TrackTable
 
 
 @dataclass(frozen=True)
-class ByteTrackConfig(_ScoreSplitConfig):
+class ByteTrackConfig(ScoreSplitConfig):
     """:class:`TrackerConfig` plus:
 
     - ``high_threshold``: detections at or above it are matched first (ByteTrack's ``track_thresh``);
@@ -86,8 +88,8 @@ class ByteTrackConfig(_ScoreSplitConfig):
     momentum: float = 0.0
     momentum_delta_t: int = 3
 
-    _UNIT_FIELDS: ClassVar[tuple[str, ...]] = (
-        *_ScoreSplitConfig._UNIT_FIELDS,
+    UNIT_FIELDS: ClassVar[tuple[str, ...]] = (
+        *ScoreSplitConfig.UNIT_FIELDS,
         "new_track_threshold", "match_threshold", "second_match_threshold", "tentative_match_threshold",
     )
 
@@ -108,25 +110,6 @@ class ByteTrackConfig(_ScoreSplitConfig):
             raise ParameterError("confirm_threshold", f"must be None or a number in [0, 1], got {c!r}")
 
 
-def _height_iou(a: NDArray[np.float32], b: NDArray[np.float32]) -> NDArray[np.float32]:
-    """(N, M) IoU of the vertical extents [y1, y2] of boxes ``a`` (N, 4) and ``b`` (M, 4) (Hybrid-SORT)."""
-    return _vertical_iou(a[:, 1:2], a[:, 3:4], b[None, :, 1], b[None, :, 3])
-
-
-def _height_iou_pairs(a: NDArray[np.float32], b: NDArray[np.float32]) -> NDArray[np.float32]:
-    """:func:`_height_iou` of K pairs, row ``k`` of ``a`` and of ``b`` (both (K, 4)): (K,), the matrix's
-    entries."""
-    return _vertical_iou(a[:, 1], a[:, 3], b[:, 1], b[:, 3])
-
-
-def _vertical_iou(
-    y1a: NDArray[np.float32], y2a: NDArray[np.float32], y1b: NDArray[np.float32], y2b: NDArray[np.float32]
-) -> NDArray[np.float32]:
-    inter = np.clip(np.minimum(y2a, y2b) - np.maximum(y1a, y1b), 0.0, None)
-    union = np.maximum(y2a, y2b) - np.minimum(y1a, y1b)
-    return (inter / np.maximum(union, np.float32(1e-6))).astype(np.float32, copy=False)
-
-
 class _ByteTable(TrackTable):
     score_sum: NDArray[np.float64]  # summed matched confidences (max_age_confidence_power)
     fixed_mean: NDArray[np.float64]  # filter state right after the last matched update (reupdate)
@@ -136,13 +119,7 @@ class _ByteTable(TrackTable):
     hist_frame: NDArray[np.int64]
 
 
-def _buffered(boxes: NDArray[np.float32], ratio: float) -> NDArray[np.float32]:
-    """xyxy boxes widened by ``ratio`` of their width (height) on each side (C-BIoU's buffer)."""
-    wh = (boxes[:, 2:] - boxes[:, :2]) * np.float32(ratio)
-    return np.concatenate([boxes[:, :2] - wh, boxes[:, 2:] + wh], axis=1)
-
-
-class ByteTrack(_BaseTracker):
+class ByteTrack(BaseTracker):
     """ByteTrack multi-object tracker; one instance per video stream. ``update`` has the contract of
     :class:`robosight.track.SORT` (confirmed tracks matched in this frame, ``tracker_id``,
     ``data["input_index"]``; input not modified)."""
@@ -185,7 +162,7 @@ class ByteTrack(_BaseTracker):
         self._tentatives_matched = self._no_tentative_matched = True
         super().__init__(cfg)
 
-    def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    def _associate(self, dets: FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         cfg = self.config
         t = self._t
         scores = dets.scores
@@ -194,7 +171,7 @@ class ByteTrack(_BaseTracker):
         n_trk = t.track_id.shape[0]
         if n_trk == 0:
             self._tentatives_matched = self._no_tentative_matched = True
-            return _EMPTY, _EMPTY, high[scores[high] >= self._new]
+            return NO_ROWS, NO_ROWS, high[scores[high] >= self._new]
         # (scores < high) as ~is_high: the same for every score, NaN included (it fails the first test);
         # a > b on booleans is a & ~b in one call.
         low = ((scores >= self._low) > is_high).nonzero()[0]
@@ -204,14 +181,14 @@ class ByteTrack(_BaseTracker):
         pred = self._kalman_xyxy32()
         det32 = self._det_xyxy32
         if cfg.buffer_ratio > 0:
-            sim = iou_matrix(_buffered(det32, cfg.buffer_ratio), _buffered(pred, cfg.buffer_ratio))
+            sim = iou_matrix(buffered_boxes(det32, cfg.buffer_ratio), buffered_boxes(pred, cfg.buffer_ratio))
         else:
             sim = iou_matrix(det32, pred)
         if cfg.height_iou:
             # Only where the boxes overlap: elsewhere the IoU is 0 and stays 0.
             di, ti = nonzero_pairs(sim > 0)
             if di.size:
-                sim[di, ti] *= _height_iou_pairs(det32[di], pred[ti])
+                sim[di, ti] *= height_iou_pairs(det32[di], pred[ti])
         iou = rows_of(sim)
         # The first and third stages' IoU × confidence, for the whole matrix at once (elementwise: the
         # same products as weighing each stage's rows).
@@ -230,7 +207,7 @@ class ByteTrack(_BaseTracker):
             )
 
         # 2: weak detections against tracks that were tracked until the last frame (not lost ones).
-        d2 = k2 = _EMPTY
+        d2 = k2 = NO_ROWS
         if low.size and pool_left.size:
             recent = pool_left if cfg.second_stage_lost else pool_left[t.last_frame[pool_left] == self._previous]
             d2, k2, _, _ = self._match(
@@ -238,7 +215,7 @@ class ByteTrack(_BaseTracker):
             )
 
         # 3: tentative tracks get the confident detections left over.
-        d3 = k3 = _EMPTY
+        d3 = k3 = NO_ROWS
         if high_left.size and pool.size < n_trk:
             tentative = (~confirmed).nonzero()[0]
             d3, k3, high_left, _ = self._match(
@@ -249,27 +226,27 @@ class ByteTrack(_BaseTracker):
         self._tentatives_matched = d3.size == n_trk - pool.size
         self._no_tentative_matched = d3.size == 0
         # Usually every confident detection found a track: then no NumPy calls for the births.
-        new = high_left[scores[high_left] >= self._new] if high_left.size else _EMPTY
+        new = high_left[scores[high_left] >= self._new] if high_left.size else NO_ROWS
         if d2.size == 0 and d3.size == 0:
             return d1, k1, new
         return np.concatenate((d1, d2, d3)), np.concatenate((k1, k2, k3)), new
 
     def _momentum_match(
-        self, dets: _FrameDetections, det: NDArray[np.intp], trk: NDArray[np.intp], fused: Any
+        self, dets: FrameDetections, det: NDArray[np.intp], trk: NDArray[np.intp], fused: Any
     ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         """The first stage with OC-SORT's momentum term (see ``ByteTrackConfig.momentum``); ``fused`` is
         the first stage's :data:`~robosight.track.core.Similarity` (IoU, times confidence if
         ``fuse_score``)."""
         cfg = self.config
         if det.size == 0 or trk.size == 0:
-            return _EMPTY, _EMPTY, det, trk
+            return NO_ROWS, NO_ROWS, det, trk
         gate = fused(det, trk)
         if cfg.class_aware:
             gate = self._gate_class(gate, dets.classes[det], trk)
         di, ti, term = momentum_terms(gate >= self._match_min, self._t.velocity[trk], self._prev[trk],
                                       dets.boxes[det], dets.scores[det], cfg.momentum)
         if di.size == 0:
-            return _EMPTY, _EMPTY, det, trk
+            return NO_ROWS, NO_ROWS, det, trk
         score = np.zeros(gate.shape)
         score[di, ti] = gate[di, ti] + term
         d, k, free_d, free_k = linear_assignment(score, self._match_min, gate=gate)
@@ -301,7 +278,7 @@ class ByteTrack(_BaseTracker):
         # ... or tentative and unmatched in this frame (a >= b on booleans is a | ~b in one call).
         return old >= (t.confirmed | matched)
 
-    def _birth(self, rows: NDArray[np.intp], dets: _FrameDetections) -> None:
+    def _birth(self, rows: NDArray[np.intp], dets: FrameDetections) -> None:
         super()._birth(rows, dets)
         cfg = self.config
         if cfg.max_age_confidence_power > 0 or cfg.reupdate or cfg.momentum > 0:

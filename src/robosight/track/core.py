@@ -1,7 +1,7 @@
 """What every multi-object tracker here shares: the track table (one array per field, one row per track,
 no per-track objects), the Kalman step, camera-motion compensation, births, deaths and the output rows.
 
-A tracker subclass implements :meth:`_BaseTracker._associate` only. Frames are counted from 1 by each
+A tracker subclass implements :meth:`BaseTracker._associate` only. Frames are counted from 1 by each
 tracker instance; track IDs are positive, counted by the instance, given when a track is confirmed and
 never reused.
 """
@@ -17,11 +17,10 @@ from numpy.typing import NDArray
 
 from robosight.detect.detections import Detections
 from robosight.errors import InputError, ParameterError
-from robosight.track.association import Match, iou_matrix, matched_pairs, unmatched
+from robosight.track.association import NO_ROWS, Match, iou_matrix, matched_pairs, unmatched
 from robosight.track.kalman import COV_BLOCKS, BoxKalman, Parametrization, nsa_noise_scale
 from robosight.track.table import TrackTable, table_subset
 
-_EMPTY = np.zeros(0, dtype=np.intp)
 _NO_BOXES = np.zeros((0, 4))
 _ONE = np.array(1, np.int64)  # a 0-d array: NumPy adds it without converting a Python int on every call
 
@@ -55,14 +54,14 @@ def rows_of(matrix: NDArray[np.float32]) -> Similarity:
 TENTATIVE = 0
 CONFIRMED = 1
 LOST = 2
-"""Track states reported by :meth:`_BaseTracker.track_states`: ``TENTATIVE`` (not yet ``min_hits``
+"""Track states reported by :meth:`BaseTracker.track_states`: ``TENTATIVE`` (not yet ``min_hits``
 matches), ``CONFIRMED`` (matched this frame), ``LOST`` (confirmed, but unmatched for a frame or more;
 deleted after ``max_age`` frames unmatched)."""
 
 OutputBox = Literal["detection", "filtered"]
 
 
-class _FrameDetections(NamedTuple):
+class FrameDetections(NamedTuple):
     """One frame's detections as the trackers match them: ``boxes`` (N, 4) xyxy float64 pixels,
     ``scores`` (N,) confidences, ``classes`` (N,) class ids."""
 
@@ -89,10 +88,10 @@ class TrackerConfig:
       (:func:`robosight.track.kalman.nsa_noise_scale`, StrongSORT's NSA Kalman), so confident boxes pull
       the track harder.
 
-    A subclass lists its fields that must lie in [0, 1] in ``_UNIT_FIELDS``.
+    A subclass lists its fields that must lie in [0, 1] in ``UNIT_FIELDS``.
     """
 
-    _UNIT_FIELDS: ClassVar[tuple[str, ...]] = ()
+    UNIT_FIELDS: ClassVar[tuple[str, ...]] = ()
 
     max_age: int = 30
     min_hits: int = 3
@@ -113,7 +112,7 @@ class TrackerConfig:
             raise ParameterError("output_box", f"must be 'detection' or 'filtered', got {self.output_box!r}")
         if self.parametrization not in ("xyah", "xywh"):
             raise ParameterError("parametrization", f"must be 'xyah' or 'xywh', got {self.parametrization!r}")
-        for name in self._UNIT_FIELDS:
+        for name in self.UNIT_FIELDS:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) <= 1.0:
                 raise ParameterError(name, f"must be a number in [0, 1], got {value!r}")
@@ -124,7 +123,7 @@ class TrackerConfig:
 
 
 @dataclass(frozen=True)
-class _ScoreSplitConfig(TrackerConfig):
+class ScoreSplitConfig(TrackerConfig):
     """:class:`TrackerConfig` plus the confidence split of the trackers with BYTE's two stages:
 
     - ``high_threshold``: detections at or above it are matched first;
@@ -135,7 +134,7 @@ class _ScoreSplitConfig(TrackerConfig):
     high_threshold: float = 0.6
     low_threshold: float = 0.1
 
-    _UNIT_FIELDS: ClassVar[tuple[str, ...]] = ("high_threshold", "low_threshold")
+    UNIT_FIELDS: ClassVar[tuple[str, ...]] = ("high_threshold", "low_threshold")
 
 
 def _filled(k: int, value: int) -> NDArray[np.int64]:
@@ -145,7 +144,7 @@ def _filled(k: int, value: int) -> NDArray[np.int64]:
     return a
 
 
-class _BaseTracker(ABC):
+class BaseTracker(ABC):
     """Shared machinery; see :class:`robosight.track.SORT` for the public contract."""
 
     _table_type: type[TrackTable] = TrackTable
@@ -270,7 +269,7 @@ class _BaseTracker(ABC):
                 self._det_z = self._kf.measure_columns(boxes_c)  # for the updates and births
         else:
             boxes = detections.xyxy.astype(np.float64)
-        dets = _FrameDetections(boxes, detections.confidence, detections.class_id)
+        dets = FrameDetections(boxes, detections.confidence, detections.class_id)
         det_rows, trk_rows, new_rows = self._associate(dets)
         if det_rows.size:
             self._apply_matches(trk_rows, det_rows, dets)
@@ -279,7 +278,7 @@ class _BaseTracker(ABC):
         return self._output(detections, self._finish_frame())
 
     @abstractmethod
-    def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    def _associate(self, dets: FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         """(matched detection rows, their track rows, detection rows that start tracks)."""
 
     def _compensate(
@@ -336,7 +335,7 @@ class _BaseTracker(ABC):
 
     def _match(
         self,
-        dets: _FrameDetections,
+        dets: FrameDetections,
         det: NDArray[np.intp],
         trk: NDArray[np.intp],
         similarity: Similarity,
@@ -353,18 +352,18 @@ class _BaseTracker(ABC):
         and track tables; the unmatched ones are only worked out where asked for (else empty): a stage
         whose leftovers go nowhere saves the NumPy calls."""
         if det.size == 0 or trk.size == 0:
-            return _EMPTY, _EMPTY, det, trk
+            return NO_ROWS, NO_ROWS, det, trk
         sim = similarity(det, trk)
         if fuse_score:
             sim = sim * dets.scores[det, None]
         if self.config.class_aware:
             sim = self._gate_class(sim, dets.classes[det], trk)
         d, k = matched_pairs(sim, threshold)
-        free_d = det[unmatched(d, det.shape[0])] if unmatched_detections else _EMPTY
-        free_k = trk[unmatched(k, trk.shape[0])] if unmatched_tracks else _EMPTY
+        free_d = det[unmatched(d, det.shape[0])] if unmatched_detections else NO_ROWS
+        free_k = trk[unmatched(k, trk.shape[0])] if unmatched_tracks else NO_ROWS
         return det[d], trk[k], free_d, free_k
 
-    def _apply_matches(self, trk: NDArray[np.intp], det: NDArray[np.intp], dets: _FrameDetections) -> None:
+    def _apply_matches(self, trk: NDArray[np.intp], det: NDArray[np.intp], dets: FrameDetections) -> None:
         t = self._t
         # The matched boxes, where anything reads them (the row-form filter, the hooks, the box field).
         b = dets.boxes.take(det, 0) if self._reads_boxes else _NO_BOXES
@@ -412,7 +411,7 @@ class _BaseTracker(ABC):
         return {}
 
     def _detection_fields(
-        self, dets: _FrameDetections, rows: NDArray[np.intp], boxes: NDArray[np.float64]
+        self, dets: FrameDetections, rows: NDArray[np.intp], boxes: NDArray[np.float64]
     ) -> dict[str, NDArray[Any]]:
         """The optional fields the table has that come from the detections ``rows`` (whose boxes are
         ``boxes``): ``box``, ``score``, ``class_id``; see ``_keeps_box``, ``_keeps_score``."""
@@ -425,7 +424,7 @@ class _BaseTracker(ABC):
             fields["class_id"] = dets.classes[rows]
         return fields
 
-    def _birth(self, rows: NDArray[np.intp], dets: _FrameDetections) -> None:
+    def _birth(self, rows: NDArray[np.intp], dets: FrameDetections) -> None:
         boxes = dets.boxes.take(rows, 0)
         k = boxes.shape[0]
         if self._columns:
@@ -501,7 +500,7 @@ class _BaseTracker(ABC):
         data["input_index"] = idx
         # Every array is a row selection of the validated input (or the clipped, always valid Kalman
         # boxes), so the output skips validation.
-        return Detections._trusted(
+        return Detections.unchecked(
             xyxy,
             detections.confidence[idx],
             detections.class_id[idx],

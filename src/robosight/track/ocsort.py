@@ -30,9 +30,9 @@ from robosight.track.association import (
     previous_observation,
 )
 from robosight.track.core import (
-    _BaseTracker,
-    _FrameDetections,
-    _ScoreSplitConfig,
+    BaseTracker,
+    FrameDetections,
+    ScoreSplitConfig,
     iou_of_boxes,
 )
 from robosight.track.reupdate import reupdate_table_rows
@@ -40,7 +40,7 @@ from robosight.track.table import TrackTable
 
 
 @dataclass(frozen=True)
-class OCSORTConfig(_ScoreSplitConfig):
+class OCSORTConfig(ScoreSplitConfig):
     """:class:`TrackerConfig` plus:
 
     - ``high_threshold``: detections at or above it are matched first and can start tracks;
@@ -59,7 +59,7 @@ class OCSORTConfig(_ScoreSplitConfig):
     use_byte: bool = False
     fuse_score: bool = False
 
-    _UNIT_FIELDS: ClassVar[tuple[str, ...]] = (*_ScoreSplitConfig._UNIT_FIELDS, "iou_threshold")
+    UNIT_FIELDS: ClassVar[tuple[str, ...]] = (*ScoreSplitConfig.UNIT_FIELDS, "iou_threshold")
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -84,7 +84,7 @@ class _OCTable(TrackTable):
     }
 
 
-class OCSORT(_BaseTracker):
+class OCSORT(BaseTracker):
     """OC-SORT multi-object tracker (with BYTE's low-score stage); one instance per video stream.
     ``update`` has the contract of :class:`robosight.track.SORT` (confirmed tracks matched in this frame,
     ``tracker_id``, ``data["input_index"]``; input not modified)."""
@@ -104,7 +104,7 @@ class OCSORT(_BaseTracker):
             KALMAN_STATES = (("mean", "cov"), ("fixed_mean", "fixed_cov"))
 
         self._table_type = Table
-        # States in the column form (see _BaseTracker._columns_ok), the re-update's snapshots too.
+        # States in the column form (see BaseTracker._columns_ok), the re-update's snapshots too.
         self._columns_ok = cfg.iou_threshold > 0
         super().__init__(cfg)
 
@@ -112,7 +112,7 @@ class OCSORT(_BaseTracker):
         t = self._t
         return previous_observation(t.hist_box, t.hist_frame, t.box, self._frame)
 
-    def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    def _associate(self, dets: FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         cfg = self.config
         t = self._t
         boxes, scores, classes = dets

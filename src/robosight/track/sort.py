@@ -11,8 +11,8 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.track.association import iou_matrix, matched_pairs, unmatched
-from robosight.track.core import _EMPTY, OutputBox, TrackerConfig, _BaseTracker, _FrameDetections
+from robosight.track.association import NO_ROWS, iou_matrix, matched_pairs, unmatched
+from robosight.track.core import BaseTracker, FrameDetections, OutputBox, TrackerConfig
 
 
 @dataclass(frozen=True)
@@ -26,10 +26,10 @@ class SORTConfig(TrackerConfig):
     iou_threshold: float = 0.3
     min_confidence: float = 0.0
 
-    _UNIT_FIELDS: ClassVar[tuple[str, ...]] = ("iou_threshold", "min_confidence")
+    UNIT_FIELDS: ClassVar[tuple[str, ...]] = ("iou_threshold", "min_confidence")
 
 
-class SORT(_BaseTracker):
+class SORT(BaseTracker):
     """SORT multi-object tracker; one instance per video stream.
 
     ``update(detections, frame=None) -> Detections`` returns the tracks matched in this frame that have
@@ -57,11 +57,11 @@ class SORT(_BaseTracker):
 
     def __init__(self, config: SORTConfig | None = None) -> None:
         cfg = config or SORTConfig()
-        self._columns_ok = cfg.iou_threshold > 0  # see _BaseTracker._columns_ok
+        self._columns_ok = cfg.iou_threshold > 0  # see BaseTracker._columns_ok
         self._iou_min = np.array(cfg.iou_threshold, np.float32)  # see linear_assignment's threshold
         super().__init__(cfg)
 
-    def _associate(self, dets: _FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    def _associate(self, dets: FrameDetections) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         cfg = self.config
         scores = dets.scores
         det32 = self._det_xyxy32
@@ -71,7 +71,7 @@ class SORT(_BaseTracker):
         else:
             cand = np.arange(scores.shape[0])
         if self._t.track_id.shape[0] == 0 or cand.size == 0:
-            return _EMPTY, _EMPTY, cand
+            return NO_ROWS, NO_ROWS, cand
         # Every candidate against every track: the IoU of the float32 boxes, which iou_matrix would cast
         # the float64 ones to.
         sim = iou_matrix(det32, self._kalman_xyxy32())

@@ -54,6 +54,12 @@ class JointStreamDecoder:
         self._buf = bytearray()  # the current line's bytes so far, at most max_line_bytes
         self._skipping = False  # inside an over-long line (already counted): drop up to its newline
 
+    @property
+    def pending_bytes(self) -> int:
+        """Bytes of the current, unfinished line held so far (never more than ``max_line_bytes``: a longer
+        line is dropped as it arrives)."""
+        return len(self._buf)
+
     def reject(self, reason: str, detail: str) -> None:
         """Count one rejected line."""
         with self.changed:

@@ -91,6 +91,18 @@ class JointStreamReceiver:
     def connected(self) -> bool:
         return self._connected
 
+    @property
+    def reading(self) -> bool:
+        """Whether the reader thread still runs: False after :meth:`close` and, with ``reconnect=False``,
+        once the server has gone."""
+        return self._thread.is_alive()
+
+    def join(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for the reader thread to end by itself (it does without ``reconnect``
+        when the server goes); True if it has."""
+        self._thread.join(timeout_s)
+        return not self._thread.is_alive()
+
     def wait_for(self, received: int, timeout_s: float) -> bool:
         """Block until at least ``received`` valid messages arrived (True) or ``timeout_s`` passed."""
         with self._cond:

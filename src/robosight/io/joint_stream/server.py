@@ -134,6 +134,12 @@ class JointStreamServer:
         self._accept_thread.start()
 
     @property
+    def address(self) -> tuple[str, int]:
+        """The (host, port) the listening socket is bound to, as the operating system reports it."""
+        name = self._sock.getsockname()
+        return str(name[0]), int(name[1])
+
+    @property
     def requires_token(self) -> bool:
         """Whether clients must send a token line first."""
         return self._token is not None
