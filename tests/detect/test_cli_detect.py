@@ -132,3 +132,141 @@ def test_detect_with_depth_gives_metric_positions(constant_model, tmp_path):
         truth = scene.surface_cam[k]
         err = np.linalg.norm(np.array(obj["position_cam_m"]) - truth) / np.linalg.norm(truth)
         assert err < 0.01, (k, obj["position_cam_m"], truth)
+
+
+# --------------------------------------------------------------------------------------------------
+# train prepare: all or nothing (an error leaves --out exactly as it was)
+# --------------------------------------------------------------------------------------------------
+
+
+def _coco_doc(names, boxes_for=(0,)) -> dict:
+    return {
+        "images": [{"id": i, "file_name": n, "width": 64, "height": 48} for i, n in enumerate(names)],
+        "annotations": [{"id": k + 1, "image_id": i, "category_id": 1, "bbox": [8, 8, 16, 16]}
+                        for k, i in enumerate(boxes_for)],
+        "categories": [{"id": 1, "name": "thing"}],
+    }
+
+
+@pytest.fixture
+def prep(tmp_path):
+    """A workspace: good images (and a non-image file), COCO files good and bad, folders of bad images."""
+    ws = tmp_path / "ws"
+    images = ws / "imgs"
+    images.mkdir(parents=True)
+    for i in range(4):
+        cv2.imwrite(str(images / f"a{i}.jpg"), np.full((48, 64, 3), 40 * i, np.uint8))
+    (images / "notes.txt").write_text("not an image")
+    jpeg = cv2.imencode(".jpg", np.random.default_rng(0).integers(0, 255, (48, 64, 3), dtype=np.uint8))[1].tobytes()
+    bad = ws / "badimgs"
+    bad.mkdir()
+    for name in ("g0.png", "g1.png"):
+        cv2.imwrite(str(bad / name), np.zeros((48, 64, 3), np.uint8))
+    (bad / "empty.jpg").write_bytes(b"")
+    (bad / "trunc.jpg").write_bytes(jpeg[: len(jpeg) // 2])
+    (bad / "text.png").write_text("hello, not a PNG")
+    (bad / "rand.png").write_bytes(np.random.default_rng(1).integers(0, 255, 4096, dtype=np.uint8).tobytes())
+    (ws / "empty").mkdir()
+    docs = {
+        "coco.json": _coco_doc([f"a{i}.jpg" for i in range(4)], boxes_for=(0, 1)),
+        "coco3.json": _coco_doc([f"a{i}.jpg" for i in range(3)]),
+        "coco_bad.json": {"images": 5, "annotations": "x", "categories": None},
+        "coco_escape.json": _coco_doc(["../../../../etc/passwd"]),
+        "coco_absolute.json": _coco_doc(["a0.jpg", "/etc/passwd"]),
+        "coco_ghost.json": _coco_doc(["a0.jpg", "ghost.jpg"]),
+        "coco_badimgs.json": _coco_doc(["g0.png", "g1.png"]),
+    }
+    for name, doc in docs.items():
+        (ws / name).write_text(json.dumps(doc))
+    return ws
+
+
+def _tree(folder):
+    """Every path under ``folder`` with its bytes (None for a folder): compared byte for byte."""
+    return {str(p.relative_to(folder)): (None if p.is_dir() else p.read_bytes()) for p in sorted(folder.rglob("*"))}
+
+
+def _prepare(ws, *args, images="imgs"):
+    return main(["train", "prepare", "--images", str(ws / images), "--out", str(ws / "out"),
+                 *[str(ws / a) if a.endswith(".json") else a for a in args]])
+
+
+def _one_error_line(capsys):
+    err = capsys.readouterr().err
+    assert err.startswith("robosight: error:") and err.count("\n") == 1, err
+    assert "Traceback" not in err
+    return err
+
+
+BAD_PREPARE = {
+    "coco-not-instances": ("imgs", ["--coco", "coco_bad.json"], r"field 'categories': missing or not a list"),
+    "coco-path-escapes": ("imgs", ["--coco", "coco_escape.json"], r"images\[0\]\.file_name.*\.\./\.\./\.\./\.\./etc/passwd"),
+    "coco-path-absolute": ("imgs", ["--coco", "coco_absolute.json"], r"images\[1\]\.file_name.*/etc/passwd"),
+    "coco-image-missing": ("imgs", ["--coco", "coco_ghost.json"], r"images\[1\]\.file_name.*ghost\.jpg.*not found in"),
+    "images-empty-folder": ("empty", ["--coco", "coco.json"], r"no images .* in .*empty"),
+    "images-unreadable": ("badimgs", ["--coco", "coco_badimgs.json"], r"empty\.jpg: the file is empty.*4 of 6 image"),
+    "classes-with-coco": ("imgs", ["--coco", "coco.json", "--classes", "thing"], r"--classes .*--voc"),
+    "neither-voc-nor-coco": ("imgs", [], r"exactly one of --voc and --coco"),
+    **{f"val-fraction-{v}": ("imgs", ["--coco", "coco.json", "--val-fraction", v], r"--val-fraction .*\(0, 1\)")
+       for v in ["0", "1", "-1", "nan", "inf", "-inf", "1e308"]},
+}
+
+
+@pytest.mark.parametrize("previous", [True, False], ids=["over-a-previous-data-set", "into-a-new-folder"])
+@pytest.mark.parametrize("case", list(BAD_PREPARE))
+def test_train_prepare_bad_input_is_one_line_exit_2_and_leaves_out_as_it_was(prep, capsys, case, previous):
+    images, args, message = BAD_PREPARE[case]
+    if previous:
+        assert _prepare(prep, "--coco", "coco.json") == 0
+        (prep / "out" / "runs").mkdir()
+        (prep / "out" / "runs" / "best.pt").write_bytes(b"weights")
+        args = [*args, "--overwrite"]
+    capsys.readouterr()
+    before = _tree(prep)
+    code = _prepare(prep, *args, images=images)
+    err = _one_error_line(capsys)
+    assert code == 2
+    import re
+
+    assert re.search(message, err), err
+    assert _tree(prep) == before  # the previous data set byte for byte; no new folder, no temporary left
+
+
+def test_train_prepare_without_overwrite_refuses_a_previous_data_set(prep, capsys):
+    assert _prepare(prep, "--coco", "coco.json") == 0
+    before = _tree(prep)
+    capsys.readouterr()
+    assert _prepare(prep, "--coco", "coco3.json") == 2
+    assert "exists" in _one_error_line(capsys) and _tree(prep) == before
+
+
+@pytest.mark.parametrize("bad", ["empty.jpg", "trunc.jpg", "text.png", "rand.png"])
+def test_train_prepare_names_an_unreadable_image(prep, capsys, bad):
+    folder = prep / "one_bad"
+    folder.mkdir()
+    for name in ("g0.png", "g1.png", bad):
+        (folder / name).write_bytes((prep / "badimgs" / name).read_bytes())
+    assert _prepare(prep, "--coco", "coco_badimgs.json", images="one_bad") == 2
+    err = _one_error_line(capsys)
+    assert f"one_bad/{bad}:" in err and "1 of 3 image" in err
+    assert not (prep / "out").exists()
+
+
+def test_train_prepare_copies_only_images_and_overwrite_replaces_only_the_data_set(prep, capsys):
+    import yaml
+
+    out = prep / "out"
+    assert _prepare(prep, "--coco", "coco.json") == 0
+    assert sorted(p.name for p in (out / "images").rglob("*") if p.is_file()) == [f"a{i}.jpg" for i in range(4)]
+    assert sorted(p.name for p in (out / "all_labels").iterdir()) == [f"a{i}.txt" for i in range(4)]
+    (out / "runs").mkdir()
+    (out / "runs" / "best.pt").write_bytes(b"weights")  # 'train run' writes beside data.yaml: never touched
+    (out / "labels" / "train.cache").write_bytes(b"stale")
+    assert _prepare(prep, "--coco", "coco3.json", "--overwrite", "--seed", "3") == 0
+    # a3 is no longer annotated: its old label is gone, it is a background image now
+    assert sorted(p.name for p in (out / "all_labels").iterdir()) == ["a0.txt", "a1.txt", "a2.txt"]
+    assert not (out / "labels" / "train.cache").exists()
+    assert (out / "runs" / "best.pt").read_bytes() == b"weights"
+    assert yaml.safe_load((out / "data.yaml").read_text())["path"] == str(out.resolve())
+    assert sorted(p.name for p in prep.iterdir() if p.name.startswith(".")) == []  # no temporary folder left
+    assert "1 without labels (background)" in capsys.readouterr().out

@@ -15,8 +15,11 @@ import numpy as np
 import pytest
 import yaml
 
+from robosight.detect.datasets import prepare as prepare_module
 from robosight.detect.training import (
     coco_to_yolo,
+    find_images,
+    prepare_dataset,
     read_yolo_labels,
     split_dataset,
     train_yolo,
@@ -25,7 +28,7 @@ from robosight.detect.training import (
     xyxy_to_yolo,
     yolo_to_xyxy,
 )
-from robosight.errors import FileFormatError, InputError, MissingDependencyError
+from robosight.errors import FileFormatError, InputError, MissingDependencyError, RobosightError
 
 # --------------------------------------------------------------------------------------------------
 # fixtures
@@ -434,6 +437,176 @@ def test_data_yaml_parses_back_to_ultralytics_fields(tmp_path: Path) -> None:
         write_data_yaml(tmp_path / "ds", ["a", "a"])
     with pytest.raises(InputError):
         write_data_yaml(tmp_path / "ds", [])
+
+
+def test_data_yaml_can_name_the_folder_it_will_be_moved_to(tmp_path: Path) -> None:
+    path = write_data_yaml(tmp_path / "staging", ["cat"], root=tmp_path / "final")
+    assert yaml.safe_load(path.read_text(encoding="utf-8"))["path"] == str((tmp_path / "final").resolve())
+
+
+# --------------------------------------------------------------------------------------------------
+# which files are images, and that they are readable
+# --------------------------------------------------------------------------------------------------
+
+
+def test_find_images_uses_the_project_suffixes_and_refuses_formats_ultralytics_cannot_train_on(
+    tmp_path: Path,
+) -> None:
+    d = tmp_path / "imgs"
+    d.mkdir()
+    for name in ("b.PNG", "a.jpg", "c.webp"):
+        cv2.imwrite(str(d / name.lower()), np.zeros((4, 4, 3), np.uint8))
+    os.replace(d / "b.png", d / "b.PNG")
+    write(d / "notes.txt", "x")
+    write(d / "photo.heic", "not one robosight reads")
+    (d / "sub.jpg").mkdir()
+    assert [p.name for p in find_images(d)] == ["a.jpg", "b.PNG", "c.webp"]
+    cv2.imwrite(str(d / "grey.pgm"), np.zeros((4, 4), np.uint8))
+    with pytest.raises(InputError, match=r"grey\.pgm.*Ultralytics does not train on \.pgm"):
+        find_images(d)
+
+
+def test_split_refuses_unreadable_images_before_touching_a_previous_split(tmp_path: Path) -> None:
+    images, labels = make_images(tmp_path, 4)
+    out = tmp_path / "out"
+    split_dataset(images, labels, out)
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    (images / "img_001.png").write_bytes((images / "img_001.png").read_bytes()[:40])  # cut short
+    with pytest.raises(InputError, match=r"img_001\.png: truncated PNG.*1 of 4 image"):
+        split_dataset(images, labels, out, overwrite=True)
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+
+
+# --------------------------------------------------------------------------------------------------
+# annotations must name images inside the images folder
+# --------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["../x.jpg", "a/../../x.jpg", "/etc/passwd", "..\\x.jpg", "C:\\data\\x.jpg", "C:x.jpg"])
+def test_coco_file_names_that_leave_the_images_folder_are_refused(tmp_path: Path, name: str) -> None:
+    doc = coco_doc()
+    doc["images"][1]["file_name"] = name
+    js = write(tmp_path / "bad.json", json.dumps(doc))
+    with pytest.raises(FileFormatError) as info:
+        coco_to_yolo(js, tmp_path / "labels")
+    assert info.value.field == "images[1].file_name" and repr(name) in str(info.value)
+    assert not (tmp_path / "labels").exists()
+
+
+def test_coco_images_must_be_in_the_images_folder_matched_by_file_name(tmp_path: Path) -> None:
+    js = write(tmp_path / "instances.json", json.dumps(coco_doc()))  # frames/a.jpg and b.png
+    images = tmp_path / "imgs"
+    images.mkdir()
+    cv2.imwrite(str(images / "a.jpg"), np.zeros((4, 4, 3), np.uint8))
+    cv2.imwrite(str(images / "b.jpg"), np.zeros((4, 4, 3), np.uint8))  # same stem, not the named file
+    with pytest.raises(FileFormatError) as info:
+        coco_to_yolo(js, tmp_path / "labels", images_dir=images)
+    assert info.value.field == "images[1].file_name" and "'b.png' not found in" in str(info.value)
+    assert not (tmp_path / "labels").exists()
+    os.replace(images / "b.jpg", images / "b.png")
+    report = coco_to_yolo(js, tmp_path / "labels", images_dir=images)  # folders in file_name are dropped
+    assert report.n_images == 2
+
+
+def test_voc_files_need_an_image_of_their_stem_in_the_images_folder(voc_dir: Path, tmp_path: Path) -> None:
+    images = tmp_path / "imgs"
+    images.mkdir()
+    for name in ("a.jpg", "b.png"):
+        cv2.imwrite(str(images / name), np.zeros((4, 4, 3), np.uint8))
+    with pytest.raises(InputError, match=r"c\.xml.*no image named c\.\*"):
+        voc_to_yolo(voc_dir, tmp_path / "labels", images_dir=images)
+    assert not (tmp_path / "labels").exists()
+    cv2.imwrite(str(images / "c.bmp"), np.zeros((4, 4, 3), np.uint8))
+    assert voc_to_yolo(voc_dir, tmp_path / "labels", images_dir=images).n_images == 3
+
+
+# --------------------------------------------------------------------------------------------------
+# prepare_dataset: all or nothing
+# --------------------------------------------------------------------------------------------------
+
+
+def _tree(folder: Path) -> dict[str, bytes | None]:
+    return {str(p.relative_to(folder)): (None if p.is_dir() else p.read_bytes()) for p in sorted(folder.rglob("*"))}
+
+
+@pytest.fixture
+def coco_set(tmp_path: Path) -> tuple[Path, Path, Path]:
+    images, labels = make_images(tmp_path, 5)
+    doc = {"images": [{"id": i, "file_name": f"img_{i:03d}.png", "width": 8, "height": 8} for i in range(5)],
+           "annotations": [{"id": 1, "image_id": 2, "category_id": 4, "bbox": [1, 1, 4, 4]}],
+           "categories": [{"id": 4, "name": "dot"}]}
+    return images, write(tmp_path / "coco.json", json.dumps(doc)), tmp_path / "ds"
+
+
+def test_prepare_dataset_writes_a_complete_data_set(coco_set: tuple[Path, Path, Path]) -> None:
+    images, js, out = coco_set
+    report = prepare_dataset(images, out, coco=js, val_fraction=0.4, seed=2)
+    assert (report.split.n_train, report.split.n_val) == (3, 2) and report.split.out_dir == out
+    assert report.data_yaml == out / "data.yaml" and report.conversion.class_names == ("dot",)
+    assert report.conversion.label_files == tuple(out / "all_labels" / f"img_{i:03d}.txt" for i in range(5))
+    assert sorted(p.name for p in out.iterdir()) == ["all_labels", "data.yaml", "images", "labels"]
+    assert [p.name for p in out.parent.iterdir() if p.name.startswith(".")] == []
+
+
+@pytest.mark.parametrize("fail_at", [1, 4, 9, 12])
+def test_prepare_dataset_puts_the_previous_data_set_back_when_the_swap_fails(
+    coco_set: tuple[Path, Path, Path], monkeypatch: pytest.MonkeyPatch, fail_at: int
+) -> None:
+    images, js, out = coco_set
+    prepare_dataset(images, out, coco=js)
+    write(out / "labels" / "val.cache", "ultralytics cache")
+    before = _tree(out.parent)
+    moves = []
+    real_move = prepare_module._move
+
+    def failing_move(src: Path, dst: Path) -> None:
+        moves.append((src, dst))
+        if len(moves) == fail_at:
+            raise OSError(28, "No space left on device")
+        real_move(src, dst)
+
+    monkeypatch.setattr(prepare_module, "_move", failing_move)
+    with pytest.raises(OSError, match="No space"):
+        prepare_dataset(images, out, coco=js, seed=9, overwrite=True)
+    assert _tree(out.parent) == before
+
+
+def test_prepare_dataset_keeps_the_previous_files_when_they_cannot_be_put_back(
+    coco_set: tuple[Path, Path, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    images, js, out = coco_set
+    prepare_dataset(images, out, coco=js)
+    old_yaml = (out / "data.yaml").read_bytes()
+    real_move = prepare_module._move
+    moves = []
+
+    def move_then_disk_gone(src: Path, dst: Path) -> None:
+        moves.append(src)
+        if len(moves) > 3:
+            raise OSError(5, "Input/output error")
+        real_move(src, dst)
+
+    monkeypatch.setattr(prepare_module, "_move", move_then_disk_gone)
+    with pytest.raises(RobosightError, match=r"not every previous file could be put back.*kept in") as info:
+        prepare_dataset(images, out, coco=js, overwrite=True)
+    kept = Path(str(info.value).rsplit("kept in ", 1)[1])
+    assert kept.is_dir() and (kept / "0").is_dir()  # all_labels, moved aside, not deleted
+    assert (out / "data.yaml").read_bytes() == old_yaml  # not reached yet: still in place
+
+
+def test_prepare_dataset_refuses_inputs_inside_what_it_replaces(coco_set: tuple[Path, Path, Path]) -> None:
+    images, js, out = coco_set
+    prepare_dataset(images, out, coco=js)
+    before = _tree(out.parent)
+    with pytest.raises(InputError, match="inside"):
+        prepare_dataset(out / "images" / "train", out, coco=js, overwrite=True)
+    with pytest.raises(InputError, match="exactly one of voc and coco"):
+        prepare_dataset(images, out, overwrite=True)
+    with pytest.raises(InputError, match="class_names"):
+        prepare_dataset(images, out, coco=js, class_names=["dot"], overwrite=True)
+    with pytest.raises(InputError, match="val_fraction"):
+        prepare_dataset(images, out, coco=js, val_fraction=float("nan"), overwrite=True)
+    assert _tree(out.parent) == before
 
 
 # --------------------------------------------------------------------------------------------------

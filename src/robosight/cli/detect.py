@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -82,39 +83,43 @@ def train_prepare(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the train/val split.")] = 0,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace an existing split in --out.")] = False,
 ) -> None:
-    """Convert VOC or COCO annotations to YOLO labels, split train/val (seeded) and write data.yaml."""
-    from robosight.detect.training import (
-        coco_to_yolo,
-        split_dataset,
-        voc_to_yolo,
-        write_data_yaml,
-    )
+    """Convert VOC or COCO annotations to YOLO labels, split train/val (seeded) and write data.yaml.
+
+    All or nothing: every input is checked first and the data set is built beside --out, then moved in;
+    an error leaves --out as it was. Every annotation must name an image in --images, and every image
+    there must be readable."""
+    from robosight.detect.datasets import prepare_dataset
     from robosight.errors import InputError
 
     if (voc is None) == (coco is None):
         raise InputError("give exactly one of --voc and --coco")
+    if not (math.isfinite(val_fraction) and 0 < val_fraction < 1):
+        raise InputError(f"--val-fraction must be a share in (0, 1), got {val_fraction:g}")
     if not images.is_dir():
         raise InputError(f"--images must be a folder of images, got {images}")
-    labels = out / "all_labels"
-    # Refuse before touching anything: labels, split and data.yaml of a previous run stay consistent.
-    previous = [p for p in (out / "data.yaml", labels, out / "images", out / "labels") if p.exists()]
-    if previous and not overwrite:
-        raise InputError(f"{previous[0]} exists (a previous split in {out}); pass --overwrite to replace it")
-    if labels.exists():
-        import shutil
-
-        shutil.rmtree(labels)  # labels of a previous run must not outlive their annotations
-    if voc is not None:
-        report = voc_to_yolo(voc, labels, class_names=common.split_classes(classes))
-    else:
-        report = coco_to_yolo(coco, labels)  # type: ignore[arg-type]
-    split = split_dataset(images, labels, out, val_fraction=val_fraction, seed=seed, overwrite=overwrite)
-    data_yaml = write_data_yaml(out, report.class_names, overwrite=overwrite)
+    class_names = _train_classes(classes, voc is not None)
+    result = prepare_dataset(images, out, voc=voc, coco=coco, class_names=class_names, val_fraction=val_fraction,
+                             seed=seed, overwrite=overwrite)
+    report, split = result.conversion, result.split
     typer.echo(f"{report.n_images} annotation files, {report.n_boxes} boxes "
                f"(clipped {report.n_clipped}, skipped {report.n_skipped}); classes: {', '.join(report.class_names)}")
     typer.echo(f"train {split.n_train} / val {split.n_val} images"
                + (f", {len(split.background)} without labels (background)" if split.background else ""))
-    typer.echo(f"wrote {data_yaml}")
+    typer.echo(f"wrote {result.data_yaml}")
+
+
+def _train_classes(classes: Optional[str], is_voc: bool) -> Optional[list[str]]:
+    """--classes as a list (VOC only); None when not given."""
+    from robosight.errors import InputError
+
+    if classes is None:
+        return None
+    if not is_voc:
+        raise InputError("--classes applies to --voc only (a COCO file names its own categories)")
+    names = common.split_classes(classes)
+    if not names:
+        raise InputError(f"--classes names no class, got {classes!r}")
+    return names
 
 
 @train_app.command("run")

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from robosight.detect.datasets import yolo
+from robosight.detect.datasets.split import find_images
 from robosight.errors import FileFormatError, InputError
 from robosight.files import atomic_write
 
@@ -42,29 +45,7 @@ def _coco_number(path: Path, item: dict[str, Any], key: str, field: str) -> floa
     return float(value)
 
 
-def coco_to_yolo(  # noqa: C901
-    json_path: str | Path,
-    out_labels_dir: str | Path,
-    *,
-    include_crowd: bool = False,
-    decimals: int = 6,
-) -> yolo.ConversionReport:
-    """Convert a COCO instances JSON file into YOLO label files; returns the report and, in it, the names.
-
-    Every entry of ``images`` gets ``out_labels_dir/STEM.txt`` (``STEM`` from its ``file_name``, folders
-    dropped), empty when it has no boxes. Category ids need not be contiguous: they are remapped to
-    ``0..K-1`` in ascending id order, and ``report.class_names[k]`` is the name of the k-th id. ``bbox`` is
-    COCO's ``[x, y, w, h]`` in pixels from the image's top-left corner. Boxes are clipped to the image
-    (``n_clipped``); boxes with no area left are skipped (``n_degenerate``). ``iscrowd=1`` annotations (a
-    region of many objects) are skipped and counted in ``n_crowd`` unless ``include_crowd=True``.
-
-    Raises :class:`InputError` when the file is missing or two images share a stem, and
-    :class:`FileFormatError` naming the field (``annotations[3].bbox``, 0-based) when the JSON is invalid,
-    a required field is missing, an id is duplicated or an annotation refers to an unknown image or
-    category.
-    """
-    d = yolo.check_decimals(decimals)
-    path = Path(json_path)
+def _read_json(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise InputError(f"COCO annotation file not found: {path}")
     try:
@@ -75,10 +56,13 @@ def coco_to_yolo(  # noqa: C901
         raise FileFormatError(path, None, f"not UTF-8 text: {exc}") from None
     if not isinstance(data, dict):
         raise FileFormatError(path, None, f"expected a JSON object at the top level, got {type(data).__name__}")
+    return data
 
-    categories = _coco_list(path, data, "categories")
+
+def _categories(path: Path, data: dict[str, Any]) -> tuple[dict[int, int], tuple[str, ...]]:
+    """``(class id of each category id, class names)``: category ids in ascending order -> 0..K-1."""
     cat_names: dict[int, str] = {}
-    for i, cat in enumerate(categories):
+    for i, cat in enumerate(_coco_list(path, data, "categories")):
         cid = _coco_int(path, cat, "id", f"categories[{i}].id")
         name = cat.get("name")
         if not isinstance(name, str) or not name.strip():
@@ -89,14 +73,33 @@ def coco_to_yolo(  # noqa: C901
     if not cat_names:
         raise FileFormatError(path, "categories", "is empty")
     sorted_ids = sorted(cat_names)
-    class_of = {cid: k for k, cid in enumerate(sorted_ids)}
     try:
         class_names = yolo.check_class_names([cat_names[c] for c in sorted_ids], "category names")
     except InputError as exc:
         raise FileFormatError(path, "categories", str(exc)) from None
+    return {cid: k for k, cid in enumerate(sorted_ids)}, class_names
 
+
+def _image_name(path: Path, field: str, file_name: object, images: tuple[Path, set[str]] | None) -> PurePosixPath:
+    """The image's ``file_name`` as a relative path that stays inside the images folder (never followed:
+    only its last part names the image), and, with ``images`` (a folder and its image names), one of them."""
+    if not isinstance(file_name, str) or "\0" in file_name or not PurePosixPath(file_name.replace("\\", "/")).stem:
+        raise FileFormatError(path, field, f"must be a file name, got {file_name!r}")
+    rel = PurePosixPath(file_name.replace("\\", "/"))
+    if rel.is_absolute() or ".." in rel.parts or PureWindowsPath(file_name).drive:
+        raise FileFormatError(
+            path, field, f"must be a path inside the images folder (relative, without '..'), got {file_name!r}"
+        )
+    if images is not None and rel.name not in images[1]:
+        raise FileFormatError(path, field, f"{file_name!r}: the image {rel.name!r} not found in {images[0]}")
+    return rel
+
+
+def _images(
+    path: Path, data: dict[str, Any], out: Path, images_in: tuple[Path, set[str]] | None
+) -> tuple[dict[int, int], list[Path], NDArray[np.float64]]:
+    """``(row of each image id, label file of each row, (N, 2) width and height of each row)``."""
     images = _coco_list(path, data, "images")
-    out = Path(out_labels_dir)
     image_row: dict[int, int] = {}
     label_paths: list[Path] = []
     sizes = np.zeros((len(images), 2), dtype=np.float64)
@@ -105,24 +108,42 @@ def coco_to_yolo(  # noqa: C901
         iid = _coco_int(path, img, "id", f"images[{i}].id")
         if iid in image_row:
             raise FileFormatError(path, f"images[{i}].id", f"duplicate image id {iid}")
-        file_name = img.get("file_name")
-        if not isinstance(file_name, str) or not Path(file_name).stem:
-            raise FileFormatError(path, f"images[{i}].file_name", f"must be a file name, got {file_name!r}")
+        rel = _image_name(path, f"images[{i}].file_name", img.get("file_name"), images_in)
         w = _coco_number(path, img, "width", f"images[{i}].width")
         h = _coco_number(path, img, "height", f"images[{i}].height")
         if w <= 0 or h <= 0:
             raise FileFormatError(path, f"images[{i}]", f"width and height must be > 0, got {w:g} x {h:g}")
         image_row[iid] = i
         sizes[i] = (w, h)
-        stem = Path(file_name.replace("\\", "/")).stem
-        label_paths.append(yolo.claim_label_file(out, stem, f"images[{i}] ({file_name})", taken))
+        label_paths.append(yolo.claim_label_file(out, rel.stem, f"images[{i}] ({img['file_name']})", taken))
+    return image_row, label_paths, sizes
 
-    annotations = _coco_list(path, data, "annotations")
-    rows: list[int] = []
-    classes: list[int] = []
-    boxes: list[tuple[float, float, float, float]] = []
-    n_crowd = 0
-    for i, ann in enumerate(annotations):
+
+def _bbox(path: Path, ann: dict[str, Any], i: int) -> tuple[float, float, float, float]:
+    bbox = ann.get("bbox")
+    if (
+        not isinstance(bbox, list)
+        or len(bbox) != 4
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in bbox)
+    ):
+        raise FileFormatError(path, f"annotations[{i}].bbox", f"must be [x, y, width, height] numbers, got {bbox!r}")
+    x, y, bw, bh = (float(v) for v in bbox)
+    return x, y, x + bw, y + bh
+
+
+@dataclass
+class _Boxes:
+    rows: list[int] = field(default_factory=list)
+    classes: list[int] = field(default_factory=list)
+    xyxy: list[tuple[float, float, float, float]] = field(default_factory=list)
+    n_crowd: int = 0
+
+
+def _annotations(
+    path: Path, data: dict[str, Any], image_row: dict[int, int], class_of: dict[int, int], include_crowd: bool
+) -> _Boxes:
+    boxes = _Boxes()
+    for i, ann in enumerate(_coco_list(path, data, "annotations")):
         iid = _coco_int(path, ann, "image_id", f"annotations[{i}].image_id")
         if iid not in image_row:
             raise FileFormatError(path, f"annotations[{i}].image_id", f"no image has id {iid}")
@@ -132,30 +153,59 @@ def coco_to_yolo(  # noqa: C901
         crowd = ann.get("iscrowd", 0)
         if isinstance(crowd, bool) or not isinstance(crowd, int) or crowd not in (0, 1):
             raise FileFormatError(path, f"annotations[{i}].iscrowd", f"must be 0 or 1, got {crowd!r}")
-        bbox = ann.get("bbox")
-        if (
-            not isinstance(bbox, list)
-            or len(bbox) != 4
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in bbox)
-        ):
-            raise FileFormatError(
-                path, f"annotations[{i}].bbox", f"must be [x, y, width, height] numbers, got {bbox!r}"
-            )
+        xyxy = _bbox(path, ann, i)
         if crowd == 1 and not include_crowd:
-            n_crowd += 1
+            boxes.n_crowd += 1
             continue
-        x, y, bw, bh = (float(v) for v in bbox)
-        rows.append(image_row[iid])
-        classes.append(class_of[cid])
-        boxes.append((x, y, x + bw, y + bh))
+        boxes.rows.append(image_row[iid])
+        boxes.classes.append(class_of[cid])
+        boxes.xyxy.append(xyxy)
+    return boxes
 
-    row = np.asarray(rows, dtype=np.int64)
-    cls = np.asarray(classes, dtype=np.int64)
-    cxcywh, valid, clipped = yolo.xyxy_to_yolo(boxes, sizes[row, 0], sizes[row, 1])
+
+def coco_to_yolo(
+    json_path: str | Path,
+    out_labels_dir: str | Path,
+    *,
+    include_crowd: bool = False,
+    decimals: int = 6,
+    images_dir: str | Path | None = None,
+) -> yolo.ConversionReport:
+    """Convert a COCO instances JSON file into YOLO label files; returns the report and, in it, the names.
+
+    Every entry of ``images`` gets ``out_labels_dir/STEM.txt`` (``STEM`` from its ``file_name``, folders
+    dropped), empty when it has no boxes. A ``file_name`` must be a relative path that stays inside the
+    images folder: an absolute one, one with a drive or with a ``..`` part is refused (it is never
+    followed; only its last part names the image). With ``images_dir``, that name must be one of the
+    images in it (:func:`~robosight.detect.datasets.find_images`). Category ids need not be contiguous:
+    they are remapped to ``0..K-1`` in ascending id order, and ``report.class_names[k]`` is the name of
+    the k-th id. ``bbox`` is COCO's ``[x, y, w, h]`` in pixels from the image's top-left corner. Boxes are
+    clipped to the image (``n_clipped``); boxes with no area left are skipped (``n_degenerate``).
+    ``iscrowd=1`` annotations (a region of many objects) are skipped and counted in ``n_crowd`` unless
+    ``include_crowd=True``.
+
+    Raises :class:`InputError` when the file is missing and two images share a stem, and
+    :class:`FileFormatError` naming the field (``annotations[3].bbox``, ``images[0].file_name``, 0-based)
+    when the JSON is invalid, a required field is missing, an id is duplicated, an annotation refers to
+    an unknown image or category, or an image's ``file_name`` leaves the images folder or (with
+    ``images_dir``) is not in it. Nothing is written unless the whole file is valid.
+    """
+    d = yolo.check_decimals(decimals)
+    path = Path(json_path)
+    images_in = None if images_dir is None else (Path(images_dir), {p.name for p in find_images(images_dir)})
+    data = _read_json(path)
+    class_of, class_names = _categories(path, data)
+    out = Path(out_labels_dir)
+    image_row, label_paths, sizes = _images(path, data, out, images_in)
+    boxes = _annotations(path, data, image_row, class_of, include_crowd)
+
+    row = np.asarray(boxes.rows, dtype=np.int64)
+    cls = np.asarray(boxes.classes, dtype=np.int64)
+    cxcywh, valid, clipped = yolo.xyxy_to_yolo(boxes.xyxy, sizes[row, 0], sizes[row, 1])
     # Group the kept boxes by image (stable, so each file keeps the annotations' order).
     keep = np.flatnonzero(valid)
     keep = keep[np.argsort(row[keep], kind="stable")]
-    starts = np.searchsorted(row[keep], np.arange(len(images) + 1))
+    starts = np.searchsorted(row[keep], np.arange(len(label_paths) + 1))
 
     out.mkdir(parents=True, exist_ok=True)
     for i, label_path in enumerate(label_paths):
@@ -167,5 +217,5 @@ def coco_to_yolo(  # noqa: C901
         n_boxes=int(keep.size),
         n_clipped=int(np.count_nonzero(clipped)),
         n_degenerate=int(np.count_nonzero(~valid)),
-        n_crowd=n_crowd,
+        n_crowd=boxes.n_crowd,
     )

@@ -11,6 +11,7 @@ from typing import Literal
 
 import numpy as np
 
+from robosight.detect.datasets.split import find_images
 from robosight.detect.datasets.yolo import (
     ConversionReport,
     check_class_names,
@@ -112,6 +113,13 @@ def _parse_voc(path: Path, one_based: bool) -> tuple[float, float, list[_VocObje
     return width, height, objects
 
 
+def _check_images_exist(paths: list[Path], images_dir: Path) -> None:
+    stems = {p.stem for p in find_images(images_dir)}
+    for p in paths:
+        if p.stem not in stems:
+            raise InputError(f"{p}: no image named {p.stem}.* in {images_dir} (a VOC file is named after its image)")
+
+
 def voc_to_yolo(
     xml: str | Path | Iterable[str | Path],
     out_labels_dir: str | Path,
@@ -121,13 +129,16 @@ def voc_to_yolo(
     include_difficult: bool = True,
     one_based: bool = False,
     decimals: int = 6,
+    images_dir: str | Path | None = None,
 ) -> ConversionReport:
     """Convert Pascal VOC XML annotations (as LabelImg writes them) into YOLO label files.
 
     ``xml`` is one ``.xml`` file, a folder (its ``*.xml`` files, sorted by name, not recursive) or a list
     of files. Each file ``NAME.xml`` gives ``out_labels_dir/NAME.txt`` — named after the XML file, which
     LabelImg saves beside the image with the image's stem (the ``<filename>`` field is not used: it is
-    often stale in renamed copies of a dataset). An annotation without objects gives an empty file.
+    often stale in renamed copies of a dataset). An annotation without objects gives an empty file. With
+    ``images_dir``, every ``NAME.xml`` needs an image ``NAME.*`` among the images in it
+    (:func:`~robosight.detect.datasets.find_images`).
 
     Classes: with ``class_names=None`` the list is built in the order names first appear (files in the
     order above, objects in document order, skipped boxes included so ids do not depend on clipping). With
@@ -141,15 +152,18 @@ def voc_to_yolo(
     ``include_difficult=False`` (then counted in ``n_difficult``). Values are written with ``decimals``
     decimals (6: at most 0.5e-6 of the image size off).
 
-    Raises :class:`InputError` for missing inputs or two files with the same stem, and
+    Raises :class:`InputError` for missing inputs, two files with the same stem or (with ``images_dir``)
+    an annotation without its image, and
     :class:`FileFormatError` naming the file and field (``size/width``, ``object[2]/bndbox/xmin``, 1-based
     like XPath) for malformed XML. DTDs and entity declarations are refused; ElementTree never fetches
-    external resources.
+    external resources. Nothing is written unless every file is valid.
     """
     if unknown not in ("error", "skip"):
         raise InputError(f"unknown must be 'error' or 'skip', got {unknown!r}")
     d = check_decimals(decimals)
     paths = _xml_paths(xml)
+    if images_dir is not None:
+        _check_images_exist(paths, Path(images_dir))
     fixed = class_names is not None
     names: list[str] = list(check_class_names(class_names)) if class_names is not None else []
     index = {n: i for i, n in enumerate(names)}
