@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import os
+import shutil
+import subprocess
 
 import cv2
 import numpy as np
@@ -12,6 +16,10 @@ from robosight.camera import save_camera
 from robosight.cli import main
 from robosight.robot import data_path, desktop_4dof
 from robosight.synth.arm import ArmScene
+
+needs_rerun = pytest.mark.skipif(
+    importlib.util.find_spec("rerun") is None, reason="rerun-sdk not installed (pip install 'robosight[viewer]')"
+)
 
 
 @pytest.fixture(scope="module")
@@ -131,6 +139,73 @@ def test_bad_track_options_are_one_line_errors(arm_video, tmp_path, capsys, args
                  str(d / "cam.yaml"), "--out", str(tmp_path / "o"), "--no-progress", *args])
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err
+
+
+def _rrd_argv(command, arm_video, out, rrd, *extra):
+    """``arm track`` (3 frames of the fixture video) or ``arm demo`` (2 frames), recording to ``rrd``."""
+    if command == "track":
+        d, _ = arm_video
+        head = ["arm", "track", str(d / "arm.mp4"), "--arm", str(data_path("desktop_4dof")), "--camera",
+                str(d / "cam.yaml"), "--max-frames", "3"]
+    else:
+        head = ["arm", "demo", "--duration", "0.4", "--fps", "5", "--no-video"]
+    return [*head, "--out", str(out), "--rrd", str(rrd), "--no-progress", *extra]
+
+
+@pytest.fixture
+def read_only_dir(tmp_path):
+    """A folder nobody may create files in: mode 0o555, or ``chattr +i`` for root (who ignores modes)."""
+    d = tmp_path / "ro"
+    d.mkdir()
+    root = getattr(os, "geteuid", lambda: 1)() == 0
+    if root and (shutil.which("chattr") is None
+                 or subprocess.run(["chattr", "+i", str(d)], capture_output=True).returncode != 0):
+        pytest.skip("running as root and chattr +i is not available here to make a read-only folder")
+    if not root:
+        d.chmod(0o555)
+    yield d
+    if root:
+        subprocess.run(["chattr", "-i", str(d)], check=True)
+    else:
+        d.chmod(0o755)
+
+
+@pytest.mark.parametrize("command", ["track", "demo"])
+def test_an_existing_rrd_is_refused_before_any_work_and_left_byte_for_byte(arm_video, tmp_path, capsys, command):
+    rrd = tmp_path / "old.rrd"
+    rrd.write_bytes(b"SENTINEL")
+    out = tmp_path / "o"
+    code = main(_rrd_argv(command, arm_video, out, rrd))
+    captured = capsys.readouterr()
+    assert code == 2, captured
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("robosight: error:"), captured.err
+    assert str(rrd) in lines[0] and "exists" in lines[0] and "--overwrite" in lines[0]
+    assert rrd.read_bytes() == b"SENTINEL"
+    assert not (out / "arm.jsonl").exists() and "frames" not in captured.out  # refused before any work
+
+
+@needs_rerun
+@pytest.mark.parametrize("command", ["track", "demo"])
+def test_overwrite_replaces_an_existing_rrd_with_the_recording(arm_video, tmp_path, capsys, command):
+    rrd = tmp_path / "old.rrd"
+    rrd.write_bytes(b"SENTINEL")
+    code = main(_rrd_argv(command, arm_video, tmp_path / "o", rrd, "--overwrite"))
+    assert code == 0, capsys.readouterr().err
+    assert rrd.read_bytes()[:4] == b"RRF2"
+
+
+@pytest.mark.parametrize("command", ["track", "demo"])
+def test_rrd_in_a_read_only_folder_is_one_line_before_any_work(arm_video, read_only_dir, tmp_path, capsys, command):
+    rrd = read_only_dir / "x.rrd"
+    out = tmp_path / "o"
+    code = main(_rrd_argv(command, arm_video, out, rrd))
+    captured = capsys.readouterr()
+    assert code == 2, captured
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("robosight: error:"), captured.err
+    assert str(rrd) in lines[0] and "not writable" in lines[0] and "Traceback" not in captured.err
+    assert not rrd.exists() and not (out / "arm.jsonl").exists() and "frames" not in captured.out
 
 
 def test_bench_arm_prints_both_methods(capsys):

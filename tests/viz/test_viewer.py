@@ -4,14 +4,19 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import os
+import shutil
+import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from robosight.errors import InputError, MissingDependencyError
+from robosight.errors import InputError, MissingDependencyError, RobosightError
+from robosight.files import OutputExistsError
 
 needs_rerun = pytest.mark.skipif(
     importlib.util.find_spec("rerun") is None, reason="rerun-sdk not installed (pip install 'robosight[viewer]')"
@@ -217,3 +222,97 @@ def test_a_folder_as_recording_path_is_a_clear_error(tmp_path: Path) -> None:
 
     with pytest.raises(InputError, match="must name a file"):
         ArmViewer(["base", "l1"], recording_path=tmp_path)
+
+
+@pytest.fixture
+def read_only_dir(tmp_path: Path) -> Iterator[Path]:
+    """A folder nobody may create files in: mode 0o555, or ``chattr +i`` for root (who ignores modes)."""
+    d = tmp_path / "ro"
+    d.mkdir()
+    root = getattr(os, "geteuid", lambda: 1)() == 0
+    if root and (shutil.which("chattr") is None
+                 or subprocess.run(["chattr", "+i", str(d)], capture_output=True).returncode != 0):
+        pytest.skip("running as root and chattr +i is not available here to make a read-only folder")
+    if not root:
+        d.chmod(0o555)
+    yield d
+    if root:
+        subprocess.run(["chattr", "-i", str(d)], check=True)
+    else:
+        d.chmod(0o755)
+
+
+@needs_rerun
+def test_an_existing_recording_is_refused_without_overwrite_and_left_byte_for_byte(tmp_path: Path) -> None:
+    from robosight.viz.viewer import ArmViewer
+
+    path = tmp_path / "old.rrd"
+    path.write_bytes(b"SENTINEL")
+    with pytest.raises(OutputExistsError) as info:
+        ArmViewer(["base", "l1"], recording_path=path, overwrite=False)
+    assert info.value.path == path and "overwrite" in str(info.value)
+    assert path.read_bytes() == b"SENTINEL"
+    with ArmViewer(["base", "l1"], recording_path=path, overwrite=True) as v:
+        v.log_frame(0, 0.0, np.tile(np.eye(4), (2, 1, 1)), [0.0])
+    assert path.read_bytes()[:4] == b"RRF2"  # replaced by a recording only when asked
+
+
+@needs_rerun
+def test_a_read_only_folder_is_one_clear_error_before_any_server_starts(
+        read_only_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from robosight.viz import viewer as viewer_module
+
+    def no_server(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the web viewer was started before the recording path was checked")
+
+    monkeypatch.setattr(viewer_module.subprocess, "Popen", no_server)
+    path = read_only_dir / "x.rrd"
+    with pytest.raises(InputError) as info:
+        viewer_module.ArmViewer(["base", "l1"], recording_path=path, serve_web=True, web_port=0, grpc_port=0)
+    message = str(info.value)
+    assert str(path) in message and "not writable" in message and "\n" not in message
+    assert not path.exists()
+
+
+@needs_rerun
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full (a device whose writes fail)")
+def test_rerun_failing_to_write_at_start_is_an_input_error_not_a_runtime_error() -> None:
+    from robosight.viz.viewer import ArmViewer
+
+    with pytest.raises(InputError, match=r"cannot record to /dev/full: .*No space left") as info:
+        ArmViewer(["base", "l1"], recording_path="/dev/full", overwrite=True)
+    assert "\n" not in str(info.value)
+
+
+@needs_rerun
+def test_rerun_failing_to_write_later_is_one_robosight_error_on_flush_and_close(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import rerun as rr
+
+    from robosight.viz.viewer import ArmViewer
+
+    streams: list = []
+    disconnected: list = []
+
+    def failing_flush(self: object, *args: object, **kwargs: object) -> None:  # as when the file sink cannot write
+        streams.append(self)
+        raise RuntimeError("Flush timed out - not all log messages were sent")
+
+    real_disconnect = rr.RecordingStream.disconnect
+    path = tmp_path / "x.rrd"
+    v = ArmViewer(["base", "l1"], recording_path=path)
+    monkeypatch.setattr(rr.RecordingStream, "flush", failing_flush)
+    monkeypatch.setattr(rr.RecordingStream, "disconnect", lambda self: disconnected.append(self))
+    try:
+        with pytest.raises(RobosightError, match="could not write the recording") as info:
+            v.flush()
+        assert str(path) in str(info.value) and "timed out" in str(info.value) and "\n" not in str(info.value)
+        with pytest.raises(RobosightError, match="could not write the recording"):
+            v.close()
+        # rerun 0.41 blocks forever in disconnect() once its file sink failed: close() must not call it
+        assert not disconnected
+        v.close()  # a second close is a no-op
+    finally:
+        monkeypatch.undo()
+        for stream in streams[:1]:
+            real_disconnect(stream)

@@ -11,6 +11,19 @@ from robosight.cli import common
 from robosight.cli.app import arm_app
 
 
+def _check_rrd(rrd: Optional[Path], overwrite: bool) -> None:
+    """Before any work: the ``--rrd`` recording can be written (its folder made if missing), and an
+    existing one is refused without ``--overwrite`` (rerun's file sink would replace it in place)."""
+    from robosight.errors import InputError
+    from robosight.files import check_writable
+
+    if rrd is None:
+        return
+    if rrd.is_dir():
+        raise InputError(f"--rrd must name a file, not a folder: {rrd}")
+    check_writable(rrd, overwrite, make_parents=True)
+
+
 @arm_app.command("track")
 @common.pipeline_options(omit=("width", "height", "fps", "duration"))
 def arm_track(
@@ -45,6 +58,7 @@ def arm_track(
     config = opts.config(src_cfg, [ArmStageConfig(arm=arm_file, method=method)], sinks)  # type: ignore[arg-type]
     if opts.print_yaml(config):
         return
+    _check_rrd(rrd, opts.overwrite)  # before the source is opened or anything computed
     pipe = build_pipeline(config)
     common.announce_servers(pipe)
     viewers = pipe.extras.get("viewers", [])
@@ -95,13 +109,14 @@ def arm_demo(
         raise InputError(f"--method must be one of {', '.join(METHODS)}, got '{method}'")
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
+    _check_rrd(rrd, overwrite)
     made: list = []
 
     def make_viewer(link_names, K):
         from robosight.viz.viewer import ArmViewer
 
         v = ArmViewer(link_names, recording_path=rrd, serve_web=viewer, web_port=0 if viewer else 9090,
-                      grpc_port=0 if viewer else None, camera_matrix=K, keep_serving=viewer)
+                      grpc_port=0 if viewer else None, camera_matrix=K, keep_serving=viewer, overwrite=overwrite)
         if v.web_url:
             typer.echo(f"viewer: {v.web_url}")
         made.append(v)

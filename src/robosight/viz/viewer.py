@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from robosight.checks import require_finite, require_shape
 from robosight.errors import InputError, MissingDependencyError, RobosightError
+from robosight.files import check_writable
 
 #: Child names the viewer uses under a link's entity; a link may not be called one of these.
 RESERVED_NAMES = frozenset({"shape", "skeleton", "joint_origins", "camera", "frustum"})
@@ -57,6 +58,11 @@ def _rerun() -> Any:
     except ImportError as exc:
         raise MissingDependencyError("rerun-sdk", "viewer", "the live 3-D viewer") from exc
     return rr
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception's message on one line (rerun's errors may span several)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _free_port(host: str) -> int:
@@ -88,6 +94,14 @@ def _rerun_binary() -> str:
     if not path.exists():
         raise RobosightError(f"the rerun-sdk wheel has no viewer binary at {path}: reinstall rerun-sdk")
     return str(path)
+
+
+def _check_recording_path(path: Path, overwrite: bool) -> Path:
+    """Before anything starts: ``path`` names a file (not a folder) in a folder that exists (made if
+    missing) and is writable, and does not exist unless ``overwrite`` (:class:`OutputExistsError`)."""
+    if path.is_dir():
+        raise InputError(f"recording_path must name a file, not a folder: {path}")
+    return check_writable(path, overwrite, make_parents=True)
 
 
 def _as_transforms(value: ArrayLike, n_links: int, name: str) -> NDArray[np.float64]:
@@ -146,10 +160,15 @@ class ArmViewer:
     ``camera_matrix`` (3x3 K, pixels) draws the camera frustum with the true field of view; without it a
     60-degree horizontal field of view is assumed for the drawing.
     ``axis_length_m``: length of the axes drawn at each link origin; ``box_half_size_m``: default link box.
+    ``overwrite``: replace an existing ``recording_path``; ``False`` (the default) refuses it
+    (:class:`OutputExistsError`) as every robosight output does (the CLI and ``robosight run`` pass their
+    ``--overwrite`` / ``overwrite``). The path is checked before any server starts.
 
     Raises :class:`MissingDependencyError` without rerun-sdk, :class:`InputError` for bad names or
-    arguments, :class:`RobosightError` when the web viewer cannot start. Use as a context manager or call
-    :meth:`close`, which flushes the recording and stops the servers.
+    arguments or a recording that cannot be written (folder, read-only folder, existing file without
+    ``overwrite``, rerun failing to create it), :class:`RobosightError` when the web viewer cannot start
+    and when rerun fails to write the recording later (:meth:`flush`, :meth:`close`). Use as a context
+    manager or call :meth:`close`, which flushes the recording and stops the servers.
     """
 
     def __init__(
@@ -169,6 +188,7 @@ class ArmViewer:
         server_memory_limit: str = "512MiB",
         startup_timeout_s: float = 15.0,
         keep_serving: bool = False,
+        overwrite: bool = False,
     ) -> None:
         self.keep_serving = bool(keep_serving)
         names = [str(n) for n in link_names]
@@ -203,9 +223,10 @@ class ArmViewer:
         self._base_path = self.entity_paths[0]
         self._proc: subprocess.Popen[bytes] | None = None
         self._closed = False
+        self._sink_failed = False
         self.web_url: str | None = None
         self.grpc_url: str | None = None
-        self.recording_path = None if recording_path is None else Path(recording_path)
+        self.recording_path = None if recording_path is None else _check_recording_path(Path(recording_path), overwrite)
 
         self._rec = rr.RecordingStream(application_id)
         sinks: list[Any] = []
@@ -243,14 +264,11 @@ class ArmViewer:
                 self.grpc_url = f"rerun+http://{bind}:{grpc}/proxy"
                 sinks.append(sink)
             if self.recording_path is not None:
-                if self.recording_path.is_dir():
-                    raise InputError(f"--rrd must name a file, not a folder: {self.recording_path}")
-                try:
-                    self.recording_path.parent.mkdir(parents=True, exist_ok=True)
-                    sinks.append(rr.FileSink(str(self.recording_path)))
-                except (OSError, RuntimeError) as exc:
-                    raise InputError(f"cannot record to {self.recording_path}: {exc}") from None
-            self._rec.set_sinks(*sinks, default_blueprint=self._blueprint())
+                sinks.append(rr.FileSink(str(self.recording_path)))
+            try:  # rerun creates the file and writes its first bytes here
+                self._rec.set_sinks(*sinks, default_blueprint=self._blueprint())
+            except (OSError, RuntimeError) as exc:
+                raise InputError(f"cannot record to {self.recording_path or 'the viewer'}: {_one_line(exc)}") from None
             self._log_static(axis_length_m, box_half_size_m)
         except BaseException:
             self._stop_process()
@@ -399,9 +417,18 @@ class ArmViewer:
 
     # ----- shutdown ---------------------------------------------------------------------------------
     def flush(self, timeout_s: float = 5.0) -> None:
-        """Push everything logged so far to the sinks (file and servers)."""
+        """Push everything logged so far to the sinks (file and servers). Raises :class:`RobosightError`
+        when rerun cannot (a full disk, a sink that stopped)."""
         if not self._closed:
+            self._flush(timeout_s)
+
+    def _flush(self, timeout_s: float) -> None:
+        try:
             self._rec.flush(timeout_sec=timeout_s)
+        except (OSError, RuntimeError) as exc:
+            self._sink_failed = True
+            where = self.recording_path if self.recording_path is not None else "the viewer"
+            raise RobosightError(f"could not write the recording to {where}: {_one_line(exc)}") from None
 
     def close(self) -> None:
         """Flush the recording, close the file and stop the servers. Safe to call twice. With
@@ -410,14 +437,15 @@ class ArmViewer:
             return
         self._closed = True
         try:
-            self._rec.flush(timeout_sec=5.0)
+            self._flush(5.0)
         finally:
             if self.keep_serving and self._proc is not None:
                 # Keeps the web viewer up; as written it also swallows a flush error here. Kept as is:
                 # moving the return out of `finally` would change behaviour.
                 return  # noqa: B012
             try:
-                self._rec.disconnect()
+                if not self._sink_failed:  # rerun 0.41 blocks forever in disconnect() once a file sink failed
+                    self._rec.disconnect()
             finally:
                 self._stop_process()
 
@@ -425,7 +453,8 @@ class ArmViewer:
         """Stop the servers even with ``keep_serving`` (after :meth:`close`)."""
         self.close()
         try:
-            self._rec.disconnect()
+            if not self._sink_failed:
+                self._rec.disconnect()
         finally:
             self._stop_process()
 

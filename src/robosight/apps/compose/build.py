@@ -304,7 +304,7 @@ def _sinks(config: PipelineConfig, src: Any, record: Callable, header: dict, ann
 
                 v = ArmViewer(extras["arm"].link_names, recording_path=s.rrd, serve_web=s.serve,
                               web_port=0 if s.serve else 9090, grpc_port=0 if s.serve else None,
-                              camera_matrix=cam.K, keep_serving=s.serve)
+                              camera_matrix=cam.K, keep_serving=s.serve, overwrite=config.overwrite)
                 extras.setdefault("viewers", []).append(v)
                 sinks.append(ArmViewerSink(v, image_every=s.image_every))
             elif isinstance(s, JointStreamSinkConfig):
