@@ -16,6 +16,7 @@ import pytest
 #: Module -> the optional package its examples need (None: only the core dependencies).
 DOCTEST_MODULES: dict[str, str | None] = {
     "robosight.checks": None,
+    "robosight.jsontext": None,
     "robosight.fileformat": None,
     "robosight.geometry.transform": None,
     "robosight.camera.model": None,

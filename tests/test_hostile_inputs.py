@@ -129,6 +129,22 @@ def ws(tmp_path_factory) -> Path:
         (seq / "gt" / "gt.txt").write_text(gt)
         (seq / "det" / "det.txt").write_text("1,-1,10,10,20,40,0.9,-1,-1,-1\n2,-1,11,10,20,40,0.9,-1,-1,-1\n")
     (d / "poses.csv").write_text("x,y,z\n1,2\n")
+    # Found by a fuzz of every command: a PNG whose header claims more pixels than OpenCV decodes, one
+    # claiming a 0 x 0 image, absurd distortion, a dictionary file of random bytes, records that are not
+    # standard JSON, a record file that is a FIFO.
+    for name, (w, h) in {"huge": (60000, 60000), "zerodim": (0, 0)}.items():
+        (d / "pngs").mkdir(exist_ok=True)
+        (d / "pngs" / f"{name}.png").write_bytes(_png_header_only(w, h))
+    head, tail = good.split("distortion_coefficients: !!opencv-matrix", 1)
+    start = tail.index("data: [") + len("data: [")
+    first_end = tail.index(",", start)
+    (cams / "dist_huge.yaml").write_text(head + "distortion_coefficients: !!opencv-matrix" + tail[:start] + " 1e300"
+                                         + tail[first_end:])
+    (d / "random_dict.yml").write_bytes(os.urandom(400))
+    header = json.dumps({"header": {"format": "robosight.poses", "format_version": 2}})
+    (d / "rec_nan.jsonl").write_text(header + '\n{"t": NaN, "index": 0, "markers": []}\n')
+    (d / "rec_hugeint.jsonl").write_text(header + '\n{"t": 0.0, "index": ' + "9" * 5000 + ', "markers": []}\n')
+    os.mkfifo(d / "fifo" / "records.jsonl")
     # Finished outputs of earlier runs: must survive every bad command byte for byte.
     for folder, names in {"prev_markers": ["poses.jsonl", "good_markers.png"],
                           "prev_demo": ["poses.jsonl", "demo.mp4", "summary.md"], "prev_detect": ["detections.jsonl"],
@@ -143,6 +159,19 @@ def ws(tmp_path_factory) -> Path:
     (d / "prev_sheet.pdf").write_bytes(b"%PDF-1.4 previous good sheet\n")
     (d / "prev_table.md").write_text("previous table\n")
     return d
+
+
+def _png_header_only(width: int, height: int) -> bytes:
+    """A complete PNG (signature, IHDR, one IDAT, IEND, valid CRCs) whose header claims ``width`` x
+    ``height`` 8-bit grey pixels; the image data is a single empty zlib stream."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"")) + chunk(b"IEND", b"")
 
 
 def _replace_matrix_entry(text: str, index: int, value: str) -> str:
@@ -383,6 +412,29 @@ def _cases() -> list[tuple[str, list[str]]]:  # noqa: C901
         add(f"bench-stream-messages-{v}", "bench", "joint-stream", "--messages", v)
     add("arm-track-tcp-host-without-token", *at, "--arm", str(data_path("desktop_4dof")), "--camera", "{ws}/cam.yaml",
         "--tcp", "0", "--tcp-host", "0.0.0.0")
+    # Found by a fuzz of every command (2026-12-24): each was a traceback, a hang or an exit 0.
+    for name in ["huge", "zerodim"]:
+        add(f"markers-detect-png-{name}", *md, f"{{ws}}/pngs/{name}.png", "--out", "{ws}/o_md", "--no-progress")
+        add(f"detect-png-{name}", "detect", f"{{ws}}/pngs/{name}.png", "--model", "hog", "--out", "{ws}/o_det",
+            "--no-progress")
+    add("markers-detect-camera-dist-huge", *md, "{ws}/good.png", "--camera", "{ws}/cams/dist_huge.yaml",
+        "--marker-mm", "50", "--out", "{ws}/o_md", "--no-progress")
+    add("markers-detect-dict-random-bytes", *md, "{ws}/good.png", "--dict", "{ws}/random_dict.yml", "--out", "{ws}/o_md")
+    for name in ["rec_nan.jsonl", "rec_hugeint.jsonl", "fifo/records.jsonl"]:
+        add(f"records-validate-{name.replace('/', '-')}", "records", "validate", f"{{ws}}/{name}")
+    add("calibrate-cols-huge", *cal, "--square-mm", "25", "--cols", "99999999999999999999999")
+    add("markers-generate-charuco-squares-huge", *mg, "--out", "{ws}/o_ch.pdf", "--layout", "charuco", "--squares-x",
+        "5", "--squares-y", "99999999999999999999999", "--square-mm", "20", "--marker-mm", "15")
+    add("track-run-trail-huge", *tr, "--model", "hog", "--trail", "99999999999999999999999")
+    add("track-run-max-frames-huge", *tr, "--model", "hog", "--max-frames", "99999999999999999999999")
+    add("track-eval-smooth-unknown", "track", "eval", "--data", "{ws}/mot/gt_text", "--smooth", "cubic")
+    add("track-eval-sequences-none", "track", "eval", "--data", "{ws}/mot/gt_text", "--sequences", ",")
+    add("detect-classes-none", "detect", "{ws}/good.png", "--model", "hog", "--classes", ",,", "--out", "{ws}/o_det")
+    add("track-run-classes-none", *tr, "--model", "hog", "--classes", "")
+    add("stream-serve-no-readable-frame", "stream", "serve", "{ws}/truncated", "--port", "0", "--fps", "0")
+    add("bench-track-mot-dir-missing", "bench", "track", "--scenes", "mot15", "--mot-dir", "{ws}/missing")
+    add("bench-detect-image-truncated", "bench", "detect", "--model", "{ws}/good.png", "--image",
+        "{ws}/truncated/cut.jpg")
     add("unknown-command", "fly")
     add("unknown-option", "demo", "--warp-speed")
     return cases

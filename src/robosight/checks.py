@@ -78,7 +78,7 @@ NUMBERS: dict[str, NumberCheck] = {
     "cy": NumberCheck(lo=-65535, hi=2 * 65535, unit="px"),
     # counts and seeds
     "seed": NumberCheck(lo=0, hi=2**32 - 1, integer=True),
-    "max_frames": COUNT,
+    "max_frames": NumberCheck(lo=1, hi=10**12, integer=True, unit="frames"),  # a typo, not a run
     "max_views": COUNT,
     "views": COUNT,
     "frames": COUNT,

@@ -71,13 +71,21 @@ class ParameterError(InputError):
         super().__init__(f"{field}: {problem}")
 
 
-def require_int(name: str, value: object, minimum: int) -> int:
-    """``value`` as an int >= ``minimum`` (bools refused); :class:`InputError` naming ``name`` otherwise."""
+def require_int(name: str, value: object, minimum: int, maximum: int | None = None) -> int:
+    """``value`` as an int >= ``minimum`` (and <= ``maximum`` if given; bools refused); :class:`InputError`
+    naming ``name`` otherwise."""
     import numbers
 
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < minimum:
-        raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if (isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < minimum
+            or (maximum is not None and int(value) > maximum)):
+        bound = f">= {minimum}" if maximum is None else f"from {minimum} to {maximum}"
+        raise InputError(f"{name} must be an integer {bound}, got {value!r}")
     return int(value)
+
+
+MAX_BOARD_SIDE = 1000
+"""Most squares, corners or markers along one side of a printed board or calibration pattern (far more
+than any printer or dictionary allows; a larger count is a typo that would overflow OpenCV's sizes)."""
 
 
 def require_float(

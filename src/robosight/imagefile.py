@@ -119,6 +119,11 @@ def _png_problem(data: bytes) -> str | None:
             return f"truncated PNG: chunk {name} is cut off ({end - n} bytes missing), before the IEND chunk"
         if kind == b"IEND":
             return None
+        if kind == b"IHDR" and length >= 8:
+            width = int.from_bytes(data[pos + 8 : pos + 12], "big")
+            height = int.from_bytes(data[pos + 12 : pos + 16], "big")
+            if width == 0 or height == 0:
+                return f"corrupt PNG: its header (IHDR) gives a {width} x {height} image"
         pos = end
 
 
@@ -137,7 +142,10 @@ def _decode_unchanged(data: bytes, name: str) -> NDArray[np.uint8]:
     if len(data) == 0:
         raise FrameError(f"{name}: the file is empty")
     check_complete(data, name)
-    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    try:
+        image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:  # e.g. more pixels than OpenCV's CV_IO_MAX_IMAGE_PIXELS (2**30 by default)
+        raise FrameError(f"{name}: OpenCV cannot decode it: {_cv_reason(exc)}") from None
     if image is None or image.size == 0:
         raise FrameError(f"{name}: not a readable image (corrupt, or a format OpenCV cannot decode)")
     if image.dtype != np.uint8:
@@ -152,6 +160,15 @@ def _decode_unchanged(data: bytes, name: str) -> NDArray[np.uint8]:
     if image.ndim == 3 and image.shape[2] not in (3, 4):
         raise FrameError(f"{name}: an image with {image.shape[2]} channels; expected grey, BGR or BGRA")
     return cast(NDArray[np.uint8], image)  # uint8: checked above
+
+
+def _cv_reason(exc: cv2.error) -> str:
+    """A one-line reason from an OpenCV exception (its ``err`` text, not the multi-line banner)."""
+    text = str(getattr(exc, "err", "") or exc).strip().splitlines()
+    reason = text[-1].strip() if text else "unknown error"
+    if "CV_IO_MAX_IMAGE_PIXELS" in reason:
+        return "it has more pixels than OpenCV decodes (CV_IO_MAX_IMAGE_PIXELS, 2**30 by default)"
+    return reason
 
 
 def _opaque(image: NDArray[np.uint8], name: str) -> NDArray[np.uint8]:

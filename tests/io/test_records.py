@@ -128,3 +128,25 @@ def test_other_formats_written_by_the_sink_keep_their_own_name_and_version(tmp_p
 
     assert DETECTIONS.version == 2  # v2 added the optional `interpolated` (offline tracking)
     assert meta == {"format": "robosight.detections", "format_version": 2, "units": {"t": "s"}}
+
+
+def test_non_finite_numbers_are_written_as_null_and_the_file_reads_back(tmp_path):
+    """The sink writes standard JSON (no NaN / Infinity, which the reader refuses): a record field that is
+    not finite becomes null."""
+    from robosight import jsontext
+    from robosight.frames import Frame, Result
+    from robosight.io.records.reader import read_records
+    from robosight.io.sinks import JsonlSink
+
+    path = tmp_path / "p.jsonl"
+    sink = JsonlSink(path, record=lambda frame, result: {"t": float("nan"), "index": frame.index, "markers": []},
+                     header={"format": "robosight.poses"})
+    sink.write(Frame(index=0, t=0.0, image=None), Result())
+    sink.close()
+    text = path.read_text()
+    assert "NaN" not in text and '"t": null' in text
+    assert [jsontext.loads(line)["index"] for line in text.splitlines()[1:]] == [0]  # standard JSON
+    # The reader takes the header and line; it refuses the record only for its schema (t must be a number).
+    with pytest.raises(FileFormatError, match="field 't': line 2"):
+        list(read_records(path))
+

@@ -97,6 +97,28 @@ def test_validate_refuses_unknown_formats_and_versions_with_exit_2(tmp_path, cap
     assert needle in line and "line 1" in line and "Traceback" not in line
 
 
+@pytest.mark.parametrize("record, needle", [
+    ('{"t": NaN, "index": 0, "markers": []}', "NaN is not JSON"),
+    ('{"t": 0.0, "index": Infinity, "markers": []}', "Infinity is not JSON"),
+    ('{"t": 0.0, "index": ' + "9" * 5000 + ', "markers": []}', "5000 digits"),
+])
+def test_validate_refuses_what_is_not_standard_json_on_one_line(tmp_path, capsys, record, needle):
+    path = tmp_path / "x.jsonl"
+    path.write_text(json.dumps({"header": {"format": "robosight.poses", "format_version": 2}}) + "\n" + record + "\n")
+    assert main(["records", "validate", str(path)]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert needle in line and "line 2" in line and len(line) < 300
+
+
+def test_validate_refuses_a_fifo_instead_of_waiting_on_it(tmp_path, capsys):
+    import os
+
+    fifo = tmp_path / "pipe.jsonl"
+    os.mkfifo(fifo)
+    assert main(["records", "validate", str(fifo)]) == 2  # would block forever on open() if it were read
+    assert "FIFO" in _one_line(capsys.readouterr().err)
+
+
 def test_validate_of_a_missing_file_is_a_one_line_error(tmp_path, capsys):
     assert main(["records", "validate", str(tmp_path / "none.jsonl")]) == 2
     assert "not found" in _one_line(capsys.readouterr().err)

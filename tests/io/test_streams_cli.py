@@ -92,3 +92,12 @@ def test_bad_flags_give_one_line_and_exit_2(tmp_path, capsys, flags, message):
 def test_missing_input_gives_one_line_and_exit_2(tmp_path, capsys):
     assert main(["stream", "serve", str(tmp_path / "missing.mp4")]) == 2
     assert capsys.readouterr().err.strip() == f"robosight: error: input not found: {tmp_path / 'missing.mp4'}"
+
+
+def test_a_source_with_no_readable_frame_serves_nothing_and_exits_1_with_its_reason(tmp_path, capsys):
+    ok, jpg = cv2.imencode(".jpg", np.full((48, 64, 3), 128, np.uint8))
+    cut = tmp_path / "cut.jpg"
+    cut.write_bytes(jpg.tobytes()[: len(jpg) // 2])  # a copy interrupted half way
+    assert main(["stream", "serve", str(cut), "--port", "0", "--fps", "0"]) == 1
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and "no frame of" in err[0] and "truncated JPEG" in err[0]

@@ -81,9 +81,15 @@ def test_unknown_names_are_refused():
     assert "botsort" in TRACKER_KEYS
 
 
-def test_absent_mot15_folder_is_a_note_not_an_error(tmp_path):
-    res = run_track_bench(["mot15"], only=["sort"], mot_dir=tmp_path / "none")
+def test_absent_default_mot15_folder_is_a_note_but_a_named_one_is_an_error(tmp_path, monkeypatch):
+    import robosight.bench.track as bench_track
+    from robosight.errors import InputError
+
+    monkeypatch.setattr(bench_track, "MOT15_DIR", tmp_path / "not-here")  # a machine without ../shared
+    res = run_track_bench(["mot15"], only=["sort"])
     assert res.scenes == [] and any("MOT15 skipped" in n for n in res.notes)
+    with pytest.raises(InputError, match="does not exist"):  # asked for by name: a typo is not skipped
+        run_track_bench(["mot15"], only=["sort"], mot_dir=tmp_path / "none")
 
 
 def test_peers_on_a_synthetic_scene_when_installed():

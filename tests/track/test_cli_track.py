@@ -171,7 +171,7 @@ def test_track_run_on_images_with_cmc_writes_annotated_images(tmp_path):
     [
         (["track", "run", "missing.mp4", "--model", "color:red"], "input not found"),
         (["track", "run", "{video}", "--model", "color:red", "--tracker", "deepsort"], "--tracker must be one of"),
-        (["track", "run", "{video}", "--model", "color:red", "--trail", "-1"], "--trail must be >= 0"),
+        (["track", "run", "{video}", "--model", "color:red", "--trail", "-1"], "--trail must be 0 to 100000 frames"),
         (["track", "run", "{video}", "--model", "weights.bin"], "is not an .onnx file"),
         (["track", "eval", "--data", "{tmp}/nowhere"], "does not exist"),
         (["track", "eval", "--data", "{tmp}", "--tracker", "kcf"], "--tracker must be one of"),

@@ -24,7 +24,6 @@ from scipy.optimize import linear_sum_assignment
 from robosight.detect.detections import Detections, box_iou
 from robosight.detect.onnx import OnnxDetector
 from robosight.environment import environment
-from robosight.errors import InputError
 
 
 @dataclass
@@ -192,11 +191,10 @@ def run_detect_bench(
     files = list(images) if images else []
     notes: list[str] = []
     if files:
-        loaded = [(p.name, cv2.imread(str(p))) for p in files]
-        bad = [name for name, img in loaded if img is None]
-        if bad:
-            raise InputError(f"cannot read image(s): {', '.join(bad)}")
-        frames: list[tuple[str, NDArray[np.uint8]]] = [(n, np.asarray(i, np.uint8)) for n, i in loaded if i is not None]
+        from robosight.imagefile import read_image
+
+        # The project's reader: a cut-off JPEG is an error naming the file, not an image half grey.
+        frames: list[tuple[str, NDArray[np.uint8]]] = [(p.name, read_image(p)) for p in files]
     else:
         rng = np.random.default_rng(0)
         frames = [("synthetic 640x480", rng.integers(0, 255, (480, 640, 3), dtype=np.uint8))]

@@ -427,6 +427,8 @@ def run_track_bench(
         if name == "mot15":
             folder = Path(mot_dir) if mot_dir is not None else MOT15_DIR
             if not folder.is_dir():
+                if mot_dir is not None:  # asked for by name: a typo, not a machine without the data
+                    raise InputError(f"MOT15 folder {folder} does not exist (--mot-dir, mot_dir)")
                 notes.append(f"MOT15 skipped: {folder} does not exist")
                 continue
             if runners:

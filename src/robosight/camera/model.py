@@ -26,6 +26,10 @@ DISTORTION_LENGTHS: dict[str, tuple[int, ...]] = {
     "fisheye": (4,),
 }
 
+MAX_DISTORTION = 1e6
+"""Largest magnitude accepted for a distortion coefficient: far beyond any calibration's (rational-model
+coefficients of wide lenses reach the hundreds); larger ones overflow undistortion."""
+
 # Iterate undistortion to convergence: OpenCV's default is a fixed 5 iterations, which leaves
 # sub-pixel error towards the image corners.
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
@@ -90,6 +94,9 @@ class CameraModel:
             )
         if not np.all(np.isfinite(d)):
             raise ParameterError("dist", "contains non-finite values")
+        if d.size and float(np.abs(d).max()) > MAX_DISTORTION:
+            raise ParameterError("dist", f"coefficient {float(d[np.abs(d).argmax()]):g} is beyond ±{MAX_DISTORTION:g}: "
+                                 "no lens gives that (a unit or copy error?)")
         k.setflags(write=False)
         d.setflags(write=False)
         object.__setattr__(self, "K", k)

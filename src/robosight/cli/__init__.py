@@ -49,6 +49,9 @@ def main(argv: list[str] | None = None) -> int:
         print("robosight: error: input nested too deeply to read", file=sys.stderr)
         return EXIT_USER_ERROR
     except Exception as exc:
+        if _is_validation_error(exc):  # a config a command built from its flags (checked flags never get here)
+            print(f"robosight: error: {_validation_message(exc)}", file=sys.stderr)
+            return EXIT_USER_ERROR
         # Typer vendors click; its usage errors carry format_message() and exit_code.
         if hasattr(exc, "format_message") and hasattr(exc, "exit_code"):
             if type(exc).__name__ == "NoArgsIsHelpError":
@@ -60,6 +63,19 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _is_validation_error(exc: BaseException) -> bool:
+    """A pydantic ValidationError, recognised without importing pydantic (a light command never does)."""
+    return type(exc).__name__ == "ValidationError" and type(exc).__module__.startswith("pydantic")
+
+
+def _validation_message(exc: BaseException) -> str:
+    """``Model field: problem`` of a pydantic ValidationError's first error, on one line."""
+    first = exc.errors()[0]  # type: ignore[attr-defined]
+    where = ".".join(str(p) for p in first.get("loc", ()))
+    problem = str(first.get("msg", exc)).removeprefix("Value error, ")
+    return f"{getattr(exc, 'title', 'config')} {where}: {problem}".replace("  ", " ")
 
 
 if __name__ == "__main__":

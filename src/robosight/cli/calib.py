@@ -24,7 +24,7 @@ def calibrate(
     marker_mm: Annotated[Optional[float], typer.Option("--marker-mm", help="ChArUco: marker side in millimetres.")] = None,
     dictionary: Annotated[str, typer.Option("--dict", help="ChArUco: marker dictionary.")] = "6x6_250",
     camera_model: Annotated[Optional[str], typer.Option("--camera-model", help="pinhole (default) or fisheye.")] = None,
-    n_dist: Annotated[Optional[int], typer.Option("--dist-terms", help="Pinhole distortion terms: 4, 5, 8, 12 or 14.")] = None,
+    n_dist: Annotated[Optional[int], typer.Option("--dist-terms", help="Pinhole distortion terms: 0 (none), 4, 5 (default), 8, 12 or 14.")] = None,
     sb: Annotated[bool, typer.Option("--sb/--no-sb", help="Chessboard: use findChessboardCornersSB.")] = False,
     every: Annotated[int, typer.Option("--every", help="Video: use every N-th frame.")] = 10,
     max_views: Annotated[Optional[int], typer.Option("--max-views", help="Keep at most N views (blur/coverage selection).")] = None,

@@ -17,7 +17,16 @@ from robosight.cli.app import EXIT_FAILED
 
 
 def split_classes(classes: Optional[str]) -> Optional[list[str]]:
-    return [c.strip() for c in classes.split(",") if c.strip()] if classes else None
+    """The ``--classes`` names (None: every class); :class:`InputError` for a value that names none
+    (``''``, ``',,'``), which would otherwise mean every class."""
+    if classes is None:
+        return None
+    names = [c.strip() for c in classes.split(",") if c.strip()]
+    if not names:
+        from robosight.errors import InputError
+
+        raise InputError(f"--classes names no class, got {classes!r} (leave it out to keep every class)")
+    return names
 
 
 def make_tracker_factory(name: str, cmc: bool = False):

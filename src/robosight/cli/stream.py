@@ -70,3 +70,9 @@ def stream_serve(
         raise RobosightError(f"the source failed after {stats['published']} frame(s): {server.error}")
     typer.echo(f"sent {stats['published']} frame(s) to {len(stats['clients'])} client(s) "
                f"({stats['dropped']} dropped for slow clients)")
+    if stats["published"] == 0 and stats["source_errors"]:
+        from robosight.cli.app import EXIT_FAILED
+
+        print(f"robosight: error: no frame of {source} could be served ({stats['source_errors']} unreadable, the "
+              f"last: {server.last_source_error})", file=sys.stderr)
+        raise typer.Exit(EXIT_FAILED)

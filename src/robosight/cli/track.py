@@ -26,8 +26,8 @@ def check_offline_flags(smooth: str, max_gap: int) -> str:
     name = smooth.strip().lower()
     if name not in ("gsi", "linear"):
         raise InputError(f"--smooth must be gsi or linear, got '{smooth}'")
-    if max_gap < 1:
-        raise InputError(f"--max-gap must be >= 1 frame, got {max_gap}")
+    if not 1 <= max_gap <= 100_000:
+        raise InputError(f"--max-gap must be 1 to 100000 frames, got {max_gap}")
     return name
 
 
@@ -54,8 +54,8 @@ def track_run(
     from robosight.apps.compose import DetectStageConfig, StageConfig, TrackStageConfig
     from robosight.errors import InputError
 
-    if trail < 0:
-        raise InputError(f"--trail must be >= 0 frames, got {trail}")
+    if not 0 <= trail <= 100_000:
+        raise InputError(f"--trail must be 0 to 100000 frames, got {trail}")
     if conf is not None:
         common.check_flag("--conf", conf, "confidence")
     if imgsz is not None:
@@ -128,7 +128,7 @@ def track_eval(
     old_min_conf: Annotated[Optional[float], common.old_flag("--min-conf")] = None,
 ) -> None:
     """Track the sequences' public detections and score them with TrackEval: HOTA, MOTA, IDF1, IDSW per sequence and combined."""
-    from robosight.errors import MissingDependencyError
+    from robosight.errors import InputError, MissingDependencyError
     from robosight.track.evaluate import check_benchmark, evaluate_mot
 
     min_conf = common.renamed_flag("--conf", conf, "--min-conf", old_min_conf)
@@ -139,8 +139,11 @@ def track_eval(
         import trackeval  # noqa: F401
     except ImportError:
         raise MissingDependencyError("trackeval", extra="eval", purpose="Scoring trackers with HOTA / MOTA / IDF1") from None
-    names = [s.strip() for s in sequences.split(",") if s.strip()] if sequences else None
+    names = [s.strip() for s in sequences.split(",") if s.strip()] if sequences is not None else None
+    if names == []:
+        raise InputError(f"--sequences names no sequence, got {sequences!r} (leave it out to score them all)")
     check_benchmark(benchmark)  # the flags before the data
+    smooth = check_offline_flags(smooth, max_gap)  # checked online too: a typo is not silently ignored
     use_images, cmc_line = eval_cmc(data, names, tracker, cmc)
     make_tracker = common.make_tracker_factory(tracker, use_images)
     postprocess = None
@@ -149,7 +152,6 @@ def track_eval(
 
         from robosight.track.offline import GSI_TAU, offline_postprocess
 
-        smooth = check_offline_flags(smooth, max_gap)
         postprocess = functools.partial(offline_postprocess, max_gap=max_gap, smooth=GSI_TAU if smooth == "gsi" else None,
                                         link=link)
     scores = evaluate_mot(data, make_tracker, names, benchmark=benchmark, min_confidence=min_conf, postprocess=postprocess,

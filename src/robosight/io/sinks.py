@@ -10,7 +10,6 @@ hidden ``.NAME.*`` temporary file is left; the target is untouched. :attr:`writt
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -19,6 +18,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from robosight import jsontext
 from robosight.errors import InputError
 from robosight.files import (
     AtomicFile,
@@ -158,11 +158,11 @@ class JsonlSink:
             meta = {"format": name, "format_version": fmt.version if fmt else 1,
                     "units": dict(fmt.units) if fmt else {}}
             meta.update(self._header)
-            f.write(json.dumps({"header": meta}) + "\n")
+            f.write(jsontext.dumps({"header": meta}) + "\n")
         return f
 
     def write(self, frame: Frame, result: Result) -> None:
-        line = json.dumps(self._record(frame, result)) + "\n"
+        line = jsontext.dumps(self._record(frame, result)) + "\n"
         if self._file is None:
             self._file = self._open()
         self._file.write(line)

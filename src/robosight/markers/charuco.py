@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from robosight.camera import CameraModel
 from robosight.checks import as_gray
-from robosight.errors import InputError, require_int, require_length_m
+from robosight.errors import MAX_BOARD_SIDE, InputError, require_int, require_length_m
 from robosight.markers.dictionary import get_dictionary
 
 #: The fewest chessboard corners from which a board pose (or a calibration view) is computed.
@@ -47,8 +47,8 @@ class CharucoBoard:
     legacy_pattern: bool = False
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "squares_x", require_int("squares_x", self.squares_x, 2))
-        object.__setattr__(self, "squares_y", require_int("squares_y", self.squares_y, 2))
+        object.__setattr__(self, "squares_x", require_int("squares_x", self.squares_x, 2, MAX_BOARD_SIDE))
+        object.__setattr__(self, "squares_y", require_int("squares_y", self.squares_y, 2, MAX_BOARD_SIDE))
         object.__setattr__(self, "square_length_m", require_length_m("square_length_m", self.square_length_m))
         object.__setattr__(self, "marker_length_m", require_length_m("marker_length_m", self.marker_length_m))
         object.__setattr__(self, "legacy_pattern", bool(self.legacy_pattern))

@@ -91,10 +91,14 @@ def _read_dictionary_file(path: str) -> cv2.aruco.Dictionary:
     optional ``maxCorrectionBits``), e.g. OpenCV's ``tutorial_dict.yml`` for the tutorial GridBoard."""
     if not Path(path).is_file():
         raise InputError(f"marker dictionary file '{path}' not found")
-    fs = cv2.FileStorage(path, cv2.FILE_STORAGE_READ)
     d = cv2.aruco.Dictionary()
-    if not fs.isOpened() or not d.readDictionary(fs.root()) or len(d.bytesList) == 0:
-        raise InputError(f"'{path}' is not an OpenCV marker dictionary")
+    try:
+        fs = cv2.FileStorage(path, cv2.FILE_STORAGE_READ)
+        ok = fs.isOpened() and d.readDictionary(fs.root()) and len(d.bytesList) > 0
+    except (cv2.error, SystemError):  # OpenCV's parser raises on bytes that are not YAML/JSON/XML at all
+        ok = False
+    if not ok:
+        raise InputError(f"'{path}' is not an OpenCV marker dictionary (nmarkers, markersize, marker_<i> bits)")
     if d.maxCorrectionBits == 0 and fs.getNode("maxCorrectionBits").empty():
         d.maxCorrectionBits = max(0, (_min_distance(d) - 1) // 2)  # what the codes' spacing allows
     return d

@@ -133,7 +133,10 @@ def solve_marker_pose(
 
 
 def _ippe(obj, img, K, dist, flag):
-    n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img.reshape(-1, 1, 2), K, dist, flags=flag)
+    try:
+        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img.reshape(-1, 1, 2), K, dist, flags=flag)
+    except cv2.error:  # undistorted corners that are not finite (absurd distortion): no pose, like a degenerate quad
+        return 0, (), (), np.zeros(0), []
     errs = np.asarray(errs, dtype=np.float64).reshape(-1)
     finite = [
         k for k in range(n)

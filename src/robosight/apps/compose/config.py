@@ -184,7 +184,7 @@ class TrackStageConfig(_Model):
     max_gap: int = 20
     smooth: Literal["gsi", "linear"] = "gsi"
     link: bool = True
-    _ranges = {"trail": (0, None, "must be >= 0 frames"), "max_gap": (1, None, "must be >= 1 frame")}
+    _ranges = {"trail": (0, 100_000, "must be 0 to 100000 frames"), "max_gap": (1, 100_000, "must be 1 to 100000 frames")}
 
 
 class UndistortStageConfig(_Model):

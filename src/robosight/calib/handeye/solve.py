@@ -193,20 +193,30 @@ def _check_poses(poses: Sequence[Transform], name: str, frames: tuple[str, str |
 
 def _closed_form(name: str, A: NDArray, B: NDArray) -> NDArray[np.float64]:
     """X of ``A[i] X B[i] = Y`` by one OpenCV method (see the package docstring for the argument mapping)."""
-    if name in HAND_EYE_METHODS:
-        R, t = cv2.calibrateHandEye(
-            list(A[:, :3, :3]), list(A[:, :3, 3:]), list(B[:, :3, :3]), list(B[:, :3, 3:]),
-            method=HAND_EYE_METHODS[name],
-        )
-    else:
-        Binv = np.linalg.inv(B)
-        R, t, _, _ = cv2.calibrateRobotWorldHandEye(
-            list(A[:, :3, :3]), list(A[:, :3, 3:]), list(Binv[:, :3, :3]), list(Binv[:, :3, 3:]),
-            method=ROBOT_WORLD_METHODS[name],
-        )
-    X = np.eye(4)
-    X[:3, :3] = _orthonormalize(np.asarray(R, dtype=np.float64))
-    X[:3, 3] = np.asarray(t, dtype=np.float64).reshape(3)
+    # OpenCV logs "Not enough informative motions" on stderr and answers NaN or the identity; the caller
+    # reports that per method, so the log line (a second line on the CLI) is silenced.
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    try:
+        if name in HAND_EYE_METHODS:
+            R, t = cv2.calibrateHandEye(
+                list(A[:, :3, :3]), list(A[:, :3, 3:]), list(B[:, :3, :3]), list(B[:, :3, 3:]),
+                method=HAND_EYE_METHODS[name],
+            )
+        else:
+            Binv = np.linalg.inv(B)
+            R, t, _, _ = cv2.calibrateRobotWorldHandEye(
+                list(A[:, :3, :3]), list(A[:, :3, 3:]), list(Binv[:, :3, :3]), list(Binv[:, :3, 3:]),
+                method=ROBOT_WORLD_METHODS[name],
+            )
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+    R, t = np.asarray(R, dtype=np.float64), np.asarray(t, dtype=np.float64).reshape(3)
+    X = np.full((4, 4), np.nan)
+    if np.all(np.isfinite(R)) and np.all(np.isfinite(t)):  # else NaN: the caller says the method failed
+        X = np.eye(4)
+        X[:3, :3] = _orthonormalize(R)
+        X[:3, 3] = t
     return X
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.errors import require_int, require_length_m
+from robosight.errors import MAX_BOARD_SIDE, require_int, require_length_m
 from robosight.markers.charuco import CharucoBoard
 
 
@@ -33,8 +33,8 @@ class ChessboardPattern:
     sb: bool = False
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "cols", require_int("cols (inner corners per row)", self.cols, 2))
-        object.__setattr__(self, "rows", require_int("rows (inner corners per column)", self.rows, 2))
+        object.__setattr__(self, "cols", require_int("cols (inner corners per row)", self.cols, 2, MAX_BOARD_SIDE))
+        object.__setattr__(self, "rows", require_int("rows (inner corners per column)", self.rows, 2, MAX_BOARD_SIDE))
         object.__setattr__(self, "square_m", require_length_m("square_m", self.square_m))
 
     @property

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from robosight.errors import InputError, require_int
 from robosight.frames import Frame, Result
+from robosight.jsontext import finite_or_none
 
 logger = logging.getLogger("robosight.io.live")
 
@@ -70,27 +71,12 @@ def capture_age_s(frame_t: float, now: float | None = None) -> float | None:
     return now - frame_t
 
 
-def _finite(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by None (JSON has no NaN; browsers refuse it)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _finite(value.tolist())
-    if isinstance(value, np.generic):
-        return _finite(value.item())
-    return value
-
-
 def to_json(message: dict[str, Any]) -> str:
     """``message`` as strict JSON (NaN and infinities become null; unknown objects their ``str``)."""
     try:
         return json.dumps(message, allow_nan=False, separators=(",", ":"))
     except (ValueError, TypeError):
-        return json.dumps(_finite(message), allow_nan=False, separators=(",", ":"), default=str)
+        return json.dumps(finite_or_none(message), allow_nan=False, separators=(",", ":"), default=str)
 
 
 def _check_image(image: Any) -> NDArray[np.uint8]:

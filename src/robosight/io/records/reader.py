@@ -12,7 +12,9 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
+from robosight import jsontext
 from robosight.errors import FileFormatError, InputError
+from robosight.files import regular_file
 from robosight.io.records.arm_track import ARM_TRACK
 from robosight.io.records.base import HeaderModel, RecordFormat, RecordModel
 from robosight.io.records.detections import DETECTIONS
@@ -75,8 +77,8 @@ def _read_header(path: Path, raw: bytes, expected: RecordFormat | None
                  ) -> tuple[RecordFormat, int, dict[str, Any], HeaderModel]:
     what = f"a {expected.name} file" if expected else "a robosight record file"
     try:
-        first = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError):
+        first = jsontext.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError):
         first = None
     if not isinstance(first, dict) or not isinstance(first.get("header"), dict):
         raise FileFormatError(path, "header", f"line 1: the first line is not a header: not {what}")
@@ -153,8 +155,8 @@ class RecordReader:
                 if not data.strip():
                     continue
                 try:
-                    record = json.loads(data.decode("utf-8"))
-                except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+                    record = jsontext.loads(data.decode("utf-8"))
+                except (UnicodeDecodeError, ValueError) as exc:
                     if not data.endswith(b"\n"):  # only the last line can lack its end: a write cut off
                         self.truncated, self.truncated_line = True, n
                         message = f"{p}: line {n} is cut off (the writer stopped mid-line); it was dropped"
@@ -162,7 +164,8 @@ class RecordReader:
                         warnings.warn(message, TruncatedRecordWarning, stacklevel=3)
                         return
                     detail = ("not UTF-8 text" if isinstance(exc, UnicodeDecodeError)
-                              else f"{exc.msg} at column {exc.colno}")
+                              else f"{exc.msg} at column {exc.colno}" if isinstance(exc, json.JSONDecodeError)
+                              else str(exc).split("; use sys.")[0])
                     raise FileFormatError(p, None, f"line {n} is not valid JSON ({detail})") from None
                 if not isinstance(record, dict):
                     raise FileFormatError(p, None, f"line {n} is not a JSON object")
@@ -173,6 +176,8 @@ class RecordReader:
 
 def _open(path: str | Path, expected: RecordFormat | None) -> RecordReader:
     p = Path(path)
+    if p.exists() and not p.is_dir():
+        regular_file(p, "record file")  # a FIFO or a device would block the read or never end
     try:
         with p.open("rb") as f:
             first = f.readline()

@@ -121,6 +121,7 @@ class StreamServer:
         self.frames_read = 0
         self.published = 0
         self.source_errors = 0
+        self.last_source_error: str | None = None  # why the last source error's frame was not published
         self.refused = 0
         self.error = ""
         self._stop = threading.Event()
@@ -248,11 +249,13 @@ class StreamServer:
             t_capture = time.time()
             if frame.image is None:
                 self.source_errors += 1
+                self.last_source_error = frame.error or "a frame without an image"
                 continue
             try:
                 jpeg = encode_jpeg(frame.image, self.quality, self.scale)
-            except (FrameError, ValueError, TypeError):
+            except (FrameError, ValueError, TypeError) as exc:
                 self.source_errors += 1
+                self.last_source_error = str(exc)
                 continue
             message = encode_frame(jpeg, self.published, t_capture)
             aloop = self._aloop

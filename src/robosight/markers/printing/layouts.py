@@ -9,7 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from robosight.errors import InputError, require_int
+from robosight.errors import MAX_BOARD_SIDE, InputError, require_int
 from robosight.markers.dictionary import canonical_name, get_dictionary
 from robosight.markers.printing.checks import (
     PageSpec,
@@ -142,7 +142,7 @@ def grid_board_sheet(
     corner at ``board_origin_mm + (c, r) * (length_mm + separation_mm)``. The board frame is OpenCV's:
     origin at the first marker's top-left corner, x right, y down the page, z into the paper."""
     name = canonical_name(dictionary)
-    nc, nr = require_int("cols", cols, 1), require_int("rows", rows, 1)
+    nc, nr = require_int("cols", cols, 1, MAX_BOARD_SIDE), require_int("rows", rows, 1, MAX_BOARD_SIDE)
     length = require_positive("length_mm", length_mm)
     sep = require_positive("separation_mm", separation_mm)
     id_list = _board_ids(name, nc * nr, first_id, ids)
@@ -193,7 +193,8 @@ def charuco_board_sheet(
     chessboard's top-left corner, x right, y down the page. A white margin of ``quiet_zone_cells`` marker
     cells surrounds the board."""
     name = canonical_name(dictionary)
-    sx, sy = require_int("squares_x", squares_x, 2), require_int("squares_y", squares_y, 2)
+    sx, sy = (require_int("squares_x", squares_x, 2, MAX_BOARD_SIDE),
+              require_int("squares_y", squares_y, 2, MAX_BOARD_SIDE))
     sq = require_positive("square_mm", square_mm)
     mk = require_positive("marker_mm", marker_mm)
     if mk >= sq:
