@@ -472,3 +472,20 @@ def test_bad_input_is_one_line_non_zero_and_destroys_nothing(ws, argv, capsys):
     after = _snapshot(ws)
     changed = [k for k in before if after.get(k) != before[k]]
     assert not changed, f"files changed or removed: {changed}"
+
+
+def test_native_libraries_add_no_lines_to_the_one_line_error(ws):
+    """capsys sees Python's stderr only; FFmpeg and libpng write to file descriptor 2 themselves. Through a
+    real process, a corrupt video and a PNG with a 0 x 0 header still give exactly one stderr line."""
+    import subprocess
+    import sys
+
+    for argv in (["undistort", f"{ws}/garbage.mp4", "--camera", f"{ws}/cam.yaml", "--out", f"{ws}/o_und"],
+                 ["markers", "detect", f"{ws}/pngs/zerodim.png", "--out", f"{ws}/o_md", "--no-progress"]):
+        env = {k: v for k, v in os.environ.items() if k != "OPENCV_FFMPEG_LOGLEVEL"}
+        p = subprocess.run([sys.executable, "-c", "import sys; from robosight.cli import main; sys.exit(main(sys.argv[1:]))",
+                            *argv], capture_output=True, text=True,
+                           stdin=subprocess.DEVNULL, timeout=120, env=env)
+        lines = [line for line in p.stderr.splitlines() if line.strip()]
+        assert p.returncode in (1, 2) and len(lines) == 1 and lines[0].startswith("robosight: error:"), p.stderr
+

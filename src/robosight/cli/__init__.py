@@ -5,9 +5,14 @@ One module per command group; each only parses flags, calls the library (or an a
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
+
+# FFmpeg (inside OpenCV's VideoCapture) prints its own lines on stderr for a corrupt video ("moov atom not
+# found"), before robosight's one-line error; quiet unless the user asks for them (e.g. =24: warnings).
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 import typer
 
