@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import os
-import shutil
-import subprocess
 
 import cv2
 import numpy as np
@@ -152,22 +149,12 @@ def _rrd_argv(command, arm_video, out, rrd, *extra):
     return [*head, "--out", str(out), "--rrd", str(rrd), "--no-progress", *extra]
 
 
-@pytest.fixture
-def read_only_dir(tmp_path):
-    """A folder nobody may create files in: mode 0o555, or ``chattr +i`` for root (who ignores modes)."""
-    d = tmp_path / "ro"
-    d.mkdir()
-    root = getattr(os, "geteuid", lambda: 1)() == 0
-    if root and (shutil.which("chattr") is None
-                 or subprocess.run(["chattr", "+i", str(d)], capture_output=True).returncode != 0):
-        pytest.skip("running as root and chattr +i is not available here to make a read-only folder")
-    if not root:
-        d.chmod(0o555)
-    yield d
-    if root:
-        subprocess.run(["chattr", "-i", str(d)], check=True)
-    else:
-        d.chmod(0o755)
+def _one_error_line(code, captured) -> str:
+    """The one stderr line of a command refused with exit 2."""
+    assert code == 2, captured
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("robosight: error:"), captured.err
+    return lines[0]
 
 
 @pytest.mark.parametrize("command", ["track", "demo"])
@@ -177,10 +164,8 @@ def test_an_existing_rrd_is_refused_before_any_work_and_left_byte_for_byte(arm_v
     out = tmp_path / "o"
     code = main(_rrd_argv(command, arm_video, out, rrd))
     captured = capsys.readouterr()
-    assert code == 2, captured
-    lines = captured.err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("robosight: error:"), captured.err
-    assert str(rrd) in lines[0] and "exists" in lines[0] and "--overwrite" in lines[0]
+    line = _one_error_line(code, captured)
+    assert str(rrd) in line and "exists" in line and "--overwrite" in line
     assert rrd.read_bytes() == b"SENTINEL"
     assert not (out / "arm.jsonl").exists() and "frames" not in captured.out  # refused before any work
 
@@ -201,10 +186,8 @@ def test_rrd_in_a_read_only_folder_is_one_line_before_any_work(arm_video, read_o
     out = tmp_path / "o"
     code = main(_rrd_argv(command, arm_video, out, rrd))
     captured = capsys.readouterr()
-    assert code == 2, captured
-    lines = captured.err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("robosight: error:"), captured.err
-    assert str(rrd) in lines[0] and "not writable" in lines[0] and "Traceback" not in captured.err
+    line = _one_error_line(code, captured)
+    assert str(rrd) in line and "not writable" in line and "Traceback" not in captured.err
     assert not rrd.exists() and not (out / "arm.jsonl").exists() and "frames" not in captured.out
 
 

@@ -4,11 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
-import os
-import shutil
-import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -222,24 +218,6 @@ def test_a_folder_as_recording_path_is_a_clear_error(tmp_path: Path) -> None:
 
     with pytest.raises(InputError, match="must name a file"):
         ArmViewer(["base", "l1"], recording_path=tmp_path)
-
-
-@pytest.fixture
-def read_only_dir(tmp_path: Path) -> Iterator[Path]:
-    """A folder nobody may create files in: mode 0o555, or ``chattr +i`` for root (who ignores modes)."""
-    d = tmp_path / "ro"
-    d.mkdir()
-    root = getattr(os, "geteuid", lambda: 1)() == 0
-    if root and (shutil.which("chattr") is None
-                 or subprocess.run(["chattr", "+i", str(d)], capture_output=True).returncode != 0):
-        pytest.skip("running as root and chattr +i is not available here to make a read-only folder")
-    if not root:
-        d.chmod(0o555)
-    yield d
-    if root:
-        subprocess.run(["chattr", "-i", str(d)], check=True)
-    else:
-        d.chmod(0o755)
 
 
 @needs_rerun
