@@ -26,8 +26,10 @@ def check_offline_flags(smooth: str, max_gap: int) -> str:
     name = smooth.strip().lower()
     if name not in ("gsi", "linear"):
         raise InputError(f"--smooth must be gsi or linear, got '{smooth}'")
-    if not 1 <= max_gap <= 100_000:
-        raise InputError(f"--max-gap must be 1 to 100000 frames, got {max_gap}")
+    from robosight.apps.compose.config import MAX_TRACK_FRAMES
+
+    if not 1 <= max_gap <= MAX_TRACK_FRAMES:
+        raise InputError(f"--max-gap must be 1 to {MAX_TRACK_FRAMES} frames, got {max_gap}")
     return name
 
 
@@ -52,10 +54,11 @@ def track_run(
 ) -> None:
     """Detect and track objects: an annotated video (or images) with track ids and trails, and JSONL records."""
     from robosight.apps.compose import DetectStageConfig, StageConfig, TrackStageConfig
+    from robosight.apps.compose.config import MAX_TRACK_FRAMES
     from robosight.errors import InputError
 
-    if not 0 <= trail <= 100_000:
-        raise InputError(f"--trail must be 0 to 100000 frames, got {trail}")
+    if not 0 <= trail <= MAX_TRACK_FRAMES:
+        raise InputError(f"--trail must be 0 to {MAX_TRACK_FRAMES} frames, got {trail}")
     if conf is not None:
         common.check_flag("--conf", conf, "confidence")
     if imgsz is not None:

@@ -62,6 +62,9 @@ class _Model(BaseModel):
         return v
 
 
+MAX_TRACK_FRAMES = 100_000
+"""Longest trail drawn or gap filled by a ``track`` stage, frames (an hour at 30 frames/s; more is a typo)."""
+
 #: URL schemes of network stream sources (:mod:`robosight.io.streams`).
 STREAM_SCHEMES = ("ws://", "wss://", "http://", "https://", "rtsp://", "rtsps://")
 
@@ -184,7 +187,8 @@ class TrackStageConfig(_Model):
     max_gap: int = 20
     smooth: Literal["gsi", "linear"] = "gsi"
     link: bool = True
-    _ranges = {"trail": (0, 100_000, "must be 0 to 100000 frames"), "max_gap": (1, 100_000, "must be 1 to 100000 frames")}
+    _ranges = {"trail": (0, MAX_TRACK_FRAMES, f"must be 0 to {MAX_TRACK_FRAMES} frames"),
+               "max_gap": (1, MAX_TRACK_FRAMES, f"must be 1 to {MAX_TRACK_FRAMES} frames")}
 
 
 class UndistortStageConfig(_Model):
