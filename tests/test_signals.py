@@ -111,3 +111,50 @@ def test_a_rerun_without_overwrite_is_refused_before_any_work(tmp_path):
     assert again.returncode == 2
     assert again.stderr.strip().count("\n") == 0 and "--overwrite" in again.stderr
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_one_signal_stops_a_run_waiting_on_a_silent_stream(tmp_path, signum, code):
+    """A live stream that connects and never sends a frame: the run waits in the source, not between
+    frames; the first signal must still end it (the source is woken), with the signal's exit code."""
+    import threading
+
+    from websockets.sync.server import serve
+
+    release = threading.Event()
+
+    def silent(ws):  # accept, then send nothing until the test ends
+        release.wait(START_TIMEOUT_S)
+
+    with serve(silent, "127.0.0.1", 0) as server:
+        port = server.socket.getsockname()[1]
+        threading.Thread(target=server.serve_forever, daemon=True).start()
+        cmd = [sys.executable, "-m", "robosight", "detect", f"ws://127.0.0.1:{port}/", "--model", "hog",
+               "--out", str(tmp_path / "o"), "--no-progress"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        try:
+            deadline = time.monotonic() + START_TIMEOUT_S
+            while time.monotonic() < deadline and proc.poll() is None and not _connected(port):
+                time.sleep(0.05)
+            time.sleep(0.5)  # connected: the run is past its start-up, waiting for its first frame
+            proc.send_signal(signum)
+            out, err = proc.communicate(timeout=60)  # one signal: no second one, no kill
+        finally:
+            release.set()
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+            server.shutdown()
+    assert proc.returncode == code, err
+    assert "interrupted" in err and "after 0 frame(s)" in err and "Traceback" not in err
+
+
+def _connected(port: int) -> bool:
+    """Whether a TCP connection to ``port`` from another process exists (Linux /proc/net/tcp)."""
+    try:
+        rows = Path("/proc/net/tcp").read_text().splitlines()[1:]
+    except OSError:
+        return True  # no /proc: the fixed wait above has to do
+    hexport = f"{port:04X}"
+    return any(r.split()[1].endswith(":" + hexport) and r.split()[3] == "01" for r in rows)

@@ -115,7 +115,11 @@ class Result:
 
 @runtime_checkable
 class Source(Protocol):
-    """An iterable of frames that must be closed. ``camera`` may be ``None``; ``fps`` may be 0 if unknown."""
+    """An iterable of frames that must be closed. ``camera`` may be ``None``; ``fps`` may be 0 if unknown.
+
+    A live source whose iteration can wait for a frame that never comes (a silent stream) also has
+    ``interrupt()``: end iteration soon. :func:`robosight.pipeline.run_pipeline` calls it from its signal
+    handler on the first Ctrl-C / SIGTERM, so it only sets an event."""
 
     camera: CameraModel | None
     fps: float

@@ -13,7 +13,7 @@ import signal
 import threading
 import time
 from collections import Counter
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from types import FrameType
 from typing import Any
@@ -89,16 +89,19 @@ class _StopFlag:
     """Turns the first SIGINT or SIGTERM into a polite stop request (main thread only); a second one
     raises (KeyboardInterrupt, or :class:`Terminated` for SIGTERM) to abort at once."""
 
-    def __init__(self) -> None:
+    def __init__(self, on_stop: Callable[[], None] | None = None) -> None:
         self.requested = False
         self.signum: int | None = None
         self._previous: dict[int, Any] = {}
+        self._on_stop = on_stop  # wakes a source waiting for a frame (its interrupt())
 
     def _handler(self, signum: int, frame: FrameType | None) -> None:
         if self.requested:
             raise Terminated(signum) if signum == signal.SIGTERM else KeyboardInterrupt
         self.requested = True
         self.signum = signum
+        if self._on_stop is not None:
+            self._on_stop()
 
     def __enter__(self) -> _StopFlag:
         if threading.current_thread() is threading.main_thread():
@@ -144,7 +147,7 @@ def run_pipeline(  # noqa: C901
         )
     t_start = time.perf_counter()
     try:
-        with _StopFlag() as stop:
+        with _StopFlag(getattr(source, "interrupt", None)) as stop:
             if bar is not None:
                 bar.start()
                 task = bar.add_task(description, total=total)
@@ -176,9 +179,10 @@ def run_pipeline(  # noqa: C901
                 if bar is not None:
                     bar.advance(task)
                 if stop.requested:
-                    stats.interrupted = True
-                    stats.signal = stop.signum
                     break
+            if stop.requested:  # after a frame, or a live source the signal woke while it waited for one
+                stats.interrupted = True
+                stats.signal = stop.signum
     except KeyboardInterrupt as exc:
         stats.interrupted = True
         stats.signal = getattr(exc, "signum", signal.SIGINT)

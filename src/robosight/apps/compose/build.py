@@ -432,6 +432,11 @@ class _Limited:
     def __len__(self) -> int:
         return len(self.source)
 
+    def interrupt(self) -> None:
+        interrupt = getattr(self.source, "interrupt", None)
+        if interrupt is not None:
+            interrupt()
+
     def close(self) -> None:
         self.source.close()
 

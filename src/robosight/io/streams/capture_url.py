@@ -97,6 +97,11 @@ class UrlCaptureSource:
             return {"received": self.received, "delivered": self.delivered, "dropped": self._slot.dropped,
                     "corrupt": 0, "reconnects": max(0, self.connections - 1), "receive_fps": self._meter.rate}
 
+    def interrupt(self) -> None:
+        """End iteration within a poll step (0.1 s), even while no frame comes; safe in a signal handler
+        (it only sets an event). :meth:`close` still has to be called."""
+        self._stop.set()
+
     def close(self) -> None:
         """Stop the reading thread (joined within the read timeout + 1 s) and end iteration."""
         self._stop.set()

@@ -155,6 +155,11 @@ class WebSocketSource:
                 "reconnects": max(0, self.connections - 1), "receive_fps": self._meter.rate, "bytes": self.bytes,
             }
 
+    def interrupt(self) -> None:
+        """End iteration within a poll step (0.1 s), even while no frame comes; safe in a signal handler
+        (it only sets an event). :meth:`close` still has to be called."""
+        self._stop.set()
+
     def close(self) -> None:
         """Stop the receive thread (joined within about 2 s) and end iteration."""
         self._stop.set()

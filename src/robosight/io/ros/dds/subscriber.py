@@ -162,6 +162,7 @@ class DdsImageSource:
         self.received = 0
         self.bad_frames = 0
         self.bad_reasons: Counter[str] = Counter()
+        self._interrupted = False
         self.subscriber = Ros2Subscriber(topic, idl.CompressedImage if self.compressed else idl.Image,
                                          domain_id=domain_id, participant=participant, qos=qos,
                                          loopback=loopback, depth=depth)
@@ -181,8 +182,14 @@ class DdsImageSource:
             self.bad_reasons[error] += 1
         return Frame(image, t, index, self.camera, source=self.name, error=error)
 
+    def interrupt(self) -> None:
+        """End iteration within a wait slice, even while no sample comes; safe in a signal handler (it only
+        sets a flag). :meth:`close` still has to be called."""
+        self._interrupted = True
+
     def _more(self) -> bool:
-        return not self.subscriber.closed and (self.max_frames is None or self.received < self.max_frames)
+        return (not self.subscriber.closed and not self._interrupted
+                and (self.max_frames is None or self.received < self.max_frames))
 
     def __iter__(self) -> Iterator[Frame]:
         last = time.monotonic()
