@@ -17,6 +17,7 @@ import pytest
 DOCTEST_MODULES: dict[str, str | None] = {
     "robosight.checks": None,
     "robosight.jsontext": None,
+    "robosight.cvlog": None,
     "robosight.fileformat": None,
     "robosight.geometry.transform": None,
     "robosight.camera.model": None,

@@ -126,6 +126,16 @@ def test_a_command_and_run_of_its_printed_config_write_identical_records(inputs,
     ({"stages": [{"type": "markers"}]}, "source"),
     ({"source": {"input": "x.mp4"}, "stages": []}, None),
     ({"source": {"input": "x.mp4"}, "stages": [{"type": "markers"}], "sinks": [{"type": "video"}]}, "sinks[0].path"),
+    # Found by a fuzz: a suffix that leaves its folder, an empty folder or input (the current folder), and
+    # lists long enough to exhaust open files.
+    ({"source": {"input": "x.mp4"}, "stages": [{"type": "markers"}],
+      "sinks": [{"type": "images", "folder": "o", "suffix": "../../evil.png"}]}, "sinks[0].suffix"),
+    ({"source": {"input": "x.mp4"}, "stages": [{"type": "markers"}], "sinks": [{"type": "images", "folder": ""}]},
+     "sinks[0].folder"),
+    ({"source": {"input": " "}, "stages": [{"type": "markers"}]}, "source"),
+    ({"source": {"input": "x.mp4"}, "stages": [{"type": "markers"}],
+      "sinks": [{"type": "records", "path": f"o/{i}.jsonl"} for i in range(33)]}, "sinks"),
+    ({"source": {"input": "x.mp4"}, "stages": [{"type": "detect", "model": "hog"}] * 33}, "stages"),
 ])
 def test_a_bad_config_names_the_yaml_path(data, where):
     with pytest.raises(FileFormatError) as info:

@@ -62,6 +62,9 @@ class _Model(BaseModel):
         return v
 
 
+MAX_STAGES, MAX_SINKS = 32, 32
+"""Most stages and sinks one pipeline takes (each sink holds files and sockets open; more is a mistake)."""
+
 MAX_TRACK_FRAMES = 100_000
 """Longest trail drawn or gap filled by a ``track`` stage, frames (an hour at 30 frames/s; more is a typo)."""
 
@@ -107,6 +110,8 @@ class SourceConfig(_Model):
 
     @model_validator(mode="after")
     def _kind_fields(self) -> SourceConfig:
+        if not self.input.strip():
+            raise ValueError("input must name an image, folder, video, camera:N, stream URL, bag: or dds: topic")
         if (self.topic or self.depth_topic) and self.kind != "bag":
             raise ValueError("topic and depth_topic are for bag: inputs")
         return self
@@ -231,9 +236,26 @@ class VideoSinkConfig(_Model):
 
 
 class ImagesSinkConfig(_Model):
+    """Annotated frames as image files in ``folder``, each ``<name><suffix>``: ``suffix`` is a file ending
+    (``.png``, ``_tracks.jpg``), never a path (it may not leave the folder)."""
+
     type: Literal["images"] = "images"
     folder: Path
     suffix: str = ".png"
+
+    @field_validator("folder", mode="before")
+    @classmethod
+    def _named_folder(cls, v: object) -> object:
+        if isinstance(v, str) and not v.strip():
+            raise ValueError("must name a folder (an empty one would mean the current folder)")
+        return v
+
+    @field_validator("suffix")
+    @classmethod
+    def _plain_suffix(cls, v: str) -> str:
+        if not v or "/" in v or "\\" in v or ".." in v or "\0" in v or "." not in v:
+            raise ValueError(f"must be a file ending such as .png or _tracks.jpg, not a path: {v!r}")
+        return v
 
 
 class ViewerSinkConfig(_Model):
@@ -328,8 +350,8 @@ class PipelineConfig(_Model):
     """A whole job: one source, stages in order, sinks. ``overwrite``: replace existing outputs."""
 
     source: SourceConfig
-    stages: list[StageConfig]
-    sinks: list[SinkConfig] = Field(default_factory=list)
+    stages: list[StageConfig] = Field(max_length=MAX_STAGES)
+    sinks: list[SinkConfig] = Field(default_factory=list, max_length=MAX_SINKS)
     overwrite: bool = False
 
     @model_validator(mode="after")

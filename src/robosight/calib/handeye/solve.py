@@ -23,6 +23,7 @@ from robosight.calib.handeye.results import (
     Setup,
     TargetObservations,
 )
+from robosight.cvlog import opencv_quiet
 from robosight.errors import InputError
 from robosight.geometry import Transform
 
@@ -195,9 +196,7 @@ def _closed_form(name: str, A: NDArray, B: NDArray) -> NDArray[np.float64]:
     """X of ``A[i] X B[i] = Y`` by one OpenCV method (see the package docstring for the argument mapping)."""
     # OpenCV logs "Not enough informative motions" on stderr and answers NaN or the identity; the caller
     # reports that per method, so the log line (a second line on the CLI) is silenced.
-    level = cv2.utils.logging.getLogLevel()
-    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
-    try:
+    with opencv_quiet():
         if name in HAND_EYE_METHODS:
             R, t = cv2.calibrateHandEye(
                 list(A[:, :3, :3]), list(A[:, :3, 3:]), list(B[:, :3, :3]), list(B[:, :3, 3:]),
@@ -209,8 +208,6 @@ def _closed_form(name: str, A: NDArray, B: NDArray) -> NDArray[np.float64]:
                 list(A[:, :3, :3]), list(A[:, :3, 3:]), list(Binv[:, :3, :3]), list(Binv[:, :3, 3:]),
                 method=ROBOT_WORLD_METHODS[name],
             )
-    finally:
-        cv2.utils.logging.setLogLevel(level)
     R, t = np.asarray(R, dtype=np.float64), np.asarray(t, dtype=np.float64).reshape(3)
     X = np.full((4, 4), np.nan)
     if np.all(np.isfinite(R)) and np.all(np.isfinite(t)):  # else NaN: the caller says the method failed

@@ -64,7 +64,7 @@ def open_bag(path: str | Path) -> Any:
         reader = AnyReader([p], default_typestore=ros_typestore())
         reader.open()
     except Exception as exc:  # rosbags raises its own errors, OSError, and KeyError on odd metadata
-        raise InputError(f"cannot read bag {p}: {exc}") from None
+        raise InputError(f"cannot read bag {p}: {' '.join(str(exc).split())}") from None  # YAML errors span lines
     return reader
 
 
@@ -129,7 +129,11 @@ class BagSource:
             self.close()
             raise
         info = self._reader.topics[self.topic]
+        # The count comes from the bag's index or metadata.yaml, which a damaged bag may get wrong.
         self.frame_count = int(info.msgcount)
+        if not 0 <= self.frame_count <= 2**40:
+            raise InputError(f"bag {self.path}: topic {self.topic} claims {self.frame_count} messages (damaged index "
+                             "or metadata.yaml)")
         self.msgtype = info.msgtype
         self.name = f"{self.path}:{self.topic}"
         self.fps = self._rate(info)
@@ -174,8 +178,14 @@ class BagSource:
         if self.camera_topic is None:
             return None
         conns = [c for c in self._reader.connections if c.topic == self.camera_topic]
-        for conn, _, raw in self._reader.messages(connections=conns):
-            return camera_info_to_model(self._reader.deserialize(raw, conn.msgtype))
+        try:
+            for conn, _, raw in self._reader.messages(connections=conns):
+                return camera_info_to_model(self._reader.deserialize(raw, conn.msgtype))
+        except InputError:
+            raise
+        except Exception as exc:  # rosbags' AnyReaderError, struct errors: a corrupt CameraInfo message
+            raise InputError(f"bag {self.path}: the CameraInfo on {self.camera_topic} cannot be read: "
+                             f"{' '.join(str(exc).split())}") from None
         return None
 
     def _rate(self, info: Any) -> float:

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import cv2
 
 from robosight.checks import as_bgr
+from robosight.cvlog import opencv_quiet
 from robosight.errors import InputError
 from robosight.frames import Frame
 from robosight.io.streams.latest import Backoff, LatestSlot, RateMeter, check_url, redact_url
@@ -119,7 +120,8 @@ class UrlCaptureSource:
     def _open(self) -> cv2.VideoCapture | None:
         params = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, int(self.open_timeout_s * 1000),
                   cv2.CAP_PROP_READ_TIMEOUT_MSEC, int(self.read_timeout_s * 1000)]
-        cap = cv2.VideoCapture(self.url, cv2.CAP_FFMPEG, params)
+        with opencv_quiet():  # "backend ... can't be used to capture by name" on every failed try: we report it
+            cap = cv2.VideoCapture(self.url, cv2.CAP_FFMPEG, params)
         if cap.isOpened():
             return cap
         cap.release()
@@ -176,5 +178,6 @@ class UrlCaptureSource:
         self._end(f"stream ended: {reason} ({why})", error)
 
     def _end(self, reason: str, error: BaseException | None = None) -> None:
-        logger.warning("%s: %s", self.name, reason)
+        if error is None:  # an error goes to the consumer, who reports it: logging it too would say it twice
+            logger.warning("%s: %s", self.name, reason)
         self._slot.end(reason, error)

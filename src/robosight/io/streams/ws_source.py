@@ -291,5 +291,6 @@ class WebSocketSource:
         self._end(f"stream ended: {reason} ({why})", error)
 
     def _end(self, reason: str, error: BaseException | None = None) -> None:
-        (logger.info if error is None and "1000" in reason else logger.warning)("%s: %s", self.name, reason)
+        if error is None:  # an error goes to the consumer, who reports it: logging it too would say it twice
+            (logger.info if "1000" in reason else logger.warning)("%s: %s", self.name, reason)
         self._slot.end(reason, error)
