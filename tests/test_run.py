@@ -136,6 +136,10 @@ def test_a_command_and_run_of_its_printed_config_write_identical_records(inputs,
     ({"source": {"input": "x.mp4"}, "stages": [{"type": "markers"}],
       "sinks": [{"type": "records", "path": f"o/{i}.jsonl"} for i in range(33)]}, "sinks"),
     ({"source": {"input": "x.mp4"}, "stages": [{"type": "detect", "model": "hog"}] * 33}, "stages"),
+    ({"source": {"input": "x.mp4"}, "stages": [{"type": "markers"}],
+      "sinks": [{"type": "records", "path": "o/p.jsonl"}, {"type": "video", "path": "o/../o/p.jsonl"}]}, None),
+    ({"source": {"input": "in.jpg"}, "stages": [{"type": "markers"}], "sinks": [{"type": "records", "path": "in.jpg"}],
+      "overwrite": True}, None),
 ])
 def test_a_bad_config_names_the_yaml_path(data, where):
     with pytest.raises(FileFormatError) as info:

@@ -368,7 +368,24 @@ class PipelineConfig(_Model):
         for k, kind in enumerate(kinds):
             if kind in ("locate", "track") and "detect" not in kinds[:k]:
                 raise ValueError(f"stages[{k}] ({kind}) needs a detect stage before it")
+        self._distinct_outputs()
         return self
+
+    def _distinct_outputs(self) -> None:
+        """Each sink writes its own file or folder, and none of them is the input (which ``overwrite``
+        would otherwise replace with the run's output)."""
+        source = Path(self.source.input).expanduser().resolve() if self.source.kind == "file" else None
+        seen: dict[Path, int] = {}
+        for k, sink in enumerate(self.sinks):
+            target = getattr(sink, "path", None) or getattr(sink, "folder", None) or getattr(sink, "rrd", None)
+            if target is None:
+                continue
+            where = Path(target).expanduser().resolve()
+            if where in seen:
+                raise ValueError(f"sinks[{k}] writes {target}, as sinks[{seen[where]}] does: give each its own")
+            if source is not None and where == source:
+                raise ValueError(f"sinks[{k}] writes {target}, the source's input: it would be overwritten")
+            seen[where] = k
 
     def to_yaml(self) -> str:
         """The YAML that reproduces this config (defaults left out)."""
