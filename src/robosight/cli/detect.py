@@ -116,10 +116,7 @@ def _train_classes(classes: Optional[str], is_voc: bool) -> Optional[list[str]]:
         return None
     if not is_voc:
         raise InputError("--classes applies to --voc only (a COCO file names its own categories)")
-    names = common.split_classes(classes)
-    if not names:
-        raise InputError(f"--classes names no class, got {classes!r}")
-    return names
+    return common.split_classes(classes)  # refuses a value that names no class
 
 
 @train_app.command("run")
