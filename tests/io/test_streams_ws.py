@@ -224,6 +224,25 @@ def test_no_server_ends_with_one_clear_error_after_the_give_up_time():
         collect(ws)
 
 
+def test_a_peer_that_accepts_but_never_sends_a_frame_is_given_up_on():
+    # Every connection is accepted, sends garbage and closes with 1011: the give-up clock must run from the
+    # last frame, not restart at each handshake (which kept a run reconnecting forever with 0 frames).
+    with _HandWrittenSender([(["text", b"\x00garbage"], 1011)] * 100_000) as sender:
+        ws = WebSocketSource(sender.url, backoff=(0.01, 0.02), give_up_after_s=0.5)
+        with pytest.raises(InputError, match="no frame came .*gave up after 0.5 s"):
+            collect(ws)
+    assert ws.connections > 1 and ws.received == 0 and ws.rejected[TEXT_MESSAGE] > 0
+
+
+def test_frames_then_a_peer_that_only_reconnects_ends_the_stream_after_the_give_up_time():
+    good = [encode_frame(_jpeg_of(i), i, 1000.0 + i) for i in range(3)]
+    with _HandWrittenSender([(good, 1011)] + [([], 1011)] * 100_000) as sender:
+        ws = WebSocketSource(sender.url, backoff=(0.01, 0.02), give_up_after_s=0.5)
+        frames = collect(ws)
+    assert frames and all(f.error == "" for f in frames)
+    assert "gave up after 0.5 s" in ws.end_reason and ws.connections > 2
+
+
 def test_close_stops_the_receive_thread_and_iteration():
     with StreamServer(EndlessSource(fps=50)) as server:
         ws = WebSocketSource(server.url)

@@ -72,9 +72,10 @@ class WebSocketSource:
 
     The sender closing with code 1000 ends the stream. Any other end of a connection (a sender stopped
     with 1001, a crash, a network drop) is retried after ``backoff`` delays (seconds, doubling from the
-    first to the second) when ``reconnect``; after ``give_up_after_s`` seconds without a connection the
-    stream ends, with the reason logged (logger ``robosight.io.streams``) and in ``end_reason``. If no
-    connection ever succeeded, or the server refused the token (HTTP 401/403), iterating raises
+    first to the second) when ``reconnect``; after ``give_up_after_s`` seconds without a frame (a peer that
+    accepts and closes again does not restart that clock) the stream ends, with the reason logged (logger
+    ``robosight.io.streams``) and in ``end_reason``. If no connection ever succeeded, no frame ever came,
+    or the server refused the token (HTTP 401/403), iterating raises
     :class:`InputError` instead. ``token`` is sent as ``Authorization: Bearer``; a ``?token=`` in the
     URL also works. Compression is off (permessage-deflate costs ~27x the rate on JPEG and saves nothing).
     """
@@ -201,7 +202,7 @@ class WebSocketSource:
         lost_at = time.monotonic()
         reason = ""
         while not self._stop.is_set():
-            connections_before = self.connections
+            received_before = self.received
             try:
                 reason = await self._one_connection()
             except self._websockets.exceptions.InvalidStatus as exc:
@@ -216,8 +217,9 @@ class WebSocketSource:
             if reason == "":
                 self._end("the sender ended the stream (close code 1000)")
                 return
-            if self.connections > connections_before:  # it was connected: the give-up clock starts now
-                lost_at = time.monotonic()
+            if self.received > received_before:  # frames came: the give-up clock starts now (a peer that
+                lost_at = time.monotonic()          # only accepts and closes does not restart it)
+                self._backoff.reset()
             if not self.reconnect:
                 self._give_up(reason, "reconnect is off")
                 return
@@ -235,7 +237,6 @@ class WebSocketSource:
         ) as ws:
             with self._lock:
                 self.connections += 1
-            self._backoff.reset()
             logger.info("connected to %s", self.name)
             try:
                 async for message in ws:
@@ -286,8 +287,13 @@ class WebSocketSource:
         return Frame(image, received.t, received.index, self.camera, source=self.name, error=error)
 
     def _give_up(self, reason: str, why: str) -> None:
-        """End the stream; an :class:`InputError` for the consumer if no connection ever succeeded."""
-        error = InputError(f"cannot connect to {self.name}: {reason} ({why})") if self.connections == 0 else None
+        """End the stream; an :class:`InputError` for the consumer if no connection ever succeeded, or no
+        frame ever came."""
+        error = None
+        if self.connections == 0:
+            error = InputError(f"cannot connect to {self.name}: {reason} ({why})")
+        elif self.received == 0:
+            error = InputError(f"{self.name}: no frame came in {self.connections} connection(s): {reason} ({why})")
         self._end(f"stream ended: {reason} ({why})", error)
 
     def _end(self, reason: str, error: BaseException | None = None) -> None:
