@@ -236,6 +236,49 @@ def test_an_existing_recording_is_refused_without_overwrite_and_left_byte_for_by
 
 
 @needs_rerun
+def test_the_recording_appears_whole_at_close_and_an_old_one_stays_until_then(tmp_path: Path) -> None:
+    from robosight.viz.viewer import ArmViewer, read_recording
+
+    path = tmp_path / "arm.rrd"
+    path.write_bytes(b"SENTINEL")
+    v = ArmViewer(["base", "l1"], recording_path=path, overwrite=True)
+    for i in range(5):
+        v.log_frame(i, i / 10, np.tile(np.eye(4), (2, 1, 1)), [0.1 * i])
+    v.flush()
+    assert path.read_bytes() == b"SENTINEL"  # written beside it, moved in at close
+    v.close()
+    assert path.read_bytes()[:4] == b"RRF2" and sorted(p.name for p in tmp_path.iterdir()) == ["arm.rrd"]
+    assert sorted(read_recording(path).scalars["joints/q1"]) == [0, 1, 2, 3, 4]
+
+
+@needs_rerun
+def test_a_recording_that_failed_leaves_no_file_and_no_temporary(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import rerun as rr
+
+    from robosight.viz.viewer import ArmViewer
+
+    path = tmp_path / "x.rrd"
+    v = ArmViewer(["base", "l1"], recording_path=path)
+    streams: list = []
+
+    def failing_flush(self: object, *args: object, **kwargs: object) -> None:
+        streams.append(self)
+        raise RuntimeError("Flush timed out - not all log messages were sent")
+
+    real_disconnect = rr.RecordingStream.disconnect
+    monkeypatch.setattr(rr.RecordingStream, "flush", failing_flush)
+    monkeypatch.setattr(rr.RecordingStream, "disconnect", lambda self: None)
+    try:
+        with pytest.raises(RobosightError):
+            v.close()
+    finally:
+        monkeypatch.undo()
+        for stream in streams[:1]:
+            real_disconnect(stream)
+    assert list(tmp_path.iterdir()) == []
+
+
+@needs_rerun
 def test_a_read_only_folder_is_one_clear_error_before_any_server_starts(
         read_only_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from robosight.viz import viewer as viewer_module

@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from robosight.checks import require_finite, require_shape
 from robosight.errors import InputError, MissingDependencyError, RobosightError
-from robosight.files import check_writable
+from robosight.files import check_writable, publish, temp_sibling
 
 #: Child names the viewer uses under a link's entity; a link may not be called one of these.
 RESERVED_NAMES = frozenset({"shape", "skeleton", "joint_origins", "camera", "frustum"})
@@ -104,6 +104,14 @@ def _check_recording_path(path: Path, overwrite: bool) -> Path:
     return check_writable(path, overwrite, make_parents=True)
 
 
+def _temporary_for(path: Path, overwrite: bool) -> Path | None:
+    """The temporary file beside ``path`` that rerun writes; None for a path that is there and not a
+    regular file (a device such as ``/dev/null``, a FIFO), which is written directly."""
+    if path.exists() and not path.is_file():
+        return None
+    return temp_sibling(path, overwrite)
+
+
 def _as_transforms(value: ArrayLike, n_links: int, name: str) -> NDArray[np.float64]:
     try:
         T = np.asarray(value, dtype=np.float64)
@@ -162,7 +170,10 @@ class ArmViewer:
     ``axis_length_m``: length of the axes drawn at each link origin; ``box_half_size_m``: default link box.
     ``overwrite``: replace an existing ``recording_path``; ``False`` (the default) refuses it
     (:class:`OutputExistsError`) as every robosight output does (the CLI and ``robosight run`` pass their
-    ``--overwrite`` / ``overwrite``). The path is checked before any server starts.
+    ``--overwrite`` / ``overwrite``). The path is checked before any server starts. The recording is
+    written to a temporary file beside it and moved into place by :meth:`close` (a device or FIFO path
+    is written directly), so an old recording stays whole until then, and one that rerun failed to
+    write leaves nothing.
 
     Raises :class:`MissingDependencyError` without rerun-sdk, :class:`InputError` for bad names or
     arguments or a recording that cannot be written (folder, read-only folder, existing file without
@@ -227,6 +238,8 @@ class ArmViewer:
         self.web_url: str | None = None
         self.grpc_url: str | None = None
         self.recording_path = None if recording_path is None else _check_recording_path(Path(recording_path), overwrite)
+        self._overwrite = bool(overwrite)
+        self._writing: Path | None = None  # the temporary file rerun writes, until close() moves it in
 
         self._rec = rr.RecordingStream(application_id)
         sinks: list[Any] = []
@@ -264,7 +277,8 @@ class ArmViewer:
                 self.grpc_url = f"rerun+http://{bind}:{grpc}/proxy"
                 sinks.append(sink)
             if self.recording_path is not None:
-                sinks.append(rr.FileSink(str(self.recording_path)))
+                self._writing = _temporary_for(self.recording_path, overwrite)
+                sinks.append(rr.FileSink(str(self._writing or self.recording_path)))
             try:  # rerun creates the file and writes its first bytes here
                 self._rec.set_sinks(*sinks, default_blueprint=self._blueprint())
             except (OSError, RuntimeError) as exc:
@@ -272,6 +286,7 @@ class ArmViewer:
             self._log_static(axis_length_m, box_half_size_m)
         except BaseException:
             self._stop_process()
+            self._discard_recording()
             raise
 
     # ----- setup ------------------------------------------------------------------------------------
@@ -441,13 +456,30 @@ class ArmViewer:
         finally:
             if self.keep_serving and self._proc is not None:
                 # Keeps the web viewer up; as written it also swallows a flush error here. Kept as is:
-                # moving the return out of `finally` would change behaviour.
+                # moving the return out of `finally` would change behaviour. The file is flushed: moved
+                # in now (rerun keeps writing the same file under its new name until shutdown()).
+                self._finish_recording()
                 return  # noqa: B012
             try:
                 if not self._sink_failed:  # rerun 0.41 blocks forever in disconnect() once a file sink failed
                     self._rec.disconnect()
             finally:
                 self._stop_process()
+                self._finish_recording()
+
+    def _finish_recording(self) -> None:
+        """Move the finished temporary recording into place; a failed one is removed instead."""
+        if self._sink_failed:
+            self._discard_recording()
+            return
+        tmp, self._writing = self._writing, None
+        if tmp is not None and self.recording_path is not None:
+            publish(tmp, self.recording_path, self._overwrite)
+
+    def _discard_recording(self) -> None:
+        tmp, self._writing = self._writing, None
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
 
     def shutdown(self) -> None:
         """Stop the servers even with ``keep_serving`` (after :meth:`close`)."""
