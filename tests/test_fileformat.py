@@ -282,3 +282,32 @@ def test_reading_text_and_yaml(tmp_path: Path):
         load_yaml_mapping(p, "x: [1\n", "test")
     with pytest.raises(CameraFileError, match="expected a mapping of test fields at the top level, got list"):
         load_yaml_mapping(p, "- 1\n", "test", CameraFileError)
+
+
+# ----- duplicate keys: always an editing mistake in a file of ours ------------------------------------
+def test_a_duplicate_key_is_refused_with_its_line_and_a_merge_override_is_not_one():
+    with pytest.raises(FileFormatError, match=r"line 3, column 1: found duplicate key 'x' \(first on line 1\)"):
+        load_yaml_mapping(P, "x: 1\ny: 2\nx: 3\n", "test")
+    with pytest.raises(FileFormatError, match="line 2, column 12: found duplicate key 'a'"):
+        load_yaml_mapping(P, "m:\n  - {a: 1, a: 2}\n", "test")
+    with pytest.raises(FileFormatError, match="duplicate key 1"):  # not the text: the key YAML reads
+        load_yaml_mapping(P, "1: a\n0x1: b\n", "test")
+    data = load_yaml_mapping(P, "base: &b {a: 1, b: 2}\nother: {<<: *b, b: 3}\nlist: [{a: 1}, {a: 2}]\n", "test")
+    assert data["other"] == {"a": 1, "b": 3} and data["list"] == [{"a": 1}, {"a": 2}]
+
+
+def test_camera_and_arm_files_refuse_a_duplicate_key(tmp_path: Path):
+    from robosight.camera import CameraModel, load_camera, save_camera
+    from robosight.robot import data_path, load_arm
+
+    cam = tmp_path / "cam.yaml"
+    save_camera(CameraModel.from_intrinsics(500.0, 500.0, 320.0, 240.0, 640, 480), cam, "ros")
+    text = cam.read_text()
+    line = text.splitlines().index(next(t for t in text.splitlines() if t.startswith("image_height"))) + 1
+    cam.write_text(text.replace("image_height: 480", "image_height: 480\nimage_height: 240"))
+    with pytest.raises(CameraFileError, match=rf"line {line + 1}, .*duplicate key 'image_height'"):
+        load_camera(cam)
+    arm = tmp_path / "arm.yaml"
+    arm.write_text(Path(data_path("desktop_4dof")).read_text().replace("  d: 0.1\n", "  d: 0.1\n  d: 0.2\n", 1))
+    with pytest.raises(FileFormatError, match="duplicate key 'd'"):
+        load_arm(arm)

@@ -183,3 +183,210 @@ def test_arm_tracker_example_fits_the_joints_of_a_rendered_arm(tmp_path):
     ok = np.isfinite(q).all(axis=1)
     assert ok.sum() >= scene.n_frames - 1
     assert np.degrees(np.abs(q[ok] - np.array(truth)[ok])).max() < 3.0
+
+
+# ----- config defects: duplicate keys, coerced types, dry-run = run's checks, DDS beyond loopback, empty folders
+
+
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("robosight: error: "), err
+    return err[0]
+
+
+@pytest.mark.parametrize("text, key, line", [
+    ("source: {input: a.mp4}\nsource: {input: b.mp4}\nstages: [{type: markers}]\n", "source", 2),
+    ("source: {input: a.mp4}\nstages:\n- type: detect\n  model: hog\n  model: 'color:red'\n", "model", 5),
+    ("source: {input: a.mp4, max_frames: 3, max_frames: 4}\nstages: [{type: markers}]\n", "max_frames", 1),
+], ids=["top-level", "stage", "flow-mapping"])
+def test_a_duplicate_key_is_refused_naming_the_key_and_its_line(tmp_path, capsys, text, key, line):
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(text)
+    with pytest.raises(FileFormatError, match=rf"line {line}, .*duplicate key '{key}'"):
+        load_config(cfg)
+    assert main(["run", str(cfg), "--dry-run"]) == 2
+    message = _one_error_line(capsys)
+    assert f"'{key}'" in message and f"line {line}" in message and "p.yaml" in message
+
+
+def test_a_key_repeated_in_another_mapping_or_over_a_yaml_merge_is_no_duplicate(tmp_path):
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text("source: {input: a.mp4}\nstages:\n- &d {type: detect, model: hog, conf: 0.5}\n"
+                   "- {<<: *d, conf: 0.25}\nsinks:\n- {type: records, path: a.jsonl}\n- {type: records, path: b.jsonl}\n")
+    config = load_config(cfg)
+    assert [s.conf for s in config.stages] == [0.5, 0.25]  # type: ignore[union-attr]
+    assert [s.path.name for s in config.sinks] == ["a.jsonl", "b.jsonl"]  # type: ignore[union-attr]
+
+
+_SOURCE = {"input": "x.mp4"}
+_DETECT = {"type": "detect", "model": "hog"}
+
+
+@pytest.mark.parametrize("data, where", [
+    ({"source": _SOURCE, "stages": [{**_DETECT, "threads": True}]}, "stages[0].threads"),
+    ({"source": _SOURCE, "stages": [{**_DETECT, "threads": 2.5}]}, "stages[0].threads"),
+    ({"source": _SOURCE, "stages": [{**_DETECT, "threads": 2.0}]}, "stages[0].threads"),
+    ({"source": _SOURCE, "stages": [{**_DETECT, "threads": "2"}]}, "stages[0].threads"),
+    ({"source": _SOURCE, "stages": [{**_DETECT, "imgsz": True}]}, "stages[0].imgsz"),
+    ({"source": {**_SOURCE, "max_frames": True}, "stages": [_DETECT]}, "source.max_frames"),
+    ({"source": {**_SOURCE, "width": 640.5}, "stages": [_DETECT]}, "source.width"),
+    ({"source": {**_SOURCE, "height": False}, "stages": [_DETECT]}, "source.height"),
+    ({"source": {**_SOURCE, "fps": True}, "stages": [_DETECT]}, "source.fps"),
+    ({"source": {**_SOURCE, "duration_s": True}, "stages": [_DETECT]}, "source.duration_s"),
+    ({"source": _SOURCE, "stages": [{"type": "markers", "marker_length_m": True}]}, "stages[0].marker_length_m"),
+    ({"source": _SOURCE, "stages": [_DETECT, {"type": "track", "trail": True}]}, "stages[1].trail"),
+    ({"source": _SOURCE, "stages": [_DETECT, {"type": "track", "max_gap": 1.5}]}, "stages[1].max_gap"),
+    ({"source": _SOURCE, "stages": [_DETECT], "sinks": [{"type": "live", "port": True}]}, "sinks[0].port"),
+    ({"source": _SOURCE, "stages": [_DETECT], "sinks": [{"type": "live", "quality": 80.0}]}, "sinks[0].quality"),
+    ({"source": _SOURCE, "stages": [_DETECT], "sinks": [{"type": "live", "max_width": True}]}, "sinks[0].max_width"),
+    ({"source": _SOURCE, "stages": [_DETECT], "sinks": [{"type": "dds", "domain_id": True}]}, "sinks[0].domain_id"),
+    ({"source": _SOURCE, "stages": [{"type": "arm", "arm": "a.yaml"}],
+      "sinks": [{"type": "viewer", "image_every": True}]}, "sinks[0].image_every"),
+    ({"source": _SOURCE, "stages": [{"type": "arm", "arm": "a.yaml"}],
+      "sinks": [{"type": "joint_stream", "port": 1.0}]}, "sinks[0].port"),
+    ({"source": _SOURCE, "stages": [_DETECT], "sinks": [{"type": "video", "path": "v.mp4", "fps": True}]},
+     "sinks[0].fps"),
+    # Booleans are true or false, never "yes", 1 or "true".
+    ({"source": _SOURCE, "stages": [_DETECT], "overwrite": 1}, "overwrite"),
+    ({"source": _SOURCE, "stages": [_DETECT], "overwrite": "yes"}, "overwrite"),
+    ({"source": _SOURCE, "stages": [{"type": "markers", "video_mode": "true"}]}, "stages[0].video_mode"),
+    ({"source": _SOURCE, "stages": [{"type": "markers", "smooth": 1}]}, "stages[0].smooth"),
+    ({"source": _SOURCE, "stages": [_DETECT, {"type": "track", "offline": "yes"}]}, "stages[1].offline"),
+    ({"source": _SOURCE, "stages": [_DETECT, {"type": "track", "cmc": 0}]}, "stages[1].cmc"),
+    ({"source": _SOURCE, "stages": [_DETECT, {"type": "track", "link": "no"}]}, "stages[1].link"),
+    ({"source": _SOURCE, "stages": [_DETECT], "sinks": [{"type": "live", "keep_serving": "yes"}]},
+     "sinks[0].keep_serving"),
+    ({"source": _SOURCE, "stages": [_DETECT], "sinks": [{"type": "dds", "loopback": 1}]}, "sinks[0].loopback"),
+    ({"source": _SOURCE, "stages": [{"type": "arm", "arm": "a.yaml"}], "sinks": [{"type": "viewer", "serve": 1}]},
+     "sinks[0].serve"),
+])
+def test_a_bool_or_a_float_is_not_taken_for_an_int_nor_text_or_a_number_for_a_bool(data, where):
+    with pytest.raises(FileFormatError) as info:
+        config_from_data(data, "p.yaml")
+    assert info.value.field == where
+
+
+def test_plain_yaml_integers_and_booleans_still_work(tmp_path):
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text("source: {input: a.mp4, width: 640, height: 480, fps: 30, max_frames: 10, duration_s: 2}\n"
+                   "stages:\n- {type: detect, model: hog, threads: 2, imgsz: 320, conf: 1}\n"
+                   "- {type: track, trail: 5, max_gap: 3, cmc: false, offline: true, link: no}\n"
+                   "sinks:\n- {type: live, port: 8080, quality: 90, max_width: 320, keep_serving: true}\n"
+                   "overwrite: true\n")
+    config = load_config(cfg, ["stages[0].threads=3", "stages[0].iou=1e-1"])
+    detect, track = config.stages
+    assert (config.source.width, config.source.fps, config.source.max_frames) == (640, 30.0, 10)
+    assert (detect.threads, detect.imgsz, detect.conf, detect.iou) == (3, 320, 1.0, 0.1)  # type: ignore[union-attr]
+    assert (track.trail, track.cmc, track.offline, track.link) == (5, False, True, False)  # type: ignore[union-attr]
+    assert config.sinks[0].port == 8080 and config.overwrite is True  # type: ignore[union-attr]
+
+
+@pytest.mark.parametrize("sink, words", [
+    ({"type": "live", "host": "0.0.0.0"}, ("sinks[0].token", "0.0.0.0", "token")),
+    ({"type": "live", "host": "192.168.1.20", "token": "short"}, ("sinks[0].token", "16 to 256")),
+    ({"type": "foxglove", "host": "0.0.0.0"}, ("sinks[0].host", "127.0.0.1")),
+    ({"type": "foxglove", "token": "a-token-of-twenty-chars"}, ("sinks[0].token", "takes no token")),
+    ({"type": "dds", "loopback": False}, ("sinks[0].allow_remote", "allow_remote: true")),
+    ({"type": "dds", "allow_remote": True}, ("sinks[0].allow_remote", "loopback: false")),
+], ids=["live-no-token", "live-short-token", "foxglove-host", "foxglove-token", "dds-no-opt-in", "dds-opt-in-alone"])
+def test_dry_run_refuses_the_servers_a_run_refuses(inputs, tmp_path, capsys, sink, words):
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(json.dumps({"source": {"input": str(inputs / "discs.mp4")},
+                               "stages": [{"type": "detect", "model": "color:red"}], "sinks": [sink]}))
+    assert main(["run", str(cfg), "--dry-run"]) == 2
+    message = _one_error_line(capsys)
+    for word in words:
+        assert word in message, message
+    assert main(["run", str(cfg), "--no-progress"]) == 2  # the run refuses it with the same line
+    assert _one_error_line(capsys) == message
+
+
+def test_joint_stream_beyond_loopback_needs_a_token_in_the_config_too():
+    data = {"source": _SOURCE, "stages": [{"type": "arm", "arm": "a.yaml"}],
+            "sinks": [{"type": "joint_stream", "host": "0.0.0.0"}]}
+    with pytest.raises(FileFormatError, match="token") as info:
+        config_from_data(data, "p.yaml")
+    assert info.value.field == "sinks[0].token"
+    data["sinks"][0]["token"] = "a-token-of-twenty-chars"
+    assert config_from_data(data, "p.yaml").sinks[0].token == "a-token-of-twenty-chars"  # type: ignore[union-attr]
+
+
+def test_dds_beyond_loopback_is_an_explicit_opt_in_shown_by_dry_run(inputs, tmp_path, capsys):
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(f"source: {{input: {inputs / 'discs.mp4'}}}\nstages: [{{type: detect, model: 'color:red'}}]\n"
+                   "sinks: [{type: dds, loopback: false, allow_remote: true}]\n")
+    assert main(["run", str(cfg), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "sinks[0] dds" in out and "beyond loopback" in out
+    assert "allow_remote: true" in load_config(cfg).to_yaml()
+
+
+@pytest.mark.parametrize("stages, sinks, source", [
+    ([{"type": "undistort"}], [{"type": "records", "path": "r.jsonl"}], {}),
+    ([_DETECT, {"type": "track", "offline": True}], [], {"input": "camera:0"}),
+    ([_DETECT], [], {"input": "bag:"}),
+    ([_DETECT], [], {"input": "dds:/"}),
+], ids=["undistort-records", "offline-live", "bag-no-path", "dds-no-topic"])
+def test_dry_run_refuses_the_config_only_mistakes_a_run_refuses(tmp_path, capsys, stages, sinks, source):
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(json.dumps({"source": {**_SOURCE, "camera": "cam.yaml", **source}, "stages": stages,
+                               "sinks": sinks}))
+    assert main(["run", str(cfg), "--dry-run"]) == 2
+    _one_error_line(capsys)
+
+
+@pytest.fixture
+def corrupt_images(tmp_path):
+    """A folder holding one image that cannot be decoded: the run opens it and processes nothing."""
+    folder = tmp_path / "corrupt"
+    folder.mkdir()
+    (folder / "a.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(50))
+    return folder
+
+
+def test_a_run_that_wrote_nothing_leaves_no_new_empty_folder(corrupt_images, tmp_path, capsys):
+    kept = tmp_path / "kept"
+    kept.mkdir()  # existed before: stays, though the run writes nothing in it
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(json.dumps({"source": {"input": str(corrupt_images)},
+                               "stages": [{"type": "detect", "model": "color:red"}],
+                               "sinks": [{"type": "records", "path": str(tmp_path / "new" / "deep" / "r.jsonl")},
+                                         {"type": "images", "folder": str(tmp_path / "new_images")},
+                                         {"type": "video", "path": str(kept / "a" / "v.mp4")}]}))
+    assert main(["run", str(cfg), "--no-progress"]) == 1
+    assert "nothing was written" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists() and not (tmp_path / "new_images").exists()
+    assert kept.is_dir() and not (kept / "a").exists()
+
+
+def test_a_run_refused_at_a_later_sink_leaves_no_folder_an_earlier_sink_made(inputs, tmp_path, capsys):
+    taken = tmp_path / "taken.mp4"
+    taken.write_bytes(b"a previous video")
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "notes.txt").write_text("not ours")
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(json.dumps({"source": {"input": str(inputs / "discs.mp4")},
+                               "stages": [{"type": "detect", "model": "color:red"}],
+                               "sinks": [{"type": "records", "path": str(tmp_path / "new" / "r.jsonl")},
+                                         {"type": "records", "path": str(full / "r.jsonl")},
+                                         {"type": "video", "path": str(taken)}]}))
+    assert main(["run", str(cfg), "--no-progress"]) == 2
+    assert "exists" in _one_error_line(capsys)
+    assert not (tmp_path / "new").exists()
+    assert (full / "notes.txt").read_text() == "not ours" and taken.read_bytes() == b"a previous video"
+
+
+def test_run_names_the_folder_its_images_went_to(inputs, tmp_path, capsys):
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(json.dumps({"source": {"input": str(inputs / "images")},
+                               "stages": [{"type": "detect", "model": "color:red"}],
+                               "sinks": [{"type": "records", "path": str(tmp_path / "rec" / "r.jsonl")},
+                                         {"type": "images", "folder": str(tmp_path / "img")}]}))
+    assert main(["run", str(cfg), "--no-progress"]) == 0
+    assert f"3 annotated images in {tmp_path / 'img'}" in capsys.readouterr().out
+
+
+def test_a_rule_of_the_whole_config_built_from_flags_is_its_problem_alone(capsys):
+    assert main(["track", "run", "camera:0", "--model", "color:red", "--offline", "--no-progress"]) == 2
+    assert _one_error_line(capsys).startswith("robosight: error: offline tracking needs recorded data")

@@ -78,12 +78,40 @@ def one_of_text(allowed: Sequence[Any]) -> str:
 # ===================================================================================================
 # Text and YAML
 # ===================================================================================================
+class DuplicateKeyError(yaml.constructor.ConstructorError):
+    """A mapping that gives one key twice (see :class:`Yaml12SafeLoader`)."""
+
+
 class Yaml12SafeLoader(yaml.SafeLoader):
-    """SafeLoader that also reads ``1e-05`` as a float.
+    """SafeLoader that also reads ``1e-05`` as a float and refuses a key given twice in one mapping.
 
     PyYAML implements YAML 1.1, where a float needs a dot; C++ writers (yaml-cpp in ROS, OpenCV) emit
     ``1e-05``, which plain ``safe_load`` would return as a string.
+
+    A repeated key (two ``source:`` keys, a stage with ``model:`` twice) is a :class:`DuplicateKeyError`
+    at the second one, ``found duplicate key 'model' (first on line 4)``: plain PyYAML keeps the last
+    silently, and in a file of ours a repeated key is always an editing mistake. Keys are compared as
+    YAML reads them (``1`` and ``0x1`` are one key). Keys brought in by a merge (``<<: *base``) may be
+    given again: overriding them is what a merge is for.
     """
+
+    def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict[Any, Any]:
+        if isinstance(node, yaml.MappingNode):
+            self._check_unique_keys(node)
+        return super().construct_mapping(node, deep=deep)
+
+    def _check_unique_keys(self, node: yaml.MappingNode) -> None:
+        """:class:`DuplicateKeyError` at the second of two equal scalar keys written in ``node`` itself."""
+        first: dict[Any, yaml.Node] = {}
+        for key_node, _ in node.value:
+            if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == "tag:yaml.org,2002:merge":
+                continue  # merges are flattened by SafeLoader; a non-scalar key is refused there
+            key = self.construct_object(key_node)
+            if key in first:  # an alias (*k) of an earlier key is the same node: still a second key
+                raise DuplicateKeyError("while constructing a mapping", node.start_mark,
+                                        f"found duplicate key {key!r} (first on line {first[key].start_mark.line + 1})",
+                                        key_node.start_mark)
+            first[key] = key_node
 
 
 Yaml12SafeLoader.add_implicit_resolver(

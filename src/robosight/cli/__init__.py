@@ -76,10 +76,13 @@ def _is_validation_error(exc: BaseException) -> bool:
 
 
 def _validation_message(exc: BaseException) -> str:
-    """``Model field: problem`` of a pydantic ValidationError's first error, on one line."""
+    """``Model field: problem`` of a pydantic ValidationError's first error, on one line (the problem
+    alone for a rule of the whole model, which has no field)."""
     first = exc.errors()[0]  # type: ignore[attr-defined]
     where = ".".join(str(p) for p in first.get("loc", ()))
     problem = str(first.get("msg", exc)).removeprefix("Value error, ")
+    if not where:
+        return problem
     return f"{getattr(exc, 'title', 'config')} {where}: {problem}".replace("  ", " ")
 
 

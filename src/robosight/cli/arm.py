@@ -41,9 +41,13 @@ def arm_track(
     opts: common.RunOptions,
 ) -> None:
     """Track an arm's joints from its markers: arm.jsonl (q, T_cam_base, end effector, quality) + annotated video."""
-    from robosight.apps.compose import ArmStageConfig, JointStreamSinkConfig, ViewerSinkConfig, build_pipeline
+    from robosight.apps.compose import (
+        ArmStageConfig,
+        JointStreamSinkConfig,
+        ViewerSinkConfig,
+        removing_new_empty_folders,
+    )
     from robosight.errors import InputError
-    from robosight.pipeline import run_pipeline
 
     if method not in ("fit", "relative", "both"):
         raise InputError(f"--method must be one of fit, relative, both, got '{method}'")
@@ -58,7 +62,19 @@ def arm_track(
     config = opts.config(src_cfg, [ArmStageConfig(arm=arm_file, method=method)], sinks)  # type: ignore[arg-type]
     if opts.print_yaml(config):
         return
-    _check_rrd(rrd, opts.overwrite)  # before the source is opened or anything computed
+    with removing_new_empty_folders(config):  # a run that wrote nothing leaves no new --out folder
+        _check_rrd(rrd, opts.overwrite)  # before the source is opened or anything computed
+        viewers = _run_arm(config, opts, source, out, tcp_host, token, rrd)
+    common.serve_until_interrupted(viewers)
+
+
+def _run_arm(config, opts: common.RunOptions, source: str, out: Path, tcp_host: str, token: str | None,
+             rrd: Path | None) -> list:
+    """Build and run ``arm track``'s pipeline and print what it did; the viewers to keep serving (a
+    failed or interrupted run shuts them down and ends the command: see :func:`common.finish_run`)."""
+    from robosight.apps.compose import build_pipeline
+    from robosight.pipeline import run_pipeline
+
     pipe = build_pipeline(config)
     common.announce_servers(pipe)
     viewers = pipe.extras.get("viewers", [])
@@ -82,7 +98,7 @@ def arm_track(
         for v in viewers:
             v.shutdown()  # the viewer's child process must not outlive an interrupted or failed run
         raise
-    common.serve_until_interrupted(viewers)
+    return viewers
 
 
 @arm_app.command("demo")

@@ -48,5 +48,12 @@ def run(
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
                + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + ")"
                + ("; " + "; ".join(found) if found else ""))
-    folders = [getattr(s, "folder", None) or getattr(s, "path", Path(".")).parent for s in summary.pipeline.sinks]
-    finish_run(stats, summary.pipeline.sinks, cfg.source.input, folders[0] if folders else Path("."))
+    finish_run(stats, summary.pipeline.sinks, cfg.source.input, images_folder(summary.pipeline.sinks))
+
+
+def images_folder(sinks: list) -> Path:
+    """The folder an images sink wrote to (what "N annotated images in FOLDER" names), else the first
+    file sink's folder, else the current one."""
+    folders = [s.folder for s in sinks if getattr(s, "folder", None) is not None]
+    files = [s.path.parent for s in sinks if isinstance(getattr(s, "path", None), Path)]
+    return (folders or files or [Path(".")])[0]

@@ -24,6 +24,7 @@ Every value is validated when the config is made; errors name the YAML path (``s
 
 from robosight.apps.compose import config
 from robosight.apps.compose.build import (
+    NewFolders,
     Pipeline,
     RunSummary,
     Tally,
@@ -31,6 +32,7 @@ from robosight.apps.compose.build import (
     build_pipeline,
     frames_within,
     open_config_source,
+    removing_new_empty_folders,
     run_config,
 )
 from robosight.apps.compose.camera import first_image, load_camera_for
@@ -38,7 +40,7 @@ from robosight.apps.compose.config import *  # noqa: F403
 
 # The config models and their readers are listed once, in config.py.
 __all__ = [
-    "Pipeline", "RunSummary", "Tally", "TrailAnnotator", "build_pipeline", "first_image", "frames_within",
-    "load_camera_for", "open_config_source", "run_config",
+    "NewFolders", "Pipeline", "RunSummary", "Tally", "TrailAnnotator", "build_pipeline", "first_image",
+    "frames_within", "load_camera_for", "open_config_source", "removing_new_empty_folders", "run_config",
 ]
 __all__ += config.__all__

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +30,7 @@ from robosight.apps.compose.config import (
     UndistortStageConfig,
     VideoSinkConfig,
     ViewerSinkConfig,
+    sink_target,
 )
 from robosight.errors import InputError
 from robosight.frames import Frame, Result
@@ -108,17 +111,13 @@ def open_network_source(cfg: SourceConfig) -> tuple[Any, Any, bool]:
 
     cam = load_camera(cfg.camera) if cfg.camera is not None else None
     kind, rest = cfg.kind, cfg.input.split(":", 1)[1]
-    if kind == "bag":
+    if kind == "bag":  # SourceConfig refused an empty path or topic
         from robosight.io.ros.bag_source import BagSource
 
-        if not rest:
-            raise InputError("a bag input names its path: bag:PATH")
         src: Any = BagSource(rest, topic=cfg.topic, depth_topic=cfg.depth_topic, camera=cam)
     elif kind == "dds":
         from robosight.io.ros.dds import DdsImageSource
 
-        if not rest.strip("/"):
-            raise InputError("a dds input names a ROS 2 image topic: dds:/camera/image_raw")
         src = DdsImageSource(rest, compressed=rest.rstrip("/").endswith("/compressed"), camera=cam)
     else:
         from robosight.io.streams.urls import open_stream_source
@@ -127,11 +126,54 @@ def open_network_source(cfg: SourceConfig) -> tuple[Any, Any, bool]:
     return src, getattr(src, "camera", None) or cam, True
 
 
+class NewFolders:
+    """The folders that the outputs of ``targets`` (files or folders) would create: each target and its
+    parents that do not exist yet, noted before anything is built. :meth:`remove_empty` removes those
+    that are folders and empty, deepest first; a folder that existed before, or holds anything, is
+    never touched (``os.rmdir`` only removes an empty folder)."""
+
+    def __init__(self, targets: Iterable[Path | None]) -> None:
+        absent = {p for t in targets if t is not None for p in _absent_chain(Path(t))}
+        self.folders = sorted(absent, key=lambda p: len(p.parts), reverse=True)
+
+    def remove_empty(self) -> None:
+        """Remove each noted folder that is there, not a link, and empty (errors ignored: kept)."""
+        for folder in self.folders:
+            try:
+                if folder.is_dir() and not folder.is_symlink():
+                    folder.rmdir()
+            except OSError:
+                pass  # not empty (something was written, or someone else's file), or not ours to remove
+
+
+def _absent_chain(target: Path) -> list[Path]:
+    """``target`` (absolute) and its parents up to the first one that exists (not included)."""
+    chain = []
+    p = target.absolute()  # as the sinks use it: no ~ expansion
+    while not os.path.lexists(p) and p != p.parent:
+        chain.append(p)
+        p = p.parent
+    return chain
+
+
+@contextmanager
+def removing_new_empty_folders(config: PipelineConfig) -> Iterator[None]:
+    """Run the block; on every exit (done, failed, interrupted) remove the folders that ``config``'s
+    sinks created and left empty (:class:`NewFolders`): a run that wrote nothing leaves no new folder."""
+    new = NewFolders(sink_target(s) for s in config.sinks)
+    try:
+        yield
+    finally:
+        new.remove_empty()
+
+
 def build_pipeline(config: PipelineConfig) -> Pipeline:
     """Open the source and make the stages and sinks of ``config``; every output is checked (and an
-    existing one refused unless ``config.overwrite``) before anything runs."""
+    existing one refused unless ``config.overwrite``) before anything runs. If that fails, the folders
+    the sinks made for their outputs are removed again (see :class:`NewFolders`)."""
     from robosight.detect.factory import make_detector
 
+    new = NewFolders(sink_target(s) for s in config.sinks)
     # Models first: a bad model is named before the input is opened (and before any camera check).
     detectors = {k: make_detector(s.model, imgsz=s.imgsz, conf=s.conf, iou=s.iou, classes=s.classes,
                                   threads=s.threads, names=s.names)
@@ -142,6 +184,7 @@ def build_pipeline(config: PipelineConfig) -> Pipeline:
         sinks = _sinks(config, src, record, header, annotate, cam, extras)
     except BaseException:
         src.close()
+        new.remove_empty()
         raise
     tally = Tally()
     return Pipeline(config, src, stages, sinks, tally, cam, is_video, extras)
@@ -289,9 +332,7 @@ def _sinks(config: PipelineConfig, src: Any, record: Callable, header: dict, ann
     sinks: list[Any] = []
     try:
         for s in config.sinks:
-            if isinstance(s, RecordsSinkConfig):
-                if any(isinstance(st, UndistortStageConfig) for st in config.stages):
-                    raise InputError("an undistort pipeline writes images or video, no records")
+            if isinstance(s, RecordsSinkConfig):  # PipelineConfig refused records of an undistort pipeline
                 sinks.append(JsonlSink(s.path, record, header=header, overwrite=config.overwrite))
             elif isinstance(s, VideoSinkConfig):
                 fps = s.fps or getattr(src, "fps", 0) or 30.0
@@ -356,10 +397,7 @@ def _outside_sink(s: Any, config: PipelineConfig, record: Callable, annotate: Ca
         options = SceneOptions(marker_length_m=lengths[0] if lengths else None)
         if isinstance(s, McapSinkConfig):
             return FoxgloveMcapSink(s.path, annotate, overwrite=config.overwrite, options=options)
-        if s.token is not None:
-            raise InputError("the foxglove sink takes no token: Foxglove's server cannot check one. Keep it on "
-                             "127.0.0.1 and reach it through an SSH tunnel (ssh -L 8765:127.0.0.1:8765 robot)")
-        fox = FoxgloveLiveSink(s.host, s.port, options=options)  # refuses any host but loopback
+        fox = FoxgloveLiveSink(s.host, s.port, options=options)  # the config allows only loopback, no token
         extras.setdefault("servers", []).append(("foxglove", fox.url))
         return fox
     raise InputError(f"sink type {s.type!r} is not available in this build")
@@ -391,9 +429,16 @@ class RunSummary:
 
 def run_config(config: PipelineConfig, progress: bool = False, description: str = "frames",
                on_ready: Callable[[Pipeline], None] | None = None) -> RunSummary:
-    """Build and run ``config``; the source and every sink are closed on every exit path. ``on_ready`` is
-    called with the built pipeline before the first frame (e.g. to print the servers' addresses, listed
-    in ``pipeline.extras["servers"]`` as ``(name, url)``)."""
+    """Build and run ``config``; the source and every sink are closed on every exit path, and a folder
+    the run created for its outputs but left empty is removed (:func:`removing_new_empty_folders`).
+    ``on_ready`` is called with the built pipeline before the first frame (e.g. to print the servers'
+    addresses, listed in ``pipeline.extras["servers"]`` as ``(name, url)``)."""
+    with removing_new_empty_folders(config):
+        return _run_config(config, progress, description, on_ready)
+
+
+def _run_config(config: PipelineConfig, progress: bool, description: str,
+                on_ready: Callable[[Pipeline], None] | None) -> RunSummary:
     from robosight.apps.compose.offline import offline_track_stage, run_offline
     from robosight.pipeline import run_pipeline
 

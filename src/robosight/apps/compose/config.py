@@ -10,6 +10,9 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    StrictBool,
+    StrictFloat,
+    StrictInt,
     ValidationError,
     ValidationInfo,
     field_validator,
@@ -24,7 +27,7 @@ __all__ = [
     "JointStreamSinkConfig", "LiveSinkConfig", "LocateStageConfig", "MarkersStageConfig", "McapSinkConfig",
     "PipelineConfig", "RecordsSinkConfig", "SinkConfig", "SourceConfig", "StageConfig", "TrackStageConfig",
     "UndistortStageConfig", "VideoSinkConfig", "ViewerSinkConfig", "config_from_data", "describe_graph",
-    "load_config", "source_kind",
+    "load_config", "sink_target", "source_kind",
 ]
 
 
@@ -42,6 +45,11 @@ _CHECK_OF_FIELD = {"conf": "confidence", "iou": "iou_threshold"}
 
 
 class _Model(BaseModel):
+    """Every config model: unknown fields refused, frozen. Whole numbers are ``StrictInt`` (``true`` or
+    ``2.5`` is no count), numbers ``StrictFloat`` (an int is fine, ``true`` or text is not) and switches
+    ``StrictBool`` (``true``/``false`` only, never ``1`` or ``"yes"``): a value of the wrong type is an
+    error, never coerced."""
+
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     #: The fields a model's :func:`~robosight.checks.check_number` checks (``None`` passes).
@@ -99,11 +107,11 @@ class SourceConfig(_Model):
 
     input: str
     camera: Path | None = None
-    width: int | None = None
-    height: int | None = None
-    fps: float | None = None
-    max_frames: int | None = None
-    duration_s: float | None = None
+    width: StrictInt | None = None
+    height: StrictInt | None = None
+    fps: StrictFloat | None = None
+    max_frames: StrictInt | None = None
+    duration_s: StrictFloat | None = None
     topic: str | None = None
     depth_topic: str | None = None
     _numbers = ("width", "height", "max_frames", "fps", "duration_s")
@@ -114,6 +122,11 @@ class SourceConfig(_Model):
             raise ValueError("input must name an image, folder, video, camera:N, stream URL, bag: or dds: topic")
         if (self.topic or self.depth_topic) and self.kind != "bag":
             raise ValueError("topic and depth_topic are for bag: inputs")
+        rest = self.input.split(":", 1)[-1]
+        if self.kind == "bag" and not rest:
+            raise ValueError("a bag input names its path: bag:PATH")
+        if self.kind == "dds" and not rest.strip("/"):
+            raise ValueError("a dds input names a ROS 2 image topic: dds:/camera/image_raw")
         return self
 
     @property
@@ -132,9 +145,9 @@ class MarkersStageConfig(_Model):
 
     type: Literal["markers"] = "markers"
     dictionary: str = "6x6_250"
-    marker_length_m: float | None = None
-    video_mode: bool = True
-    smooth: bool = False
+    marker_length_m: StrictFloat | None = None
+    video_mode: StrictBool = True
+    smooth: StrictBool = False
     bodies: list[Path] = Field(default_factory=list)
     _numbers = ("marker_length_m",)
 
@@ -144,12 +157,12 @@ class DetectStageConfig(_Model):
 
     type: Literal["detect"] = "detect"
     model: str
-    imgsz: int | None = None
-    conf: float | None = None
-    iou: float | None = None
+    imgsz: StrictInt | None = None
+    conf: StrictFloat | None = None
+    iou: StrictFloat | None = None
     classes: list[str] | None = None
     names: Path | None = None
-    threads: int = 1
+    threads: StrictInt = 1
     _numbers = ("imgsz", "conf", "iou", "threads")
 
 
@@ -160,8 +173,8 @@ class LocateStageConfig(_Model):
 
     type: Literal["locate"] = "locate"
     depth: Literal["source"] | Path | None = None
-    depth_scale_m: float | None = None
-    object_width_m: float | None = None
+    depth_scale_m: StrictFloat | None = None
+    object_width_m: StrictFloat | None = None
     handeye: Path | None = None
     _numbers = ("depth_scale_m", "object_width_m")
 
@@ -186,12 +199,12 @@ class TrackStageConfig(_Model):
 
     type: Literal["track"] = "track"
     tracker: Literal["botsort", "bytetrack", "sort", "ocsort"] = "botsort"
-    cmc: bool | None = None
-    trail: int = 30
-    offline: bool = False
-    max_gap: int = 20
+    cmc: StrictBool | None = None
+    trail: StrictInt = 30
+    offline: StrictBool = False
+    max_gap: StrictInt = 20
     smooth: Literal["gsi", "linear"] = "gsi"
-    link: bool = True
+    link: StrictBool = True
     _ranges = {"trail": (0, MAX_TRACK_FRAMES, f"must be 0 to {MAX_TRACK_FRAMES} frames"),
                "max_gap": (1, MAX_TRACK_FRAMES, f"must be 1 to {MAX_TRACK_FRAMES} frames")}
 
@@ -230,7 +243,7 @@ class VideoSinkConfig(_Model):
 
     type: Literal["video"] = "video"
     path: Path
-    fps: float | None = None
+    fps: StrictFloat | None = None
     codec: Literal["auto", "h264", "mp4v"] = "auto"
     _numbers = ("fps",)
 
@@ -263,19 +276,49 @@ class ViewerSinkConfig(_Model):
     ``rrd``; the camera image every ``image_every``-th frame."""
 
     type: Literal["viewer"] = "viewer"
-    serve: bool = False
+    serve: StrictBool = False
     rrd: Path | None = None
-    image_every: int = 10
+    image_every: StrictInt = 10
+
+
+def _is_loopback(host: str) -> bool:
+    from robosight.io.joint_stream.protocol import is_loopback_host
+
+    return is_loopback_host(host)
 
 
 class _ServerSinkConfig(_Model):
-    """A sink that serves clients: ``host`` (default loopback; any other address needs ``token``),
-    ``port`` (0 picks a free one, printed when the run starts)."""
+    """A sink that serves clients: ``host`` (default loopback; any other address needs ``token``, a
+    shared secret of 16 to 256 printable characters), ``port`` (0 picks a free one, printed when the run
+    starts). Checked when the config is made, so ``robosight run --dry-run`` refuses what a run would."""
 
     host: str = "127.0.0.1"
-    port: int = 0
-    token: str | None = None
+    port: StrictInt = 0
+    token: str | None = Field(default=None, validate_default=True)
     _ranges = {"port": (0, 65535, "must be a port number 0..65535")}
+
+    @field_validator("token")
+    @classmethod
+    def _token_off_loopback(cls, v: str | None, info: ValidationInfo) -> str | None:
+        host = info.data.get("host")
+        return v if host is None else cls._checked_token(host, v)  # a bad host is its own error
+
+    @classmethod
+    def _checked_token(cls, host: str, token: str | None) -> str | None:
+        """``token`` if usable (:func:`~robosight.io.joint_stream.protocol.check_token`); None allowed
+        only on a loopback ``host``; else ValueError."""
+        from robosight.io.joint_stream.protocol import check_token
+
+        if token is not None:
+            try:
+                return check_token(token)
+            except InputError as exc:
+                raise ValueError(str(exc)) from None
+        if not _is_loopback(host):
+            raise ValueError(f"host {host!r} is not a loopback address, so this server needs a token (a shared "
+                             "secret of 16 to 256 printable characters, e.g. secrets.token_urlsafe()); binding "
+                             "127.0.0.1, ::1 or localhost needs none")
+        return None
 
 
 class JointStreamSinkConfig(_ServerSinkConfig):
@@ -292,18 +335,37 @@ class LiveSinkConfig(_ServerSinkConfig):
     until Ctrl-C."""
 
     type: Literal["live"] = "live"
-    quality: int = 80
-    max_width: int | None = None
-    keep_serving: bool = False
+    quality: StrictInt = 80
+    max_width: StrictInt | None = None
+    keep_serving: StrictBool = False
     _ranges = {**_ServerSinkConfig._ranges, "quality": (1, 100, "must be a JPEG quality 1..100")}
+
+
+_SSH_TUNNEL = "reach it from another machine through an SSH tunnel (ssh -L 8765:127.0.0.1:8765 robot)"
 
 
 class FoxgloveSinkConfig(_ServerSinkConfig):
     """Foxglove's live WebSocket server (foxglove-sdk): images, annotations, transforms and a 3-D scene
-    for the Foxglove app to connect to (``ws://host:port``)."""
+    for the Foxglove app to connect to (``ws://host:port``). Its protocol has no token, so ``host`` must
+    be a loopback address and ``token`` is refused: reach it through an SSH tunnel."""
 
     type: Literal["foxglove"] = "foxglove"
-    port: int = 8765
+    port: StrictInt = 8765
+
+    @field_validator("host")
+    @classmethod
+    def _loopback_only(cls, v: str) -> str:
+        if not _is_loopback(v):
+            raise ValueError(f"Foxglove's protocol has no token, so the foxglove sink binds only 127.0.0.1, ::1 "
+                             f"or localhost, not {v!r}: {_SSH_TUNNEL}")
+        return v
+
+    @classmethod
+    def _checked_token(cls, host: str, token: str | None) -> str | None:
+        if token is not None:
+            raise ValueError(f"the foxglove sink takes no token: Foxglove's server cannot check one. Keep it on "
+                             f"127.0.0.1 and {_SSH_TUNNEL}")
+        return None
 
 
 class BagSinkConfig(_Model):
@@ -326,17 +388,42 @@ class McapSinkConfig(_Model):
 
 
 class DdsSinkConfig(_Model):
-    """ROS 2 topics over DDS without ROS installed (Cyclone DDS, loopback unless ``loopback: false``):
-    the annotated image (``compressed``: jpeg or png as a CompressedImage, else a raw Image) and the
-    detections as vision_msgs/Detection2DArray, on ROS 2 domain ``domain_id``."""
+    """ROS 2 topics over DDS without ROS installed (Cyclone DDS): the annotated image (``compressed``: jpeg
+    or png as a CompressedImage, else a raw Image) and the detections as vision_msgs/Detection2DArray, on
+    ROS 2 domain ``domain_id``.
+
+    Discovery and data stay on the loopback interface (this machine only) by default. ``loopback: false``
+    publishes to every machine on the network, and DDS has no token (robosight does not set up DDS
+    Security), so it also needs ``allow_remote: true``: anyone who can reach this machine may subscribe
+    (the same opt-in as :class:`~robosight.io.ros.foxglove_sinks.FoxgloveLiveSink`'s ``allow_remote``).
+    ``allow_remote`` without ``loopback: false`` is refused (it would mean nothing)."""
 
     type: Literal["dds"] = "dds"
     image_topic: str = "/robosight/image"
     detections_topic: str = "/robosight/detections"
     compressed: Literal["jpeg", "png"] | None = None
-    domain_id: int = 0
-    loopback: bool = True
+    domain_id: StrictInt = 0
+    loopback: StrictBool = True
+    allow_remote: StrictBool | None = Field(default=None, validate_default=True)  # None: not given
     _ranges = {"domain_id": (0, 232, "must be a DDS domain id 0..232")}
+
+    @field_validator("allow_remote")
+    @classmethod
+    def _explicit_remote(cls, v: bool | None, info: ValidationInfo) -> bool | None:
+        loopback = info.data.get("loopback")
+        if loopback is False and not v:
+            raise ValueError("loopback: false publishes beyond this machine and DDS has no token: add "
+                             "allow_remote: true to let anyone on the network subscribe, or keep loopback")
+        if loopback is True and v:
+            raise ValueError("allow_remote: true goes with loopback: false (this sink stays on loopback)")
+        return v
+
+
+def sink_target(sink: Any) -> Path | None:
+    """The file or folder a sink config writes (``path``, ``folder`` or ``rrd``); None for one that writes
+    no file (a server, DDS topics, a viewer without ``rrd``)."""
+    target = getattr(sink, "path", None) or getattr(sink, "folder", None) or getattr(sink, "rrd", None)
+    return Path(target) if target is not None else None
 
 
 SinkConfig = Annotated[
@@ -352,7 +439,7 @@ class PipelineConfig(_Model):
     source: SourceConfig
     stages: list[StageConfig] = Field(max_length=MAX_STAGES)
     sinks: list[SinkConfig] = Field(default_factory=list, max_length=MAX_SINKS)
-    overwrite: bool = False
+    overwrite: StrictBool = False
 
     @model_validator(mode="after")
     def _order(self) -> PipelineConfig:
@@ -368,8 +455,19 @@ class PipelineConfig(_Model):
         for k, kind in enumerate(kinds):
             if kind in ("locate", "track") and "detect" not in kinds[:k]:
                 raise ValueError(f"stages[{k}] ({kind}) needs a detect stage before it")
+        self._runnable()
         self._distinct_outputs()
         return self
+
+    def _runnable(self) -> None:
+        """What a run would refuse from the config alone (``--dry-run`` refuses it too): records of an
+        undistort pipeline, offline tracking of a live source."""
+        kinds = {s.type for s in self.stages}
+        if "undistort" in kinds and any(s.type == "records" for s in self.sinks):
+            raise ValueError("an undistort pipeline writes images or video, no records")
+        if any(isinstance(s, TrackStageConfig) and s.offline for s in self.stages) and self.source.is_live:
+            raise ValueError("offline tracking needs recorded data (a video or an image folder), not a live "
+                             "camera, stream or topic: it reads the recording twice")
 
     def _distinct_outputs(self) -> None:
         """Each sink writes its own file or folder, and none of them is the input (which ``overwrite``
@@ -377,7 +475,7 @@ class PipelineConfig(_Model):
         source = Path(self.source.input).expanduser().resolve() if self.source.kind == "file" else None
         seen: dict[Path, int] = {}
         for k, sink in enumerate(self.sinks):
-            target = getattr(sink, "path", None) or getattr(sink, "folder", None) or getattr(sink, "rrd", None)
+            target = sink_target(sink)
             if target is None:
                 continue
             where = Path(target).expanduser().resolve()
@@ -408,7 +506,7 @@ def config_from_data(data: Any, where: str = "config") -> PipelineConfig:
         err = exc.errors()[0]
         loc = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in err["loc"] if p not in _UNION_TAGS).lstrip(".")
         msg = err["msg"].removeprefix("Value error, ")
-        value = err.get("input")
+        value = None if err["loc"][-1:] == ("token",) else err.get("input")  # a secret is never echoed
         shown = (f" (got {value!r})" if value is not None and not isinstance(value, (dict, list)) and "got " not in msg
                  else "")
         raise FileFormatError(where, loc or None, f"{msg}{shown}") from None
@@ -434,8 +532,6 @@ def load_config(path: str | Path, overrides: Iterable[str] = ()) -> PipelineConf
 def _apply_override(data: Any, item: str) -> None:
     import re
 
-    import yaml
-
     if "=" not in item:
         raise InputError(f"an override looks like key=value (e.g. stages[0].conf=0.4), got {item!r}")
     key, text = item.split("=", 1)
@@ -452,15 +548,27 @@ def _apply_override(data: Any, item: str) -> None:
                 node = node[part]
             else:
                 raise InputError(f"cannot set {key!r}: {part!r} does not exist") from None
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError:
-        value = text
+    value = _override_value(key, text)
     last = parts[-1]
     try:
         node[last] = value
     except (IndexError, TypeError):
         raise InputError(f"cannot set {key!r}: {last!r} does not exist") from None
+
+
+def _override_value(key: str, text: str) -> Any:
+    """The YAML value of an override, read as config files are (``1e-3`` is a number); text that is not
+    YAML stays text; a mapping repeating a key is an :class:`InputError`."""
+    import yaml
+
+    from robosight.fileformat import DuplicateKeyError, Yaml12SafeLoader
+
+    try:
+        return yaml.load(text, Loader=Yaml12SafeLoader)  # noqa: S506 - a SafeLoader subclass
+    except DuplicateKeyError as exc:
+        raise InputError(f"cannot set {key!r}: {exc.problem}") from None
+    except yaml.YAMLError:
+        return text
 
 
 def describe_graph(config: PipelineConfig) -> str:
@@ -476,8 +584,9 @@ def describe_graph(config: PipelineConfig) -> str:
         target = getattr(sink, "path", None) or getattr(sink, "folder", None)
         if target is None and hasattr(sink, "port"):
             target = f"{sink.host}:{sink.port or 'free port'}"  # type: ignore[union-attr]
-        elif target is None and hasattr(sink, "image_topic"):
-            target = f"{sink.image_topic}, {sink.detections_topic}"  # type: ignore[union-attr]
+        elif isinstance(sink, DdsSinkConfig):
+            target = (f"{sink.image_topic}, {sink.detections_topic} (domain {sink.domain_id}, "
+                      + ("loopback)" if sink.loopback else "beyond loopback: allow_remote)"))
         lines.append(f"  => sinks[{k}] {sink.type} {target if target is not None else ''}".rstrip())
     lines.append("existing outputs: " + ("replaced (overwrite)" if config.overwrite else "refused"))
     return "\n".join(lines)

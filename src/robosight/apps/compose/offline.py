@@ -19,7 +19,6 @@ from typing import Any
 
 from robosight.apps.compose.config import PipelineConfig, TrackStageConfig
 from robosight.detect.detections import Detections
-from robosight.errors import InputError
 from robosight.frames import Frame, Result
 
 
@@ -81,9 +80,7 @@ def run_offline(config: PipelineConfig, track: TrackStageConfig, progress: bool,
     from robosight.pipeline import run_pipeline
     from robosight.track.offline import GSI_TAU, offline_postprocess
 
-    if config.source.is_live:
-        raise InputError("offline tracking needs recorded data (a video or an image folder), not a live camera: "
-                         "it reads the recording twice")
+    # PipelineConfig refused a live source: the recording is read twice.
     pipe = build_pipeline(config)  # checks every output before anything runs
     collector = TrackCollector()
     try:
