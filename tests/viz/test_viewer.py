@@ -252,6 +252,19 @@ def test_the_recording_appears_whole_at_close_and_an_old_one_stays_until_then(tm
 
 
 @needs_rerun
+def test_a_recording_without_a_frame_writes_no_file_and_keeps_an_old_one(tmp_path: Path) -> None:
+    from robosight.viz.viewer import ArmViewer
+
+    with ArmViewer(["base", "l1"], recording_path=tmp_path / "new.rrd") as v:
+        assert v.frames_logged == 0
+    old = tmp_path / "old.rrd"
+    old.write_bytes(b"SENTINEL")
+    with ArmViewer(["base", "l1"], recording_path=old, overwrite=True):
+        pass
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.rrd"] and old.read_bytes() == b"SENTINEL"
+
+
+@needs_rerun
 def test_a_recording_that_failed_leaves_no_file_and_no_temporary(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import rerun as rr
 

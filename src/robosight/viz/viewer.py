@@ -173,7 +173,7 @@ class ArmViewer:
     ``--overwrite`` / ``overwrite``). The path is checked before any server starts. The recording is
     written to a temporary file beside it and moved into place by :meth:`close` (a device or FIFO path
     is written directly), so an old recording stays whole until then, and one that rerun failed to
-    write leaves nothing.
+    write, or that got no frame (:attr:`frames_logged`), leaves nothing.
 
     Raises :class:`MissingDependencyError` without rerun-sdk, :class:`InputError` for bad names or
     arguments or a recording that cannot be written (folder, read-only folder, existing file without
@@ -240,6 +240,7 @@ class ArmViewer:
         self.recording_path = None if recording_path is None else _check_recording_path(Path(recording_path), overwrite)
         self._overwrite = bool(overwrite)
         self._writing: Path | None = None  # the temporary file rerun writes, until close() moves it in
+        self.frames_logged = 0
 
         self._rec = rr.RecordingStream(application_id)
         sinks: list[Any] = []
@@ -369,6 +370,7 @@ class ArmViewer:
 
         rec.set_time("frame", sequence=int(index))
         rec.set_time("time", duration=float(t))
+        self.frames_logged += 1
         rel = relative_transforms(T)
         for path, Ti in zip(self.entity_paths, rel):
             rec.log(path, rr.Transform3D(translation=Ti[:3, 3], mat3x3=Ti[:3, :3]))
@@ -468,8 +470,9 @@ class ArmViewer:
                 self._finish_recording()
 
     def _finish_recording(self) -> None:
-        """Move the finished temporary recording into place; a failed one is removed instead."""
-        if self._sink_failed:
+        """Move the finished temporary recording into place; a failed one, or one without a frame (it would
+        hold only the static scene), is removed instead."""
+        if self._sink_failed or self.frames_logged == 0:
             self._discard_recording()
             return
         tmp, self._writing = self._writing, None
