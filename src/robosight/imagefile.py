@@ -10,7 +10,10 @@ channel as four channels. This module refuses what it cannot return faithfully a
   lengths and entropy-coded scans are followed from the start-of-image marker; anything after ``FF D9``,
   such as zero padding or a phone's appended trailer, is ignored), or a PNG whose chunks end before the
   ``IEND`` chunk. Other formats (BMP, TIFF, WebP, ...) are checked by their decoder only.
-- **corrupt**: ``cv2.imdecode`` returns nothing (not an image, or a format OpenCV cannot decode).
+- **corrupt**: ``cv2.imdecode`` returns nothing (not an image, or a format OpenCV cannot decode), or a
+  JPEG whose structure is whole but whose image data libjpeg could not decode without making pixels up
+  (a bad Huffman code, data that end early: :func:`robosight.cvlog.libjpeg_damage`). libjpeg's warnings
+  are captured, never printed; a JPEG with a few stray bytes, which decodes as stored, is read quietly.
 - **bit depth**: only 8 bits per channel; a 16-bit or floating-point image is refused, not scaled (which
   scale would be a guess). Depth images have their own reader, :func:`robosight.io.depth.read_depth`.
 - **alpha**: an alpha channel that is fully opaque (every value 255) is dropped, which loses nothing; an
@@ -34,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.checks import as_bgr, as_gray
+from robosight.cvlog import imdecode_quiet
 from robosight.errors import FrameError, InputError
 from robosight.files import regular_file
 
@@ -143,9 +147,11 @@ def _decode_unchanged(data: bytes, name: str) -> NDArray[np.uint8]:
         raise FrameError(f"{name}: the file is empty")
     check_complete(data, name)
     try:
-        image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+        image, damage = imdecode_quiet(data, cv2.IMREAD_UNCHANGED)
     except cv2.error as exc:  # e.g. more pixels than OpenCV's CV_IO_MAX_IMAGE_PIXELS (2**30 by default)
         raise FrameError(f"{name}: OpenCV cannot decode it: {_cv_reason(exc)}") from None
+    if damage:
+        raise FrameError(f"{name}: {damage}")
     if image is None or image.size == 0:
         raise FrameError(f"{name}: not a readable image (corrupt, or a format OpenCV cannot decode)")
     if image.dtype != np.uint8:

@@ -20,9 +20,17 @@ COLOURS = [(255, 0, 0), (0, 255, 0), (0, 0, 255), (255, 255, 0), (0, 255, 255), 
 BOUNDARY = b"robosightframe"
 
 
-def _mjpeg_server(sessions: int, interval_s: float = 0.03):
+def _cut_scan(jpeg: bytes) -> bytes:
+    """``jpeg`` with its headers whole and half its scan data (a camera's part cut short)."""
+    sos = jpeg.index(b"\xff\xda")
+    return jpeg[:sos + (len(jpeg) - sos) // 2]
+
+
+def _mjpeg_server(sessions: int, interval_s: float = 0.03, cut: frozenset[int] = frozenset(),
+                  content_length: bool = True):
     """An HTTP server: each of the first ``sessions`` GETs gets every colour once (then the connection
-    closes); later ones get 404."""
+    closes); later ones get 404. The parts whose index is in ``cut`` are cut short inside their scan data
+    (the boundary follows at once); ``content_length``: each part says its length (of what is sent)."""
     served = {"n": 0}
 
     class Handler(http.server.BaseHTTPRequestHandler):
@@ -35,10 +43,12 @@ def _mjpeg_server(sessions: int, interval_s: float = 0.03):
             self.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={BOUNDARY.decode()}")
             self.end_headers()
             try:
-                for colour in COLOURS:
+                for k, colour in enumerate(COLOURS):
                     jpeg = cv2.imencode(".jpg", np.full((96, 128, 3), colour, np.uint8))[1].tobytes()
-                    self.wfile.write(b"--" + BOUNDARY + b"\r\nContent-Type: image/jpeg\r\nContent-Length: "
-                                     + str(len(jpeg)).encode() + b"\r\n\r\n" + jpeg + b"\r\n")
+                    jpeg = _cut_scan(jpeg) if k in cut else jpeg
+                    length = b"Content-Length: %d\r\n" % len(jpeg) if content_length else b""
+                    self.wfile.write(b"--" + BOUNDARY + b"\r\nContent-Type: image/jpeg\r\n" + length + b"\r\n"
+                                     + jpeg + b"\r\n")
                     self.wfile.flush()
                     time.sleep(interval_s)
             except OSError:
@@ -75,6 +85,25 @@ def test_mjpeg_over_http_frames_match_what_was_served_in_order():
     assert stats["received"] == stats["delivered"] + stats["dropped"] == len(frames) + stats["dropped"]
     assert [f.index for f in frames] == sorted(set(f.index for f in frames))
     assert source.end_reason.endswith("(reconnect is off)")
+
+
+@pytest.mark.parametrize("content_length", [True, False], ids=["with-content-length", "boundary-only"])
+def test_a_part_cut_short_is_a_corrupt_frame_not_an_image_with_made_up_rows(content_length):
+    """FFmpeg's decoder conceals a cut JPEG (the rows it lacks come from the previous frame); the source
+    checks each part's bytes as the WebSocket source does: image None, error "corrupt JPEG", counted."""
+    cut = frozenset({3, 6})
+    server = _mjpeg_server(sessions=1, interval_s=0.06, cut=cut, content_length=content_length)
+    try:
+        source = UrlCaptureSource(f"http://127.0.0.1:{server.server_address[1]}/video.mjpg", reconnect=False)
+        frames = collect(source)
+    finally:
+        server.shutdown()
+    images = [f for f in frames if f.image is not None]
+    assert images and all(f.error == "" for f in images)
+    served = {_colour_index(f.image) for f in images}  # a concealed frame would not be one solid colour
+    assert not served & cut
+    assert all(f.error == "corrupt JPEG" for f in frames if f.image is None)
+    assert source.stats["corrupt"] == len(cut)
 
 
 def test_mjpeg_server_that_closes_is_reconnected_and_then_given_up():

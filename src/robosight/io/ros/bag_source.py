@@ -47,10 +47,15 @@ DEPTH_KEPT = 16
 #: Colour frames waiting for a depth partner beyond this many are released unpaired (bounded memory
 #: when the depth topic stops).
 MAX_WAITING = 256
+#: A bag claiming more messages than this (about 10^12) in all or on one topic has a damaged index, mcap
+#: summary or metadata.yaml: no recording holds that many, and the claim would size progress and rates.
+MAX_BAG_MESSAGES = 2**40
 
 
 def open_bag(path: str | Path) -> Any:
-    """An opened rosbags ``AnyReader`` for ``path``; :class:`InputError` for a missing or unreadable bag."""
+    """An opened rosbags ``AnyReader`` for ``path`` whose message counts were checked
+    (:func:`check_message_counts`); :class:`InputError` (one line) for a missing or unreadable bag and for
+    one whose metadata claims an impossible count. A refused bag is closed."""
     try:
         from rosbags.highlevel import AnyReader
     except ImportError:
@@ -65,7 +70,40 @@ def open_bag(path: str | Path) -> Any:
         reader.open()
     except Exception as exc:  # rosbags raises its own errors, OSError, and KeyError on odd metadata
         raise InputError(f"cannot read bag {p}: {' '.join(str(exc).split())}") from None  # YAML errors span lines
+    try:
+        check_message_counts(reader, p)
+    except BaseException:
+        reader.close()
+        raise
     return reader
+
+
+def _plausible_count(count: Any) -> bool:
+    return isinstance(count, int) and not isinstance(count, bool) and 0 <= count <= MAX_BAG_MESSAGES
+
+
+def _refuse_count(path: Path, count: Any, topic: str | None = None) -> None:
+    where = "" if topic is None else f" on topic {topic}"
+    raise InputError(f"bag {path}: metadata claims {count!r} messages{where} (a damaged index, mcap summary "
+                     f"or metadata.yaml; at most {MAX_BAG_MESSAGES} are believed)")
+
+
+def check_message_counts(reader: Any, path: Path) -> None:
+    """:class:`InputError` naming the claim unless every count the open rosbags ``reader`` took from the
+    bag's index, mcap summary or metadata.yaml (each connection's, each topic's sum, each bag's total) is
+    an integer in ``0 ..`` :data:`MAX_BAG_MESSAGES`. rosbags passes metadata.yaml's values on unchecked
+    (negative, a string, null), and sums them lazily, so this runs before anything else reads them."""
+    for conn in reader.connections:
+        if not _plausible_count(conn.msgcount):
+            _refuse_count(path, conn.msgcount, conn.topic)
+    for name, info in reader.topics.items():
+        if not _plausible_count(info.msgcount):
+            _refuse_count(path, info.msgcount, name)
+    for bag in reader.readers:
+        if not _plausible_count(bag.message_count):
+            _refuse_count(path, bag.message_count)
+    if not _plausible_count(reader.message_count):
+        _refuse_count(path, reader.message_count)
 
 
 def topics_of_type(reader: Any, msgtypes: tuple[str, ...]) -> list[str]:
@@ -129,11 +167,7 @@ class BagSource:
             self.close()
             raise
         info = self._reader.topics[self.topic]
-        # The count comes from the bag's index or metadata.yaml, which a damaged bag may get wrong.
-        self.frame_count = int(info.msgcount)
-        if not 0 <= self.frame_count <= 2**40:
-            raise InputError(f"bag {self.path}: topic {self.topic} claims {self.frame_count} messages (damaged index "
-                             "or metadata.yaml)")
+        self.frame_count = int(info.msgcount)  # checked by open_bag: a damaged index's claim is refused there
         self.msgtype = info.msgtype
         self.name = f"{self.path}:{self.topic}"
         self.fps = self._rate(info)

@@ -80,7 +80,9 @@ def _first_size(reader: Any, conns: list[Any]) -> tuple[int | None, int | None, 
 
 def bag_info(path: str | Path) -> BagInfo:
     """Summarize the bag at ``path`` (ROS 1 ``.bag``, ROS 2 folder, ``.mcap`` or ``.db3``);
-    :class:`InputError` when it is missing or unreadable."""
+    :class:`InputError` when it is missing or unreadable, or when its index, mcap summary or metadata.yaml
+    claims an impossible message count (see :func:`~robosight.io.ros.bag_source.check_message_counts`).
+    A first image or CameraInfo message that does not decode leaves that topic's size unknown."""
     p = Path(path)
     reader = open_bag(p)
     try:

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from robosight.camera import CameraModel
 from robosight.checks import as_bgr
+from robosight.cvlog import imdecode_quiet
 from robosight.errors import FrameError, InputError, MissingDependencyError
 
 #: Raw image encodings read and written here, by kind.
@@ -164,15 +165,17 @@ def compressed_to_array(msg: Any, flags: int = cv2.IMREAD_COLOR) -> NDArray[Any]
     """Decode a ``sensor_msgs/CompressedImage`` (jpeg, png) with OpenCV: (H, W, 3) BGR by default
     (``flags=cv2.IMREAD_UNCHANGED`` keeps gray, 16-bit PNG). :class:`InputError` for
     ``compressedDepth`` (its extra header is not read here); :class:`FrameError` if the bytes do not
-    decode."""
+    decode, or are a JPEG that libjpeg decodes only by making pixels up (cut short, damaged image data:
+    :func:`robosight.cvlog.libjpeg_damage`; its warnings are captured, never printed)."""
     fmt = str(msg.format)
     if "compresseddepth" in fmt.lower():
         raise InputError(f"CompressedImage format {fmt!r} (compressedDepth) is not supported; "
                          "record depth as a raw 16UC1 or 32FC1 Image")
     data = np.asarray(msg.data, dtype=np.uint8)
-    image = cv2.imdecode(data, flags) if data.size else None
+    image, damage = imdecode_quiet(data, flags) if data.size else (None, "")
     if image is None:
-        raise FrameError(f"CompressedImage ({fmt or 'no format'}, {data.size} bytes) does not decode")
+        why = f": {damage}" if damage else " does not decode"
+        raise FrameError(f"CompressedImage ({fmt or 'no format'}, {data.size} bytes){why}")
     return image
 
 

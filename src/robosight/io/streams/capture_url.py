@@ -4,6 +4,11 @@ read by a background thread, latest frame wins, reconnecting with backoff.
 This OpenCV build's FFmpeg (avformat 63) has the ``http``/``https`` and ``tcp``/``udp``/``rtp`` protocols
 and the ``mpjpeg`` (multipart JPEG over HTTP), ``mjpeg`` and ``rtsp`` demuxers; MJPEG over HTTP is tested
 against a loopback server, RTSP only for a refused connection (no RTSP server here).
+
+An ``http(s)://`` stream whose codec is MJPEG is read in OpenCV's raw mode (``CAP_PROP_FORMAT = -1``:
+each read gives one demuxed part's JPEG bytes, FFmpeg does not decode) and decoded by
+:func:`~robosight.io.streams.jpeg.decode_jpeg`, because FFmpeg's decoder conceals a JPEG cut short (the
+rows it lacks are copied from the previous frame) and would deliver it as a sound image.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from robosight.checks import as_bgr
 from robosight.cvlog import opencv_quiet
 from robosight.errors import InputError
 from robosight.frames import Frame
+from robosight.io.streams.jpeg import decode_jpeg
 from robosight.io.streams.latest import Backoff, LatestSlot, RateMeter, check_url, redact_url
 
 if TYPE_CHECKING:
@@ -28,6 +34,7 @@ if TYPE_CHECKING:
 logger = logging.getLogger("robosight.io.streams")
 
 URL_SCHEMES = ("http", "https", "rtsp")
+_MJPEG_FOURCC = int.from_bytes(b"MJPG", "little")
 
 
 class UrlCaptureSource:
@@ -38,7 +45,10 @@ class UrlCaptureSource:
     consumer took them are counted in ``dropped``), so the consumer always gets a fresh image and
     FFmpeg's buffers never fill. ``t``: time.time() when the frame was read (seconds, epoch: such cameras
     send no capture time we can read); ``index``: frames read so far, across reconnects (strictly
-    increasing, gaps = dropped frames).
+    increasing, gaps = dropped frames). An MJPEG part over HTTP whose JPEG is cut short, lacks its header
+    or does not decode is a frame with ``image=None`` and ``error="corrupt JPEG"`` (``"JPEG too large"``
+    beyond :data:`~robosight.io.streams.jpeg.MAX_PIXELS`), counted in ``stats["corrupt"]``, as the
+    WebSocket source does; the runner skips it.
 
     A failed read ends the connection: with ``reconnect`` it is opened again after ``backoff`` delays
     (seconds, doubling from the first to the second), and after ``give_up_after_s`` seconds without a
@@ -75,16 +85,17 @@ class UrlCaptureSource:
         self._lock = threading.Lock()
         self.received = 0
         self.delivered = 0
+        self.corrupt = 0
         self.connections = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._read_loop, name="url-capture", daemon=True)
         self._thread.start()
 
     def __iter__(self) -> Iterator[Frame]:
-        for image, index, t in self._slot.items(self._stop):
+        for image, index, t, error in self._slot.items(self._stop):
             with self._lock:
                 self.delivered += 1
-            yield Frame(image, t, index, self.camera, source=self.name)
+            yield Frame(image, t, index, self.camera, source=self.name, error=error)
 
     @property
     def end_reason(self) -> str:
@@ -92,11 +103,13 @@ class UrlCaptureSource:
 
     @property
     def stats(self) -> dict[str, Any]:
-        """``received`` (frames read) = ``delivered`` + ``dropped`` + at most one waiting; ``reconnects``,
-        ``receive_fps`` (frames read per second, recent)."""
+        """``received`` (frames read) = ``delivered`` + ``dropped`` + at most one waiting; ``corrupt`` (of
+        the received: MJPEG parts that did not decode), ``reconnects``, ``receive_fps`` (frames read per
+        second, recent)."""
         with self._lock:
             return {"received": self.received, "delivered": self.delivered, "dropped": self._slot.dropped,
-                    "corrupt": 0, "reconnects": max(0, self.connections - 1), "receive_fps": self._meter.rate}
+                    "corrupt": self.corrupt, "reconnects": max(0, self.connections - 1),
+                    "receive_fps": self._meter.rate}
 
     def interrupt(self) -> None:
         """End iteration within a poll step (0.1 s), even while no frame comes; safe in a signal handler
@@ -117,24 +130,45 @@ class UrlCaptureSource:
         self.close()
 
     # ----- the reading thread --------------------------------------------------------------------------
-    def _open(self) -> cv2.VideoCapture | None:
+    def _open(self) -> tuple[cv2.VideoCapture, bool] | None:
+        """(capture, raw): the opened capture, or None; ``raw`` when it gives JPEG bytes, not images
+        (:meth:`_raw_jpeg`)."""
         params = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, int(self.open_timeout_s * 1000),
                   cv2.CAP_PROP_READ_TIMEOUT_MSEC, int(self.read_timeout_s * 1000)]
         with opencv_quiet():  # "backend ... can't be used to capture by name" on every failed try: we report it
             cap = cv2.VideoCapture(self.url, cv2.CAP_FFMPEG, params)
         if cap.isOpened():
-            return cap
+            return cap, self._raw_jpeg(cap)
         cap.release()
         return None
 
-    def _read_frames(self, cap: cv2.VideoCapture) -> bool:
-        """Read until a read fails or close(); True if at least one frame came."""
+    def _raw_jpeg(self, cap: cv2.VideoCapture) -> bool:
+        """Switch an HTTP MJPEG capture to raw packets (each read: one part's JPEG bytes, decoded and
+        checked here); True if it now gives them. Other streams (RTSP, other codecs) stay decoded by FFmpeg."""
+        if not self.url.lower().startswith(("http://", "https://")):
+            return False
+        if int(cap.get(cv2.CAP_PROP_FOURCC)) != _MJPEG_FOURCC:
+            return False
+        return bool(cap.set(cv2.CAP_PROP_FORMAT, -1))
+
+    def _image(self, data: Any, raw: bool) -> tuple[Any, str]:
+        """(BGR image, "") or (None, why) of what one read gave: JPEG bytes when ``raw``, else an image."""
+        if not raw:
+            return as_bgr(data, "a stream frame"), ""  # grey / BGRA streams as BGR
+        image, error = decode_jpeg(memoryview(data.reshape(-1)))
+        if error:
+            with self._lock:
+                self.corrupt += 1
+        return image, error
+
+    def _read_frames(self, cap: cv2.VideoCapture, raw: bool) -> bool:
+        """Read until a read fails or close(); True if at least one frame (sound or corrupt) came."""
         got = False
         while not self._stop.is_set():
-            ok, image = cap.read()
-            if not ok or image is None:
+            ok, data = cap.read()
+            if not ok or data is None:
                 break
-            image = as_bgr(image, "a stream frame")  # grey / BGRA streams as BGR
+            image, error = self._image(data, raw)
             with self._lock:
                 index = self.received
                 self.received += 1
@@ -144,18 +178,19 @@ class UrlCaptureSource:
                     self.connections += 1
                 self._backoff.reset()
             self._meter.tick()
-            self._slot.put((image, index, time.time()))
+            self._slot.put((image, index, time.time(), error))
         return got
 
     def _read_loop(self) -> None:
         lost_at = time.monotonic()
         try:
             while not self._stop.is_set():
-                cap = self._open()
+                opened = self._open()
                 reason = "OpenCV's FFmpeg backend could not open it"
-                if cap is not None:
+                if opened is not None:
+                    cap, raw = opened
                     try:
-                        if self._read_frames(cap):
+                        if self._read_frames(cap, raw):
                             lost_at = time.monotonic()
                         reason = "no frame could be read (closed by the server, or a read timeout)"
                     finally:

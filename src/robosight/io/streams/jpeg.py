@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from robosight.cvlog import imdecode_quiet
 from robosight.errors import FrameError, InputError
 
 #: Largest image a stream reader decodes by default, pixels (a 40-megapixel frame is 120 MB of BGR).
@@ -90,15 +91,19 @@ def jpeg_problem(data: bytes | memoryview, max_pixels: int = MAX_PIXELS) -> str:
 
 def decode_jpeg(data: bytes | memoryview, max_pixels: int = MAX_PIXELS) -> tuple[NDArray[np.uint8] | None, str]:
     """(BGR image, "") or (None, reason): ``"corrupt JPEG"`` for bytes OpenCV cannot decode, a truncated
-    JPEG or one without a frame header; ``"JPEG too large"`` if its header announces more than
-    ``max_pixels`` pixels (checked before decoding, so no message can make a reader allocate more)."""
+    JPEG, one without a frame header, or one whose image data libjpeg cannot decode without making pixels
+    up (:func:`robosight.cvlog.libjpeg_damage`; libjpeg's warnings are captured, never printed);
+    ``"JPEG too large"`` if its header announces more than ``max_pixels`` pixels (checked before
+    decoding, so no message can make a reader allocate more)."""
     problem = jpeg_problem(data, max_pixels)
     if problem:
         return None, problem
     size = cast(tuple[int, int], jpeg_size(data))
     try:
-        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+        image, damage = imdecode_quiet(data, cv2.IMREAD_COLOR)
     except cv2.error:  # a reader must survive any bytes
+        return None, CORRUPT_JPEG
+    if damage:
         return None, CORRUPT_JPEG
     if image is None or image.ndim != 3 or image.shape[0] * image.shape[1] != size[0] * size[1]:  # EXIF may rotate
         return None, CORRUPT_JPEG

@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from robosight.cvlog import imdecode_quiet
 from robosight.detect.detections import Detections
 from robosight.errors import FrameError, InputError
 from robosight.io.ros.dds import idl
@@ -117,11 +118,12 @@ def compressed_msg(image: NDArray[np.uint8], t: float, frame_id: str = "", fmt: 
 
 def image_from_compressed(msg: idl.CompressedImage) -> NDArray[np.uint8]:
     """The BGR image in a sensor_msgs/CompressedImage (any format OpenCV decodes, jpeg and png included);
-    :class:`FrameError` if it does not decode."""
+    :class:`FrameError` if it does not decode, or is a JPEG that libjpeg decodes only by making pixels up
+    (:func:`robosight.cvlog.libjpeg_damage`; its warnings are captured, never printed)."""
     buf = np.frombuffer(bytes(msg.data) if isinstance(msg.data, list) else msg.data, np.uint8)
-    img = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    img, damage = imdecode_quiet(buf, cv2.IMREAD_COLOR) if buf.size else (None, "")
     if img is None:
-        raise FrameError(f"undecodable compressed image (format {msg.format!r})")
+        raise FrameError(f"undecodable compressed image (format {msg.format!r}){': ' + damage if damage else ''}")
     return img
 
 
