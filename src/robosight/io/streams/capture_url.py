@@ -13,7 +13,6 @@ rows it lacks are copied from the previous frame) and would deliver it as a soun
 
 from __future__ import annotations
 
-import logging
 import threading
 import time
 from collections.abc import Iterator
@@ -26,18 +25,17 @@ from robosight.cvlog import opencv_quiet
 from robosight.errors import InputError
 from robosight.frames import Frame
 from robosight.io.streams.jpeg import decode_jpeg
-from robosight.io.streams.latest import Backoff, LatestSlot, RateMeter, check_url, redact_url
+from robosight.io.streams.latest import ReconnectingSource, check_url
 
 if TYPE_CHECKING:
     from robosight.camera import CameraModel
 
-logger = logging.getLogger("robosight.io.streams")
 
 URL_SCHEMES = ("http", "https", "rtsp")
 _MJPEG_FOURCC = int.from_bytes(b"MJPG", "little")
 
 
-class UrlCaptureSource:
+class UrlCaptureSource(ReconnectingSource):
     """Frames of a network camera at ``url`` (``http(s)://`` MJPEG or ``rtsp://``), via
     ``cv2.VideoCapture(url, cv2.CAP_FFMPEG)`` with ``open_timeout_s`` and ``read_timeout_s`` (seconds).
 
@@ -71,23 +69,9 @@ class UrlCaptureSource:
         check_url(url, URL_SCHEMES)
         if not (open_timeout_s > 0 and read_timeout_s > 0 and give_up_after_s > 0):
             raise InputError("open_timeout_s, read_timeout_s and give_up_after_s must be > 0")
-        self.url = url
-        self.name = redact_url(url)
-        self.camera = camera
-        self.fps = 0.0
+        super().__init__(url, camera, reconnect=reconnect, backoff=backoff, give_up_after_s=give_up_after_s)
         self.open_timeout_s = float(open_timeout_s)
         self.read_timeout_s = float(read_timeout_s)
-        self.reconnect = reconnect
-        self.give_up_after_s = float(give_up_after_s)
-        self._backoff = Backoff(*backoff)
-        self._slot = LatestSlot()
-        self._meter = RateMeter()
-        self._lock = threading.Lock()
-        self.received = 0
-        self.delivered = 0
-        self.corrupt = 0
-        self.connections = 0
-        self._stop = threading.Event()
         self._thread = threading.Thread(target=self._read_loop, name="url-capture", daemon=True)
         self._thread.start()
 
@@ -96,10 +80,6 @@ class UrlCaptureSource:
             with self._lock:
                 self.delivered += 1
             yield Frame(image, t, index, self.camera, source=self.name, error=error)
-
-    @property
-    def end_reason(self) -> str:
-        return self._slot.end_reason
 
     @property
     def stats(self) -> dict[str, Any]:
@@ -111,23 +91,12 @@ class UrlCaptureSource:
                     "corrupt": self.corrupt, "reconnects": max(0, self.connections - 1),
                     "receive_fps": self._meter.rate}
 
-    def interrupt(self) -> None:
-        """End iteration within a poll step (0.1 s), even while no frame comes; safe in a signal handler
-        (it only sets an event). :meth:`close` still has to be called."""
-        self._stop.set()
-
     def close(self) -> None:
         """Stop the reading thread (joined within the read timeout + 1 s) and end iteration."""
         self._stop.set()
         if self._thread is not threading.current_thread():
             self._thread.join(self.read_timeout_s + 1.0)
         self._slot.end("closed")
-
-    def __enter__(self) -> UrlCaptureSource:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # ----- the reading thread --------------------------------------------------------------------------
     def _open(self) -> tuple[cv2.VideoCapture, bool] | None:
@@ -197,10 +166,8 @@ class UrlCaptureSource:
                         cap.release()
                 if self._stop.is_set():
                     break
-                if not self.reconnect:
-                    return self._give_up(reason, "reconnect is off")
-                if time.monotonic() - lost_at > self.give_up_after_s:
-                    return self._give_up(reason, f"gave up after {self.give_up_after_s:g} s")
+                if not self._retry(reason, lost_at):
+                    return
                 self._stop.wait(self._backoff.next_delay())
         except Exception as exc:  # nothing may end the thread silently
             self._end(f"reading failed: {type(exc).__name__}: {exc}")
@@ -211,8 +178,3 @@ class UrlCaptureSource:
         """End the stream; an :class:`InputError` for the consumer if no frame ever came."""
         error = InputError(f"cannot read {self.name}: {reason} ({why})") if self.connections == 0 else None
         self._end(f"stream ended: {reason} ({why})", error)
-
-    def _end(self, reason: str, error: BaseException | None = None) -> None:
-        if error is None:  # an error goes to the consumer, who reports it: logging it too would say it twice
-            logger.warning("%s: %s", self.name, reason)
-        self._slot.end(reason, error)

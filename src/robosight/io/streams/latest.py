@@ -1,16 +1,21 @@
 """What the stream sources share: a latest-wins slot between a receive thread and the consumer, backoff
-for reconnecting, a receive-rate meter, and URL helpers (tokens are never shown)."""
+for reconnecting, a receive-rate meter, the reconnecting source's common state and end of stream
+(:class:`ReconnectingSource`), and URL helpers (tokens are never shown)."""
 
 from __future__ import annotations
 
 import collections
+import logging
 import threading
 import time
 import urllib.parse
+from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from typing import Any
 
 from robosight.errors import InputError, RobosightError
+
+logger = logging.getLogger("robosight.io.streams")
 
 
 class LatestSlot:
@@ -116,6 +121,76 @@ class RateMeter:
         if len(self._times) < 2 or self._times[-1] <= self._times[0]:
             return 0.0
         return (len(self._times) - 1) / (self._times[-1] - self._times[0])
+
+
+class ReconnectingSource(ABC):
+    """The state and end of stream that the URL sources share (:class:`~robosight.io.streams.WebSocketSource`,
+    :class:`~robosight.io.streams.UrlCaptureSource`): a background thread receives into a
+    :class:`LatestSlot`, reconnects after ``backoff`` delays while ``reconnect``, and gives up
+    ``give_up_after_s`` seconds after its last frame. Counters: ``received``, ``delivered``, ``corrupt``,
+    ``connections`` (written under ``_lock``). A subclass starts its thread and says how it gives up
+    (:meth:`_give_up`)."""
+
+    def __init__(self, url: str, camera: Any, *, reconnect: bool, backoff: tuple[float, float],
+                 give_up_after_s: float) -> None:
+        self.url = url
+        self.name = redact_url(url)
+        self.camera = camera
+        self.fps = 0.0
+        self.reconnect = reconnect
+        self.give_up_after_s = float(give_up_after_s)
+        self._backoff = Backoff(*backoff)
+        self._slot = LatestSlot()
+        self._meter = RateMeter()
+        self._lock = threading.Lock()
+        self.received = 0
+        self.delivered = 0
+        self.corrupt = 0
+        self.connections = 0
+        self._stop = threading.Event()
+
+    @property
+    def end_reason(self) -> str:
+        """Why the stream ended ("" while it runs)."""
+        return self._slot.end_reason
+
+    def interrupt(self) -> None:
+        """End iteration within a poll step (0.1 s), even while no frame comes; safe in a signal handler
+        (it only sets an event). ``close()`` still has to be called."""
+        self._stop.set()
+
+    @abstractmethod
+    def close(self) -> None:
+        """Stop the receive thread and end iteration."""
+
+    def __enter__(self) -> Any:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _retry(self, reason: str, lost_at: float) -> bool:
+        """After a connection ended for ``reason``: True to connect again (after a backoff delay); False
+        when the stream has ended instead (reconnect off, or ``give_up_after_s`` passed since
+        ``lost_at``, the monotonic time of the last frame or of the start)."""
+        if not self.reconnect:
+            self._give_up(reason, "reconnect is off")
+            return False
+        if time.monotonic() - lost_at > self.give_up_after_s:
+            self._give_up(reason, f"gave up after {self.give_up_after_s:g} s")
+            return False
+        return True
+
+    @abstractmethod
+    def _give_up(self, reason: str, why: str) -> None:
+        """End the stream after a lost connection (:meth:`_end`), with the error the consumer should get."""
+
+    def _end(self, reason: str, error: BaseException | None = None, normal: bool = False) -> None:
+        """End the stream for ``reason`` (logged: info if ``normal``, else a warning), with ``error`` for
+        the consumer to raise; an error is not also logged (the consumer reports it)."""
+        if error is None:
+            (logger.info if normal else logger.warning)("%s: %s", self.name, reason)
+        self._slot.end(reason, error)
 
 
 def check_url(url: str, schemes: tuple[str, ...]) -> urllib.parse.SplitResult:

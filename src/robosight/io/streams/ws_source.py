@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 from robosight.errors import InputError, MissingDependencyError
 from robosight.frames import Frame
 from robosight.io.streams.jpeg import MAX_PIXELS, decode_jpeg, jpeg_problem
-from robosight.io.streams.latest import Backoff, LatestSlot, RateMeter, check_url, redact_url
+from robosight.io.streams.latest import ReconnectingSource, check_url
 from robosight.io.streams.wire import MAX_MESSAGE_BYTES, OVERSIZE, WireError, decode_message
 
 if TYPE_CHECKING:
@@ -48,7 +48,7 @@ class _Received:
     index: int
 
 
-class WebSocketSource:
+class WebSocketSource(ReconnectingSource):
     """Frames from ``ws://host:port/path`` (or ``wss://``), received by a background thread.
 
     Messages are those of :mod:`robosight.io.streams.wire` (a 24-byte header + JPEG) or bare JPEGs. The
@@ -98,29 +98,17 @@ class WebSocketSource:
             raise InputError("max_message_bytes must be >= 1024, max_pixels >= 1, give_up_after_s and "
                              "open_timeout_s > 0")
         self._websockets = import_websockets()
-        self.url = url
-        self.name = redact_url(url)
-        self.camera = camera
-        self.fps = 0.0
+        # received: messages accepted as frames; delivered: frames yielded (corrupt ones among them have
+        # image=None); corrupt: messages whose JPEG could not be decoded (corrupt, truncated, too large)
+        super().__init__(url, camera, reconnect=reconnect, backoff=backoff, give_up_after_s=give_up_after_s)
         self.max_message_bytes = int(max_message_bytes)
         self.max_pixels = int(max_pixels)
-        self.reconnect = reconnect
-        self.give_up_after_s = float(give_up_after_s)
         self.open_timeout_s = float(open_timeout_s)
-        self._backoff = Backoff(*backoff)
         self._headers = {"Authorization": f"Bearer {token}"} if token else None
-        self._slot = LatestSlot()
-        self._meter = RateMeter()
-        self._lock = threading.Lock()
-        self.received = 0  # messages accepted as frames
-        self.delivered = 0  # frames yielded (corrupt ones among them have image=None)
-        self.corrupt = 0  # messages whose JPEG could not be decoded (corrupt, truncated, too large)
         self.bytes = 0  # bytes of every binary or text message received
         self.rejected: collections.Counter[str] = collections.Counter()
-        self.connections = 0
         self._offset = 0  # added to sender sequence numbers to keep index increasing
         self._last_index = -1
-        self._stop = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._task: asyncio.Task[None] | None = None
         self._ready = threading.Event()
@@ -137,11 +125,6 @@ class WebSocketSource:
             yield frame
 
     @property
-    def end_reason(self) -> str:
-        """Why the stream ended ("" while it runs)."""
-        return self._slot.end_reason
-
-    @property
     def stats(self) -> dict[str, Any]:
         """Counts so far: ``received`` (messages accepted as frames) = ``delivered`` (yielded) + ``dropped``
         (replaced by a newer one before the consumer took it) + at most one waiting; ``corrupt`` (of the
@@ -156,11 +139,6 @@ class WebSocketSource:
                 "reconnects": max(0, self.connections - 1), "receive_fps": self._meter.rate, "bytes": self.bytes,
             }
 
-    def interrupt(self) -> None:
-        """End iteration within a poll step (0.1 s), even while no frame comes; safe in a signal handler
-        (it only sets an event). :meth:`close` still has to be called."""
-        self._stop.set()
-
     def close(self) -> None:
         """Stop the receive thread (joined within about 2 s) and end iteration."""
         self._stop.set()
@@ -173,12 +151,6 @@ class WebSocketSource:
         if self._thread is not threading.current_thread():
             self._thread.join(2.0)
         self._slot.end("closed")
-
-    def __enter__(self) -> WebSocketSource:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # ----- the receive thread --------------------------------------------------------------------------
     def _thread_main(self) -> None:
@@ -215,16 +187,12 @@ class WebSocketSource:
             except (OSError, asyncio.TimeoutError, self._websockets.exceptions.WebSocketException) as exc:
                 reason = f"{type(exc).__name__}: {exc}"
             if reason == "":
-                self._end("the sender ended the stream (close code 1000)")
+                self._end("the sender ended the stream (close code 1000)", normal=True)
                 return
             if self.received > received_before:  # frames came: the give-up clock starts now (a peer that
                 lost_at = time.monotonic()          # only accepts and closes does not restart it)
                 self._backoff.reset()
-            if not self.reconnect:
-                self._give_up(reason, "reconnect is off")
-                return
-            if time.monotonic() - lost_at > self.give_up_after_s:
-                self._give_up(reason, f"gave up after {self.give_up_after_s:g} s")
+            if not self._retry(reason, lost_at):
                 return
             await asyncio.sleep(self._backoff.next_delay())
 
@@ -295,8 +263,3 @@ class WebSocketSource:
         elif self.received == 0:
             error = InputError(f"{self.name}: no frame came in {self.connections} connection(s): {reason} ({why})")
         self._end(f"stream ended: {reason} ({why})", error)
-
-    def _end(self, reason: str, error: BaseException | None = None) -> None:
-        if error is None:  # an error goes to the consumer, who reports it: logging it too would say it twice
-            (logger.info if "1000" in reason else logger.warning)("%s: %s", self.name, reason)
-        self._slot.end(reason, error)
