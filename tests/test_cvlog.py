@@ -165,6 +165,19 @@ def test_a_jpeg_with_stray_bytes_between_segments_decodes_quietly_in_the_cli(tmp
     assert "frames 1 (skipped 0)" in p.stdout
 
 
+@pytest.mark.parametrize("source", ["camera:63", "zeros.mp4"])
+def test_a_camera_or_video_that_cannot_be_opened_is_one_line_without_opencvs_warnings(tmp_path, source):
+    if source.endswith(".mp4"):
+        (tmp_path / source).write_bytes(bytes(100_000))
+        source = str(tmp_path / source)
+    p = subprocess.run([sys.executable, "-m", "robosight", "markers", "detect", source, "--out", str(tmp_path / "out"),
+                        "--no-progress"], capture_output=True, text=True, stdin=subprocess.DEVNULL,
+                       timeout=CHILD_TIMEOUT_S)
+    assert p.returncode == 2
+    lines = p.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("robosight: error: cannot open"), p.stderr
+
+
 # ----- the helpers themselves, in process ------------------------------------------------------------
 def test_imdecode_quiet_names_the_damage_and_passes_benign_warnings():
     image, problem = imdecode_quiet(garbage_scan_jpeg(), cv2.IMREAD_COLOR)

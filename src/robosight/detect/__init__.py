@@ -1,6 +1,10 @@
 """Object detection: the :class:`Detections` container, the :class:`Detector` protocol and its backends
 (ONNX YOLO/YOLOX via onnxruntime, ultralytics ``.pt``, OpenCV HOG people, HSV colour blobs), and turning
-boxes into metric 3-D positions. Backends with optional dependencies import them lazily."""
+boxes into metric 3-D positions. Backends with optional dependencies import them lazily; the backend
+classes (:class:`OnnxDetector`, :class:`UltralyticsDetector`, :class:`HogPeopleDetector`,
+:class:`ColorBlobDetector`) are imported from their modules on first use of the name here."""
+
+from typing import Any
 
 from robosight.detect.base import Detector
 from robosight.detect.detections import Detections, box_area, box_iou
@@ -13,10 +17,31 @@ from robosight.detect.locate import (
     locate_in_depth,
 )
 
+#: The backends, by name: their modules load on first use (``onnx`` needs onnxruntime only then).
+_BACKENDS = {
+    "ColorBlobDetector": "robosight.detect.color",
+    "HogPeopleDetector": "robosight.detect.hog",
+    "OnnxDetector": "robosight.detect.onnx",
+    "UltralyticsDetector": "robosight.detect.ultralytics",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _BACKENDS:
+        import importlib
+
+        return getattr(importlib.import_module(_BACKENDS[name]), name)
+    raise AttributeError(f"module 'robosight.detect' has no attribute {name!r}")
+
+
 __all__ = [
+    "ColorBlobDetector",
     "Detections",
     "Detector",
     "GraspAxis",
+    "HogPeopleDetector",
+    "OnnxDetector",
+    "UltralyticsDetector",
     "box_area",
     "box_iou",
     "distance_from_width",

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from robosight.camera import CameraModel
 from robosight.checks import as_bgr
+from robosight.cvlog import opencv_quiet
 from robosight.errors import FrameError, InputError
 from robosight.files import is_regular_file
 from robosight.frames import Frame
@@ -82,7 +83,8 @@ class VideoSource(_CaptureSource):
         p = Path(path)
         if not p.is_file():
             raise InputError(f"video file not found: {p}")
-        cap = cv2.VideoCapture(str(p))
+        with opencv_quiet():  # FFmpeg's own "[ERROR] cap_ffmpeg_impl" lines: the reason is ours to give
+            cap = cv2.VideoCapture(str(p))
         if not cap.isOpened():
             raise InputError(f"cannot open video file {p} (unsupported or corrupt)")
         super().__init__(cap, str(p), camera)
@@ -102,7 +104,8 @@ class CameraSource(_CaptureSource):
         height: int | None = None,
         fps: float | None = None,
     ) -> None:
-        cap = cv2.VideoCapture(device)
+        with opencv_quiet():  # V4L2's and FFmpeg's "can't open camera by index" warnings: ours says why
+            cap = cv2.VideoCapture(device)
         if not cap.isOpened():
             raise InputError(f"cannot open camera {device!r}: is it connected and not in use?")
         if width:
