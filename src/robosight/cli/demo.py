@@ -86,10 +86,11 @@ def demo(
     console.print(
         f"frames {summary.frames} (skipped {summary.frames_skipped}), false positives {summary.false_positives}, "
         f"pipeline {summary.pipeline_ms_per_frame:.1f} ms/frame ({summary.pipeline_fps:.0f} fps), "
-        f"rendering {summary.render_ms_per_frame:.1f} ms/frame, wall {summary.wall_time_s:.1f} s"
+        f"rendering {summary.render_ms_per_frame:.1f} ms/frame, wall {summary.wall_time_s:.1f} s",
+        soft_wrap=True,  # one line, never broken inside a figure (the terminal wraps it if it must)
     )
     outputs = [folder / o for o in ["poses.jsonl", "summary.md"] + (["demo.mp4"] if video else [])]
-    console.print("wrote " + ", ".join(str(p) for p in outputs if p.exists()))
+    console.print("wrote " + ", ".join(str(p) for p in outputs if p.exists()), soft_wrap=True)
     if summary.interrupted:
         signum = int(summary.signal or 2)
         typer.echo(f"robosight: interrupted after {summary.frames} frame(s); the files written hold those frames",
