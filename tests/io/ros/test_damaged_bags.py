@@ -189,3 +189,14 @@ def test_a_metadata_yaml_error_spanning_lines_is_one_line(tmp_path, capsys):
     assert "metadata.yaml" in _one_error_line(capsys)
     assert _reads_frames(f"bag:{bag}", tmp_path / "out") == 2
     assert "metadata.yaml" in _one_error_line(capsys)
+
+
+def test_an_mcap_file_that_is_not_a_ros_bag_is_named_as_such(tmp_path):
+    writer_module = pytest.importorskip("mcap.writer")
+    path = tmp_path / "scene.mcap"
+    with open(path, "wb") as f:
+        w = writer_module.Writer(f)
+        w.start(profile="", library="test")
+        w.finish()
+    with pytest.raises(InputError, match=r"an MCAP file but not a ROS bag \(its profile is ''.*open it in Foxglove"):
+        bag_info(path)

@@ -69,6 +69,10 @@ def open_bag(path: str | Path) -> Any:
         reader = AnyReader([p], default_typestore=ros_typestore())
         reader.open()
     except Exception as exc:  # rosbags raises its own errors, OSError, and KeyError on odd metadata
+        profile = _mcap_profile(p) if "Profile is not ros2" in str(exc) else None
+        if profile is not None:
+            raise InputError(f"{p} is an MCAP file but not a ROS bag (its profile is {profile!r}, not 'ros1' or "
+                             "'ros2'; robosight's foxglove sink writes such files): open it in Foxglove") from None
         raise InputError(f"cannot read bag {p}: {' '.join(str(exc).split())}") from None  # YAML errors span lines
     try:
         check_message_counts(reader, p)
@@ -76,6 +80,18 @@ def open_bag(path: str | Path) -> Any:
         reader.close()
         raise
     return reader
+
+
+def _mcap_profile(path: Path) -> str | None:
+    """The profile in the header of the MCAP file at ``path`` (``ros2``, ``""`` for Foxglove's own...);
+    None when it cannot be read."""
+    try:
+        from mcap.reader import make_reader
+
+        with open(path, "rb") as f:
+            return str(make_reader(f).get_header().profile)
+    except Exception:  # not readable as MCAP, or mcap not installed: no better message than rosbags'
+        return None
 
 
 def _plausible_count(count: Any) -> bool:
