@@ -428,3 +428,19 @@ def test_runner_with_a_charuco_spec_solves_from_rendered_charuco_images(tmp_path
     assert result.n_poses == 8 and not result.skipped
     dt, dr = result.T_gripper_cam.distance_to(X)
     assert dt < 2e-3 and np.degrees(dr) < 0.2, (dt, np.degrees(dr))
+
+
+def test_method_table_columns_are_separated_and_aligned_under_their_headers():
+    robot, cams, _, _ = scene("eye_in_hand")
+    poses, obs = noisy_observations(cams, 0.2, seed=1)
+    table = solve_hand_eye(robot, poses, refine=obs).table()
+    lines = table.splitlines()
+    header = lines[0]
+    assert [c.strip() for c in header.split("|")] == [
+        "method", "rot med (deg)", "rot max (deg)", "trans med (mm)", "trans max (mm)", "reproj (px)"]
+    bars = [i for i, ch in enumerate(header) if ch == "|"]
+    rows = [line for line in lines[2:] if "|" in line]
+    assert len(rows) == 8 and {r.split("|")[0].strip() for r in rows} >= {"tsai", "park", "refined"}
+    for row in rows:  # every separator sits under the header's: columns line up
+        assert [i for i, ch in enumerate(row) if ch == "|"] == bars, row
+    assert set(lines[1]) <= {"-", "+"} and [i for i, ch in enumerate(lines[1]) if ch == "+"] == bars

@@ -357,9 +357,15 @@ def test_run_calibrate_passes_its_options_on_as_given(tmp_path, monkeypatch):
     monkeypatch.setattr(robosight.calib, "run_calibration", lambda views, **kwargs: calls.append(kwargs))
     run_calibrate(tmp_path, cols=5, rows=7, max_views=3, overwrite=True)
     run_calibrate(tmp_path, select=False, pattern="charuco", marker_m=0.02)
+    (tmp_path / "clip.mp4").touch()  # a folder holding a video: its frames are near-duplicates
+    run_calibrate(tmp_path)
+    run_calibrate(tmp_path / "clip.mp4", drop_redundant=False)
     assert calls == [
-        {"select": True, "skipped": [], "cols": 5, "rows": 7, "max_views": 3, "overwrite": True},
-        {"select": False, "skipped": [], "pattern": "charuco", "marker_m": 0.02},
+        {"select": True, "drop_redundant": False, "skipped": [], "cols": 5, "rows": 7, "max_views": 3,
+         "overwrite": True},
+        {"select": False, "drop_redundant": False, "skipped": [], "pattern": "charuco", "marker_m": 0.02},
+        {"select": True, "drop_redundant": True, "skipped": []},
+        {"select": True, "drop_redundant": False, "skipped": []},
     ]
 
 
@@ -388,3 +394,125 @@ def test_report_images_are_drawn_with_either_backend(tmp_path, monkeypatch, back
         img = cv2.imread(str(p))
         assert img is not None and min(img.shape[:2]) > 200
         assert img.std() > 10  # a drawn chart, not an empty canvas
+
+
+# ----- view selection: stills keep every usable view, videos report what they drop --------------------
+def _views_line(report: str) -> str:
+    return next(line for line in report.splitlines() if line.startswith("- Views used:"))
+
+
+@needs_chess
+def test_max_views_above_the_views_found_uses_every_still_and_gives_the_same_camera(tmp_path):
+    """13 sharp stills: --max-views 20 (or none) calibrates all 13, bit for bit the published solve."""
+    ref = _chess_result()  # calibrate() on all 13 views: RMS 0.409 px, fx 536.07 (README, PROVENANCE.md)
+    assert f"{ref.rms_px:.3f} {ref.camera.fx:.2f}" == "0.409 536.07"
+    for max_views, folder in ((None, "plain"), (20, "capped"), (13, "exact")):
+        r = run_calibrate(CHESS, square_m=1.0, max_views=max_views, report_dir=tmp_path / folder)
+        assert (r.n_views_used, r.n_views_found) == (13, 13), max_views
+        np.testing.assert_array_equal(r.camera.K, ref.camera.K)
+        np.testing.assert_array_equal(r.camera.dist, ref.camera.dist)
+        assert r.rms_px == ref.rms_px and r.worst_view == "left02.jpg"
+        assert _views_line((tmp_path / folder / "report.md").read_text()) == "- Views used: 13 of 13 found"
+
+
+@needs_chess
+def test_sharp_stills_are_not_rejected_as_blurred_relative_to_each_other():
+    """Sharpness varies 3.5x across the real set with the board's size and light; none of it is blur."""
+    obs, _ = _chess_observations(False)
+    sel = select_views(obs, max_views=40)
+    assert not [d.name for d in sel.decisions if "blurred" in d.reason]
+    assert sel.blur_threshold < min(o.sharpness for o in obs)
+
+
+def _blurred_copies(images):
+    """Two genuinely blurred views: a defocused copy of view 3 (Gaussian 1.5 px) and a 9 px motion blur of
+    view 7, each still detected."""
+    k = np.zeros((9, 9))
+    k[4, :] = 1 / 9
+    return {"defocused_03": cv2.GaussianBlur(images[3], (0, 0), 1.5), "shaken_07": cv2.filter2D(images[7], -1, k)}
+
+
+def test_genuinely_blurred_stills_are_still_dropped_and_the_report_says_so(tmp_path):
+    images, obs, _ = _synthetic_views()
+    folder = tmp_path / "stills"
+    folder.mkdir()
+    for i, img in enumerate(images):
+        cv2.imwrite(str(folder / f"synth_{i:02d}.png"), img)
+    blurred = _blurred_copies(images)
+    for name, img in blurred.items():
+        cv2.imwrite(str(folder / f"{name}.png"), img)
+    for max_views, rep in ((None, "plain"), (30, "capped")):
+        r = run_calibrate(folder, square_m=0.03, max_views=max_views, report_dir=tmp_path / rep)
+        assert (r.n_views_used, r.n_views_found) == (20, 22)
+        assert {v.name for v in r.views} == {f"synth_{i:02d}.png" for i in range(20)}
+        for n in ("fx", "fy", "cx", "cy"):
+            assert getattr(r.camera, n) == pytest.approx(getattr(TRUE_CAM, n), rel=0.002)
+        line = _views_line((tmp_path / rep / "report.md").read_text())
+        assert line.startswith("- Views used: 20 of 22 found (2 dropped: ")
+        assert "defocused_03.png (blurred: " in line and "shaken_07.png (blurred: " in line
+
+
+def test_a_video_of_near_duplicate_frames_selects_a_subset_and_reports_what_it_dropped(tmp_path):
+    images, _, _ = _synthetic_views()
+    path = tmp_path / "hold_still.avi"
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), 10, (640, 480))
+    if not vw.isOpened():
+        pytest.skip("no FFV1 (lossless) video writer in this OpenCV build")
+    for img in images:
+        for _ in range(3):  # the board held still for three frames
+            vw.write(img)
+    vw.release()
+    r = run_calibrate(path, square_m=0.03, every=1, report_dir=tmp_path / "rep")
+    assert r.n_views_found == 60 and 10 <= r.n_views_used <= 20
+    dropped = 60 - r.n_views_used
+    line = _views_line((tmp_path / "rep" / "report.md").read_text())
+    assert line.startswith(f"- Views used: {r.n_views_used} of 60 found ({dropped} dropped: ")
+    assert "add no new image cells or tilt" in line
+    assert r.camera.fx == pytest.approx(TRUE_CAM.fx, rel=0.005)
+
+
+@needs_chess
+def test_a_cap_below_the_views_found_is_reported_against_the_views_found(tmp_path):
+    r = run_calibrate(CHESS, square_m=1.0, max_views=6, report_dir=tmp_path / "rep")
+    assert (r.n_views_used, r.n_views_found) == (6, 13)
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert _views_line(text).startswith("- Views used: 6 of 13 found (7 dropped: ")
+    assert "max_views=6 reached" in text  # library callers read the parameter's own name
+
+
+@needs_chess
+def test_a_cap_on_stills_fills_up_to_the_cap_instead_of_dropping_redundant_views():
+    obs, _ = _chess_observations(False)
+    sel = select_views(obs, max_views=12, drop_redundant=False)
+    assert len(sel.kept) == 12
+    assert [d.reason for d in sel.decisions if not d.kept] == ["max_views=12 reached"]
+
+
+@needs_chess
+def test_worst_view_describes_the_final_solve_after_rejecting_outliers():
+    r = calibrate(_chess_observations(False)[0], reject_outliers=True)
+    used = [v for v in r.views if v.used]
+    assert r.worst_view == max(used, key=lambda v: v.rms_px).name != "left02.jpg"
+    assert _chess_result().worst_view == "left02.jpg"
+
+
+@needs_chess
+def test_library_warnings_name_library_parameters():
+    assert any("consider reject_outliers=True" in w for w in _chess_result().warnings)
+
+
+@pytest.mark.parametrize(
+    "text,expected",
+    [
+        ("max_views=6 reached", "--max-views 6 reached"),
+        ("consider reject_outliers=True", "consider --reject-outliers"),
+        ("reject_outliers=False stays; blur_ratio=0.5 stays", "reject_outliers=False stays; blur_ratio=0.5 stays"),
+        ("my_max_views=6 and max_views=12.", "my_max_views=6 and --max-views 12."),
+    ],
+)
+def test_options_named_in_messages_are_respelled_with_the_callers_names(text, expected):
+    from robosight.calib.report import spell_options
+
+    names = {"max_views": "--max-views", "reject_outliers": "--reject-outliers"}
+    assert spell_options(text, names) == expected
+    assert spell_options(text, None) == text

@@ -6,7 +6,8 @@ OpenCV otherwise, so they always exist.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import re
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -23,15 +24,77 @@ if TYPE_CHECKING:
 _UNITS = {"fx": "px", "fy": "px", "cx": "px", "cy": "px"}
 
 
-def report_markdown(result: CalibrationResult, selection: ViewSelection | None = None) -> str:
-    """The calibration as Markdown: RMS, intrinsics +- 1 sigma, distortion, per-view errors (outliers
-    marked), warnings, coverage and (if given) the view selection log."""
+def spell_options(text: str, option_names: Mapping[str, str] | None) -> str:
+    """``text`` with the options it names in the library's spelling (``max_views=6``,
+    ``reject_outliers=True``) in the caller's: ``option_names`` maps parameter names to names such as a
+    CLI's flags (``{"max_views": "--max-views"}`` gives ``--max-views 6``; ``=True`` gives the bare
+    flag). Names not in the mapping, and ``=False``, are left as they are; None leaves the text alone.
+
+    >>> spell_options("max_views=6 reached; consider reject_outliers=True", {"max_views": "--max-views",
+    ...               "reject_outliers": "--reject-outliers"})
+    '--max-views 6 reached; consider --reject-outliers'
+    """
+    if not option_names:
+        return text
+    names = "|".join(re.escape(n) for n in sorted(option_names, key=len, reverse=True))
+
+    def spelled(m: re.Match[str]) -> str:
+        flag, value = option_names[m.group(1)], m.group(2)
+        return flag if value == "True" else f"{flag} {value}"
+
+    return re.sub(rf"\b({names})=(True|[-+]?\d+(?:\.\d+)?)(?!\w)", spelled, text)
+
+
+#: How :func:`views_used` counts the dropped views of one kind when there are too many to name.
+_DROP_GROUPS = {"blurred": ("blurred", "blurred"),
+                "redundant": ("adds no new image cells or tilt", "add no new image cells or tilt"),
+                "outlier": ("outlier, removed and re-solved", "outliers, removed and re-solved")}
+
+
+def dropped_views(result: CalibrationResult, max_named: int = 4) -> str:
+    """Why the views found but not in the final solve are not in it (``""`` when none): each by name and
+    reason when there are at most ``max_named`` (``"left03.jpg (adds no new image cells or tilt);
+    left11.jpg (blurred: ...)"``), else counted by reason (``"38 add no new image cells or tilt, 2
+    blurred"``). Options are named as the library spells them (:func:`spell_options` respells them)."""
+    dropped = result.dropped
+    if len(dropped) <= max_named:
+        return "; ".join(f"{name} ({reason})" for name, _, reason in dropped)
+    counts: dict[str, int] = {}
+    for _, kind, _ in dropped:
+        counts[kind] = counts.get(kind, 0) + 1
+    parts = []
+    for kind, n in counts.items():
+        if kind == "max_views" and result.selection is not None:
+            parts.append(f"{n} over max_views={result.selection.max_views}")
+        else:
+            one, many = _DROP_GROUPS.get(kind, (kind, kind))
+            parts.append(f"{n} {one if n == 1 else many}")
+    return ", ".join(parts)
+
+
+def views_used(result: CalibrationResult, max_named: int = 4) -> str:
+    """``"11 of 13 found (2 dropped: ...)"``: the views of the final solve against the views where the
+    pattern was found, and why the others are not in it (:func:`dropped_views`)."""
+    text = f"{result.n_views_used} of {result.n_views_found} found"
+    if not result.dropped:
+        return text
+    return f"{text} ({len(result.dropped)} dropped: {dropped_views(result, max_named)})"
+
+
+def report_markdown(result: CalibrationResult, selection: ViewSelection | None = None,
+                    option_names: Mapping[str, str] | None = None) -> str:
+    """The calibration as Markdown: RMS, intrinsics +- 1 sigma, distortion, views used of the views
+    found, per-view errors (outliers marked), warnings, coverage and the view selection log (``selection``,
+    default the result's own). ``option_names`` respells the options it names (see
+    :func:`spell_options`); without it they read as the library spells them (``max_views=6``)."""
+    if selection is None:
+        selection = result.selection
     cam = result.camera
     lines = ["# Camera calibration report", ""]
     verdict = "**ILL-CONDITIONED** — do not trust these intrinsics" if result.ill_conditioned else "well conditioned"
     lines += [
         f"- Model: {result.model}, {result.n_dist} distortion coefficients; image {cam.width}x{cam.height} px",
-        f"- Views used: {result.n_views_used} of {len(result.views)}",
+        f"- Views used: {views_used(result)}",
         (f"- Reprojection RMS: **{result.rms_px:.3f} px** (RMS point distance, as OpenCV's calibrateCamera; "
         f"per coordinate {result.rms_per_coordinate_px:.3f} px)"),
         (f"- Coverage: {100 * result.coverage:.0f}% of the image cells hold a corner; "
@@ -65,12 +128,14 @@ def report_markdown(result: CalibrationResult, selection: ViewSelection | None =
     if selection is not None:
         lines += ["", "## View selection", "",
                   (f"Blur threshold: sharpness (variance of Laplacian in the board's box) >= "
-                  f"{selection.blur_threshold:.1f} (median {selection.median_sharpness:.1f})."), "",
+                  f"{selection.blur_threshold:.1f} (median {selection.median_sharpness:.1f}; a view is "
+                  f"called blurred only when it is a clear low outlier of the set, whose log sharpness "
+                  f"spreads by {selection.sharpness_spread:.2f})."), "",
                   "| view | kept | reason |", "|---|---|---|"]
         lines += [f"| {d.name} | {'yes' if d.kept else 'no'} | {d.reason} |" for d in selection.decisions]
     if result.notes:
         lines += ["", "## Notes", ""] + [f"- {n}" for n in result.notes]
-    return "\n".join(lines) + "\n"
+    return spell_options("\n".join(lines) + "\n", option_names)
 
 
 def _param_values(result: CalibrationResult) -> dict[str, float]:

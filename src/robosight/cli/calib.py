@@ -27,7 +27,7 @@ def calibrate(
     n_dist: Annotated[Optional[int], typer.Option("--dist-terms", help="Pinhole distortion terms: 0 (none), 4, 5 (default), 8, 12 or 14.")] = None,
     sb: Annotated[bool, typer.Option("--sb/--no-sb", help="Chessboard: use findChessboardCornersSB.")] = False,
     every: Annotated[int, typer.Option("--every", help="Video: use every N-th frame.")] = 10,
-    max_views: Annotated[Optional[int], typer.Option("--max-views", help="Keep at most N views (blur/coverage selection).")] = None,
+    max_views: Annotated[Optional[int], typer.Option("--max-views", help="Keep at most N views, chosen for image coverage and tilt (default: every view found that is not clearly blurred; from a video, only views that add coverage or tilt, at most 40).")] = None,
     reject_outliers: Annotated[bool, typer.Option("--reject-outliers/--keep-outliers", help="Drop outlier views and re-solve.")] = False,
     flavour: Annotated[str, typer.Option("--flavour", help="Camera file flavour: opencv, ros or json.")] = "opencv",
     report: Annotated[Optional[Path], typer.Option("--report", help="Folder for report.md, coverage.png, view_errors.png.")] = None,
@@ -37,6 +37,7 @@ def calibrate(
 ) -> None:
     """Calibrate camera intrinsics from chessboard or ChArUco views, with an honest error report."""
     from robosight.apps.calibrate import run_calibrate
+    from robosight.calib.report import dropped_views, spell_options
     from robosight.errors import InputError
 
     if pattern not in ("chessboard", "charuco"):
@@ -67,20 +68,24 @@ def calibrate(
         square_m=square_m, marker_m=marker_m,
         dictionary=dictionary if pattern == "charuco" else None, model=model, n_dist=n_dist,  # type: ignore[arg-type]
         every=every, max_views=max_views, reject_outliers=reject_outliers, out_path=out, report_dir=report_dir,
-        flavour=flavour, sb=sb, overwrite=overwrite,
+        flavour=flavour, sb=sb, overwrite=overwrite, option_names=common.FLAGS,
     )
     cam = result.camera
-    typer.echo(f"RMS {result.rms_px:.3f} px over {result.n_views_used} views; fx {cam.fx:.2f} fy {cam.fy:.2f} "
-               f"cx {cam.cx:.2f} cy {cam.cy:.2f} px; worst view {result.worst_view}")
+    found = result.n_views_found
+    typer.echo(f"RMS {result.rms_px:.3f} px over {result.n_views_used} of {found} views found; fx {cam.fx:.2f} "
+               f"fy {cam.fy:.2f} cx {cam.cx:.2f} cy {cam.cy:.2f} px; worst view {result.worst_view}")
+    if result.dropped:  # one line; the report's view table has every view's reason
+        typer.echo(spell_options(f"dropped {len(result.dropped)} of {found} views: {dropped_views(result)}",
+                                 common.FLAGS))
     for w in result.warnings:
-        typer.echo(f"warning: {w}")
+        typer.echo(f"warning: {spell_options(w, common.FLAGS)}")
     if result.ill_conditioned:
         typer.echo("warning: the solve is ILL-CONDITIONED: the intrinsics are not trustworthy (see the report)")
     typer.echo(f"wrote {out} and the report in {report_dir}")
 
 
 @app.command()
-@common.pipeline_options(omit=("width", "height", "fps", "max_frames", "duration", "progress"))
+@common.pipeline_options(omit=("width", "height", "fps", "max_frames", "duration"))
 def undistort(
     source: Annotated[str, typer.Argument(help="An image, a folder of images, a video, a live camera camera:0, a stream ws://… / http://… (MJPEG) / rtsp://…, a ROS bag bag:PATH, or a ROS 2 topic dds:/camera/image_raw.")],
     camera: Annotated[Path, typer.Option("--camera", help="Camera model file.")],
@@ -89,17 +94,23 @@ def undistort(
     opts: common.RunOptions,
 ) -> None:
     """Resample images or a video into the ideal pinhole camera (same K, no distortion)."""
-    from robosight.apps.compose import UndistortStageConfig, run_config
+    from robosight.apps.compose import UndistortStageConfig
+    from robosight.io.sinks import ImageFolderSink
 
     src_cfg = opts.source(source, camera)
     config = opts.config(src_cfg, [UndistortStageConfig()], opts.sinks(src_cfg, out, None, "_undistorted"))
     if opts.print_yaml(config):
         return
-    summary = run_config(config, on_ready=common.announce_servers)  # prints the live page's address
-    common.report_stream(summary.pipeline.source)
+    summary = common.run_and_report(config, out, opts.progress, "undistort")
     stats = summary.stats
     typer.echo(f"undistorted {stats.frames_processed} frames (skipped {stats.frames_skipped})")
-    common.finish_run(stats, summary.pipeline.sinks, source, out)
+    # The images are undistorted, not annotated (what finish_run would call them): named here, the
+    # other sinks (a video, the live view) are left to finish_run.
+    folders = [s for s in summary.pipeline.sinks if isinstance(s, ImageFolderSink)]
+    images = [p for s in folders for p in s.written]
+    if images:
+        typer.echo(f"wrote {len(images)} undistorted image{'s' * (len(images) != 1)} in {out}")
+    common.finish_run(stats, [s for s in summary.pipeline.sinks if s not in folders], source, out)
 
 
 @app.command()

@@ -153,14 +153,25 @@ class HandEyeResult:
         return value
 
     def table(self) -> str:
-        """A plain-text table comparing the methods (median and max loop residuals, reprojection RMS)."""
-        head = f"{'method':<12} {'med rot deg':>11} {'max rot deg':>11} {'med trans mm':>12} {'max trans mm':>12} {'reproj px':>9}"
-        lines = [head, "-" * len(head)]
+        """A plain-text table comparing the methods: median and max loop residuals (rotation in degrees,
+        translation in millimetres) and the reprojection RMS (pixels, "-" without observations); columns
+        separated by ``|`` and right-aligned under their headers; ``*`` marks the answer (the best
+        closed-form method, and the refinement started from it)."""
+        heads = ("method", "rot med (deg)", "rot max (deg)", "trans med (mm)", "trans max (mm)", "reproj (px)")
+        rows = []
         for name, m in self.methods.items():
             rp = "-" if m.reprojection_rms_px is None else f"{m.reprojection_rms_px:.3f}"
             mark = " *" if self.method.split("+")[0] == name or (name == "refined" and self.refined) else ""
-            lines.append(
-                f"{name:<12} {m.median_rotation_deg:>11.4f} {m.rotation_residual_deg.max():>11.4f} "
-                f"{m.median_translation_mm:>12.3f} {m.translation_residual_mm.max():>12.3f} {rp:>9}{mark}"
-            )
+            rows.append((name, f"{m.median_rotation_deg:.4f}", f"{m.rotation_residual_deg.max():.4f}",
+                         f"{m.median_translation_mm:.3f}", f"{m.translation_residual_mm.max():.3f}", rp, mark))
+        widths = [max(len(h), *(len(r[k]) for r in rows)) for k, h in enumerate(heads)]
+
+        def line(cells) -> str:
+            first = f"{cells[0]:<{widths[0]}}"
+            return " | ".join([first] + [f"{c:>{w}}" for c, w in zip(cells[1:], widths[1:])])
+
+        lines = [line(heads), "-+-".join("-" * w for w in widths)]
+        lines += [line(r[:-1]) + r[-1] for r in rows]
+        if any(r[-1] for r in rows):
+            lines.append("* the answer: the chosen closed-form method and, if refined, the refinement from it")
         return "\n".join(lines)

@@ -2,10 +2,10 @@
 
 Pipeline: ``(name, image)`` views (opened by :func:`robosight.io.read_views` from images, folders,
 videos and cameras; calib opens no files) -> :func:`detect_views` (one :class:`Observation`
-per view where the pattern is found) -> optionally :func:`select_views` (blur rejection, greedy coverage
-and tilt selection) -> :func:`calibrate` -> :class:`CalibrationResult` (camera, errors, 1-sigma
-uncertainties, correlations, outlier views, warnings). :func:`run_calibration` chains them and writes the
-camera file and a report.
+per view where the pattern is found) -> :func:`select_views` (clearly blurred views out; then a
+``max_views`` cap, and for video frames only the views that add coverage or tilt) -> :func:`calibrate`
+-> :class:`CalibrationResult` (camera, errors, 1-sigma uncertainties, correlations, outlier views,
+warnings). :func:`run_calibration` chains them and writes the camera file and a report.
 
 Conventions
 -----------
@@ -37,8 +37,10 @@ from robosight.calib.intrinsics.run import (
 )
 from robosight.calib.intrinsics.selection import (
     COVERAGE_GRID,
+    DecisionKind,
     ViewDecision,
     ViewSelection,
+    blur_threshold,
     coverage_fraction,
     select_views,
     tilt_deg,
@@ -64,12 +66,14 @@ __all__ = [
     "CalibrationResult",
     "CharucoBoard",
     "ChessboardPattern",
+    "DecisionKind",
     "ModelName",
     "Observation",
     "Pattern",
     "ViewDecision",
     "ViewResult",
     "ViewSelection",
+    "blur_threshold",
     "calibrate",
     "calibration_options",
     "coverage_fraction",

@@ -15,7 +15,7 @@ from robosight.calib.intrinsics.patterns import (
     ChessboardPattern,
     Pattern,
 )
-from robosight.calib.intrinsics.selection import select_views
+from robosight.calib.intrinsics.selection import ViewSelection, select_views
 from robosight.calib.intrinsics.solve import CalibrationResult, ModelName, calibrate
 from robosight.camera import save_camera
 from robosight.errors import InputError
@@ -50,12 +50,13 @@ class CalibrationOptions(TypedDict, total=False):
     sb: bool
     flags: int
     overwrite: bool
+    option_names: Mapping[str, str] | None
 
 
 _DEFAULTS = CalibrationOptions(
     pattern="chessboard", cols=9, rows=6, square_m=1.0, marker_m=None, dictionary=None, model="pinhole",
     n_dist=None, max_views=None, reject_outliers=False, out_path=None, report_dir=None, flavour="opencv",
-    sb=False, flags=0, overwrite=False,
+    sb=False, flags=0, overwrite=False, option_names=None,
 )
 #: The value of every :class:`CalibrationOptions` option that a call leaves out (read-only).
 CALIBRATION_DEFAULTS: Mapping[str, Any] = MappingProxyType(_DEFAULTS)
@@ -77,7 +78,8 @@ def calibration_options(options: CalibrationOptions, caller: str = "run_calibrat
 def run_calibration(
     views: Iterable[tuple[str, NDArray[np.uint8]]],
     *,
-    select: bool | None = None,
+    select: bool = True,
+    drop_redundant: bool = False,
     skipped: Sequence[tuple[str, str]] = (),
     **options: Unpack[CalibrationOptions],
 ) -> CalibrationResult:
@@ -89,10 +91,20 @@ def run_calibration(
     ``(name, reason)`` for inputs that could not be read (it is read after the views, so the list
     ``read_views`` fills works). ``pattern="chessboard"``: ``cols`` x ``rows`` inner corners;
     ``"charuco"``: a :class:`~robosight.markers.CharucoBoard` of ``cols`` x ``rows`` squares with
-    ``marker_m`` markers of ``dictionary`` (default ``6x6_250``). ``select`` (default: only when
-    ``max_views`` is given; the app also selects for video input) runs :func:`select_views`. The camera
-    is written to ``out_path`` with :func:`robosight.camera.save_camera`
-    (``flavour``), the report (``report.md`` and PNGs) into ``report_dir``. Every output is checked
+    ``marker_m`` markers of ``dictionary`` (default ``6x6_250``).
+
+    View selection (:func:`select_views`, unless ``select=False``, which calibrates every view where the
+    pattern was found): clearly blurred views are dropped; at most ``max_views`` are kept (None: no cap,
+    or 40 with ``drop_redundant``); with ``drop_redundant`` (video frames, where consecutive frames are
+    near-duplicates; the app sets it for video input) views that add no image cell or tilt are dropped
+    too. So still images with no ``max_views``, or one at least the number found, calibrate every view
+    that is not blurred. The result's ``selection``, ``n_views_found`` and ``dropped`` say what was
+    dropped and why, and the report's "Views used: N of M found" counts against the views found.
+
+    The camera is written to ``out_path`` with :func:`robosight.camera.save_camera`
+    (``flavour``), the report (``report.md`` and PNGs) into ``report_dir``; ``option_names`` (parameter
+    name -> the caller's own name, e.g. the CLI's ``{"max_views": "--max-views"}``) respells the options
+    the report names (see :func:`robosight.calib.report.spell_options`). Every output is checked
     before any image is read (existing files refused unless ``overwrite``) and written atomically. The
     keyword options and their types are those of :class:`CalibrationOptions`, their defaults
     :data:`CALIBRATION_DEFAULTS` (chessboard, 9 x 6, ``square_m=1``: one square as the unit, pinhole).
@@ -131,8 +143,10 @@ def run_calibration(
         raise InputError(f"pattern not found in any of {n_images} images{extra}: {hint}")
     selection = None
     max_views = o["max_views"]
-    if select if select is not None else max_views is not None:
-        selection = select_views(observations, max_views=max_views or 40)
+    if select:
+        if max_views is None and drop_redundant:
+            max_views = 40
+        selection = select_views(observations, max_views=max_views, drop_redundant=drop_redundant)
         observations = list(selection.kept)
     result = calibrate(observations, None, model=o["model"], n_dist=o["n_dist"], flags=o["flags"],
                        reject_outliers=o["reject_outliers"])
@@ -140,17 +154,18 @@ def run_calibration(
              f"{sum(f for _, f, _ in log)}")]
     notes += [f"skipped {name}: {why}" for name, why in skipped]
     notes += [f"no pattern in {name}" for name, found, _ in log if not found]
-    result = _with_notes(result, notes)
+    result = _with_notes(result, notes, selection)
     if out_path is not None:
         save_camera(result.camera, out_path, flavour=flavour, overwrite=overwrite)  # type: ignore[arg-type, call-arg]
     if report_dir is not None:
         d = Path(report_dir)
-        atomic_write(d / "report.md", report_markdown(result, selection), overwrite, make_parents=True)
+        atomic_write(d / "report.md", report_markdown(result, option_names=o["option_names"]), overwrite,
+                     make_parents=True)
         save_report_images(result, observations, d, overwrite)
     return result
 
 
-def _with_notes(result: CalibrationResult, notes: list[str]) -> CalibrationResult:
+def _with_notes(result: CalibrationResult, notes: list[str], selection: ViewSelection | None) -> CalibrationResult:
     from dataclasses import replace
 
-    return replace(result, notes=tuple(result.notes) + tuple(notes))
+    return replace(result, notes=tuple(result.notes) + tuple(notes), selection=selection)

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import cv2
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from robosight.calib.intrinsics.detect import Observation
 from robosight.errors import require_int
@@ -76,55 +77,103 @@ def _initial_poses(observations: Sequence[Observation], image_size: tuple[int, i
     return K, poses
 
 
+#: What a :class:`ViewDecision` says about its view: kept, or why it was dropped.
+DecisionKind = Literal["kept", "blurred", "redundant", "max_views"]
+
+
 @dataclass(frozen=True)
 class ViewDecision:
+    """One view's fate in :func:`select_views`: ``kept``, a ``reason`` in words and its ``kind``
+    (``"kept"``; or why it was dropped: ``"blurred"``, ``"redundant"`` (adds no image cell or tilt),
+    ``"max_views"`` (the cap was reached)). Reasons name options as the library spells them
+    (``max_views=6``); see :func:`robosight.calib.report.spell_options` for a caller's own names."""
+
     name: str
     kept: bool
     reason: str
+    kind: DecisionKind = "kept"
 
 
 @dataclass(frozen=True)
 class ViewSelection:
-    """What :func:`select_views` kept and why. ``blur_threshold`` is in Laplacian-variance units."""
+    """What :func:`select_views` kept and why, one decision per observation in input order.
+    ``blur_threshold`` (Laplacian-variance units) is the sharpness below which a view was rejected as
+    blurred; ``median_sharpness`` and ``sharpness_spread`` (robust standard deviation of the natural log
+    of the sharpness) describe the set it was derived from; ``max_views`` is the cap (None: none)."""
 
     kept: tuple[Observation, ...]
     decisions: tuple[ViewDecision, ...]
     blur_threshold: float
     median_sharpness: float
+    sharpness_spread: float = float("nan")
+    max_views: int | None = None
+
+    @property
+    def dropped(self) -> tuple[ViewDecision, ...]:
+        """The decisions of the views that were not kept, in input order."""
+        return tuple(d for d in self.decisions if not d.kept)
 
     def as_tuples(self) -> list[tuple[str, bool, str]]:
         return [(d.name, d.kept, d.reason) for d in self.decisions]
 
 
+def blur_threshold(sharpness: ArrayLike, blur_ratio: float = 0.5, blur_z: float = 3.0) -> tuple[float, float, float]:
+    """``(threshold, median, spread)``: the sharpness below which :func:`select_views` calls a view blurred.
+
+    A view is blurred only when it is *both* below ``blur_ratio`` x the median sharpness *and* a clear
+    low outlier of the set: more than ``blur_z`` robust standard deviations (1.4826 x the median absolute
+    deviation, ``spread``) below the median on a log scale. The variance of the Laplacian changes several
+    fold with the board's size in the image and the light, so a ratio alone always rejects the least
+    sharp of a set of sharp stills (the real chessboard set spans 291-1009); a defocused or shaken view
+    falls far below that natural spread. Non-finite values (no sharpness measured) are ignored; with none
+    left the threshold is NaN and nothing is called blurred."""
+    s = np.asarray(sharpness, dtype=np.float64)
+    s = s[np.isfinite(s)]
+    if s.size == 0:
+        return float("nan"), float("nan"), float("nan")
+    med = float(np.median(s))
+    logs = np.log(np.maximum(s, 1e-9))
+    spread = 1.4826 * float(np.median(np.abs(logs - np.median(logs))))
+    thr = med * min(blur_ratio, float(np.exp(-blur_z * spread)))
+    return thr, med, spread
+
+
 def select_views(
     observations: Sequence[Observation],
-    max_views: int = 40,
+    max_views: int | None = 40,
     blur_ratio: float = 0.5,
     min_new_cells: int = 1,
     tilt_bin_deg: float = 10.0,
+    blur_z: float = 3.0,
+    drop_redundant: bool = True,
 ) -> ViewSelection:
     """Pick views for calibration: reject blurred ones, then greedily keep the views that add coverage.
 
-    1. Blur: a view whose sharpness (variance of the Laplacian inside the pattern's bounding box) is
-       below ``blur_ratio`` x the median sharpness of all detected views is rejected.
+    1. Blur: a view whose sharpness (variance of the Laplacian inside the pattern's bounding box) is a
+       clear low outlier of the set is rejected (see :func:`blur_threshold` for the rule).
     2. Greedy: repeatedly keep the view that adds the most new image cells (:data:`COVERAGE_GRID`) plus
        3 x the new (tilt magnitude, tilt direction) bins it fills (tilts from a rough solvePnP, bins of
-       ``tilt_bin_deg`` and 45 degrees of azimuth); stop when no view adds anything or ``max_views`` are
-       kept. Ties go to the sharper view.
+       ``tilt_bin_deg`` and 45 degrees of azimuth), until ``max_views`` (None: no cap) are kept. Ties go
+       to the sharper view.
+    3. Views that add nothing: with ``drop_redundant`` (video frames, where consecutive frames are
+       near-duplicates) they are dropped; without it (still images, each a deliberate view) they are kept,
+       sharpest first, up to ``max_views``. So stills with ``max_views`` at least the number found keep
+       every view that is not blurred.
     """
-    max_views = require_int("max_views", max_views, 1)
+    if max_views is not None:
+        max_views = require_int("max_views", max_views, 1)
     obs = list(observations)
+    cap = max_views if max_views is not None else len(obs)
     if not obs:
-        return ViewSelection((), (), float("nan"), float("nan"))
+        return ViewSelection((), (), float("nan"), float("nan"), float("nan"), max_views)
     size = obs[0].image_size
     sharp = np.array([o.sharpness for o in obs])
-    med = float(np.median(sharp))
-    thr = blur_ratio * med
-    reasons: dict[int, tuple[bool, str]] = {}
+    thr, med, spread = blur_threshold(sharp, blur_ratio, blur_z)
+    reasons: dict[int, tuple[bool, str, DecisionKind]] = {}
     candidates = []
     for i, s in enumerate(sharp):
         if s < thr:
-            reasons[i] = (False, f"blurred: sharpness {s:.0f} < {thr:.0f} ({blur_ratio:g} x median {med:.0f})")
+            reasons[i] = (False, f"blurred: sharpness {s:.0f} < {thr:.0f} (median {med:.0f})", "blurred")
         else:
             candidates.append(i)
     _, poses = _initial_poses([obs[i] for i in candidates], size)
@@ -141,7 +190,7 @@ def select_views(
     tilts: set[tuple[int, int]] = set()
     remaining = list(candidates)
     kept: list[int] = []
-    while remaining and len(kept) < max_views:
+    while remaining and len(kept) < cap:
         gains = [(len(cells[i] - covered) + 3 * len(tilt_bins[i] - tilts), sharp[i], i) for i in remaining]
         gain, _, best = max(gains)
         if gain < min_new_cells:
@@ -151,12 +200,20 @@ def select_views(
         tilts |= tilt_bins[best]
         kept.append(best)
         remaining.remove(best)
-        reasons[best] = (True, f"adds {new_c} image cells, {new_t} tilt bins")
+        reasons[best] = (True, f"adds {new_c} image cells, {new_t} tilt bins", "kept")
+    if not drop_redundant:  # stills: a view that adds no new cell still adds corners; only the cap drops it
+        for i in sorted(remaining, key=lambda i: -sharp[i]):
+            if len(kept) >= cap:
+                break
+            kept.append(i)
+            remaining.remove(i)
+            reasons[i] = (True, "adds no new image cells or tilt; kept (still images are not dropped as redundant)",
+                          "kept")
     for i in remaining:
-        if len(kept) >= max_views:
-            reasons[i] = (False, f"max_views={max_views} reached")
+        if len(kept) >= cap:
+            reasons[i] = (False, f"max_views={max_views} reached", "max_views")
         else:
-            reasons[i] = (False, "adds no new image cells or tilt")
+            reasons[i] = (False, "adds no new image cells or tilt", "redundant")
     decisions = tuple(ViewDecision(o.name, *reasons[i]) for i, o in enumerate(obs))
     kept_sorted = sorted(kept)
-    return ViewSelection(tuple(obs[i] for i in kept_sorted), decisions, thr, med)
+    return ViewSelection(tuple(obs[i] for i in kept_sorted), decisions, thr, med, spread, max_views)

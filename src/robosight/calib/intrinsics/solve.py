@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from robosight.calib.intrinsics.detect import Observation
 from robosight.calib.intrinsics.selection import (
     COVERAGE_GRID,
+    ViewSelection,
     coverage_fraction,
     tilt_deg,
 )
@@ -69,6 +70,9 @@ class CalibrationResult:
       the intrinsics (large focal uncertainty, focal length trading off against distortion).
     * ``opencv_per_view_errors``, ``opencv_std``: OpenCV's ``perViewErrors`` and
       ``stdDeviationsIntrinsics`` of the final solve (pinhole), for reference only.
+    * ``selection``: the :class:`ViewSelection` that chose ``views`` among the views where the pattern
+      was found (set by :func:`~robosight.calib.run_calibration`; None when every view found was passed
+      in): ``n_views_found`` and ``dropped`` account for every view found.
     """
 
     camera: CameraModel
@@ -90,6 +94,7 @@ class CalibrationResult:
     opencv_std: dict[str, float] | None = None
     k3_check: dict[str, float] | None = None
     notes: tuple[str, ...] = field(default=())
+    selection: ViewSelection | None = None
 
     @property
     def rms_per_coordinate_px(self) -> float:
@@ -109,11 +114,27 @@ class CalibrationResult:
 
     @property
     def worst_view(self) -> str:
-        return max(self.views, key=lambda v: v.rms_px).name
+        """The view of the final solve with the largest RMS (a view removed as an outlier is not in it)."""
+        return max((v for v in self.views if v.used), key=lambda v: v.rms_px).name
 
     @property
     def n_views_used(self) -> int:
         return sum(v.used for v in self.views)
+
+    @property
+    def n_views_found(self) -> int:
+        """Views where the pattern was found: those the selection saw, else those passed to the solve."""
+        return len(self.selection.decisions) if self.selection is not None else len(self.views)
+
+    @property
+    def dropped(self) -> tuple[tuple[str, str, str], ...]:
+        """``(name, kind, reason)`` of every view found but not in the final solve, in input order: the
+        selection's (kind ``"blurred"``, ``"redundant"``, ``"max_views"``), then the outliers removed
+        (kind ``"outlier"``). Reasons name options as the library spells them (``max_views=6``)."""
+        out = [(d.name, str(d.kind), d.reason) for d in (self.selection.dropped if self.selection else ())]
+        out += [(v.name, "outlier", f"outlier: RMS {v.rms_px:.2f} px, removed and re-solved")
+                for v in self.views if not v.used]
+        return tuple(out)
 
 
 _N_DIST_FLAGS = {
