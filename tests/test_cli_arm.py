@@ -191,6 +191,61 @@ def test_rrd_in_a_read_only_folder_is_one_line_before_any_work(arm_video, read_o
     assert not rrd.exists() and not (out / "arm.jsonl").exists() and "frames" not in captured.out
 
 
+@needs_rerun
+def test_arm_track_lists_the_rrd_it_wrote_in_its_wrote_line(arm_video, tmp_path, capsys):
+    rrd = tmp_path / "run.rrd"
+    code = main(_rrd_argv("track", arm_video, tmp_path / "o", rrd))
+    lines = capsys.readouterr().out.splitlines()
+    assert code == 0 and rrd.read_bytes()[:4] == b"RRF2"
+    wrote = [line for line in lines if line.startswith("wrote ")]
+    assert len(wrote) == 1 and str(rrd) in wrote[0].removeprefix("wrote ").split(", "), lines
+    assert not any(line.startswith("recording ") for line in lines), lines  # said once, in the wrote line
+
+
+@needs_rerun
+def test_arm_track_lists_no_rrd_when_no_frame_was_logged_and_keeps_the_old_one(arm_video, tmp_path, capsys):
+    """A video without arm markers logs no frame, so the viewer writes no recording: an old one stays (even
+    with --overwrite) and the wrote line does not claim it."""
+    d, _ = arm_video
+    blank = tmp_path / "blank.mp4"
+    capture = cv2.VideoCapture(str(d / "arm.mp4"))  # the same size as the fixture's camera
+    width, height = int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT))
+    capture.release()
+    writer = cv2.VideoWriter(str(blank), cv2.VideoWriter.fourcc(*"mp4v"), 10.0, (width, height))
+    for _ in range(3):
+        writer.write(np.full((height, width, 3), 128, np.uint8))
+    writer.release()
+    rrd = tmp_path / "old.rrd"
+    rrd.write_bytes(b"SENTINEL")
+    code = main(["arm", "track", str(blank), "--arm", str(data_path("desktop_4dof")), "--camera", str(d / "cam.yaml"),
+                 "--out", str(tmp_path / "o"), "--rrd", str(rrd), "--overwrite", "--no-progress"])
+    out = capsys.readouterr().out
+    assert code == 0 and "no arm markers in 3" in out
+    assert rrd.read_bytes() == b"SENTINEL" and str(rrd) not in out, out
+
+
+def test_arm_track_announces_each_server_once_with_its_real_port(arm_video, tmp_path, capsys, monkeypatch):
+    import robosight.io.joint_stream as joint_stream
+
+    servers: list = []
+
+    class Recorded(joint_stream.JointStreamServer):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            servers.append(self)
+
+    monkeypatch.setattr(joint_stream, "JointStreamServer", Recorded)
+    d, _ = arm_video
+    code = main(["arm", "track", str(d / "arm.mp4"), "--arm", str(data_path("desktop_4dof")), "--camera",
+                 str(d / "cam.yaml"), "--out", str(tmp_path / "o"), "--max-frames", "2", "--tcp", "0", "--live",
+                 "--no-progress"])
+    lines = capsys.readouterr().out.splitlines()
+    assert code == 0
+    stream = [line for line in lines if line.startswith("joint stream:")]
+    assert len(servers) == 1 and stream == [f"joint stream: tcp://127.0.0.1:{servers[0].port} (NDJSON)"], lines
+    assert len([line for line in lines if line.startswith("live view: http://127.0.0.1:")]) == 1, lines
+
+
 def test_bench_arm_prints_both_methods(capsys):
     code = main(["bench", "arm", "--duration", "0.6", "--fps", "10"])
     out = capsys.readouterr().out

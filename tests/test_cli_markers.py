@@ -304,3 +304,231 @@ def test_markers_detect_on_the_opencv_tutorial_photo_detection_only_then_poses(t
                  "--no-progress"]) == 0
     captured = capsys.readouterr()
     assert "markers none" in captured.out and "is --dict apriltag_36h11" in captured.err
+
+
+# ----- `markers generate`: the README's examples, as written ------------------------------------------------
+def _pdf_pages(data: bytes) -> list[tuple[tuple[float, float], str]]:
+    """((width_pt, height_pt), decompressed content stream) of each page of a PDF we wrote."""
+    import re
+    import zlib
+
+    boxes = [(float(w), float(h)) for w, h in re.findall(rb"/MediaBox \[0 0 ([\d.]+) ([\d.]+)\]", data)]
+    streams = [zlib.decompress(s).decode("latin-1") for s in re.findall(rb"stream\n(.*?)\nendstream", data, re.S)]
+    assert len(boxes) == len(streams)
+    return list(zip(boxes, streams))
+
+
+_A4_PT = (210 / 25.4 * 72, 297 / 25.4 * 72)
+_A3_PT = (297 / 25.4 * 72, 420 / 25.4 * 72)
+
+
+def test_readme_grid_example_gives_ids_0_to_11_on_a4_turned_to_landscape(tmp_path, capsys, monkeypatch):
+    # README: a 4x3 grid of 40 mm markers, 10 mm apart: 190 x 140 mm of markers, plus a 5 mm quiet zone and
+    # 4 mm of cut marks each side = 208 mm across: wider than A4 portrait's 190 mm inside its margins, but
+    # it fits A4 landscape (277 x 180 mm).
+    monkeypatch.chdir(tmp_path)
+    argv = "markers generate --layout grid --markers-x 4 --markers-y 3 --marker-mm 40 --separation-mm 10 --out grid.pdf"
+    assert main(argv.split()) == 0
+    out = capsys.readouterr().out
+    assert out.strip() == "wrote grid.pdf (page A4 turned to landscape: the layout does not fit it upright)"
+    ((box, content),) = _pdf_pages((tmp_path / "grid.pdf").read_bytes())
+    assert box == pytest.approx(_A4_PT[::-1], abs=0.01)
+    assert "ids 0..11" in content
+
+
+def test_readme_charuco_example_gives_ids_0_to_16_on_a3(tmp_path, capsys, monkeypatch):
+    # 5x7 squares of 40 mm are 200 x 280 mm: more than A4 either way once the quiet zone and cut marks are
+    # added, so the README's line names A3 (the same board `calibrate` uses).
+    monkeypatch.chdir(tmp_path)
+    argv = ("markers generate --layout charuco --squares-x 5 --squares-y 7 --square-mm 40 --marker-mm 20 "
+            "--page A3 --out board.pdf")
+    assert main(argv.split()) == 0
+    assert capsys.readouterr().out.strip() == "wrote board.pdf"
+    ((box, content),) = _pdf_pages((tmp_path / "board.pdf").read_bytes())
+    assert box == pytest.approx(_A3_PT, abs=0.01)  # portrait: it fits upright
+    assert "ids 0..16" in content
+
+
+def test_board_ids_given_explicitly_still_number_the_board(tmp_path, capsys):
+    out = tmp_path / "g.pdf"
+    assert main(["markers", "generate", "--layout", "grid", "--markers-x", "3", "--markers-y", "2", "--marker-mm",
+                 "30", "--separation-mm", "6", "--ids", "20-25", "--out", str(out)]) == 0
+    ((box, content),) = _pdf_pages(out.read_bytes())
+    assert box == pytest.approx(_A4_PT, abs=0.01) and "ids 20..25" in content
+    code = main(["markers", "generate", "--layout", "grid", "--markers-x", "3", "--markers-y", "2", "--marker-mm",
+                 "30", "--separation-mm", "6", "--ids", "0-4", "--out", str(tmp_path / "h.pdf")])
+    assert code == 2 and "the board has 6 markers but 5 ids were given" in capsys.readouterr().err
+
+
+def test_sheet_without_ids_still_prints_marker_0(tmp_path):
+    out = tmp_path / "s.pdf"
+    assert main(["markers", "generate", "--out", str(out)]) == 0
+    ((_, content),) = _pdf_pages(out.read_bytes())
+    assert "(6x6_250 #0  50.0 mm) Tj" in content and "#1 " not in content
+
+
+def test_cube_without_ids_says_it_needs_six(tmp_path, capsys):
+    code = main(["markers", "generate", "--layout", "cube", "--cube-mm", "60", "--marker-mm", "40", "--out",
+                 str(tmp_path / "c.pdf")])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "--layout cube needs --ids" in err and "six" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("margin,needles", [
+    ("10", ["larger than the page itself", "(it fits A3)"]),
+    ("0", ["larger than the page itself", "(it fits legal or A3)"]),
+])
+def test_a_board_too_large_for_any_margin_says_so_and_names_a_page_that_fits(tmp_path, capsys, margin, needles):
+    code = main(["markers", "generate", "--layout", "charuco", "--squares-x", "5", "--squares-y", "7", "--square-mm",
+                 "40", "--marker-mm", "20", "--margin-mm", margin, "--out", str(tmp_path / "b.pdf")])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert all(n in err for n in needles), err
+    assert "smaller margin" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_board_held_back_by_the_footer_names_the_footer_not_the_margin(tmp_path, capsys):
+    # 213 x 297.5 mm needed; a 213 x 300 mm page holds it only without the 10 mm footer (scale bar).
+    code = main(["markers", "generate", "--layout", "charuco", "--squares-x", "5", "--squares-y", "7", "--square-mm",
+                 "40", "--marker-mm", "20", "--margin-mm", "0", "--page", "213x300", "--out", str(tmp_path / "b.pdf")])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "10 mm footer" in err and "smaller margin" not in err and "smaller squares" in err, err
+
+
+def test_a_board_held_back_by_the_margin_says_how_small_a_margin_fits(tmp_path, capsys):
+    # 208 x 162.5 mm on a 212 x 200 mm page (not turned: a page given as WxH keeps its orientation):
+    # it fits with a margin of at most 2 mm.
+    code = main(["markers", "generate", "--layout", "grid", "--markers-x", "4", "--markers-y", "3", "--marker-mm",
+                 "40", "--separation-mm", "10", "--page", "212x200", "--out", str(tmp_path / "g.pdf")])
+    err = capsys.readouterr().err
+    assert code == 2 and "a margin of at most 2 mm" in err, err
+
+
+# ----- `markers generate --layout cube`: the net and its body file ------------------------------------------
+_CUBE_README = "markers generate --layout cube --ids 0-5 --marker-mm 40 --cube-mm 60 --out cube.pdf"
+
+
+def _expected_cube_corners_m() -> dict[int, np.ndarray]:
+    """Ground truth of a 60 mm cube with a 40 mm marker centred on each face, ids 0-5 on +x, -x, +y, -y, +z, -z:
+    every corner 30 mm out along its face's axis and 20 mm either way along the two others."""
+    out = {}
+    for mid, (axis, sign) in enumerate([(0, 1), (0, -1), (1, 1), (1, -1), (2, 1), (2, -1)]):
+        others = [a for a in range(3) if a != axis]
+        corners = []
+        for da, db in ((-1, -1), (-1, 1), (1, -1), (1, 1)):
+            p = np.zeros(3)
+            p[axis], p[others[0]], p[others[1]] = sign * 0.03, da * 0.02, db * 0.02
+            corners.append(p)
+        out[mid] = np.array(corners)
+    return out
+
+
+def test_readme_cube_example_writes_the_net_and_its_body_file(tmp_path, capsys, monkeypatch):
+    from robosight.markers import load_body
+
+    monkeypatch.chdir(tmp_path)
+    assert main(_CUBE_README.split()) == 0
+    assert capsys.readouterr().out.strip() == "wrote cube.pdf, cube.yaml"
+    assert (tmp_path / "cube.pdf").read_bytes().startswith(b"%PDF")
+    body = load_body(tmp_path / "cube.yaml")
+    assert body.name == "cube" and body.dictionary == "6x6_250" and body.ids.tolist() == [0, 1, 2, 3, 4, 5]
+    expected = _expected_cube_corners_m()
+    for mid in range(6):
+        assert body.marker_length_m(mid) == pytest.approx(0.04)
+        corners = body.object_points([mid])[0]
+        # the same four points (in whichever order the fold gives them) ...
+        assert np.abs(np.sort(corners, axis=0) - np.sort(expected[mid], axis=0)).max() < 1e-9
+        # ... in OpenCV's order TL, TR, BR, BL seen from outside the cube: (TR - TL) x (BL - TL) points inwards
+        inward = np.cross(corners[1] - corners[0], corners[3] - corners[0])
+        assert inward @ corners.mean(axis=0) < 0
+        np.testing.assert_allclose(body.centres([mid])[0], expected[mid].mean(axis=0), atol=1e-12)
+        np.testing.assert_allclose(body.normals([mid])[0], expected[mid].mean(axis=0) / 0.03, atol=1e-12)
+
+
+def test_cube_body_file_is_checked_with_the_net_before_either_is_written(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "cube.yaml").write_text("mine\n")
+    assert main(_CUBE_README.split()) == 2
+    err = capsys.readouterr().err
+    assert "cube.yaml exists" in err and "--overwrite" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cube.yaml"]  # no cube.pdf either
+    assert (tmp_path / "cube.yaml").read_text() == "mine\n"
+    assert main([*_CUBE_README.split(), "--overwrite"]) == 0
+    assert (tmp_path / "cube.yaml").read_text().startswith("#")  # a body file now
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == ["cube.pdf", "cube.yaml"]
+
+
+def test_markers_detect_finds_the_pose_of_the_printed_cube_with_its_body_file(tmp_path, monkeypatch):
+    from scipy.spatial.transform import Rotation
+
+    from robosight.markers import load_body
+
+    monkeypatch.chdir(tmp_path)
+    assert main(_CUBE_README.split()) == 0
+    body = load_body(tmp_path / "cube.yaml")
+    cam = demo_camera()
+    save_camera(cam, tmp_path / "cam.yaml")
+    # +z face towards the camera (a half turn about x), then tilted so that three faces show
+    R = Rotation.from_euler("yx", [35, -30], degrees=True).as_matrix() @ np.diag([1.0, -1.0, -1.0])
+    T_cam_cube = Transform.from_rt(R, (0.01, -0.01, 0.45))
+    placements = []
+    for mid in body.ids:
+        T = T_cam_cube @ body.T_body_marker(int(mid))
+        if T.rotation[:, 2] @ T.translation < -0.3 * np.linalg.norm(T.translation):  # faces the camera
+            placements.append(Placement(marker_target("6x6_250", int(mid), 0.04), T))
+    assert len(placements) == 3
+    res = Renderer(cam).render(placements, cluttered_background(cam.size), Imaging(blur_sigma_px=0.6, noise_sigma=2.0),
+                               np.random.default_rng(3))
+    (tmp_path / "img").mkdir()
+    cv2.imwrite(str(tmp_path / "img" / "cube.png"), res.image)
+    assert main(["markers", "detect", "img", "--camera", "cam.yaml", "--marker-mm", "40", "--body", "cube.yaml",
+                 "--out", "out", "--no-progress"]) == 0
+    rec = json.loads((tmp_path / "out" / "poses.jsonl").read_text().splitlines()[1])
+    cube = rec["bodies"]["cube"]
+    assert sorted(cube["inlier_ids"]) == sorted(p.target.marker_id for p in placements)
+    assert np.linalg.norm(np.array(cube["xyz_m"]) - T_cam_cube.translation) < 0.002
+    assert np.allclose(np.array(cube["T_cam_body"])[:3, :3], R, atol=0.01)
+
+
+# ----- `markers detect --corner-refinement` -----------------------------------------------------------------
+def test_markers_detect_takes_corner_refinement_like_demo(two_copies, tmp_path, capsys):
+    d, truth = two_copies
+    errors = {}
+    for method in ("edges", "none"):
+        out = tmp_path / method
+        assert main(["markers", "detect", str(d / "copies.png"), "--corner-refinement", method, "--out", str(out),
+                     "--no-progress"]) == 0
+        rec = json.loads((out / "poses.jsonl").read_text().splitlines()[1])
+        errors[method] = np.median([np.abs(np.array(e["corners_px"]) - tr.keypoints_px).max()
+                                    for e, tr in _match(rec["markers"], truth)])
+    assert errors["edges"] < 0.2 < errors["none"], errors  # OpenCV's unrefined corners sit ~0.5 px inside
+    capsys.readouterr()
+    assert main(["markers", "detect", str(d / "copies.png"), "--corner-refinement", "subpix", "--print-config"]) == 0
+    assert "corner_refinement: subpix" in capsys.readouterr().out
+
+
+def test_markers_detect_refuses_an_unknown_corner_refinement_in_one_line(two_copies, tmp_path, capsys):
+    d, _ = two_copies
+    code = main(["markers", "detect", str(d / "copies.png"), "--corner-refinement", "best", "--out",
+                 str(tmp_path / "o"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "--corner-refinement must be one of edges, none, subpix, contour, apriltag, got 'best'" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_corner_refinement_has_the_same_help_on_markers_detect_and_demo(capsys):
+    import re
+
+    helps = []
+    for command in (["markers", "detect"], ["demo"]):
+        assert main([*command, "--help"]) == 0
+        text = re.sub(r"[\s│]+", " ", capsys.readouterr().out)
+        m = re.search(r"--corner-refinement <str> (.*?\.) ", text)
+        assert m is not None, text
+        helps.append(m.group(1))
+    assert helps[0] == helps[1] and "contour" in helps[0]

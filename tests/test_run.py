@@ -4,6 +4,7 @@ the error, and a command's `--print-config` YAML run through `robosight run` wri
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import cv2
@@ -159,30 +160,97 @@ def test_dry_run_prints_the_graph_and_writes_nothing(inputs, tmp_path, capsys):
     assert "stages" in capsys.readouterr().err
 
 
-def test_arm_tracker_example_fits_the_joints_of_a_rendered_arm(tmp_path):
-    from robosight.robot import data_path, desktop_4dof
+@pytest.fixture(scope="module")
+def arm_inputs(tmp_path_factory):
+    """A rendered video of the desktop arm (12 frames), its camera file and the true joints per frame."""
+    from robosight.robot import desktop_4dof
     from robosight.synth.arm import ArmScene
 
-    scene = ArmScene(desktop_4dof(), duration_s=0.6, fps=10.0, seed=2)
-    save_camera(scene.camera, tmp_path / "cam.yaml")
-    writer = cv2.VideoWriter(str(tmp_path / "arm.mp4"), cv2.VideoWriter.fourcc(*"mp4v"), 10.0, scene.camera.size)
+    d = tmp_path_factory.mktemp("arm_inputs")
+    scene = ArmScene(desktop_4dof(), duration_s=1.2, fps=10.0, seed=2)
+    save_camera(scene.camera, d / "cam.yaml")
+    writer = cv2.VideoWriter(str(d / "arm.mp4"), cv2.VideoWriter.fourcc(*"mp4v"), 10.0, scene.camera.size)
     truth = []
     for i in range(scene.n_frames):
         image, t = scene.render(i)
         writer.write(image)
         truth.append(t.q_true)
     writer.release()
+    return d, np.array(truth)
+
+
+def _arm_example_overrides(d: Path, out: Path) -> list[str]:
+    from robosight.robot import data_path
+
+    return [f"source.input={d / 'arm.mp4'}", f"source.camera={d / 'cam.yaml'}",
+            f"stages[0].arm={data_path('desktop_4dof')}", f"sinks[0].path={out / 'arm.jsonl'}",
+            f"sinks[1].path={out / 'arm_arm.mp4'}"]
+
+
+def test_arm_tracker_example_fits_the_joints_of_a_rendered_arm(arm_inputs, tmp_path, capsys):
+    d, truth = arm_inputs
     out = tmp_path / "arm"
-    code = _run_example("arm_tracker.yaml", [f"source.input={tmp_path / 'arm.mp4'}", f"source.camera={tmp_path / 'cam.yaml'}",
-                                             f"stages[0].arm={data_path('desktop_4dof')}",
-                                             f"sinks[0].path={out / 'arm.jsonl'}", f"sinks[1].path={out / 'arm_arm.mp4'}"])
+    code = _run_example("arm_tracker.yaml", _arm_example_overrides(d, out))
     assert code == 0
     recs = _records(out / "arm.jsonl")[1:]
-    assert len(recs) == scene.n_frames
+    assert len(recs) == len(truth)
     q = np.array([[np.nan if v is None else v for v in r["arm"]["q_rad"]] for r in recs], float)
     ok = np.isfinite(q).all(axis=1)
-    assert ok.sum() >= scene.n_frames - 1
-    assert np.degrees(np.abs(q[ok] - np.array(truth)[ok])).max() < 3.0
+    assert ok.sum() >= len(truth) - 1
+    assert np.degrees(np.abs(q[ok] - truth[ok])).max() < 3.0
+    # The summary is the arm's, as `arm track` prints it: not a tally of the markers the arm stage saw.
+    summary = [line for line in capsys.readouterr().out.splitlines() if line.startswith("frames ")]
+    assert len(summary) == 1 and "; markers " not in summary[0], summary
+    estimated = re.search(r"; arm estimated in (\d+), no arm markers in 0; \d+ frames/s$", summary[0])
+    assert estimated is not None and int(estimated.group(1)) >= len(truth) - 1, summary
+
+
+def test_arm_tracker_example_announces_the_joint_stream_port_a_client_reads(arm_inputs, tmp_path, capsys,
+                                                                             monkeypatch):
+    """The example's ``joint_stream`` sink binds a free port: `robosight run` prints it once, before the
+    first frame, and a receiver connected to the printed port on 127.0.0.1 gets the joints."""
+    import time
+
+    import typer
+
+    import robosight.io.joint_stream as joint_stream
+    from robosight.io.joint_stream import JointStreamReceiver
+
+    servers: list = []
+
+    class Recorded(joint_stream.JointStreamServer):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            servers.append(self)
+
+    monkeypatch.setattr(joint_stream, "JointStreamServer", Recorded)
+    receivers: list = []
+    echo = typer.echo
+
+    def echo_and_connect(message=None, *args, **kwargs):
+        echo(message, *args, **kwargs)
+        text = str(message)
+        if text.startswith("joint stream: tcp://127.0.0.1:"):
+            port = int(text.split("tcp://127.0.0.1:", 1)[1].split()[0])
+            rx = JointStreamReceiver("127.0.0.1", port, reconnect=False, timeout_s=2.0)
+            receivers.append(rx)
+            assert rx.wait_connected(5.0)
+            deadline = time.monotonic() + 5.0  # the server has taken the client in before the first frame
+            while servers and servers[0].clients < 1 and time.monotonic() < deadline:
+                time.sleep(0.01)
+
+    monkeypatch.setattr(typer, "echo", echo_and_connect)
+    d, truth = arm_inputs
+    try:
+        assert _run_example("arm_tracker.yaml", _arm_example_overrides(d, tmp_path / "arm")) == 0
+        lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("joint stream:")]
+        assert len(lines) == 1, lines
+        assert len(servers) == 1 and lines[0].startswith(f"joint stream: tcp://127.0.0.1:{servers[0].port} ")
+        assert len(receivers) == 1 and receivers[0].wait_for(1, 5.0)
+        assert receivers[0].latest is not None and len(receivers[0].latest.q_rad) == truth.shape[1]
+    finally:
+        for rx in receivers:
+            rx.close()
 
 
 # ----- config defects: duplicate keys, coerced types, dry-run = run's checks, DDS beyond loopback, empty folders
@@ -390,3 +458,130 @@ def test_run_names_the_folder_its_images_went_to(inputs, tmp_path, capsys):
 def test_a_rule_of_the_whole_config_built_from_flags_is_its_problem_alone(capsys):
     assert main(["track", "run", "camera:0", "--model", "color:red", "--offline", "--no-progress"]) == 2
     assert _one_error_line(capsys).startswith("robosight: error: offline tracking needs recorded data")
+
+
+# ----- --dry-run checks, without opening or writing anything, what the run would refuse
+
+
+def _dry_and_real(cfg: Path, capsys, *extra: str) -> tuple[str, str]:
+    """The one error line of ``run --dry-run`` and that of the real run of ``cfg`` (both exit 2)."""
+    assert main(["run", str(cfg), "--dry-run", *extra]) == 2
+    dry = _one_error_line(capsys)
+    assert main(["run", str(cfg), "--no-progress", *extra]) == 2
+    return dry, _one_error_line(capsys)
+
+
+def test_dry_run_from_another_folder_refuses_the_relative_input_the_run_cannot_find(inputs, tmp_path, capsys,
+                                                                                  monkeypatch):
+    """A config's relative paths are relative to the current folder (not the YAML file's): from elsewhere
+    the run finds no ``run.mp4``, and --dry-run says so with the run's line instead of OK."""
+    pipe = tmp_path / "pipe"
+    pipe.mkdir()
+    (pipe / "run.mp4").write_bytes((inputs / "markers.mp4").read_bytes())
+    cfg = pipe / "markers.yaml"
+    cfg.write_text("source: {input: run.mp4}\nstages: [{type: markers}]\nsinks: [{type: records, path: out/p.jsonl}]\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    dry, real = _dry_and_real(cfg, capsys)
+    assert dry == real == "robosight: error: input not found: run.mp4"
+    assert list(elsewhere.iterdir()) == []
+    monkeypatch.chdir(pipe)
+    assert main(["run", str(cfg), "--dry-run"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "source  run.mp4" and lines[-1] == "existing outputs: none"
+    assert not (pipe / "out").exists()  # nothing made: the run makes the folder
+
+
+def _existing_output(kind: str, tmp_path: Path) -> tuple[dict, Path]:
+    """A sink of ``kind`` whose output (for the 3 images of ``inputs``) already exists, and that output."""
+    out = tmp_path / "out"
+    out.mkdir()
+    if kind == "images":
+        (out / "disc_1.png").write_bytes(b"an old image")
+        return {"type": "images", "folder": str(out)}, out / "disc_1.png"
+    if kind == "bag":
+        (out / "run.bag").mkdir()
+        (out / "run.bag" / "metadata.yaml").write_text("old bag\n")
+        return {"type": "bag", "path": str(out / "run.bag")}, out / "run.bag"
+    target = out / {"records": "d.jsonl", "video": "v.mp4", "mcap": "d.mcap"}[kind]
+    target.write_bytes(b"an old output")
+    return {"type": kind, "path": str(target)}, target
+
+
+@pytest.mark.parametrize("kind", ["records", "video", "images", "bag", "mcap"])
+def test_dry_run_refuses_an_existing_output_as_the_run_does_and_names_what_overwrite_replaces(inputs, tmp_path,
+                                                                                             capsys, kind):
+    sink, old = _existing_output(kind, tmp_path)
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(json.dumps({"source": {"input": str(inputs / "images")},
+                               "stages": [{"type": "detect", "model": "color:red"}],
+                               "sinks": [{"type": "records", "path": str(tmp_path / "new" / "deep" / "r.jsonl")},
+                                         sink]}))
+    dry, real = _dry_and_real(cfg, capsys)
+    assert dry == real and str(old) in dry and "exists" in dry and "--overwrite" in dry
+    assert main(["run", str(cfg), "--dry-run", "--overwrite"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == f"existing outputs: replaced (overwrite): {old}"
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before + [Path("p.yaml")]
+
+
+@pytest.mark.parametrize("stages, source, message", [
+    ([{"type": "detect", "model": "nope.onnx"}], {},
+     "model file not found: nope.onnx (pass the path of an existing .onnx file)"),
+    ([{"type": "detect", "model": "nope.pt"}], {},
+     "model file not found: nope.pt (pass the path of an existing .pt or .onnx file; robosight never downloads weights)"),
+    ([{"type": "markers"}], {"camera": "nope_cam.yaml"}, "camera file not found: nope_cam.yaml"),
+    ([{"type": "markers", "marker_length_m": 0.05, "bodies": ["nope_body.yaml"]}], {},
+     "body file not found: nope_body.yaml"),
+    ([{"type": "arm", "arm": "nope_arm.yaml"}], {}, "arm file not found: nope_arm.yaml"),
+    ([{"type": "detect", "model": "color:red"}, {"type": "locate", "object_width_m": 0.06, "handeye": "nope_he.yaml"}],
+     {}, "hand-eye file not found: nope_he.yaml"),
+    ([{"type": "detect", "model": "color:red"}, {"type": "locate", "depth": "nope_depth"}], {}, "nope_depth"),
+], ids=["onnx", "pt", "camera", "body", "arm", "handeye", "depth"])
+def test_dry_run_refuses_a_missing_file_the_config_names_with_the_runs_line(inputs, tmp_path, capsys, monkeypatch,
+                                                                           stages, source, message):
+    monkeypatch.chdir(tmp_path)
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(json.dumps({"source": {"input": str(inputs / "markers.mp4"), "camera": str(inputs / "cam.yaml"),
+                                          **source}, "stages": stages,
+                               "sinks": [{"type": "records", "path": str(tmp_path / "o" / "r.jsonl")}]}))
+    dry, real = _dry_and_real(cfg, capsys)
+    assert dry == real and message in dry
+    assert sorted(tmp_path.iterdir()) == [cfg]
+
+
+def test_dry_run_refuses_an_input_folder_without_images_as_the_run_does(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(json.dumps({"source": {"input": str(tmp_path / "empty")}, "stages": [{"type": "markers"}]}))
+    dry, real = _dry_and_real(cfg, capsys)
+    assert dry == real and "no images" in dry
+
+
+@pytest.mark.parametrize("stages, camera, words", [
+    ([{"type": "markers", "marker_length_m": 0.05}], False, "stages[0].marker_length_m needs source.camera"),
+    ([{"type": "markers", "bodies": ["b.yaml"]}], True, "stages[0].bodies needs source.camera and marker_length_m"),
+    ([{"type": "arm", "arm": "a.yaml"}], False, "stages[0] (arm) needs source.camera"),
+    ([{"type": "detect", "model": "color:red"}, {"type": "locate", "object_width_m": 0.06}], False,
+     "stages[1] (locate) needs source.camera"),
+    ([{"type": "detect", "model": "color:red"}, {"type": "locate", "depth": "source"}], True,
+     "stages[1].depth: source needs a bag input"),
+    ([{"type": "undistort"}], False, "stages[0] (undistort) needs source.camera"),
+], ids=["poses", "bodies", "arm", "locate", "depth-source", "undistort"])
+def test_dry_run_refuses_a_stage_the_build_refuses_with_the_runs_line(inputs, tmp_path, capsys, stages, camera, words):
+    cfg = tmp_path / "p.yaml"
+    source = {"input": str(inputs / "markers.mp4"), **({"camera": str(inputs / "cam.yaml")} if camera else {})}
+    cfg.write_text(json.dumps({"source": source, "stages": stages}))
+    dry, real = _dry_and_real(cfg, capsys)
+    assert dry == real and words in dry
+
+
+@pytest.mark.parametrize("source", ["camera:0", "ws://127.0.0.1:9/cam", "bag:nope_bag", "dds:/camera/image_raw"])
+def test_dry_run_says_it_did_not_check_a_live_or_network_input(tmp_path, capsys, source):
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(json.dumps({"source": {"input": source}, "stages": [{"type": "detect", "model": "color:red"}]}))
+    assert main(["run", str(cfg), "--dry-run"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith(f"source  {source}") and "not checked" in lines[0], lines
+    assert lines[-1] == "existing outputs: none"

@@ -542,3 +542,74 @@ def test_to_png_and_svg_agree_on_where_ink_is():
     for r in root.find(f".//{SVG_NS}g[@id='marker-1']").iter(f"{SVG_NS}rect"):
         x, y, w, h = (float(r.get(k)) * 10 for k in ("x", "y", "width", "height"))
         assert img[int(round(y)):int(round(y + h)), int(round(x)):int(round(x + w))].max() == 0
+
+
+# ----- page orientation: upright first, turned when only that fits ------------------------------------------
+def test_a_board_that_fits_a_named_page_only_turned_is_laid_out_in_landscape():
+    # 4x3 markers of 40 mm, 10 mm apart: 208 x 162.5 mm with quiet zone, cut marks and label; A4 leaves
+    # 190 x 267 mm upright and 277 x 180 mm turned (10 mm margins, 10 mm footer).
+    sheet = grid_board_sheet(DICT, 4, 3, 40.0, 10.0)
+    assert (sheet.width_mm, sheet.height_mm) == (297.0, 210.0)
+    corners = np.concatenate([m.corners_mm() for m in sheet.markers])
+    assert corners[:, 0].min() > 10 and corners[:, 0].max() < 297 - 10
+    assert corners[:, 1].min() > 10 and corners[:, 1].max() < 210 - 10 - 10  # above the footer
+    assert sheet.board_origin_mm == pytest.approx(tuple(corners.min(axis=0)))
+    # upright when it fits upright, and a page given in millimetres is never turned
+    assert (grid_board_sheet(DICT, 3, 3, 40.0, 10.0).width_mm, grid_board_sheet(DICT, 3, 3, 40.0, 10.0).height_mm) \
+        == (210.0, 297.0)
+    with pytest.raises(InputError, match="needs 208.0 x 162.5 mm"):
+        grid_board_sheet(DICT, 4, 3, 40.0, 10.0, page=(210.0, 297.0))
+
+
+def test_a_turned_board_page_renders_its_markers_where_the_sheet_says():
+    sheet = grid_board_sheet(DICT, 4, 3, 40.0, 10.0)
+    dpi = 100
+    found = _detect(render_gray(sheet, dpi))
+    assert sorted(found) == list(range(12))
+    for m in sheet.markers:
+        assert np.abs(_px_to_mm(found[m.marker_id], dpi) - m.corners_mm()).max() < 0.5
+
+
+@pytest.mark.parametrize("call, needles, absent", [
+    # larger than A4 itself, whatever the margin: name a page that fits
+    (lambda: charuco_board_sheet(DICT, 5, 7, 40.0, 20.0, margin_mm=0),
+     ["larger than the page itself", "(it fits legal or A3)", "smaller squares"], ["smaller margin"]),
+    # fits the page, but not above the footer that every page keeps
+    (lambda: charuco_board_sheet(DICT, 5, 7, 40.0, 20.0, page=(213, 300), margin_mm=0),
+     ["10 mm footer", "(it fits legal or A3)"], ["smaller margin"]),
+    # fits with a smaller margin: say how small
+    (lambda: grid_board_sheet(DICT, 4, 3, 40.0, 10.0, page=(212, 200)), ["a margin of at most 2 mm"], []),
+    (lambda: cube_sheet(DICT, CUBE_IDS, 60.0, 80.0), ["the net of a 80.0 mm cube", "a smaller cube"], []),
+])
+def test_a_layout_too_large_for_the_page_says_what_limits_it(call, needles, absent):
+    with pytest.raises(InputError) as info:
+        call()
+    text = str(info.value)
+    assert all(n in text for n in needles) and not any(a in text for a in absent), text
+
+
+# ----- the cube's body file --------------------------------------------------------------------------------
+def test_generate_writes_the_cube_body_file_beside_the_net(tmp_path):
+    from robosight.markers import load_body
+
+    paths = generate(DICT, CUBE_IDS, 30.0, tmp_path / "k.pdf", layout="cube", cube_mm=50.0,
+                     body_path=tmp_path / "k.yaml")
+    assert paths == [tmp_path / "k.pdf", tmp_path / "k.yaml"]
+    body = load_body(tmp_path / "k.yaml")
+    assert body.name == "cube" and body.dictionary == DICT and body.ids.tolist() == CUBE_IDS
+    truth = cube_body(CUBE_IDS, 0.03, 0.05)
+    for mid in CUBE_IDS:
+        assert body.marker_length_m(mid) == pytest.approx(0.03)
+        np.testing.assert_allclose(body.T_body_marker(mid).matrix, truth[mid], atol=1e-9)
+
+
+def test_generate_checks_the_body_file_before_writing_the_net(tmp_path):
+    from robosight.files import OutputExistsError
+
+    (tmp_path / "k.yaml").write_text("mine\n")
+    with pytest.raises(OutputExistsError):
+        generate(DICT, CUBE_IDS, 30.0, tmp_path / "k.svg", layout="cube", cube_mm=50.0, body_path=tmp_path / "k.yaml")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["k.yaml"]
+    with pytest.raises(InputError, match="body_path is for the cube layout"):
+        generate(DICT, "0-3", 30.0, tmp_path / "m.pdf", body_path=tmp_path / "m.yaml")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["k.yaml"]

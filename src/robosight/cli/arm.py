@@ -64,41 +64,40 @@ def arm_track(
         return
     with removing_new_empty_folders(config):  # a run that wrote nothing leaves no new --out folder
         _check_rrd(rrd, opts.overwrite)  # before the source is opened or anything computed
-        viewers = _run_arm(config, opts, source, out, tcp_host, token, rrd)
+        viewers = _run_arm(config, opts, source, out)
     common.serve_until_interrupted(viewers)
 
 
-def _run_arm(config, opts: common.RunOptions, source: str, out: Path, tcp_host: str, token: str | None,
-             rrd: Path | None) -> list:
-    """Build and run ``arm track``'s pipeline and print what it did; the viewers to keep serving (a
-    failed or interrupted run shuts them down and ends the command: see :func:`common.finish_run`)."""
-    from robosight.apps.compose import build_pipeline
-    from robosight.pipeline import run_pipeline
-
-    pipe = build_pipeline(config)
-    common.announce_servers(pipe)
-    viewers = pipe.extras.get("viewers", [])
-    for v in viewers:
-        if v.web_url:
-            typer.echo(f"viewer: {v.web_url}")
-    server = pipe.extras.get("joint_stream")
-    if server is not None:
-        typer.echo(f"joint stream: tcp://{tcp_host}:{server.port} (NDJSON" + (", token required)" if token else ")"))
+def arm_summary(stats, pipe) -> str:
+    """The summary line of a pipeline with an arm stage (``arm track``, and ``robosight run`` of such a
+    config): ``frames N (skipped M); arm estimated in K, no arm markers in L; F frames/s``."""
     stage = pipe.extras["arm_stage"]
-    stats = run_pipeline(pipe.source, pipe.stages, pipe.sinks, max_frames=opts.max_frames, progress=opts.progress,
-                         description="arm")
     fitted = stats.frames_processed - stage.frames_without_markers - stage.frames_failed
-    typer.echo(f"{common.frames_line(stats)}; arm estimated in {fitted}, "
-               f"no arm markers in {stage.frames_without_markers}; {stats.pipeline_fps:.0f} frames/s")
-    if rrd is not None and rrd.exists():
-        typer.echo(f"recording {rrd}")
+    return (f"{common.frames_line(stats)}; arm estimated in {fitted}, "
+            f"no arm markers in {stage.frames_without_markers}; {stats.pipeline_fps:.0f} frames/s")
+
+
+def finish_arm_run(summary, source: str, out: Path) -> list:
+    """Print what an arm pipeline did and wrote (see :func:`common.finish_run`); the viewers to keep
+    serving. A failed or interrupted run shuts them down and ends the command: a viewer's child process
+    must not outlive it."""
+    pipe = summary.pipeline
+    viewers = pipe.extras.get("viewers", [])
+    typer.echo(arm_summary(summary.stats, pipe))
     try:
-        common.finish_run(stats, pipe.sinks, source, out)
+        common.finish_run(summary.stats, pipe.sinks, source, out)
     except typer.Exit:
         for v in viewers:
-            v.shutdown()  # the viewer's child process must not outlive an interrupted or failed run
+            v.shutdown()
         raise
     return viewers
+
+
+def _run_arm(config, opts: common.RunOptions, source: str, out: Path) -> list:
+    """Run ``arm track``'s pipeline (every server it opens is announced before the first frame, as by
+    ``robosight run``) and print what it did; the viewers to keep serving."""
+    summary = common.run_and_report(config, out, opts.progress, "arm")
+    return finish_arm_run(summary, source, out)
 
 
 @arm_app.command("demo")

@@ -15,6 +15,9 @@ import typer
 
 from robosight.cli.app import EXIT_FAILED
 
+if typing.TYPE_CHECKING:
+    from robosight.markers.detect import CornerRefinement
+
 
 def split_classes(classes: Optional[str]) -> Optional[list[str]]:
     """The ``--classes`` names (None: every class); :class:`InputError` for a value that names none
@@ -107,6 +110,20 @@ LiveToken = Annotated[Optional[str], typer.Option("--live-token", help="Live vie
 DetectorModel = Annotated[str, typer.Option("--model", help="An .onnx file (YOLO/YOLOX), an ultralytics .pt, 'hog', or 'color:red,green'.")]
 ImageSize = Annotated[Optional[int], typer.Option("--imgsz", help="Network input size for models with a dynamic input.")]
 NoiseSeed = Annotated[int, typer.Option("--seed", help="Seed of the noise.")]
+CornerRefinementOption = Annotated[Optional[str], typer.Option(
+    "--corner-refinement", help="Corner method: edges (robosight, default), or OpenCV's none, subpix, contour, apriltag.")]
+
+
+def corner_refinement_choice(value: str) -> CornerRefinement:
+    """``value`` of ``--corner-refinement`` as a :data:`~robosight.markers.detect.CornerRefinement`;
+    :class:`~robosight.errors.InputError` listing the choices for any other."""
+    from robosight.errors import InputError
+    from robosight.markers.detect import CornerRefinement as Choices
+
+    choices = typing.get_args(Choices)
+    if value not in choices:
+        raise InputError(f"--corner-refinement must be one of {', '.join(choices)}, got '{value}'")
+    return typing.cast("CornerRefinement", value)
 
 
 # ---- options shared by several commands: declared once, appended to each command's own flags ----------
@@ -437,8 +454,21 @@ def frames_line(stats) -> str:
 
 
 def written_files(sinks) -> list[Path]:
-    """Files the sinks actually wrote (a sink that got no frame wrote none)."""
-    return [p for s in sinks for p in getattr(s, "written", [])]
+    """Files the sinks actually wrote (a sink that got no frame wrote none), the 3-D viewer's recording
+    included (see :func:`recording_written`)."""
+    return [p for s in sinks for p in [*getattr(s, "written", []), *recording_written(s)]]
+
+
+def recording_written(sink) -> list[Path]:
+    """The ``.rrd`` recording of an arm viewer sink (its ``viewer``, an
+    :class:`~robosight.viz.viewer.ArmViewer`) if this run wrote it: after the sink closed, the viewer
+    logged a frame and the file is there. A viewer that logged no frame writes no file (an old one at
+    the path was kept, and is not this run's)."""
+    viewer = getattr(sink, "viewer", None)
+    path = getattr(viewer, "recording_path", None)
+    if path is None or not getattr(viewer, "frames_logged", 0) or not Path(path).is_file():
+        return []
+    return [Path(path)]
 
 
 def describe_written(sinks, out: Path) -> str | None:

@@ -3,22 +3,21 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Optional, cast
+from typing import Annotated, Optional
 
 import typer
 
 from robosight.cli.app import app
 from robosight.cli.common import (
+    CornerRefinementOption,
     Overwrite,
     Progress,
     check_flag,
     check_sequence,
+    corner_refinement_choice,
     old_flag,
     renamed_flag,
 )
-
-if TYPE_CHECKING:
-    from robosight.markers.detect import CornerRefinement
 
 
 @app.command()
@@ -31,11 +30,7 @@ def demo(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the scene's noise and motion.")] = 0,
     video: Annotated[bool, typer.Option("--video/--no-video", help="Write the annotated MP4.")] = True,
     progress: Progress = True,
-    corner_refinement: Annotated[
-        Optional[str],
-        typer.Option("--corner-refinement",
-                     help="Corner method: edges (robosight, default), or OpenCV's none, subpix, contour, apriltag."),
-    ] = None,
+    corner_refinement: CornerRefinementOption = None,
     video_mode: Annotated[
         bool, typer.Option("--video-mode/--no-video-mode", help="Track regions and resolve pose ambiguity over time.")
     ] = True,
@@ -51,13 +46,8 @@ def demo(
     from robosight.errors import InputError
     from robosight.viz import annotate_markers
 
-    corners = renamed_flag("--corner-refinement", corner_refinement, "--corners", old_corners, default="edges")
-    from typing import get_args
-
-    from robosight.markers.detect import CornerRefinement
-
-    if corners not in get_args(CornerRefinement):
-        raise InputError(f"--corner-refinement must be one of {', '.join(get_args(CornerRefinement))}, got '{corners}'")
+    corners = corner_refinement_choice(
+        renamed_flag("--corner-refinement", corner_refinement, "--corners", old_corners, default="edges"))
     check_sequence(duration, fps, max_fps=240.0)
     check_flag("--seed", seed, "seed")
     if out.exists() and not out.is_dir():
@@ -73,7 +63,7 @@ def demo(
         annotate=lambda f, r: annotate_markers(f, r, 0.05),
         write_video=video,
         progress=progress,
-        corner_refinement=cast("CornerRefinement", corners),  # validated by MarkerDetector
+        corner_refinement=corners,
         video_mode=video_mode,
         overwrite=overwrite,
     )

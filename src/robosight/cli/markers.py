@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional, cast
+from typing import Annotated, Any, Optional, cast
 
 import typer
 
@@ -22,6 +22,7 @@ def markers_detect(
     video_mode: Annotated[bool, typer.Option("--video-mode/--no-video-mode", help="For videos: ROI tracking and temporal disambiguation.")] = True,
     smooth: Annotated[bool, typer.Option("--smooth/--no-smooth", help="For videos: SE(3) smoothing of each marker's pose.")] = False,
     body: Annotated[Optional[list[Path]], typer.Option("--body", help="Rigid marker body YAML (repeatable): adds T_cam_body; needs --camera.")] = None,
+    corner_refinement: common.CornerRefinementOption = None,
     old_length_mm: Annotated[Optional[float], common.old_flag("--length-mm")] = None,
     *,
     opts: common.RunOptions,
@@ -54,11 +55,14 @@ def markers_detect(
         elif length_mm > 2000:
             warn(f"--marker-mm {length_mm:g} is a {length_mm / 1000:g} m marker: the unit is millimetres "
                  "(a 50 mm marker is --marker-mm 50); going on")
+    # Given: into the stage's config (and --print-config's YAML); not given: the stage's default, edges.
+    refinement: dict[str, Any] = {} if corner_refinement is None else {
+        "corner_refinement": common.corner_refinement_choice(corner_refinement)}
     if smooth and length_m is None:
         warn("--smooth smooths poses: it has no effect without --camera and --marker-mm")
     src_cfg = opts.source(source, camera)
     stage = MarkersStageConfig(dictionary=dictionary, marker_length_m=length_m, video_mode=video_mode, smooth=smooth,
-                               bodies=list(body or []))
+                               bodies=list(body or []), **refinement)
     config = opts.config(src_cfg, [stage], opts.sinks(src_cfg, out, "poses.jsonl", "_markers"))
     if opts.print_yaml(config):
         return
@@ -79,9 +83,9 @@ def markers_detect(
 def markers_generate(
     out: Annotated[Path, typer.Option("--out", help="Output file: .pdf, .svg or .png (the suffix picks the format).")],
     dictionary: Annotated[str, typer.Option("--dict", help="Dictionary name, e.g. 6x6_250.")] = "6x6_250",
-    ids: Annotated[str, typer.Option("--ids", help="Marker ids, e.g. 0-19,25.")] = "0",
+    ids: Annotated[Optional[str], typer.Option("--ids", help="Marker ids, e.g. 0-19,25 (default: 0 on a sheet, 0..N-1 on a board of N markers; a cube needs six, for its faces +x, -x, +y, -y, +z, -z).")] = None,
     marker_mm: Annotated[Optional[float], typer.Option("--marker-mm", help="Marker side (black square), millimetres (default 50).")] = None,
-    page: Annotated[str, typer.Option("--page", help="A4, A3, A5, letter, legal, or WxH in mm (e.g. 300x200).")] = "A4",
+    page: Annotated[str, typer.Option("--page", help="A4, A3, A5, letter, legal (turned to landscape where the layout fits only that way), or WxH in mm (e.g. 300x200, used as given).")] = "A4",
     layout: Annotated[str, typer.Option("--layout", help="sheet, grid, charuco or cube.")] = "sheet",
     dpi: Annotated[float, typer.Option("--dpi", help="Resolution of PNG output.")] = 300.0,
     markers_x: Annotated[Optional[int], typer.Option("--markers-x", help="grid: markers across.")] = None,
@@ -97,9 +101,18 @@ def markers_generate(
     old_cols: Annotated[Optional[int], common.old_flag("--cols")] = None,
     old_rows: Annotated[Optional[int], common.old_flag("--rows")] = None,
 ) -> None:
-    """Write printable markers at exact physical size (print at 100 %)."""
+    """Write printable markers at exact physical size (print at 100 %); a cube also gets its body file
+    (the sheet's name with .yaml) for `markers detect --body`."""
     from robosight.errors import InputError
-    from robosight.markers.generate import LayoutName, PageSpec, generate
+    from robosight.markers.generate import (
+        CUBE_FACES,
+        LayoutName,
+        PageSpec,
+        cube_marker_body,
+        layout_sheets,
+        page_size_mm,
+        write_sheets,
+    )
 
     length_mm = common.renamed_flag("--marker-mm", marker_mm, "--length-mm", old_length_mm, default=50.0)
     common.check_flag("--marker-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm")
@@ -116,6 +129,12 @@ def markers_generate(
         for flag, value in ((flag_x, cols), (flag_y, rows)):
             if value < least:
                 raise InputError(f"{flag} must be >= {least}, got {value}")
+    # Lengths in the bounds of a marker's (a square's): 1e-300 or 1e300 mm is a typo, not a board.
+    for flag, value, parameter in (("--separation-mm", separation_mm, "marker_length_m"),
+                                   ("--square-mm", square_mm, "square_length_m"),
+                                   ("--cube-mm", cube_mm, "marker_length_m")):
+        if value is not None:
+            common.check_flag(flag, value, parameter, scale=1e-3, unit="mm")
     common.check_flag("--dpi", dpi, "dpi")
     common.check_flag("--margin-mm", margin_mm, "margin_mm")
     page_spec: PageSpec = page
@@ -125,9 +144,22 @@ def markers_generate(
         except ValueError:
             raise InputError(f"--page '{page}' is neither a page name nor WxH in millimetres") from None
         page_spec = (w, h)
+    if ids is None and layout == "cube":
+        raise InputError(f"--layout cube needs --ids: six marker ids, for the faces {', '.join(CUBE_FACES)} "
+                         "(e.g. --ids 0-5)")
+    # Not given: marker 0 on a sheet; a board numbers its markers 0..N-1 itself.
+    id_text = "0" if ids is None and layout == "sheet" else ids
     extra = {k: v for k, v in dict(cols=cols, rows=rows, separation_mm=separation_mm, square_mm=square_mm,
                                    cube_mm=cube_mm).items() if v is not None}
-    # generate() checks the layout name (InputError for others); the ignore is for **extra (ints and floats).
-    paths = generate(dictionary, ids, length_mm, out, page=page_spec, dpi=dpi, layout=cast(LayoutName, layout),
-                     margin_mm=margin_mm, overwrite=overwrite, **extra)  # type: ignore[arg-type]
-    typer.echo("wrote " + ", ".join(str(p) for p in paths))
+    # layout_sheets() checks the layout name (InputError for others); the ignore is for **extra (ints and floats).
+    sheets = layout_sheets(dictionary, id_text, length_mm, cast(LayoutName, layout), page_spec,
+                           margin_mm=margin_mm, **extra)  # type: ignore[arg-type]
+    body = body_path = None
+    if layout == "cube" and id_text is not None and cube_mm is not None:  # both checked by layout_sheets
+        body_path = out.with_suffix(".yaml")
+        body = cube_marker_body(dictionary, id_text, length_mm / 1000, cube_mm / 1000, name=out.stem or "cube")
+    paths = write_sheets(sheets, out, dpi, overwrite=overwrite, body=body, body_path=body_path)
+    width, height = page_size_mm(page_spec)
+    turned = width != height and (sheets[0].width_mm, sheets[0].height_mm) == (height, width)
+    typer.echo("wrote " + ", ".join(str(p) for p in paths)
+               + (f" (page {page} turned to landscape: the layout does not fit it upright)" if turned else ""))

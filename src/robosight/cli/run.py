@@ -14,6 +14,7 @@ from robosight.cli.common import (
     announce_servers,
     finish_run,
     report_stream,
+    serve_until_interrupted,
 )
 
 
@@ -26,16 +27,21 @@ def run(
     progress: Progress = True,
 ) -> None:
     """Run the pipeline a YAML file describes: the same code path as the pipeline commands."""
-    from robosight.apps.compose import describe_graph, load_config, run_config
+    from robosight.apps.compose import dry_run_report, load_config, run_config
+    from robosight.cli.arm import finish_arm_run
 
     cfg = load_config(config, set_ or [])
     if overwrite:
         cfg = cfg.model_copy(update={"overwrite": True})
     if dry_run:
-        typer.echo(describe_graph(cfg))
+        typer.echo(dry_run_report(cfg))
         return
     summary = run_config(cfg, progress=progress, description=config.stem, on_ready=announce_servers)
     report_stream(summary.pipeline.source)
+    out = images_folder(summary.pipeline.sinks)
+    if "arm_stage" in summary.pipeline.extras:  # the same summary (and viewers) as `arm track`
+        serve_until_interrupted(finish_arm_run(summary, cfg.source.input, out))
+        return
     stats = summary.stats
     tally = summary.tally
     found = []
@@ -48,7 +54,7 @@ def run(
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
                + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + ")"
                + ("; " + "; ".join(found) if found else ""))
-    finish_run(stats, summary.pipeline.sinks, cfg.source.input, images_folder(summary.pipeline.sinks))
+    finish_run(stats, summary.pipeline.sinks, cfg.source.input, out)
 
 
 def images_folder(sinks: list) -> Path:

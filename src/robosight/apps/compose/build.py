@@ -200,6 +200,9 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
     extras: dict[str, Any] = {}
     camera_file = str(config.source.camera) if config.source.camera is not None else None
     for k, s in enumerate(config.stages):
+        problem = stage_problem(config, k, cam is not None)
+        if problem is not None:
+            raise InputError(problem)
         if isinstance(s, MarkersStageConfig):
             from robosight.markers import MarkerDetector, load_body
             from robosight.markers.stage import (
@@ -209,11 +212,7 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
             )
             from robosight.viz import annotate_markers
 
-            if s.marker_length_m is not None and cam is None:
-                raise InputError(f"stages[{k}].marker_length_m needs source.camera (a camera model) to solve poses")
-            if s.bodies and (cam is None or s.marker_length_m is None):
-                raise InputError(f"stages[{k}].bodies needs source.camera and marker_length_m")
-            detector = MarkerDetector(s.dictionary)
+            detector = MarkerDetector(s.dictionary, s.corner_refinement)
             bodies = [load_body(b) for b in s.bodies]
             video = is_video and s.video_mode
             stages.append(MarkerPoseStage(detector, s.marker_length_m, cam, video=video, smooth=is_video and s.smooth)
@@ -236,8 +235,6 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
         elif isinstance(s, LocateStageConfig):
             from robosight.detect.stage import DepthLocateStage, WidthLocateStage
 
-            if cam is None:
-                raise InputError(f"stages[{k}] (locate) needs source.camera: 3-D positions need a camera model")
             T_base_cam = None
             if s.handeye is not None:
                 from robosight.calib.handeye import load_hand_eye
@@ -248,7 +245,7 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
                 T_base_cam = he.transform
             if s.depth == "source":
                 depth_for = getattr(src, "depth_for", None)
-                if depth_for is None or not config.source.depth_topic:
+                if depth_for is None:
                     raise InputError(f"stages[{k}].depth: source needs a bag input with source.depth_topic")
                 stages.append(DepthLocateStage(cam, depth_for, T_base_cam=T_base_cam))
             elif s.depth is not None:
@@ -260,8 +257,6 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
             else:
                 stages.append(WidthLocateStage(cam, s.object_width_m, T_base_cam=T_base_cam))  # type: ignore[arg-type]
         elif isinstance(s, UndistortStageConfig):
-            if cam is None:
-                raise InputError(f"stages[{k}] (undistort) needs source.camera: the lens to remove")
             camera_model = cam
             annotate = lambda f, r, c=camera_model: c.undistort_image(f.image)  # noqa: E731
         elif isinstance(s, ArmStageConfig):
@@ -269,8 +264,6 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
             from robosight.robot import load_arm
             from robosight.viz.draw import annotate_arm
 
-            if cam is None:
-                raise InputError(f"stages[{k}] (arm) needs source.camera: joint angles need a camera model")
             arm = load_arm(s.arm)
             stage = ArmTrackStage(arm, cam, method=s.method, video=is_video)
             stages.append(stage)
@@ -293,6 +286,29 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
             if s.offline:
                 header.update(offline=True, max_gap=s.max_gap, smooth=s.smooth, link=s.link)
     return stages, record, header, annotate, extras
+
+
+def stage_problem(config: PipelineConfig, k: int, has_camera: bool) -> str | None:
+    """Why ``config.stages[k]`` cannot run (``has_camera``: whether the source has a camera model: the
+    config's ``source.camera``, or a bag's own CameraInfo), or None. The build refuses it before making
+    the stage; ``robosight run --dry-run`` asks the same, with ``has_camera`` unknown (True) for inputs it
+    does not open."""
+    s = config.stages[k]
+    if isinstance(s, MarkersStageConfig):
+        if s.marker_length_m is not None and not has_camera:
+            return f"stages[{k}].marker_length_m needs source.camera (a camera model) to solve poses"
+        if s.bodies and (not has_camera or s.marker_length_m is None):
+            return f"stages[{k}].bodies needs source.camera and marker_length_m"
+    elif isinstance(s, LocateStageConfig):
+        if not has_camera:
+            return f"stages[{k}] (locate) needs source.camera: 3-D positions need a camera model"
+        if s.depth == "source" and (config.source.kind != "bag" or not config.source.depth_topic):
+            return f"stages[{k}].depth: source needs a bag input with source.depth_topic"
+    elif isinstance(s, UndistortStageConfig) and not has_camera:
+        return f"stages[{k}] (undistort) needs source.camera: the lens to remove"
+    elif isinstance(s, ArmStageConfig) and not has_camera:
+        return f"stages[{k}] (arm) needs source.camera: joint angles need a camera model"
+    return None
 
 
 class TrailAnnotator:
@@ -347,14 +363,21 @@ def _sinks(config: PipelineConfig, src: Any, record: Callable, header: dict, ann
                               web_port=0 if s.serve else 9090, grpc_port=0 if s.serve else None,
                               camera_matrix=cam.K, keep_serving=s.serve, overwrite=config.overwrite)
                 extras.setdefault("viewers", []).append(v)
+                if v.web_url:
+                    extras.setdefault("servers", []).append(("viewer", v.web_url))
                 sinks.append(ArmViewerSink(v, image_every=s.image_every))
             elif isinstance(s, JointStreamSinkConfig):
                 from robosight.apps.arm import JointStreamSink
                 from robosight.io.joint_stream import JointStreamServer
+                from robosight.io.live.access import url_host
 
                 server = JointStreamServer(s.host, s.port, token=s.token)
                 extras["joint_stream"] = server
                 sinks.append(JointStreamSink(server))
+                # The port bound (a free one for port 0), as the live view and Foxglove list theirs.
+                extras.setdefault("servers", []).append(
+                    ("joint stream", f"tcp://{url_host(server.host)}:{server.port} (NDJSON"
+                     + (", token required)" if server.requires_token else ")")))
             else:
                 sinks.append(_outside_sink(s, config, record, annotate, cam, extras))
     except BaseException:
@@ -432,7 +455,8 @@ def run_config(config: PipelineConfig, progress: bool = False, description: str 
     """Build and run ``config``; the source and every sink are closed on every exit path, and a folder
     the run created for its outputs but left empty is removed (:func:`removing_new_empty_folders`).
     ``on_ready`` is called with the built pipeline before the first frame (e.g. to print the servers'
-    addresses, listed in ``pipeline.extras["servers"]`` as ``(name, url)``)."""
+    addresses: every serving sink, live view, Foxglove, joint stream and the arm's web viewer, is listed
+    in ``pipeline.extras["servers"]`` as ``(name, url)``, with the port it bound)."""
     with removing_new_empty_folders(config):
         return _run_config(config, progress, description, on_ready)
 

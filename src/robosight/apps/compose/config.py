@@ -141,7 +141,9 @@ class SourceConfig(_Model):
 
 
 class MarkersStageConfig(_Model):
-    """Fiducial markers; poses when ``marker_length_m`` is given (needs ``source.camera``)."""
+    """Fiducial markers; poses when ``marker_length_m`` is given (needs ``source.camera``);
+    ``corner_refinement``: the corner method (robosight's ``edges``, or OpenCV's ``none``, ``subpix``,
+    ``contour``, ``apriltag``), as ``--corner-refinement``."""
 
     type: Literal["markers"] = "markers"
     dictionary: str = "6x6_250"
@@ -149,6 +151,7 @@ class MarkersStageConfig(_Model):
     video_mode: StrictBool = True
     smooth: StrictBool = False
     bodies: list[Path] = Field(default_factory=list)
+    corner_refinement: Literal["edges", "none", "subpix", "contour", "apriltag"] = "edges"
     _numbers = ("marker_length_m",)
 
 
@@ -571,12 +574,25 @@ def _override_value(key: str, text: str) -> Any:
         return text
 
 
-def describe_graph(config: PipelineConfig) -> str:
-    """The pipeline as text, one line per node: source, stages, sinks (``robosight run --dry-run``)."""
+#: What the source line of :func:`describe_graph` says of an input that a dry run does not open.
+_NOT_CHECKED = {"camera": "a camera", "stream": "a stream", "bag": "a bag", "dds": "a DDS topic"}
+
+#: Most existing outputs :func:`describe_graph` names one by one.
+_NAMED_OUTPUTS = 5
+
+
+def describe_graph(config: PipelineConfig, existing: Iterable[Path] | None = None) -> str:
+    """The pipeline as text, one line per node: source, stages, sinks (``robosight run --dry-run``).
+
+    The last line is what the outputs check found (see :func:`robosight.apps.compose.check_runnable`):
+    ``existing`` lists the outputs that exist (replaced, as ``overwrite`` allows); None: not checked.
+    The source line says when the input is one a dry run does not open (a camera, stream, bag or topic)."""
     src = config.source
+    unchecked = _NOT_CHECKED.get(src.kind)
     lines = [f"source  {src.input}" + (f"  camera {src.camera}" if src.camera else "")
              + (f"  max {src.max_frames} frames" if src.max_frames else "")
-             + (f"  max {src.duration_s:g} s" if src.duration_s else "")]
+             + (f"  max {src.duration_s:g} s" if src.duration_s else "")
+             + (f"  (input not checked: {unchecked} is opened only by the run)" if unchecked else "")]
     for k, s in enumerate(config.stages):
         params = ", ".join(f"{a}={v}" for a, v in s.model_dump(mode="json", exclude_defaults=True).items() if a != "type")
         lines.append(f"  -> stages[{k}] {s.type}" + (f" ({params})" if params else ""))
@@ -588,6 +604,11 @@ def describe_graph(config: PipelineConfig) -> str:
             target = (f"{sink.image_topic}, {sink.detections_topic} (domain {sink.domain_id}, "
                       + ("loopback)" if sink.loopback else "beyond loopback: allow_remote)"))
         lines.append(f"  => sinks[{k}] {sink.type} {target if target is not None else ''}".rstrip())
-    lines.append("existing outputs: " + ("replaced (overwrite)" if config.overwrite else "refused"))
+    if existing is None:
+        lines.append("existing outputs: not checked (" + ("replaced: overwrite)" if config.overwrite else "refused)"))
+    else:
+        found = [str(p) for p in existing]
+        more = len(found) - _NAMED_OUTPUTS
+        named = ", ".join(found[:_NAMED_OUTPUTS]) + (f" and {more} more" if more > 0 else "")
+        lines.append("existing outputs: " + (f"replaced (overwrite): {named}" if found else "none"))
     return "\n".join(lines)
-

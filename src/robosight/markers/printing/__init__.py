@@ -18,7 +18,11 @@ to check the printer with a ruler.
 The parts: :mod:`~.sheet` (the layout model), :mod:`~.checks` (numbers, pages, IDs), :mod:`~.metrics`
 (text widths, number formats), :mod:`~.parts` (building blocks), :mod:`~.layouts` (marker sheets and
 boards), :mod:`~.cube` (the cube net), the writers :mod:`~.svg`, :mod:`~.pdf` and :mod:`~.png`, and
-:mod:`~.generate` (the one call the CLI makes).
+:mod:`~.generate` (:func:`generate`: a layout written to a file in one call; :func:`layout_sheets` and
+:func:`write_sheets`, its two steps).
+
+A named page (``"A4"``) is used upright when the layout fits it so, else turned (landscape) when it fits
+only that way; a page given as ``(width_mm, height_mm)`` is used as given.
 """
 
 from robosight.markers.printing.checks import (
@@ -26,6 +30,7 @@ from robosight.markers.printing.checks import (
     MIN_PAGE_MM,
     PAGE_SIZES,
     PageSpec,
+    page_orientations,
     page_size_mm,
     parse_ids,
     validate_ids,
@@ -33,11 +38,14 @@ from robosight.markers.printing.checks import (
 from robosight.markers.printing.cube import (
     CUBE_FACES,
     cube_body,
+    cube_marker_body,
     cube_sheet,
 )
 from robosight.markers.printing.generate import (
     LayoutName,
     generate,
+    layout_sheets,
+    write_sheets,
 )
 from robosight.markers.printing.layouts import (
     charuco_black_squares,
@@ -90,12 +98,15 @@ __all__ = [
     "charuco_black_squares",
     "charuco_board_sheet",
     "cube_body",
+    "cube_marker_body",
     "cube_sheet",
     "generate",
     "grid_board_sheet",
+    "layout_sheets",
     "marker_cells",
     "marker_rects",
     "marker_sheet",
+    "page_orientations",
     "page_size_mm",
     "parse_ids",
     "raster_size_px",
@@ -105,4 +116,5 @@ __all__ = [
     "to_png",
     "to_svg",
     "validate_ids",
+    "write_sheets",
 ]

@@ -75,6 +75,14 @@ def page_size_mm(page: PageSpec) -> tuple[float, float]:
     return w, h
 
 
+def page_orientations(page: PageSpec) -> list[tuple[float, float]]:
+    """The page sizes a layout may use for ``page``, in the order to try them: a named page upright
+    (portrait), then turned (landscape); a ``(width_mm, height_mm)`` pair only as given (its sides were
+    chosen). Raises :class:`InputError` as :func:`page_size_mm`."""
+    w, h = page_size_mm(page)
+    return [(w, h), (h, w)] if isinstance(page, str) and w != h else [(w, h)]
+
+
 MIN_PAGE_MM = 10.0
 MAX_PAGE_MM = 5080.0  # 14400 PDF units of 1/72 inch: the largest page PDF readers open
 

@@ -1,5 +1,6 @@
 """The cube: the cross-shaped net of six markers to print, cut and fold (:func:`cube_sheet`), and the
-poses of its markers once folded (:func:`cube_body`)."""
+poses of its markers once folded (:func:`cube_body`; as a body to save as a body file:
+:func:`cube_marker_body`)."""
 
 from __future__ import annotations
 
@@ -9,11 +10,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.errors import InputError
+from robosight.geometry import Transform
+from robosight.markers.body import MarkerBody
 from robosight.markers.dictionary import canonical_name, get_dictionary
 from robosight.markers.printing.checks import (
     PageSpec,
     no_repeats,
-    page_size_mm,
     parse_ids,
     require_non_negative,
     require_positive,
@@ -26,7 +28,7 @@ from robosight.markers.printing.parts import (
     fit_label,
     footer,
     marker_rects,
-    too_small,
+    place_on_page,
 )
 from robosight.markers.printing.sheet import (
     LABEL_MM,
@@ -116,6 +118,19 @@ def cube_body(ids: Sequence[int], length_m: float, cube_m: float) -> dict[int, N
     return out
 
 
+def cube_marker_body(dictionary: str, ids: Sequence[int] | str, length_m: float, cube_m: float,
+                     name: str = "cube") -> MarkerBody:
+    """The folded cube of :func:`cube_sheet` as a :class:`~robosight.markers.MarkerBody` named ``name``:
+    each marker at its :func:`cube_body` pose (cube frame: origin at the cube centre, axes as there) with
+    black square ``length_m``. Save it with :func:`~robosight.markers.save_body` to get the body file that
+    ``MarkerBody`` pose solving reads. Raises :class:`InputError` as :func:`cube_body` does, and for ids
+    not in ``dictionary``."""
+    id_list = validate_ids(canonical_name(dictionary), _cube_ids(ids))
+    poses = cube_body(id_list, length_m, cube_m)
+    length = float(length_m)
+    return MarkerBody(name, dictionary, {mid: (Transform.of_rigid(T), length) for mid, T in poses.items()})
+
+
 def _cube_ids(ids: Sequence[int] | str) -> list[int]:
     if isinstance(ids, str):
         ids = parse_ids(ids)
@@ -149,12 +164,10 @@ def cube_sheet(
         raise InputError(f"a {fmt_mm(length)} mm marker with its quiet zone needs {zone:.1f} mm but the cube face "
                          f"is {fmt_mm(cube)} mm; use a smaller marker or a larger cube")
     margin = require_non_negative("margin_mm", margin_mm)
-    pw, ph = page_size_mm(page)
     title = f"cube {fmt_mm(cube)} mm, {name} markers {fmt_mm(length)} mm, ids {','.join(map(str, id_list))}"
     need_w, need_h = 3 * cube, 4 * cube + 2 * LABEL_MM
+    pw, ph = place_on_page(f"the net of a {fmt_mm(cube)} mm cube", need_w, need_h, page, margin, "a smaller cube")
     area_w, area_h = pw - 2 * margin, ph - 2 * margin - FOOTER_MM
-    if need_w > area_w or need_h > area_h:
-        raise too_small(f"the net of a {fmt_mm(cube)} mm cube", need_w, need_h, (pw, ph), margin)
     x0 = margin + (area_w - need_w) / 2
     y0 = margin + (area_h - need_h) / 2
     rects: list[Rect] = []

@@ -13,7 +13,6 @@ from robosight.errors import MAX_BOARD_SIDE, InputError, require_int
 from robosight.markers.dictionary import canonical_name, get_dictionary
 from robosight.markers.printing.checks import (
     PageSpec,
-    page_size_mm,
     require_non_negative,
     require_positive,
     require_quiet_zone,
@@ -29,7 +28,7 @@ from robosight.markers.printing.parts import (
     footer,
     label_at,
     marker_rects,
-    too_small,
+    place_on_page,
 )
 from robosight.markers.printing.sheet import Line, PlacedMarker, Rect, Sheet, Text
 
@@ -54,18 +53,16 @@ def marker_sheet(
     length = require_positive("length_mm", length_mm)
     margin = require_non_negative("margin_mm", margin_mm)
     q = require_quiet_zone(quiet_zone_cells)
-    pw, ph = page_size_mm(page)
     cells = get_dictionary(name).markerSize + 2
     zone = length * (1 + 2 * q / cells)  # quiet-zone square's side
     labels = [fit_label(f"{name} #{i}  {fmt_mm(length)} mm", zone - 1.0, f"#{i}") for i in id_list]
     label_band = max(CUT_EXT_MM, CUT_GAP_MM + 1.3 * max((t.size_mm for t in labels if t), default=0.0))
     slot_w = zone + 2 * CUT_EXT_MM
     slot_h = CUT_EXT_MM + zone + label_band
+    pw, ph = place_on_page(f"a {fmt_mm(length)} mm marker with its quiet zone, cut marks and label",
+                           slot_w, slot_h, page, margin, "a smaller marker")
     area_w, area_h = pw - 2 * margin, ph - 2 * margin - FOOTER_MM
     n_cols, n_rows = int(area_w // slot_w), int(area_h // slot_h)
-    if n_cols < 1 or n_rows < 1:
-        raise too_small(f"a {fmt_mm(length)} mm marker with its quiet zone, cut marks and label",
-                         slot_w, slot_h, (pw, ph), margin)
     per_page = n_cols * n_rows
     n_pages = -(-len(id_list) // per_page)
     sheets: list[Sheet] = []
@@ -105,17 +102,16 @@ def _board_ids(name: str, count: int, first_id: int, ids: Sequence[int] | str | 
 
 
 def _board_sheet(page: PageSpec, margin_mm: float, board_w: float, board_h: float, qz: float,
-                 title: str, what: str) -> tuple[tuple[float, float], float, float, Sheet]:
-    """Page with the board's zone centred in the printable area: returns origin, page size and a sheet
-    holding the crop marks, label and footer (rectangles to be added)."""
+                 title: str, what: str, shrink: str) -> tuple[tuple[float, float], float, float, Sheet]:
+    """Page with the board's zone centred in the printable area (the page upright, or turned where the
+    board fits only that way): returns origin, page size and a sheet holding the crop marks, label and
+    footer (rectangles to be added)."""
     margin = require_non_negative("margin_mm", margin_mm)
-    pw, ph = page_size_mm(page)
     label = fit_label(title, board_w + 2 * qz)
     need_w = board_w + 2 * qz + 2 * CUT_EXT_MM
     need_h = board_h + 2 * qz + 2 * CUT_EXT_MM + (1.5 * label.size_mm if label else 0.0)
+    pw, ph = place_on_page(what, need_w, need_h, page, margin, shrink)
     area_w, area_h = pw - 2 * margin, ph - 2 * margin - FOOTER_MM
-    if need_w > area_w or need_h > area_h:
-        raise too_small(what, need_w, need_h, (pw, ph), margin)
     x0 = margin + (area_w - need_w) / 2 + CUT_EXT_MM + qz
     y0 = margin + (area_h - need_h) / 2 + CUT_EXT_MM + qz
     lines = corner_marks(x0 - qz, y0 - qz, x0 + board_w + qz, y0 + board_h + qz)
@@ -140,7 +136,8 @@ def grid_board_sheet(
     """``cv2.aruco.GridBoard((cols, rows), length, separation, dictionary, ids)`` on one page: marker ``k``
     (row-major from the top-left) has id ``first_id + k`` (or ``ids[k]``) and its black square's top-left
     corner at ``board_origin_mm + (c, r) * (length_mm + separation_mm)``. The board frame is OpenCV's:
-    origin at the first marker's top-left corner, x right, y down the page, z into the paper."""
+    origin at the first marker's top-left corner, x right, y down the page, z into the paper. A named
+    ``page`` is turned to landscape where the board fits only that way."""
     name = canonical_name(dictionary)
     nc, nr = require_int("cols", cols, 1, MAX_BOARD_SIDE), require_int("rows", rows, 1, MAX_BOARD_SIDE)
     length = require_positive("length_mm", length_mm)
@@ -152,7 +149,8 @@ def grid_board_sheet(
     title = (f"GridBoard {name} {nc}x{nr}, markers {fmt_mm(length)} mm, separation {fmt_mm(sep)} mm, "
              f"ids {id_list[0]}..{id_list[-1]}")
     (x0, y0), pw, ph, base = _board_sheet(page, margin_mm, bw, bh, qz, title,
-                                          f"a {nc}x{nr} grid board of {fmt_mm(length)} mm markers")
+                                          f"a {nc}x{nr} grid board of {fmt_mm(length)} mm markers",
+                                          "smaller markers, a smaller separation, fewer markers")
     rects: list[Rect] = []
     placed: list[PlacedMarker] = []
     for k, mid in enumerate(id_list):
@@ -191,7 +189,7 @@ def charuco_board_sheet(
     (``setLegacyPattern(legacy_pattern)``): same squares, same marker ids in the same squares (row-major
     over the white squares), markers centred in their squares. The board frame is OpenCV's: origin at the
     chessboard's top-left corner, x right, y down the page. A white margin of ``quiet_zone_cells`` marker
-    cells surrounds the board."""
+    cells surrounds the board. A named ``page`` is turned to landscape where the board fits only that way."""
     name = canonical_name(dictionary)
     sx, sy = (require_int("squares_x", squares_x, 2, MAX_BOARD_SIDE),
               require_int("squares_y", squares_y, 2, MAX_BOARD_SIDE))
@@ -207,7 +205,8 @@ def charuco_board_sheet(
     title = (f"ChArUco {name} {sx}x{sy} squares {fmt_mm(sq)} mm, markers {fmt_mm(mk)} mm, "
              f"ids {id_list[0]}..{id_list[-1]}" + (", legacy pattern" if legacy_pattern else ""))
     (x0, y0), pw, ph, base = _board_sheet(page, margin_mm, sx * sq, sy * sq, qz, title,
-                                          f"a {sx}x{sy} ChArUco board of {fmt_mm(sq)} mm squares")
+                                          f"a {sx}x{sy} ChArUco board of {fmt_mm(sq)} mm squares",
+                                          "smaller squares, fewer squares")
     rects = [Rect(x0 + c * sq, y0 + r * sq, sq, sq, "chessboard") for r, c in np.argwhere(black)]
     placed: list[PlacedMarker] = []
     off = (sq - mk) / 2

@@ -3,12 +3,15 @@ width, the footer with its scale bar, and the error for a page that is too small
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from robosight.errors import InputError
 from robosight.markers.dictionary import get_dictionary
+from robosight.markers.printing.checks import PAGE_SIZES, PageSpec, page_orientations
 from robosight.markers.printing.metrics import fmt_mm, text_width_mm
 from robosight.markers.printing.sheet import LABEL_MM, Line, Rect, Text
 
@@ -111,9 +114,55 @@ def footer(page_w: float, page_h: float, margin: float, text: str) -> tuple[list
     return lines, texts
 
 
-def too_small(what: str, need_w: float, need_h: float, page: tuple[float, float], margin: float) -> InputError:
-    return InputError(
-        f"{what} needs {need_w:.1f} x {need_h:.1f} mm but the page ({fmt_mm(page[0])} x {fmt_mm(page[1])} mm, "
-        f"margin {fmt_mm(margin)} mm) leaves {page[0] - 2 * margin:.1f} x {page[1] - 2 * margin - FOOTER_MM:.1f} mm; "
-        "use a smaller size, a smaller margin or a larger page"
-    )
+def place_on_page(what: str, need_w: float, need_h: float, page: PageSpec, margin: float,
+                  shrink: str) -> tuple[float, float]:
+    """``(width_mm, height_mm)`` of the first of :func:`page_orientations` whose printable area (inside
+    the margins, above the footer) holds ``need_w`` x ``need_h`` mm: upright if it fits, else turned.
+    Raises :func:`too_small`'s error (``what`` needs ..., ``shrink`` says how to make it smaller)."""
+    pages = page_orientations(page)
+    for pw, ph in pages:
+        if need_w <= pw - 2 * margin and need_h <= ph - 2 * margin - FOOTER_MM:
+            return pw, ph
+    raise too_small(what, need_w, need_h, pages, margin, shrink)
+
+
+def _pages_that_fit(need_w: float, need_h: float, margin: float) -> list[str]:
+    """Names of the named pages (smallest first) that hold the layout, upright or turned."""
+    names = {"a3": "A3", "a4": "A4", "a5": "A5"}
+    out = []
+    for key, (w, h) in sorted(PAGE_SIZES.items(), key=lambda kv: kv[1][0] * kv[1][1]):
+        if any(need_w <= pw - 2 * margin and need_h <= ph - 2 * margin - FOOTER_MM for pw, ph in ((w, h), (h, w))):
+            out.append(names.get(key, key))
+    return out
+
+
+def _either(names: list[str]) -> str:
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} or {names[-1]}"
+
+
+def too_small(what: str, need_w: float, need_h: float, pages: list[tuple[float, float]], margin: float,
+              shrink: str = "a smaller size") -> InputError:
+    """The error for a layout of ``need_w`` x ``need_h`` mm that fits none of ``pages`` (the sizes
+    tried, upright first): what it needs, what each page leaves, and what limits it -- the margin (then
+    the largest margin that fits), the footer every page keeps, or the page itself -- with what to change."""
+    pw, ph = pages[0]
+    areas = [(w - 2 * margin, h - 2 * margin - FOOTER_MM) for w, h in pages]
+    leaves = " and ".join(f"{aw:.1f} x {ah:.1f} mm{label}" for (aw, ah), label in
+                          zip(areas, (" upright", " turned") if len(pages) > 1 else ("",)))
+    head = (f"{what} needs {need_w:.1f} x {need_h:.1f} mm but the page ({fmt_mm(pw)} x {fmt_mm(ph)} mm, margin "
+            f"{fmt_mm(margin)} mm, footer {FOOTER_MM:g} mm) leaves {leaves}")
+    names = _pages_that_fit(need_w, need_h, margin)
+    larger = "a larger page" + (f" (it fits {_either(names)})" if names else "")
+    # The largest margin with which it would fit (negative: not even without a margin).
+    best_margin = max(min((w - need_w) / 2, (h - FOOTER_MM - need_h) / 2) for w, h in pages)
+    if best_margin >= 0:
+        reason = f"it fits with a margin of at most {math.floor(best_margin * 10) / 10:g} mm"
+        advice = f"use a smaller margin, {shrink} or {larger}"
+    elif any(need_w <= w and need_h <= h for w, h in pages):
+        reason = (f"even without a margin it does not fit above the {FOOTER_MM:g} mm footer (description and scale "
+                  "bar) that every page keeps")
+        advice = f"use {shrink} or {larger}"
+    else:
+        reason = "it is larger than the page itself"
+        advice = f"use {shrink} or {larger}"
+    return InputError(f"{head}: {reason}; {advice}")
