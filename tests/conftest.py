@@ -37,3 +37,45 @@ def read_only_dir(tmp_path: Path) -> Iterator[Path]:
     else:
         d.chmod(0o755)
 
+
+
+@pytest.fixture
+def joint_servers(monkeypatch: pytest.MonkeyPatch) -> list:
+    """Every :class:`~robosight.io.joint_stream.JointStreamServer` made during the test, in order (the
+    class is replaced by a subclass that records its instances), to compare what a command printed with the
+    port each server really bound."""
+    import robosight.io.joint_stream as joint_stream
+
+    servers: list = []
+
+    class Recorded(joint_stream.JointStreamServer):
+        def __init__(self, *args, **kwargs) -> None:
+            super().__init__(*args, **kwargs)
+            servers.append(self)
+
+    monkeypatch.setattr(joint_stream, "JointStreamServer", Recorded)
+    return servers
+
+
+@pytest.fixture(scope="session")
+def arm_video(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
+    """A rendered MP4 of the desktop arm (12 frames, seed 2), its camera file ``cam.yaml`` beside it, and
+    the true joint angles per frame, (12, 4) radians: ``(folder, q_true)``."""
+    import cv2
+    import numpy as np
+
+    from robosight.camera import save_camera
+    from robosight.robot import desktop_4dof
+    from robosight.synth.arm import ArmScene
+
+    d = tmp_path_factory.mktemp("arm_video")
+    scene = ArmScene(desktop_4dof(), duration_s=1.2, fps=10.0, seed=2)
+    save_camera(scene.camera, d / "cam.yaml")
+    writer = cv2.VideoWriter(str(d / "arm.mp4"), cv2.VideoWriter.fourcc(*"mp4v"), 10.0, scene.camera.size)
+    q = []
+    for i in range(scene.n_frames):
+        image, truth = scene.render(i)
+        writer.write(image)
+        q.append(truth.q_true)
+    writer.release()
+    return d, np.array(q)

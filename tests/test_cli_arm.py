@@ -11,28 +11,11 @@ import pytest
 
 from robosight.camera import save_camera
 from robosight.cli import main
-from robosight.robot import data_path, desktop_4dof
-from robosight.synth.arm import ArmScene
+from robosight.robot import data_path
 
 needs_rerun = pytest.mark.skipif(
     importlib.util.find_spec("rerun") is None, reason="rerun-sdk not installed (pip install 'robosight[viewer]')"
 )
-
-
-@pytest.fixture(scope="module")
-def arm_video(tmp_path_factory):
-    """A short rendered MP4 of the desktop arm, its camera file and the true joints per frame."""
-    d = tmp_path_factory.mktemp("armvid")
-    scene = ArmScene(desktop_4dof(), duration_s=1.2, fps=10.0, seed=2)
-    save_camera(scene.camera, d / "cam.yaml")
-    writer = cv2.VideoWriter(str(d / "arm.mp4"), cv2.VideoWriter.fourcc(*"mp4v"), 10.0, scene.camera.size)
-    q = []
-    for i in range(scene.n_frames):
-        image, truth = scene.render(i)
-        writer.write(image)
-        q.append(truth.q_true)
-    writer.release()
-    return d, np.array(q)
 
 
 def test_arm_track_writes_joint_angles_per_frame(arm_video, tmp_path, capsys):
@@ -224,17 +207,8 @@ def test_arm_track_lists_no_rrd_when_no_frame_was_logged_and_keeps_the_old_one(a
     assert rrd.read_bytes() == b"SENTINEL" and str(rrd) not in out, out
 
 
-def test_arm_track_announces_each_server_once_with_its_real_port(arm_video, tmp_path, capsys, monkeypatch):
-    import robosight.io.joint_stream as joint_stream
-
-    servers: list = []
-
-    class Recorded(joint_stream.JointStreamServer):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            servers.append(self)
-
-    monkeypatch.setattr(joint_stream, "JointStreamServer", Recorded)
+def test_arm_track_announces_each_server_once_with_its_real_port(arm_video, tmp_path, capsys, joint_servers):
+    servers = joint_servers
     d, _ = arm_video
     code = main(["arm", "track", str(d / "arm.mp4"), "--arm", str(data_path("desktop_4dof")), "--camera",
                  str(d / "cam.yaml"), "--out", str(tmp_path / "o"), "--max-frames", "2", "--tcp", "0", "--live",

@@ -18,6 +18,7 @@ DOCTEST_MODULES: dict[str, str | None] = {
     "robosight.checks": None,
     "robosight.jsontext": None,
     "robosight.cvlog": None,
+    "robosight.lazy": None,
     "robosight.fileformat": None,
     "robosight.geometry.transform": None,
     "robosight.camera.model": None,

@@ -160,25 +160,6 @@ def test_dry_run_prints_the_graph_and_writes_nothing(inputs, tmp_path, capsys):
     assert "stages" in capsys.readouterr().err
 
 
-@pytest.fixture(scope="module")
-def arm_inputs(tmp_path_factory):
-    """A rendered video of the desktop arm (12 frames), its camera file and the true joints per frame."""
-    from robosight.robot import desktop_4dof
-    from robosight.synth.arm import ArmScene
-
-    d = tmp_path_factory.mktemp("arm_inputs")
-    scene = ArmScene(desktop_4dof(), duration_s=1.2, fps=10.0, seed=2)
-    save_camera(scene.camera, d / "cam.yaml")
-    writer = cv2.VideoWriter(str(d / "arm.mp4"), cv2.VideoWriter.fourcc(*"mp4v"), 10.0, scene.camera.size)
-    truth = []
-    for i in range(scene.n_frames):
-        image, t = scene.render(i)
-        writer.write(image)
-        truth.append(t.q_true)
-    writer.release()
-    return d, np.array(truth)
-
-
 def _arm_example_overrides(d: Path, out: Path) -> list[str]:
     from robosight.robot import data_path
 
@@ -187,8 +168,8 @@ def _arm_example_overrides(d: Path, out: Path) -> list[str]:
             f"sinks[1].path={out / 'arm_arm.mp4'}"]
 
 
-def test_arm_tracker_example_fits_the_joints_of_a_rendered_arm(arm_inputs, tmp_path, capsys):
-    d, truth = arm_inputs
+def test_arm_tracker_example_fits_the_joints_of_a_rendered_arm(arm_video, tmp_path, capsys):
+    d, truth = arm_video
     out = tmp_path / "arm"
     code = _run_example("arm_tracker.yaml", _arm_example_overrides(d, out))
     assert code == 0
@@ -205,25 +186,17 @@ def test_arm_tracker_example_fits_the_joints_of_a_rendered_arm(arm_inputs, tmp_p
     assert estimated is not None and int(estimated.group(1)) >= len(truth) - 1, summary
 
 
-def test_arm_tracker_example_announces_the_joint_stream_port_a_client_reads(arm_inputs, tmp_path, capsys,
-                                                                             monkeypatch):
+def test_arm_tracker_example_announces_the_joint_stream_port_a_client_reads(arm_video, tmp_path, capsys,
+                                                                             monkeypatch, joint_servers):
     """The example's ``joint_stream`` sink binds a free port: `robosight run` prints it once, before the
     first frame, and a receiver connected to the printed port on 127.0.0.1 gets the joints."""
     import time
 
     import typer
 
-    import robosight.io.joint_stream as joint_stream
     from robosight.io.joint_stream import JointStreamReceiver
 
-    servers: list = []
-
-    class Recorded(joint_stream.JointStreamServer):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            servers.append(self)
-
-    monkeypatch.setattr(joint_stream, "JointStreamServer", Recorded)
+    servers = joint_servers
     receivers: list = []
     echo = typer.echo
 
@@ -240,7 +213,7 @@ def test_arm_tracker_example_announces_the_joint_stream_port_a_client_reads(arm_
                 time.sleep(0.01)
 
     monkeypatch.setattr(typer, "echo", echo_and_connect)
-    d, truth = arm_inputs
+    d, truth = arm_video
     try:
         assert _run_example("arm_tracker.yaml", _arm_example_overrides(d, tmp_path / "arm")) == 0
         lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("joint stream:")]

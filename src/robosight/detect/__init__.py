@@ -16,6 +16,7 @@ from robosight.detect.locate import (
     locate_from_width,
     locate_in_depth,
 )
+from robosight.lazy import lazy_attribute
 
 #: The backends, by name: their modules load on first use (``onnx`` needs onnxruntime only then).
 _BACKENDS = {
@@ -27,11 +28,7 @@ _BACKENDS = {
 
 
 def __getattr__(name: str) -> Any:
-    if name in _BACKENDS:
-        import importlib
-
-        return getattr(importlib.import_module(_BACKENDS[name]), name)
-    raise AttributeError(f"module 'robosight.detect' has no attribute {name!r}")
+    return lazy_attribute(__name__, _BACKENDS, name)
 
 
 __all__ = [

@@ -33,8 +33,9 @@ Everything here needs the ``dds`` extra; importing this package does not (its na
 
 from __future__ import annotations
 
-from importlib import import_module
 from typing import Any
+
+from robosight.lazy import lazy_attribute
 
 __all__ = ["DdsImageSource", "DdsSink", "Ros2Publisher", "open_participant"]
 
@@ -47,7 +48,4 @@ _LAZY = {
 
 
 def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(import_module(module), name)
+    return lazy_attribute(__name__, _LAZY, name)
