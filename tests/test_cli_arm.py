@@ -175,9 +175,10 @@ def test_rrd_in_a_read_only_folder_is_one_line_before_any_work(arm_video, read_o
 
 
 @needs_rerun
-def test_arm_track_lists_the_rrd_it_wrote_in_its_wrote_line(arm_video, tmp_path, capsys):
+@pytest.mark.parametrize("command", ["track", "demo"])
+def test_arm_lists_the_rrd_it_wrote_in_its_wrote_line(arm_video, tmp_path, capsys, command):
     rrd = tmp_path / "run.rrd"
-    code = main(_rrd_argv("track", arm_video, tmp_path / "o", rrd))
+    code = main(_rrd_argv(command, arm_video, tmp_path / "o", rrd))
     lines = capsys.readouterr().out.splitlines()
     assert code == 0 and rrd.read_bytes()[:4] == b"RRF2"
     wrote = [line for line in lines if line.startswith("wrote ")]

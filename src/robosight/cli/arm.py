@@ -154,7 +154,8 @@ def arm_demo(
                f"{summary.frames_without_markers}); arm stage {summary.pipeline_ms_per_frame:.1f} ms/frame "
                f"({summary.pipeline_fps:.0f} fps), rendering {summary.render_ms_per_frame:.1f} ms/frame")
     outputs = [out / o for o in ["arm.jsonl", "summary.md"] + (["arm.mp4"] if video else [])]
-    typer.echo("wrote " + ", ".join(str(p) for p in outputs if p.exists()) + (f"; recording {rrd}" if rrd else ""))
+    written = [p for p in outputs if p.exists()] + [p for v in made for p in common.viewer_recording(v)]
+    typer.echo("wrote " + ", ".join(str(p) for p in written))  # as `arm track` says it (the .rrd if written)
     if summary.interrupted:
         for v in made:
             v.shutdown()

@@ -460,11 +460,14 @@ def written_files(sinks) -> list[Path]:
 
 
 def recording_written(sink) -> list[Path]:
-    """The ``.rrd`` recording of an arm viewer sink (its ``viewer``, an
-    :class:`~robosight.viz.viewer.ArmViewer`) if this run wrote it: after the sink closed, the viewer
-    logged a frame and the file is there. A viewer that logged no frame writes no file (an old one at
-    the path was kept, and is not this run's)."""
-    viewer = getattr(sink, "viewer", None)
+    """The ``.rrd`` recording of an arm viewer sink (its ``viewer``): :func:`viewer_recording`."""
+    return viewer_recording(getattr(sink, "viewer", None))
+
+
+def viewer_recording(viewer) -> list[Path]:
+    """The ``.rrd`` recording of an :class:`~robosight.viz.viewer.ArmViewer` if this run wrote it: after
+    the viewer closed, it logged a frame and the file is there. A viewer that logged no frame writes no
+    file (an old one at the path was kept, and is not this run's)."""
     path = getattr(viewer, "recording_path", None)
     if path is None or not getattr(viewer, "frames_logged", 0) or not Path(path).is_file():
         return []

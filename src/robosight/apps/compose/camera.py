@@ -12,6 +12,7 @@ def first_image(source: Path):
     the first frame of a video; image None if none can be read."""
     import cv2
 
+    from robosight.cvlog import opencv_quiet
     from robosight.errors import FrameError
     from robosight.files import is_regular_file
     from robosight.imagefile import IMAGE_SUFFIXES, VIDEO_SUFFIXES, read_image
@@ -21,9 +22,10 @@ def first_image(source: Path):
         if not is_regular_file(first):
             continue
         if first.suffix.lower() in VIDEO_SUFFIXES:
-            cap = cv2.VideoCapture(str(first))
-            ok, frame = cap.read()
-            cap.release()
+            with opencv_quiet():  # FFmpeg's lines on a broken video: the caller says what is wrong
+                cap = cv2.VideoCapture(str(first))
+                ok, frame = cap.read()
+                cap.release()
             return first, frame if ok else None
         try:
             return first, read_image(first)
