@@ -39,11 +39,12 @@ from robosight.apps.compose.build import (
 from robosight.apps.compose.camera import first_image, load_camera_for
 from robosight.apps.compose.config import *  # noqa: F403
 from robosight.apps.compose.dry_run import check_runnable, dry_run_report
+from robosight.apps.compose.loading import config_from_data, load_config
 
-# The config models and their readers are listed once, in config.py.
+# The config models are listed once, in config.py.
 __all__ = [
     "NewFolders", "Pipeline", "RunSummary", "Tally", "TrailAnnotator", "build_pipeline", "check_runnable",
-    "dry_run_report", "first_image", "frames_within", "load_camera_for", "open_config_source",
-    "removing_new_empty_folders", "run_config", "stage_problem",
+    "config_from_data", "dry_run_report", "first_image", "frames_within", "load_camera_for", "load_config",
+    "open_config_source", "removing_new_empty_folders", "run_config", "stage_problem",
 ]
 __all__ += config.__all__

@@ -1,4 +1,5 @@
-"""The pipeline config: pydantic models of a source, stages and sinks, validated when made; YAML in and out."""
+"""The pipeline config: pydantic models of a source, stages and sinks, validated when made, and YAML out
+(reading files and ``--set`` overrides: :mod:`robosight.apps.compose.loading`)."""
 
 from __future__ import annotations
 
@@ -13,21 +14,19 @@ from pydantic import (
     StrictBool,
     StrictFloat,
     StrictInt,
-    ValidationError,
     ValidationInfo,
     field_validator,
     model_validator,
 )
 
 from robosight.checks import check_number
-from robosight.errors import FileFormatError, InputError, RobosightError
+from robosight.errors import InputError, RobosightError
 
 __all__ = [
     "ArmStageConfig", "BagSinkConfig", "DdsSinkConfig", "DetectStageConfig", "FoxgloveSinkConfig", "ImagesSinkConfig",
     "JointStreamSinkConfig", "LiveSinkConfig", "LocateStageConfig", "MarkersStageConfig", "McapSinkConfig",
     "PipelineConfig", "RecordsSinkConfig", "SinkConfig", "SourceConfig", "StageConfig", "TrackStageConfig",
-    "UndistortStageConfig", "VideoSinkConfig", "ViewerSinkConfig", "config_from_data", "describe_graph",
-    "load_config", "sink_target", "source_kind",
+    "UndistortStageConfig", "VideoSinkConfig", "ViewerSinkConfig", "describe_graph", "sink_target", "source_kind",
 ]
 
 
@@ -496,82 +495,6 @@ class PipelineConfig(_Model):
         data["stages"] = [{"type": s.type, **s.model_dump(mode="json", exclude_defaults=True)} for s in self.stages]
         data["sinks"] = [{"type": s.type, **s.model_dump(mode="json", exclude_defaults=True)} for s in self.sinks]
         return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110)
-
-
-def config_from_data(data: Any, where: str = "config") -> PipelineConfig:
-    """Validate a parsed YAML/JSON mapping; :class:`FileFormatError` naming the path of the bad value
-    (``stages[2].model``) on the first error."""
-    if not isinstance(data, dict):
-        raise FileFormatError(where, None, f"a pipeline config is a mapping with source, stages and sinks, got {type(data).__name__}")
-    try:
-        return PipelineConfig.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in err["loc"] if p not in _UNION_TAGS).lstrip(".")
-        msg = err["msg"].removeprefix("Value error, ")
-        value = None if err["loc"][-1:] == ("token",) else err.get("input")  # a secret is never echoed
-        shown = (f" (got {value!r})" if value is not None and not isinstance(value, (dict, list)) and "got " not in msg
-                 else "")
-        raise FileFormatError(where, loc or None, f"{msg}{shown}") from None
-
-
-_UNION_TAGS = {"markers", "detect", "locate", "track", "arm", "undistort", "records", "video", "images", "viewer",
-               "joint_stream", "live", "foxglove", "bag", "mcap", "dds"}
-
-
-def load_config(path: str | Path, overrides: Iterable[str] = ()) -> PipelineConfig:
-    """A pipeline config from a YAML file, with ``key=value`` overrides (``stages[0].conf=0.4``,
-    ``source.input=other.mp4``; values are YAML)."""
-    from robosight.fileformat import load_yaml, read_text_file
-    from robosight.files import regular_file
-
-    p = regular_file(path, "pipeline config")
-    data = load_yaml(p, read_text_file(p, "pipeline config")[1])
-    for item in overrides:
-        _apply_override(data, item)
-    return config_from_data(data, str(p))
-
-
-def _apply_override(data: Any, item: str) -> None:
-    import re
-
-    if "=" not in item:
-        raise InputError(f"an override looks like key=value (e.g. stages[0].conf=0.4), got {item!r}")
-    key, text = item.split("=", 1)
-    parts = [int(p) if p.isdigit() else p for p in re.split(r"\.|\[|\]", key) if p]
-    if not parts or not isinstance(data, dict):
-        raise InputError(f"cannot set {key!r}")
-    node = data
-    for part, nxt in zip(parts[:-1], parts[1:]):
-        try:
-            node = node[part]
-        except (KeyError, IndexError, TypeError):
-            if isinstance(part, str) and isinstance(node, dict):
-                node[part] = [] if isinstance(nxt, int) else {}
-                node = node[part]
-            else:
-                raise InputError(f"cannot set {key!r}: {part!r} does not exist") from None
-    value = _override_value(key, text)
-    last = parts[-1]
-    try:
-        node[last] = value
-    except (IndexError, TypeError):
-        raise InputError(f"cannot set {key!r}: {last!r} does not exist") from None
-
-
-def _override_value(key: str, text: str) -> Any:
-    """The YAML value of an override, read as config files are (``1e-3`` is a number); text that is not
-    YAML stays text; a mapping repeating a key is an :class:`InputError`."""
-    import yaml
-
-    from robosight.fileformat import DuplicateKeyError, Yaml12SafeLoader
-
-    try:
-        return yaml.load(text, Loader=Yaml12SafeLoader)  # noqa: S506 - a SafeLoader subclass
-    except DuplicateKeyError as exc:
-        raise InputError(f"cannot set {key!r}: {exc.problem}") from None
-    except yaml.YAMLError:
-        return text
 
 
 #: What the source line of :func:`describe_graph` says of an input that a dry run does not open.
