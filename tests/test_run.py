@@ -428,6 +428,20 @@ def test_run_names_the_folder_its_images_went_to(inputs, tmp_path, capsys):
     assert f"3 annotated images in {tmp_path / 'img'}" in capsys.readouterr().out
 
 
+def test_an_undistort_run_says_its_images_are_undistorted_and_they_are(inputs, tmp_path, capsys):
+    from robosight.camera import load_camera
+
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(json.dumps({"source": {"input": str(inputs / "images"), "camera": str(inputs / "cam640.yaml")},
+                               "stages": [{"type": "undistort"}],
+                               "sinks": [{"type": "images", "folder": str(tmp_path / "img")}]}))
+    assert main(["run", str(cfg), "--no-progress"]) == 0
+    assert f"3 undistorted images in {tmp_path / 'img'}" in capsys.readouterr().out
+    camera = load_camera(inputs / "cam640.yaml")
+    expected = camera.undistort_image(cv2.imread(str(inputs / "images" / "disc_0.png")))
+    assert np.array_equal(cv2.imread(str(tmp_path / "img" / "disc_0.png")), expected)
+
+
 def test_a_rule_of_the_whole_config_built_from_flags_is_its_problem_alone(capsys):
     assert main(["track", "run", "camera:0", "--model", "color:red", "--offline", "--no-progress"]) == 2
     assert _one_error_line(capsys).startswith("robosight: error: offline tracking needs recorded data")

@@ -474,23 +474,24 @@ def viewer_recording(viewer) -> list[Path]:
     return [Path(path)]
 
 
-def describe_written(sinks, out: Path) -> str | None:
-    """``wrote A, B and N images in OUT`` for what exists, or None if nothing was written."""
+def describe_written(sinks, out: Path, images_are: str = "annotated") -> str | None:
+    """``wrote A, B and N annotated images in OUT`` for what exists (``images_are``: what the images are,
+    e.g. ``undistorted``), or None if nothing was written."""
     files = written_files(sinks)
     if not files:
         return None
     singles = [str(p) for p in files if p.suffix.lower() not in (".png", ".jpg", ".jpeg")]
     images = [p for p in files if p.suffix.lower() in (".png", ".jpg", ".jpeg")]
-    parts = singles + ([f"{len(images)} annotated image{'s' * (len(images) != 1)} in {out}"] if images else [])
+    parts = singles + ([f"{len(images)} {images_are} image{'s' * (len(images) != 1)} in {out}"] if images else [])
     return "wrote " + ", ".join(parts)
 
 
-def finish_run(stats, sinks, source, out: Path) -> None:
+def finish_run(stats, sinks, source, out: Path, images_are: str = "annotated") -> None:
     """Print what was written (only files that exist), then end the command: exit 130/143 if a signal
     interrupted the run ("interrupted after N frames"), 1 if no frame could be processed, else return."""
     import sys
 
-    message = describe_written(sinks, out)
+    message = describe_written(sinks, out, images_are)
     if message:
         typer.echo(message)
     if any(getattr(s, "codec", None) == "mp4v" and getattr(s, "written", None) for s in sinks):

@@ -54,7 +54,8 @@ def run(
     typer.echo(f"frames {stats.frames_processed} (skipped {stats.frames_skipped}"
                + (f": {dict(stats.skip_reasons)}" if stats.skip_reasons else "") + ")"
                + ("; " + "; ".join(found) if found else ""))
-    finish_run(stats, summary.pipeline.sinks, cfg.source.input, out)
+    undistorting = any(s.type == "undistort" for s in cfg.stages)
+    finish_run(stats, summary.pipeline.sinks, cfg.source.input, out, "undistorted" if undistorting else "annotated")
 
 
 def images_folder(sinks: list) -> Path:
