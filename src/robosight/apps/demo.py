@@ -131,7 +131,7 @@ def summarize(scorer: GroundTruthScorer, stats: RunStats, render_time_s: float) 
     )
 
 
-TABLE_COLUMNS = ("distance", "markers", "found", "rate", "t med mm", "t p95 mm", "r med °", "r p95 °",
+TABLE_COLUMNS = ("distance", "markers", "found", "rate", "poses", "t med mm", "t p95 mm", "r med °", "r p95 °",
                  ">10°")
 
 
@@ -140,7 +140,7 @@ def table_rows(summary: DemoSummary) -> list[tuple[str, ...]]:
     out: list[tuple[str, ...]] = []
     for r in [*summary.rows, summary.within_1m, summary.overall]:
         rate = "–" if not r.eligible else f"{100 * r.detection_rate:.1f} %"
-        out.append((r.label, str(r.eligible), str(r.detected_eligible), rate, format_cell(r.t_median_mm, 2),
+        out.append((r.label, str(r.eligible), str(r.detected_eligible), rate, str(r.poses), format_cell(r.t_median_mm, 2),
                     format_cell(r.t_p95_mm), format_cell(r.r_median_deg, 2), format_cell(r.r_p95_deg), str(r.flips)))
     return out
 
@@ -154,8 +154,9 @@ def summary_markdown(summary: DemoSummary, scene_text: str) -> str:
         "- t: translation error |t_est - t_true|; r: rotation error angle(R_est^T R_true); '>10°': poses more"
         " than 10° off in rotation (mostly the mirror-image IPPE solution of small, frontal markers)",
         f"- frames: {summary.frames} (skipped {summary.frames_skipped}){' — interrupted' if summary.interrupted else ''}",
-        f"- 'markers' counts fully visible, in-image markers with sides >= {MIN_SIDE_PX:.0f} px; errors are over"
-        " every detection with the right ID",
+        f"- 'markers' counts fully visible, in-image markers with sides >= {MIN_SIDE_PX:.0f} px and 'found' those"
+        " detected; 'poses' counts every detection with the right ID (smaller or partly hidden markers too),"
+        " which the error columns are over",
         f"- false positives: {summary.false_positives}",
         *speed_lines(summary, "pipeline (detect + refine + pose)"),
         "",
