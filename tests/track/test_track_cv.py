@@ -95,8 +95,9 @@ def test_each_fold_picks_the_best_on_the_other_sequences_and_cv_scores_the_held_
 def test_combine_scores_equals_scoring_the_sequences_together(mot_folder):
     pytest.importorskip("trackeval")
     from robosight.bench.track_cv import track_sequences
-    from robosight.track.evaluate import combine_scores, score_mot
+    from robosight.track.evaluate import score_mot
     from robosight.track.mot import list_sequences
+    from robosight.track.trackeval_run import combine_scores
 
     seqs = list_sequences(mot_folder)
     tracks = track_sequences(mot_folder, {})
@@ -225,7 +226,7 @@ def test_link_cv_chooses_each_folds_linking_on_the_other_sequences(mot_folder, t
     pytest.importorskip("trackeval")
     from robosight.bench.track_cv import ScoreCache, cache_key
     from robosight.bench.track_link import format_link_report, run_link_cv
-    from robosight.track.evaluate import combine_scores
+    from robosight.track.trackeval_run import combine_scores
 
     grid = {"max_gap": (10, 40), "max_distance": (0.5, 2.0), "distinct": (None,)}
     res = run_link_cv(mot_folder, grid, workers=1, cache_dir=tmp_path / "c", synthetic=False)

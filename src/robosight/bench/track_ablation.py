@@ -88,7 +88,7 @@ def run_ablation_cv(
     the folds; the baseline is ``res``'s cross-validated figures (the base choices alone), from the same
     cached scores. Also scores each candidate on the default configuration (with ``reference``'s
     overrides, default none) over all sequences."""
-    from robosight.track.evaluate import combine_scores
+    from robosight.track.trackeval_run import combine_scores
 
     ideas = dict(ABLATION_GRIDS if ideas is None else ideas)
     ref = dict(reference or {})

@@ -4,7 +4,7 @@ For each of the sequences, the configuration of a small grid with the best HOTA 
 (TrackEval's combined HOTA over them) is chosen and scored on the held-out one. The cross-validated
 figures combine the held-out scores of all folds, each sequence tracked with its own fold's choice
 (exactly the figures of scoring the concatenation of those tracks: TrackEval combines sequences by
-summing their counts, see :func:`robosight.track.evaluate.combine_scores`). They are reported beside the
+summing their counts, see :func:`robosight.track.trackeval_run.combine_scores`). They are reported beside the
 in-sample figure of the current default, which was chosen by looking at all sequences.
 
 Cost: the tracker runs once per configuration per sequence and each sequence is scored once per
@@ -248,8 +248,8 @@ def run_track_cv(  # noqa: C901
     fewer than 3 sequences; the errors of :func:`robosight.track.evaluate.score_mot`."""
     from robosight.bench.track import MOT15_DIR
     from robosight.track import BoTSORTConfig
-    from robosight.track.evaluate import combine_scores
     from robosight.track.mot import list_sequences
+    from robosight.track.trackeval_run import combine_scores
 
     t0 = time.perf_counter()
     data = str(Path(data_dir) if data_dir is not None else MOT15_DIR)

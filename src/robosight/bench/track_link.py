@@ -65,7 +65,7 @@ def run_link_cv(
     :func:`~robosight.bench.track_cv.run_track_cv`)."""
     from robosight.bench.track import MOT15_DIR
     from robosight.bench.track_cv import mot_sequences
-    from robosight.track.evaluate import combine_scores
+    from robosight.track.trackeval_run import combine_scores
 
     root = str(data_dir if data_dir is not None else MOT15_DIR)
     modes = candidate_modes(grid)

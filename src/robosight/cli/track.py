@@ -33,6 +33,24 @@ def check_offline_flags(smooth: str, max_gap: int) -> str:
     return name
 
 
+def check_not_mot_data(source: str) -> None:
+    """InputError for a MOTChallenge text file (det.txt, gt.txt) or sequence folder given to ``track run``,
+    which tracks what its detector finds in images: ``track eval`` is what tracks a det.txt."""
+    from robosight.errors import InputError
+    from robosight.imagefile import IMAGE_SUFFIXES
+
+    path = Path(source)
+    if path.suffix.lower() == ".txt" and path.is_file():
+        raise InputError(f"{source} is a text file, not a video or images: track run detects objects in images "
+                         "(--model); to track a MOTChallenge det.txt and score it, pass its data folder to "
+                         "robosight track eval --data")
+    if (path.is_dir() and (path / "seqinfo.ini").is_file()
+            and not any(p.suffix.lower() in IMAGE_SUFFIXES for p in path.iterdir())):
+        raise InputError(f"{source} is a MOTChallenge sequence folder: pass its image folder (seqinfo.ini's imDir, "
+                         f"e.g. {path / 'img1'}) to track run, or its parent to robosight track eval --data to "
+                         "track its det.txt")
+
+
 @track_app.command("run")
 @common.pipeline_options()
 def track_run(
@@ -68,6 +86,7 @@ def track_run(
     common.make_tracker_factory(tracker)  # checks the name
     resolve_cmc(tracker, cmc)  # and --cmc against the tracker
     smooth = check_offline_flags(smooth, max_gap)
+    check_not_mot_data(source)
     src_cfg = opts.source(source)
     stages: list[StageConfig] = [
         DetectStageConfig(model=model, imgsz=imgsz, conf=conf, classes=common.split_classes(classes)),

@@ -8,7 +8,7 @@ supported). The setup is TrackEval's ``MotChallenge2DBox``.
 Everything is validated before TrackEval sees it: the ground truth (every row, see
 :func:`~robosight.track.mot.read_mot_rows`), the tracker output, the sequence list and every parameter.
 TrackEval is then handed *copies* written by robosight (validated rows, ids renumbered 1..K per sequence,
-which changes no score), never the user's files.
+which changes no score), never the user's files (that side is :mod:`robosight.track.trackeval_run`).
 
 The protocol follows the ground truth's layout (:func:`choose_protocol`): MOT15 ground truth (7 or 10
 columns, no classes) is scored with the MOT15 protocol, where every box with ``conf == 1`` counts and
@@ -22,9 +22,6 @@ of all sequences, not an average of the per-sequence ones.
 
 from __future__ import annotations
 
-import contextlib
-import io
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -36,7 +33,7 @@ from numpy.typing import NDArray
 
 from robosight.checks import NUMBERS, check_number
 from robosight.detect.detections import Detections
-from robosight.errors import FileFormatError, InputError, MissingDependencyError
+from robosight.errors import FileFormatError, InputError
 from robosight.track.core import check_tracked
 from robosight.track.mot import (
     GT_FORMATS,
@@ -46,6 +43,10 @@ from robosight.track.mot import (
     image_fields_problem,
     list_sequences,
     read_mot_rows,
+)
+from robosight.track.trackeval_run import (
+    run_trackeval,
+    trackeval_module,
 )
 
 METRICS = ("HOTA", "DetA", "AssA", "MOTA", "MOTP", "IDF1", "IDSW", "FP", "FN", "Frag")
@@ -106,16 +107,6 @@ class MOTScores:
                 lines.append(f"protocol: {self.protocol}")
             lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
-
-
-def _trackeval() -> Any:
-    try:
-        import trackeval
-    except ImportError:
-        raise MissingDependencyError(
-            "trackeval", extra="eval", purpose="Scoring trackers with HOTA / MOTA / IDF1"
-        ) from None
-    return trackeval
 
 
 # --- checks (pure) --------------------------------------------------------------------------------------
@@ -220,7 +211,8 @@ def check_ground_truth(seq: MOTSequence, rows: MOTRows, benchmark: str) -> list[
     ``conf`` 0; for MOT16+ protocols no pedestrian with ``conf`` 1). Returns warnings (not an error,
     since frames without people are legitimate) when scored boxes cover fewer than
     :data:`MIN_GT_COVERAGE` of the sequence's frames: tracks in the other frames count as false
-    positives."""
+    positives. A scored box of zero width or height overlaps no track (each is a miss): a warning for
+    some, :class:`FileFormatError` when every scored box is one."""
     _refuse_empty(seq, rows)
     v = rows.values
     scored = v[:, 6] == 1
@@ -231,11 +223,21 @@ def check_ground_truth(seq: MOTSequence, rows: MOTRows, benchmark: str) -> list[
         what = ("no pedestrian box (class 1 with conf 1), and the protocol scores pedestrians only"
                 if per_class else "every box is marked to be ignored (conf 0)")
         raise FileFormatError(seq.gt_path, "conf", f"nothing to score: {what}")
+    flat = scored & ((v[:, 4] == 0) | (v[:, 5] == 0))  # no area: no track can overlap it
+    warnings = []
+    if flat.any():
+        first = int(rows.line[np.flatnonzero(flat)[0]])
+        if flat.sum() == scored.sum():
+            raise FileFormatError(seq.gt_path, "width", f"nothing to score: every scored box has zero width or "
+                                  f"height (line {first} is the first), so no track can match one")
+        warnings.append(f"{seq.name}: {int(flat.sum())} scored ground-truth box(es) have zero width or height "
+                        f"(first on line {first} of gt.txt); no track can match them, so each counts as a miss")
     frames = np.unique(v[scored, 0])
     if frames.size < MIN_GT_COVERAGE * seq.length:
-        return [(f"{seq.name}: ground truth has scored boxes in {frames.size} of {seq.length} frames (seqLength), "
-                 f"frames {int(frames[0])} to {int(frames[-1])}; tracks in the other frames count as false positives")]
-    return []
+        warnings.append(f"{seq.name}: ground truth has scored boxes in {frames.size} of {seq.length} frames "
+                        f"(seqLength), frames {int(frames[0])} to {int(frames[-1])}; tracks in the other frames "
+                        "count as false positives")
+    return warnings
 
 
 def _refuse_empty(seq: MOTSequence, rows: MOTRows) -> None:
@@ -245,8 +247,12 @@ def _refuse_empty(seq: MOTSequence, rows: MOTRows) -> None:
 
 
 def _ground_truth(seqs: Sequence[MOTSequence]) -> dict[str, MOTRows]:
-    """Every sequence's validated ground-truth rows; empty files refused first (before layouts are
-    compared)."""
+    """Every sequence's validated ground-truth rows; missing and empty files refused first (before
+    layouts are compared)."""
+    for s in seqs:
+        if not s.gt_path.exists() and not s.gt_path.is_symlink():  # a folder or a broken link: read_mot_rows says
+            raise InputError(f"sequence {s.name} has no ground truth ({s.gt_path} does not exist): only sequences "
+                             "with gt/gt.txt can be scored (a MOTChallenge test split has none)")
     gts = {s.name: s.ground_truth_rows() for s in seqs}
     for s in seqs:
         _refuse_empty(s, gts[s.name])
@@ -317,6 +323,28 @@ def check_images(seqs: Sequence[MOTSequence]) -> str | None:
     return None
 
 
+def _score_warnings(seq: MOTSequence, dets: Sequence[Detections]) -> list[str]:
+    """A warning when the detections' scores leave [0, 1], the range the trackers' score thresholds assume."""
+    conf = np.concatenate([d.confidence for d in dets])
+    if conf.size == 0 or (conf.min() >= 0 and conf.max() <= 1):
+        return []
+    lo, hi = float(conf.min()), float(conf.max())
+    return [f"{seq.name}: det.txt scores (column 7) run from {lo:g} to {hi:g}, outside 0 to 1, the range the "
+            "trackers' score thresholds assume"]
+
+
+def _refuse_no_tracks(dets: Mapping[str, Sequence[Detections]], results: Mapping[str, Sequence[Detections]]) -> None:
+    """:class:`InputError` when the tracker output no track on any sequence: every figure would be 0, a
+    measure of how det.txt's scores are scaled, not of the tracker (e.g. scores all -1 or 0)."""
+    if any(len(d) for out in results.values() for d in out):
+        return
+    conf = np.concatenate([d.confidence for out in dets.values() for d in out])
+    raise InputError(f"the tracker output no tracks on any sequence from {conf.size} detections scoring "
+                     f"{float(conf.min()):g} to {float(conf.max()):g}: trackers keep and start tracks by score, "
+                     "in 0 to 1; give det.txt the detector's scores (column 7), or use a tracker that ignores them "
+                     "(sort)")
+
+
 def _detections(seq: MOTSequence, min_confidence: float | None) -> list[Detections]:
     """The sequence's detections; refuses a det.txt with none (at or above ``min_confidence``), which
     would be scored as a tracker that found nobody."""
@@ -355,10 +383,11 @@ def evaluate_mot(
 
     Everything is validated before any tracker runs. Raises :class:`MissingDependencyError` without
     trackeval; :class:`InputError` for a missing folder or sequence, a bad parameter, a ``benchmark``
-    that does not fit the ground truth, or a ``min_confidence`` that drops every detection of a
+    that does not fit the ground truth, a ``min_confidence`` that drops every detection of a
+    sequence, a sequence without ``gt/gt.txt``, or (after tracking) a tracker that output no track on any
     sequence; :class:`FileFormatError` (file, line, column) for a bad ``seqinfo.ini``, ``det.txt`` or
-    ``gt.txt``, and for empty ones. Sparse ground truth is scored with a warning in
-    :attr:`MOTScores.warnings` (see :func:`check_ground_truth`)."""
+    ``gt.txt``, and for empty ones. Sparse ground truth and detection scores outside 0 to 1 are scored
+    with a warning in :attr:`MOTScores.warnings` (see :func:`check_ground_truth`)."""
     bench = check_benchmark(benchmark)
     if min_confidence is not None:
         min_confidence = float(check_number("min_confidence", min_confidence, NUMBERS["mot_min_confidence"]))
@@ -367,12 +396,13 @@ def evaluate_mot(
         raise InputError(f"tracker_factory must be a callable that returns a new tracker, got {tracker_factory!r}")
     if postprocess is not None and not callable(postprocess):
         raise InputError(f"postprocess must be None or a callable on a list of Detections, got {postprocess!r}")
-    trackeval = _trackeval()
+    trackeval = trackeval_module()
     seqs = list_sequences(data_dir, sequences)
     gts = _ground_truth(seqs)
     protocol, why = choose_protocol(bench, {n: gt_format(r.values.shape[1]) for n, r in gts.items()})
     warnings = [w for s in seqs for w in check_ground_truth(s, gts[s.name], protocol)]
     dets = {s.name: _detections(s, min_confidence) for s in seqs}
+    warnings += [w for s in seqs for w in _score_warnings(s, dets[s.name])]
     if images and (missing := check_images(seqs)) is not None:
         raise InputError(f"cannot track with images: {missing}")
     results: dict[str, list[Detections]] = {}
@@ -387,17 +417,18 @@ def evaluate_mot(
         results[seq.name] = out
         seconds += dt
         frames += len(out)
+    _refuse_no_tracks(dets, results)
     # Post-processing after all the tracking: its BLAS threads (GSI's eigendecompositions) spin on for a
     # while after each call, and the CPU-time clock of a tracker run right after would count them (the
     # tracker-only figure read half its value with them).
     for seq in seqs:
         out = results[seq.name]
         results[seq.name] = check_tracks(seq, list(postprocess(out)) if postprocess is not None else out)
-    scores = _score(trackeval, seqs, gts, results, protocol, name)
+    per_seq, combined, counts = run_trackeval(trackeval, seqs, gts, results, protocol, name)
     return MOTScores(
-        per_sequence=scores.per_sequence,
-        combined=scores.combined,
-        extra=scores.extra,
+        per_sequence=per_seq,
+        combined=combined,
+        extra={"trackeval": counts},
         frames=frames,
         tracker_seconds=seconds,
         cmc_seconds=cmc_seconds,
@@ -425,149 +456,18 @@ def score_mot(
     ground truth. Warnings as :func:`evaluate_mot`."""
     bench = check_benchmark(benchmark)
     name = check_tracker_name(name)
-    trackeval = _trackeval()
+    trackeval = trackeval_module()
     seqs = check_sequences(sequences)
     _check_track_keys(seqs, tracks)
     checked = {s.name: check_tracks(s, tracks[s.name]) for s in seqs}
     gts = _ground_truth(seqs)
     protocol, why = choose_protocol(bench, {n: gt_format(r.values.shape[1]) for n, r in gts.items()})
     warnings = [w for s in seqs for w in check_ground_truth(s, gts[s.name], protocol)]
-    scores = _score(trackeval, seqs, gts, checked, protocol, name)
-    return MOTScores(per_sequence=scores.per_sequence, combined=scores.combined, name=name, benchmark=protocol,
+    per_seq, combined, counts = run_trackeval(trackeval, seqs, gts, checked, protocol, name)
+    return MOTScores(per_sequence=per_seq, combined=combined, name=name, benchmark=protocol,
                      protocol=why, warnings=tuple(warnings + _empty_track_warnings(seqs, checked)),
-                     extra=scores.extra)
+                     extra={"trackeval": counts})
 
 
 def _empty_track_warnings(seqs: Sequence[MOTSequence], tracks: Mapping[str, Sequence[Detections]]) -> list[str]:
     return [f"{s.name}: the tracker output no tracks" for s in seqs if not any(len(d) for d in tracks[s.name])]
-
-
-# --- TrackEval ------------------------------------------------------------------------------------------
-
-
-def _renumber(ids: NDArray[Any]) -> NDArray[np.int64]:
-    """Ids as 1..K in order of value (TrackEval sizes an array by the largest id)."""
-    if ids.size == 0:
-        return np.zeros(0, np.int64)
-    return np.unique(ids, return_inverse=True)[1].astype(np.int64).reshape(-1) + 1
-
-
-def gt_copy_rows(rows: MOTRows, benchmark: str) -> NDArray[np.float64]:
-    """The ground-truth rows as written for TrackEval: ids renumbered 1..K; MOT15 ground truth as
-    ``frame, id, box, conf, -1, -1, -1`` (its world coordinates are not used, and TrackEval needs 8+
-    columns), MOT16+ ground truth with its 9 columns."""
-    v = rows.values.copy()
-    v[:, 1] = _renumber(v[:, 1])
-    if benchmark == "MOT15":
-        return np.hstack([v[:, :7], np.full((v.shape[0], 3), -1.0)])
-    return v
-
-
-def track_copy_rows(frames: Sequence[Detections]) -> NDArray[np.float64]:
-    """Tracker output as MOT rows ``frame, id, left, top, width, height, conf, -1, -1, -1`` with ids
-    renumbered 1..K (frames from 1)."""
-    kept = [(f, d) for f, d in enumerate(frames, start=1) if len(d)]
-    if not kept:
-        return np.zeros((0, 10))
-    frame = np.concatenate([np.full(len(d), f, np.float64) for f, d in kept])
-    ids = _renumber(np.concatenate([np.asarray(d.tracker_id) for _, d in kept]))
-    b = np.concatenate([d.xyxy for _, d in kept]).astype(np.float64)
-    conf = np.concatenate([d.confidence for _, d in kept]).astype(np.float64)
-    minus = np.full((frame.size, 3), -1.0)
-    return np.column_stack([frame, ids, b[:, :2], b[:, 2:] - b[:, :2], conf, minus])
-
-
-def _score(
-    trackeval: Any,
-    sequences: Sequence[MOTSequence],
-    gts: Mapping[str, MOTRows],
-    tracks: Mapping[str, Sequence[Detections]],
-    benchmark: str,
-    name: str,
-) -> MOTScores:
-    """TrackEval on validated inputs, via copies in a temporary folder."""
-    with tempfile.TemporaryDirectory(prefix="robosight-mot-") as tmp:
-        root = Path(tmp)
-        for s in sequences:
-            gt_file = root / "gt" / s.name / "gt" / "gt.txt"
-            gt_file.parent.mkdir(parents=True)
-            np.savetxt(gt_file, gt_copy_rows(gts[s.name], benchmark), fmt="%.10g", delimiter=",")
-            tr_file = root / "trackers" / name / "data" / f"{s.name}.txt"
-            tr_file.parent.mkdir(parents=True, exist_ok=True)
-            np.savetxt(tr_file, track_copy_rows(tracks[s.name]), delimiter=",",
-                       fmt=["%d", "%d", "%.3f", "%.3f", "%.3f", "%.3f", "%.6g", "%d", "%d", "%d"])
-        eval_cfg = {
-            "USE_PARALLEL": False,
-            "BREAK_ON_ERROR": True,
-            "LOG_ON_ERROR": None,
-            "PRINT_RESULTS": False,
-            "PRINT_CONFIG": False,
-            "TIME_PROGRESS": False,
-            "DISPLAY_LESS_PROGRESS": True,
-            "OUTPUT_SUMMARY": False,
-            "OUTPUT_DETAILED": False,
-            "PLOT_CURVES": False,
-        }
-        ds_cfg = {
-            "GT_FOLDER": str(root / "gt"),
-            "TRACKERS_FOLDER": str(root / "trackers"),
-            "OUTPUT_FOLDER": str(root / "out"),
-            "TRACKERS_TO_EVAL": [name],
-            "BENCHMARK": benchmark,
-            "SPLIT_TO_EVAL": "train",
-            "SKIP_SPLIT_FOL": True,
-            "SEQ_INFO": {s.name: s.length for s in sequences},
-            "PRINT_CONFIG": False,
-            "DO_PREPROC": True,
-        }
-        metric_cfg = {"THRESHOLD": 0.5, "PRINT_CONFIG": False}
-        with contextlib.redirect_stdout(io.StringIO()):
-            evaluator = trackeval.Evaluator(eval_cfg)
-            dataset = trackeval.datasets.MotChallenge2DBox(ds_cfg)
-            metrics = [
-                trackeval.metrics.HOTA(dict(metric_cfg)),
-                trackeval.metrics.CLEAR(dict(metric_cfg)),
-                trackeval.metrics.Identity(dict(metric_cfg)),
-            ]
-            raw, _ = evaluator.evaluate([dataset], metrics)
-    res = raw["MotChallenge2DBox"][name]
-    per_seq = {s.name: _row(res[s.name]["pedestrian"]) for s in sequences}
-    counts = {s.name: {m: res[s.name]["pedestrian"][m] for m in _RAW_METRICS} for s in sequences}
-    return MOTScores(per_sequence=per_seq, combined=_row(res["COMBINED_SEQ"]["pedestrian"]), name=name,
-                     benchmark=benchmark, extra={"trackeval": counts})
-
-
-_RAW_METRICS = ("HOTA", "CLEAR", "Identity")
-
-
-def combine_scores(counts: Mapping[str, Mapping[str, Any]]) -> dict[str, float]:
-    """The combined :data:`METRICS` of several scored sequences from their TrackEval per-sequence results
-    (``MOTScores.extra["trackeval"][sequence]``, as :func:`score_mot` returns them; they may come from
-    different scoring runs, e.g. each sequence scored with another tracker setting). The same figures as
-    scoring those sequences' tracks together: TrackEval combines sequences by summing their counts.
-    Raises :class:`InputError` for no sequences, :class:`MissingDependencyError` without trackeval."""
-    if not counts:
-        raise InputError("combine_scores needs at least one sequence's results")
-    trackeval = _trackeval()
-    metrics = {"HOTA": trackeval.metrics.HOTA, "CLEAR": trackeval.metrics.CLEAR,
-               "Identity": trackeval.metrics.Identity}
-    with contextlib.redirect_stdout(io.StringIO()):
-        combined = {m: cls({"THRESHOLD": 0.5, "PRINT_CONFIG": False}).combine_sequences(
-            {k: dict(v[m]) for k, v in counts.items()}) for m, cls in metrics.items()}
-    return _row(combined)
-
-
-def _row(r: dict[str, Any]) -> dict[str, float]:
-    hota, clear, ident = r["HOTA"], r["CLEAR"], r["Identity"]
-    return {
-        "HOTA": 100 * float(hota["HOTA"].mean()),
-        "DetA": 100 * float(hota["DetA"].mean()),
-        "AssA": 100 * float(hota["AssA"].mean()),
-        "MOTA": 100 * float(clear["MOTA"]),
-        "MOTP": 100 * float(clear["MOTP"]),
-        "IDF1": 100 * float(ident["IDF1"]),
-        "IDSW": float(clear["IDSW"]),
-        "FP": float(clear["CLR_FP"]),
-        "FN": float(clear["CLR_FN"]),
-        "Frag": float(clear["Frag"]),
-    }

@@ -241,12 +241,15 @@ def list_sequences(data_dir: str | Path, names: Sequence[str] | None = None) -> 
     """The sequences under ``data_dir`` (see :func:`find_sequence_root`; folders with a
     ``seqinfo.ini``, sorted by name), or the ones named, in the order given. :class:`InputError` for a
     name that is not there (the message lists those that are), a repeated name, an empty list or a
-    single string instead of a list; errors of :func:`read_sequence` for a bad ``seqinfo.ini``."""
+    single string instead of a list, and (listing all) for a folder with ``gt/`` or ``det/`` but no
+    ``seqinfo.ini`` file, which would silently be left out; errors of :func:`read_sequence` for a bad
+    ``seqinfo.ini``."""
     if names is not None:
         names = _check_names(names)
     root = find_sequence_root(data_dir)
     found = _sequence_folders(root)
     if names is None:
+        _refuse_left_out(root, found)
         return [read_sequence(p) for p in found]
     known = {p.name for p in found}
     out = []
@@ -257,6 +260,19 @@ def list_sequences(data_dir: str | Path, names: Sequence[str] | None = None) -> 
             raise InputError(f"no sequence {name!r} (with a seqinfo.ini) in {root}; its sequences are: {listing}")
         out.append(read_sequence(root / name))
     return out
+
+
+def _refuse_left_out(root: Path, found: Sequence[Path]) -> None:
+    """:class:`InputError` for a folder of ``root`` that looks like a sequence (it has ``gt/`` or ``det/``)
+    but has no ``seqinfo.ini`` file: scoring "all sequences" without it would silently score fewer."""
+    have = set(found)
+    for p in sorted(root.iterdir()):
+        if p.is_dir() and p not in have and ((p / "gt").is_dir() or (p / "det").is_dir()):
+            raise InputError(
+                f"{p} has gt/ or det/ but no seqinfo.ini file, so it would be left out of all sequences of {root}: "
+                "add its seqinfo.ini ([Sequence] with seqLength, imWidth, imHeight, frameRate), move the folder "
+                "out, or name the sequences to use"
+            )
 
 
 def _check_names(names: Sequence[str]) -> list[str]:
@@ -299,7 +315,9 @@ def column_names(n_columns: int, ground_truth: bool = False) -> tuple[str, ...]:
 def _split_rows(path: Path) -> tuple[list[int], list[list[str]]]:
     """The non-blank lines of ``path`` as (1-based line numbers, cells split at commas)."""
     if not path.is_file():
-        raise InputError(f"MOT file {path} does not exist")
+        what = ("is a folder, not a text file" if path.is_dir() else
+                "is a symbolic link to nothing (broken, or a loop)" if path.is_symlink() else "does not exist")
+        raise InputError(f"MOT file {path} {what}")
     try:
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
