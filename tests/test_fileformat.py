@@ -311,3 +311,27 @@ def test_camera_and_arm_files_refuse_a_duplicate_key(tmp_path: Path):
     arm.write_text(Path(data_path("desktop_4dof")).read_text().replace("  d: 0.1\n", "  d: 0.1\n  d: 0.2\n", 1))
     with pytest.raises(FileFormatError, match="duplicate key 'd'"):
         load_arm(arm)
+
+
+def test_an_opencv_camera_file_where_a_robosight_yaml_is_expected_is_named_as_such(tmp_path):
+    """A real OpenCV camera file (written by OpenCV's FileStorage) passed as a body or pose file."""
+    import cv2
+    import numpy as np
+
+    from robosight.markers import load_body
+
+    path = tmp_path / "cam.yaml"
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("camera_matrix", np.eye(3))
+    fs.release()
+    with pytest.raises(FileFormatError, match="OpenCV FileStorage file") as exc:
+        load_body(path)
+    assert str(path) in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_a_charuco_board_with_a_marker_not_smaller_than_its_square_says_metres():
+    from robosight.errors import InputError
+    from robosight.markers.charuco import CharucoBoard
+
+    with pytest.raises(InputError, match=r"marker_length_m \(0.04 m\) must be smaller than square_length_m \(0.02 m\)"):
+        CharucoBoard(5, 7, 0.02, 0.04, "6x6_250")

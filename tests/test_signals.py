@@ -158,3 +158,26 @@ def _connected(port: int) -> bool:
         return True  # no /proc: the fixed wait above has to do
     hexport = f"{port:04X}"
     return any(r.split()[1].endswith(":" + hexport) and r.split()[3] == "01" for r in rows)
+
+
+@pytest.mark.parametrize("signum,code,word", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_outside_a_pipeline_is_said_with_its_own_exit_code(tmp_path, capsys, monkeypatch, signum, code, word):
+    """A command that runs no pipeline (here track eval, its scoring stubbed to receive the signal): Typer
+    would turn the interrupt into a silent exit 130, SIGTERM's too; main says it, 130 for SIGINT, 143 for SIGTERM."""
+    import robosight.track.evaluate as evaluate
+    from robosight.cli import main
+    from robosight.pipeline import Terminated
+
+    def interrupted(*args, **kwargs):
+        raise Terminated(signum) if signum == signal.SIGTERM else KeyboardInterrupt
+
+    seq = tmp_path / "Toy-01"
+    (seq / "det").mkdir(parents=True)
+    (seq / "gt").mkdir()
+    (seq / "seqinfo.ini").write_text("[Sequence]\nname=Toy-01\nimDir=img1\nframeRate=25\nseqLength=2\n"
+                                     "imWidth=640\nimHeight=480\nimExt=.jpg\n")
+    (seq / "det" / "det.txt").write_text("1,-1,10,10,20,40,0.9,-1,-1,-1\n")
+    (seq / "gt" / "gt.txt").write_text("1,1,10,10,20,40,1,-1,-1,-1\n")
+    monkeypatch.setattr(evaluate, "evaluate_mot", interrupted)
+    assert main(["track", "eval", "--data", str(tmp_path)]) == code
+    assert capsys.readouterr().err.strip() == f"robosight: {word}"

@@ -142,7 +142,11 @@ def load_yaml_mapping(
 
 
 def load_yaml(path: str | Path, text: str, error: type[FileFormatError] = FileFormatError) -> Any:
-    """Parse ``text`` (the content of ``path``) as YAML of any shape; ``error(path, None, ...)`` if invalid."""
+    """Parse ``text`` (the content of ``path``) as YAML of any shape; ``error(path, None, ...)`` if invalid
+    (an OpenCV FileStorage file, such as an OpenCV camera file, is said to be one)."""
+    if text.lstrip("\ufeff").startswith("%YAML:1.") or "!!opencv-matrix" in text:
+        raise error(path, None, "this is an OpenCV FileStorage file (%YAML:1.0 or !!opencv-matrix, as OpenCV "
+                                "camera files are), not the robosight YAML file expected here")
     try:
         return yaml.load(text, Loader=Yaml12SafeLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:

@@ -20,7 +20,7 @@ import typer
 # isort: off
 from robosight.cli import demo, markers, detect, track, arm, calib, run, bench, records  # noqa: F401
 # isort: on
-from robosight.cli.app import EXIT_USER_ERROR, app
+from robosight.cli.app import EXIT_USER_ERROR, SignalExit, app
 from robosight.cli.common import user_message
 from robosight.errors import RobosightError
 from robosight.pipeline import raise_on_sigterm
@@ -42,11 +42,11 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USER_ERROR
     except typer.Exit as exc:
         return int(exc.exit_code or 0)
+    except SignalExit as exc:  # outside a pipeline (which says how far it got itself)
+        return _interrupted(exc.__cause__)
     except (typer.Abort, KeyboardInterrupt) as exc:
         cause = exc if isinstance(exc, KeyboardInterrupt) else exc.__cause__ or exc.__context__
-        signum = getattr(cause, "signum", signal.SIGINT)
-        print(f"robosight: {'terminated' if signum == signal.SIGTERM else 'interrupted'}", file=sys.stderr)
-        return 128 + int(signum)
+        return _interrupted(cause)
     except OSError as exc:
         print(f"robosight: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
         return EXIT_USER_ERROR
@@ -68,6 +68,14 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupted(cause: BaseException | None) -> int:
+    """Say that a signal ended the command (SIGTERM carries its number, see ``raise_on_sigterm``; else
+    SIGINT) and return its exit code, 128 + the signal."""
+    signum = getattr(cause, "signum", signal.SIGINT)
+    print(f"robosight: {'terminated' if signum == signal.SIGTERM else 'interrupted'}", file=sys.stderr)
+    return 128 + int(signum)
 
 
 def _is_validation_error(exc: BaseException) -> bool:

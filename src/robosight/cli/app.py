@@ -2,16 +2,38 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Optional
+import signal
+from typing import Annotated, Any, Optional
 
 import typer
+from typer.core import TyperGroup
 
 from robosight import __version__
 from robosight.cli.bag import bag_app
 from robosight.cli.ros2 import ros2_app
 from robosight.cli.stream import stream_app
 
+
+class SignalExit(Exception):
+    """A signal that ended a command outside a pipeline (SIGINT's KeyboardInterrupt, or SIGTERM's
+    :class:`~robosight.pipeline.Terminated`), carried past Typer, which would make either a silent exit
+    130; :func:`robosight.cli.main` says it and exits 128 + ``signum``."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+class _RootGroup(TyperGroup):
+    def invoke(self, ctx: Any) -> Any:
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt as exc:
+            raise SignalExit(int(getattr(exc, "signum", signal.SIGINT))) from exc
+
+
 app = typer.Typer(
+    cls=_RootGroup,
     name="robosight",
     help="Robot vision from camera pixels to 6-DoF poses: offline, fast, honest about accuracy.",
     add_completion=False,

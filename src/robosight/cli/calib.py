@@ -30,7 +30,7 @@ def calibrate(
     max_views: Annotated[Optional[int], typer.Option("--max-views", help="Keep at most N views, chosen for image coverage and tilt (default: every view found that is not clearly blurred; from a video, only views that add coverage or tilt, at most 40).")] = None,
     reject_outliers: Annotated[bool, typer.Option("--reject-outliers/--keep-outliers", help="Drop outlier views and re-solve.")] = False,
     flavour: Annotated[str, typer.Option("--flavour", help="Camera file flavour: opencv, ros or json.")] = "opencv",
-    report: Annotated[Optional[Path], typer.Option("--report", help="Folder for report.md, coverage.png, view_errors.png.")] = None,
+    report: Annotated[Optional[Path], typer.Option("--report", help="Folder for report.md, coverage.png, view_errors.png (default: OUT_report beside --out, e.g. cam_report for cam.yaml).", show_default=False)] = None,
     overwrite: common.Overwrite = False,
     old_squares: Annotated[Optional[str], common.old_flag("--squares")] = None,
     old_model: Annotated[Optional[str], common.old_flag("--model")] = None,
@@ -58,27 +58,36 @@ def calibrate(
         common.check_flag("--max-views", max_views, "max_views")
     if every < 1:
         raise InputError(f"--every must be >= 1 (use every N-th video frame), got {every}")
+    # The library's names in its messages -> this command's flags (cols/rows are the squares for ChArUco).
+    names = {**common.FLAGS, "cols": "--cols", "rows": "--rows"}
     if pattern == "charuco":
         if squares_x is None or squares_y is None or marker_mm is None:
             raise InputError("--pattern charuco needs --squares-x, --squares-y and --marker-mm")
+        if marker_mm >= square_mm:  # said in millimetres and flags here, not in the board's metres
+            raise InputError(f"--marker-mm ({marker_mm:g} mm) must be smaller than --square-mm ({square_mm:g} mm): "
+                             "the marker sits inside a white square")
         cols, rows = squares_x, squares_y
+        names.update(cols="--squares-x", rows="--squares-y", marker_m="--marker-mm")
     report_dir = report if report is not None else out.parent / f"{out.stem}_report"
     result = run_calibrate(
         list(inputs), pattern=pattern, cols=cols, rows=rows,  # type: ignore[arg-type]
         square_m=square_m, marker_m=marker_m,
         dictionary=dictionary if pattern == "charuco" else None, model=model, n_dist=n_dist,  # type: ignore[arg-type]
         every=every, max_views=max_views, reject_outliers=reject_outliers, out_path=out, report_dir=report_dir,
-        flavour=flavour, sb=sb, overwrite=overwrite, option_names=common.FLAGS,
+        flavour=flavour, sb=sb, overwrite=overwrite, option_names=names,
     )
     cam = result.camera
     found = result.n_views_found
     typer.echo(f"RMS {result.rms_px:.3f} px over {result.n_views_used} of {found} views found; fx {cam.fx:.2f} "
                f"fy {cam.fy:.2f} cx {cam.cx:.2f} cy {cam.cy:.2f} px; worst view {result.worst_view}")
+    if result.no_pattern:  # images that gave no view: not in "N of M views found", so said here
+        shown = ", ".join(result.no_pattern[:4]) + (f" and {len(result.no_pattern) - 4} more" if len(result.no_pattern) > 4 else "")
+        typer.echo(f"pattern found in {found} of {result.n_images} images; not in {shown}")
     if result.dropped:  # one line; the report's view table has every view's reason
         typer.echo(spell_options(f"dropped {len(result.dropped)} of {found} views: {dropped_views(result)}",
-                                 common.FLAGS))
+                                 names))
     for w in result.warnings:
-        typer.echo(f"warning: {spell_options(w, common.FLAGS)}")
+        typer.echo(f"warning: {spell_options(w, names)}")
     if result.ill_conditioned:
         typer.echo("warning: the solve is ILL-CONDITIONED: the intrinsics are not trustworthy (see the report)")
     typer.echo(f"wrote {out} and the report in {report_dir}")
@@ -139,6 +148,20 @@ def handeye(
     result = run_hand_eye(robot, images=files, board=load_body(board), camera=load_camera(camera),
                           setup=setup, method=method, out_path=out, unit=unit, rotation=rotation, overwrite=overwrite)  # type: ignore[arg-type]
     typer.echo(result.table())
+    typer.echo(handeye_answer(result))
     for w in result.warnings:
         typer.echo(f"warning: {w}")
     typer.echo(f"wrote {out}")
+
+
+def handeye_answer(result) -> str:
+    """The answer itself, on one line, in the units of the edges: ``T_gripper_cam`` (eye-in-hand) or
+    ``T_base_cam`` (eye-to-hand) as translation in mm and roll/pitch/yaw in degrees (intrinsic Z-Y-X)."""
+    import numpy as np
+
+    name = "T_gripper_cam" if result.setup == "eye_in_hand" else "T_base_cam"
+    T = result.transform
+    xyz = " ".join(f"{v:.2f}" for v in T.translation * 1e3)
+    rpy = " ".join(f"{v:.3f}" for v in np.degrees(T.as_rpy()))
+    return f"{name} ({result.method}): xyz {xyz} mm, rpy {rpy} deg (roll pitch yaw, intrinsic Z-Y-X)"
+

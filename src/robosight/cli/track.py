@@ -133,6 +133,15 @@ def eval_cmc_share(scores) -> str:
             f"the rest {boxes_fps} fps; image reading not counted)")
 
 
+def benchmark_flag_spelling(message: str) -> str:
+    """``message`` with the library's ``benchmark='MOT17'`` and ``None`` (choose from the columns) in this
+    command's spelling: ``--benchmark MOT17``, and leaving ``--benchmark`` out."""
+    import re
+
+    text = message.replace(", or None to choose from the columns", ", or leave --benchmark out to choose from the columns")
+    return re.sub(r"\bbenchmark='([^']*)'", r"--benchmark \1", text)
+
+
 @track_app.command("eval")
 def track_eval(
     data: Annotated[Path, typer.Option("--data", help="MOTChallenge folder of sequences (seqinfo.ini, det/det.txt, gt/gt.txt).")],
@@ -176,9 +185,15 @@ def track_eval(
 
         postprocess = functools.partial(offline_postprocess, max_gap=max_gap, smooth=GSI_TAU if smooth == "gsi" else None,
                                         link=link)
-    scores = evaluate_mot(data, make_tracker, names, benchmark=benchmark, min_confidence=min_conf, postprocess=postprocess,
-                          name=tracker.strip().lower(), images=use_images)
+    try:
+        scores = evaluate_mot(data, make_tracker, names, benchmark=benchmark, min_confidence=min_conf,
+                              postprocess=postprocess, name=tracker.strip().lower(), images=use_images)
+    except InputError as exc:
+        spelled = benchmark_flag_spelling(str(exc))
+        if spelled == str(exc):
+            raise
+        raise InputError(spelled) from None
     text = (scores.table(("HOTA", "MOTA", "IDF1", "IDSW", "DetA", "AssA")) + f"\n{cmc_line}"
             + f"\n\n{tracker.strip().lower()}: {scores.frames} frames, tracker-only {scores.fps:,.0f} fps of CPU time"
             + (eval_cmc_share(scores) if use_images else ""))
-    common.print_table(text, out, overwrite)
+    common.print_table(benchmark_flag_spelling(text), out, overwrite)

@@ -53,8 +53,8 @@ class CharucoBoard:
         object.__setattr__(self, "marker_length_m", require_length_m("marker_length_m", self.marker_length_m))
         object.__setattr__(self, "legacy_pattern", bool(self.legacy_pattern))
         if self.marker_length_m >= self.square_length_m:
-            raise InputError(f"marker_length_m ({self.marker_length_m:g}) must be smaller than "
-                             f"square_length_m ({self.square_length_m:g})")
+            raise InputError(f"marker_length_m ({self.marker_length_m:g} m) must be smaller than "
+                             f"square_length_m ({self.square_length_m:g} m)")
         self.opencv()  # fails early on an unknown dictionary
 
     @classmethod

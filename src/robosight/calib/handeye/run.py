@@ -52,6 +52,15 @@ def _detect_board(image: NDArray, board: Any, camera: CameraModel):
     return charuco_pose.T_cam_body, found.object_points, found.corners
 
 
+def check_image_size(image: NDArray, camera: CameraModel, label: str) -> None:
+    """:class:`InputError` when ``image`` is not the size ``camera`` was calibrated for: its corners would
+    be read through the wrong lens, and every pose (and so the hand-eye answer) would be silently wrong."""
+    h, w = np.asarray(image).shape[:2]
+    if (w, h) != (camera.width, camera.height):
+        raise InputError(f"the camera is for {camera.width}x{camera.height} images but {label} is {w}x{h}: "
+                         "use the camera file calibrated at this resolution")
+
+
 def run_hand_eye(  # noqa: C901
     robot_poses_path: str | Path,
     target_poses: Sequence[Transform] | None = None,
@@ -80,8 +89,8 @@ def run_hand_eye(  # noqa: C901
     Returns the :class:`HandEyeResult`; skipped pairs are listed in ``result.skipped`` and
     ``result.warnings``. Raises :class:`InputError` when neither or
     both of ``target_poses`` and ``images`` are given, counts differ ("12 robot poses but 11 images"), an
-    image cannot be read, images come without a board or camera, the dictionary is unknown, or fewer
-    than 3 pairs remain.
+    image cannot be read or is not the camera's image size, images come without a board or camera, the
+    dictionary is unknown, or fewer than 3 pairs remain.
     """
     if out_path is not None:
         check_writable(out_path, overwrite)  # before any work: a result is never lost at the end
@@ -126,6 +135,7 @@ def run_hand_eye(  # noqa: C901
                     raise InputError(str(exc)) from None
             else:
                 arr = np.asarray(src)
+            check_image_size(arr, camera, label)
             found = _detect_board(arr, board, camera)
             if found is None:
                 notes.append(f"pose {i} ({label}): board not found, pair skipped")

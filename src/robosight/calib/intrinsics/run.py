@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Literal, TypedDict
@@ -112,10 +114,8 @@ def run_calibration(
     Raises :class:`InputError` when the pattern is found in no image, on bad sizes or an unknown
     dictionary.
     """
-    from robosight.calib.report import report_markdown, save_report_images
-
     o = calibration_options(options)
-    pattern, out_path, report_dir, overwrite = o["pattern"], o["out_path"], o["report_dir"], o["overwrite"]
+    pattern, out_path, report_dir = o["pattern"], o["out_path"], o["report_dir"]
     spec: Pattern
     if pattern == "chessboard":
         spec = ChessboardPattern(o["cols"], o["rows"], o["square_m"], sb=o["sb"])
@@ -130,15 +130,65 @@ def run_calibration(
     if flavour not in ("opencv", "ros", "json"):
         raise InputError(f"unknown camera file flavour '{flavour}' (opencv, ros or json)")
     report_files = [Path(report_dir) / n for n in ("report.md", "coverage.png", "view_errors.png")] if report_dir else []
-    check_all_writable(([Path(out_path)] if out_path is not None else []) + report_files, overwrite, make_parents=True)
+    outputs = ([Path(out_path)] if out_path is not None else []) + report_files
+    new_folders = absent_folders(outputs)  # noted before check_all_writable makes them
+    try:
+        return _calibrate_and_save(views, spec, o, outputs, select=select, drop_redundant=drop_redundant,
+                                   skipped=skipped)
+    finally:  # done, failed or interrupted: a folder this call made and left empty is removed again
+        remove_empty_folders(new_folders)
+
+
+def absent_folders(paths: Iterable[str | Path]) -> list[Path]:
+    """The folders that writing ``paths`` would create (each path's parent and its parents up to the first
+    that exists), deepest first: what :func:`remove_empty_folders` may remove again."""
+    absent: set[Path] = set()
+    for path in paths:
+        folder = Path(path).absolute().parent
+        while not os.path.lexists(folder) and folder != folder.parent:
+            absent.add(folder)
+            folder = folder.parent
+    return sorted(absent, key=lambda f: len(f.parts), reverse=True)
+
+
+def remove_empty_folders(folders: Iterable[Path]) -> None:
+    """Remove each of ``folders`` (deepest first) that is a folder, not a link, and empty; a folder
+    that holds anything (a written file, someone else's) is kept (``os.rmdir`` refuses it)."""
+    for folder in folders:
+        try:
+            if folder.is_dir() and not folder.is_symlink():
+                folder.rmdir()
+        except OSError:
+            pass  # not empty, or not ours to remove
+
+
+def _calibrate_and_save(
+    views: Iterable[tuple[str, NDArray[np.uint8]]],
+    spec: Pattern,
+    o: CalibrationOptions,
+    outputs: list[Path],
+    *,
+    select: bool,
+    drop_redundant: bool,
+    skipped: Sequence[tuple[str, str]],
+) -> CalibrationResult:
+    """The body of :func:`run_calibration` once its options are checked: outputs, views, solve, files."""
+    from robosight.calib.report import report_markdown, save_report_images
+
+    pattern, out_path, report_dir, overwrite = o["pattern"], o["out_path"], o["report_dir"], o["overwrite"]
+    flavour = o["flavour"]
+    check_all_writable(outputs, overwrite, make_parents=True)
     if isinstance(views, (str, Path)):
         raise InputError(f"run_calibration takes (name, image) views, got the path {views}; "
                          "open files with robosight.io.read_views")
     observations, log = detect_views(views, spec)
     n_images = len(log)
     if not observations:
-        hint = ("check cols and rows (the inner corners across and down)" if pattern == "chessboard"
-                else "check cols and rows (the squares across and down), the dictionary and marker_m")
+        names = o["option_names"] or {}
+        cols, rows = names.get("cols", "cols"), names.get("rows", "rows")
+        hint = (f"check {cols} and {rows} (the inner corners across and down)" if pattern == "chessboard"
+                else f"check {cols} and {rows} (the squares across and down), "
+                     f"{names.get('dictionary', 'the dictionary')} and {names.get('marker_m', 'marker_m')}")
         extra = f" ({len(skipped)} more could not be read)" if skipped else ""
         raise InputError(f"pattern not found in any of {n_images} images{extra}: {hint}")
     selection = None
@@ -155,6 +205,7 @@ def run_calibration(
     notes += [f"skipped {name}: {why}" for name, why in skipped]
     notes += [f"no pattern in {name}" for name, found, _ in log if not found]
     result = _with_notes(result, notes, selection)
+    result = replace(result, n_images=n_images, no_pattern=tuple(name for name, found, _ in log if not found))
     if out_path is not None:
         save_camera(result.camera, out_path, flavour=flavour, overwrite=overwrite)  # type: ignore[arg-type, call-arg]
     if report_dir is not None:
@@ -166,6 +217,4 @@ def run_calibration(
 
 
 def _with_notes(result: CalibrationResult, notes: list[str], selection: ViewSelection | None) -> CalibrationResult:
-    from dataclasses import replace
-
     return replace(result, notes=tuple(result.notes) + tuple(notes), selection=selection)

@@ -73,6 +73,8 @@ class CalibrationResult:
     * ``selection``: the :class:`ViewSelection` that chose ``views`` among the views where the pattern
       was found (set by :func:`~robosight.calib.run_calibration`; None when every view found was passed
       in): ``n_views_found`` and ``dropped`` account for every view found.
+    * ``n_images``: images read (:func:`run_calibration`; None when not known); ``no_pattern``: the names
+      of those in which the pattern was not found (they are no view, so ``n_views_found`` leaves them out).
     """
 
     camera: CameraModel
@@ -95,6 +97,8 @@ class CalibrationResult:
     k3_check: dict[str, float] | None = None
     notes: tuple[str, ...] = field(default=())
     selection: ViewSelection | None = None
+    n_images: int | None = None
+    no_pattern: tuple[str, ...] = ()
 
     @property
     def rms_per_coordinate_px(self) -> float:
