@@ -75,3 +75,27 @@ def test_demo_end_to_end_at_a_small_size_writes_the_three_outputs(tmp_path, caps
     assert n == 8
     summary = (out / "summary.md").read_text()
     assert "| distance |" in summary and "false positives" in summary
+
+
+@pytest.mark.parametrize("wrote", [True, False])
+def test_an_interrupted_run_claims_files_only_when_it_wrote_some(tmp_path, capsys, wrote):
+    """A run whose only sinks write no file (a Foxglove server, DDS topics) is interrupted: the line says how
+    far it got, without "the files written hold those frames", which it says when a sink wrote a file."""
+    import signal as signals
+    from types import SimpleNamespace
+
+    import typer
+
+    from robosight.cli.common import finish_run
+    from robosight.pipeline import RunStats
+
+    written = tmp_path / "records.jsonl"
+    written.write_text("{}\n")
+    sink = SimpleNamespace(written=[written] if wrote else [])
+    stats = RunStats(frames_read=4, frames_processed=4, interrupted=True, signal=signals.SIGTERM)
+    with pytest.raises(typer.Exit) as exc:
+        finish_run(stats, [sink], "bag:x", tmp_path)
+    assert exc.value.exit_code == 143
+    line = capsys.readouterr().err.strip()
+    assert line.startswith("robosight: interrupted (SIGTERM) after 4 frame(s)")
+    assert ("the files written hold those frames" in line) is wrote

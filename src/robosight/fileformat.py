@@ -157,11 +157,15 @@ def read_text_file(path: str | Path, what: str) -> tuple[Path, str]:
     """``(path, text)`` of a UTF-8 (optionally BOM-prefixed) text file; :class:`InputError` naming
     ``what`` ("body file", "robot pose file") when it is missing or unreadable."""
     p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{what} {p} is a folder, not a file")
     if not p.is_file():
         raise InputError(f"{what} not found: {p}")
     try:
         return p, p.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError:
+        raise InputError(f"{what} {p} is not a text (YAML) file: it is not UTF-8") from None
+    except OSError as exc:
         raise InputError(f"cannot read {what} {p}: {exc}") from None
 
 

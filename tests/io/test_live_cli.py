@@ -60,14 +60,16 @@ def test_every_pipeline_command_prints_the_live_page_address(marker_video, tmp_p
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--live", "--live-host", "0.0.0.0"], "token"),
+    (["--live", "--live-host", "0.0.0.0"], "--live-host '0.0.0.0' is not a loopback address, so the live view needs --live-token"),
+    (["--live", "--live-token", "short"], "--live-token (or ROBOSIGHT_LIVE_TOKEN) must be a printable string of 16"),
     (["--live-port", "8123"], "need --live"),
     (["--live", "--live-port", "70000"], "port number"),
 ])
 def test_live_flags_are_checked_before_anything_runs(marker_video, tmp_path, capsys, args, message):
     out = tmp_path / "o"
     assert main(["markers", "detect", str(marker_video), *args, "--out", str(out), "--no-progress"]) == 2
-    assert message in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1 and "Config" not in err, err
     assert not out.exists() or not any(out.iterdir())
 
 

@@ -24,6 +24,17 @@ def _check_rrd(rrd: Optional[Path], overwrite: bool) -> None:
     check_writable(rrd, overwrite, make_parents=True)
 
 
+def check_tcp_options(tcp: int, host: str, token: Optional[str]) -> None:
+    """Before any work: ``--tcp`` is a port, a ``--token`` is usable, and a ``--tcp-host`` off loopback has
+    one; the errors name these flags (the config's own message names its fields)."""
+    from robosight.errors import InputError
+
+    if not 0 <= tcp <= 65535:
+        raise InputError(f"--tcp must be a port number 0..65535, got {tcp}")
+    common.check_server_flags(host, token, "--tcp-host", "--token", "ROBOSIGHT_STREAM_TOKEN", "the joint stream",
+                              "the joint stream's clients send it first")
+
+
 @arm_app.command("track")
 @common.pipeline_options(omit=("width", "height", "fps", "duration"))
 def arm_track(
@@ -51,8 +62,8 @@ def arm_track(
 
     if method not in ("fit", "relative", "both"):
         raise InputError(f"--method must be one of fit, relative, both, got '{method}'")
-    if tcp is not None and not 0 <= tcp <= 65535:
-        raise InputError(f"--tcp must be a port number 0..65535, got {tcp}")
+    if tcp is not None:
+        check_tcp_options(tcp, tcp_host, token)
     src_cfg = opts.source(f"camera:{source}" if source.isdigit() else source, camera)
     sinks = opts.sinks(src_cfg, out, "arm.jsonl", "_arm")
     if viewer or rrd is not None:

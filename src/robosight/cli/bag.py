@@ -13,12 +13,14 @@ bag_app = typer.Typer(help="ROS bags (ROS 1 .bag, ROS 2 sqlite3/mcap): show what
 
 @bag_app.command("info")
 def bag_info_command(
-    path: Annotated[Path, typer.Argument(help="A ROS 1 .bag, a ROS 2 bag folder, or a .mcap / .db3 file.")],
+    path: Annotated[Path, typer.Argument(help="A ROS 1 .bag, a ROS 2 bag folder, or a .mcap / .db3 file (bag:PATH, as a source takes it, works too).")],
 ) -> None:
-    """Print the bag's storage, time span and message count, then one line per topic: name, type,
-    count and, for image and CameraInfo topics, the first message's size and encoding."""
+    """Print the bag's storage, time span and message count, then one line per topic: name, type, count and, for image and CameraInfo topics, the first message's size and encoding."""  # one line: typer keeps line breaks
     from robosight.io.ros.info import bag_info
 
+    text = str(path)
+    if text.startswith("bag:") and not path.exists():  # the source syntax (markers detect bag:PATH)
+        path = Path(text[len("bag:"):])
     info = bag_info(path)
     typer.echo(f"{info.path}: {info.storage}, {info.message_count} messages, {info.duration_s:.3f} s "
                f"(start {info.start_s:.6f} s)")

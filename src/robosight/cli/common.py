@@ -264,7 +264,29 @@ def live_sinks(live: bool, host: str, port: int, token: str | None) -> list:
         from robosight.errors import InputError
 
         raise InputError(f"--live-port must be a port number 0..65535, got {port}")
+    check_server_flags(host, token, "--live-host", "--live-token", "ROBOSIGHT_LIVE_TOKEN", "the live view",
+                       "the page must present it (?token=...)")
     return [LiveSinkConfig(host=host, port=port, token=token)]
+
+
+def check_server_flags(host: str, token: str | None, host_flag: str, token_flag: str, env_var: str, what: str,
+                       use: str) -> None:
+    """Before any work, in the command's own flags: a given token is a usable secret, and a host off
+    loopback has one (the server configs would say the same naming their fields). ``what``: the server
+    ("the live view"); ``use``: how its clients use the token."""
+    from robosight.errors import InputError
+    from robosight.io.joint_stream import check_token, is_loopback_host
+
+    if token is not None:
+        try:
+            check_token(token)
+        except InputError:
+            raise InputError(f"{token_flag} (or {env_var}) must be a printable string of 16 to 256 characters "
+                             f"(e.g. secrets.token_urlsafe()); {use}") from None
+    elif not is_loopback_host(host):
+        raise InputError(f"{host_flag} {host!r} is not a loopback address, so {what} needs {token_flag} (a shared "
+                         f"secret of 16 to 256 printable characters, or {env_var}); binding 127.0.0.1, ::1 or "
+                         "localhost needs none")
 
 
 # ---- messages: API parameter names -> this CLI's flags (the library never names flags) ---------------
@@ -499,8 +521,8 @@ def finish_run(stats, sinks, source, out: Path, images_are: str = "annotated") -
     if stats.interrupted:
         signum = int(stats.signal or 2)
         name = "SIGTERM" if signum == 15 else "Ctrl-C" if signum == 2 else f"signal {signum}"
-        print(f"robosight: interrupted ({name}) after {stats.frames_processed} frame(s); the files written hold "
-              "those frames", file=sys.stderr)
+        held = "; the files written hold those frames" if written_files(sinks) else ""
+        print(f"robosight: interrupted ({name}) after {stats.frames_processed} frame(s){held}", file=sys.stderr)
         raise typer.Exit(128 + signum)
     if stats.frames_processed == 0:
         reasons = "; ".join(f"{k}: {v}" for k, v in stats.skip_reasons.items())

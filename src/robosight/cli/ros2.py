@@ -21,10 +21,7 @@ def ros2_node_command(
 ) -> None:
     """Run a pipeline's stages as a ROS 2 node on an image topic.
 
-    Publishes vision_msgs/Detection2DArray, a PoseStamped per marker and (publish_tf) tf. Node parameters
-    (image_topic, camera_info_topic, detections_topic, topic_prefix, frame_id, publish_tf,
-    hsv.<colour>.lower/upper) go after --ros-args: -p image_topic:=/cam/image_raw. Stops on Ctrl-C or after
-    source.max_frames images."""
+    Publishes vision_msgs/Detection2DArray, a PoseStamped per marker and (publish_tf) tf. Node parameters (image_topic, camera_info_topic, detections_topic, topic_prefix, frame_id, publish_tf, hsv.<colour>.lower/upper) go after --ros-args: -p image_topic:=/cam/image_raw. Stops on Ctrl-C or after source.max_frames images."""  # noqa: E501 (one line per paragraph: typer keeps line breaks)
     from robosight.errors import FileFormatError, InputError
     from robosight.io.ros.node import import_rclpy, run_node
 

@@ -20,7 +20,7 @@ from robosight.cli.common import (
 
 @app.command("run")
 def run(
-    config: Annotated[Path, typer.Argument(help="Pipeline YAML: source, stages, sinks (print one with --print-config on markers detect, detect or track run).")],
+    config: Annotated[Path, typer.Argument(help="Pipeline YAML: source, stages, sinks (print one with --print-config on markers detect, detect, track run or arm track).")],
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="Override a value, e.g. --set stages[0].conf=0.4 or --set source.input=camera:0 (repeatable).")] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Validate the config and print the pipeline's graph; run nothing.")] = False,
     overwrite: Overwrite = False,

@@ -11,6 +11,26 @@ stream_app = typer.Typer(help="Network streams: serve a video, images or a camer
                          no_args_is_help=True)
 
 
+#: The option names of check_server_options' messages and the flag that sets each.
+_FLAGS = {"scale": "--scale", "quality": "--quality", "fps": "--fps", "port": "--port"}
+
+
+def check_flags(host: str, port: int, token: str | None, scale: float, quality: int, fps: float | None) -> None:
+    """:func:`~robosight.io.streams.sender.check_server_options`, with its errors naming this command's
+    flags (``--scale must be in (0, 1], got 2.0``; a host off loopback needs ``--token``)."""
+    import re
+
+    from robosight.errors import InputError
+    from robosight.io.streams.sender import check_server_options
+
+    try:
+        check_server_options(host, port, token, scale, quality, fps)
+    except InputError as exc:
+        text = re.sub(r"^(scale|quality|fps|port) ", lambda m: _FLAGS[m.group(1)] + " ", str(exc))
+        text = text.replace("give a token (", "give --token (").replace("host '", "--host '", 1)
+        raise InputError(text) from None
+
+
 @stream_app.command("serve")
 def stream_serve(
     source: Annotated[str, typer.Argument(help="A video file, a folder of images, an image, or a live camera camera:0.")],
@@ -23,16 +43,14 @@ def stream_serve(
     loop: Annotated[bool, typer.Option("--loop", help="Start the source again when it ends.")] = False,
     camera: Annotated[Optional[Path], typer.Option("--camera", help="Camera model file (checked against the images).")] = None,
 ) -> None:
-    """Serve SOURCE at ws://HOST:PORT/ as binary messages (24-byte header + JPEG, see robosight.io.streams.wire)
-    to every client, latest frame wins per client. Runs until the source ends (exit 0) or Ctrl-C (130)."""
+    """Serve SOURCE at ws://HOST:PORT/ as binary messages (24-byte header + JPEG, see robosight.io.streams.wire) to every client, latest frame wins per client. Runs until the source ends (exit 0) or Ctrl-C (130)."""  # one line: typer keeps line breaks
     import signal
     import sys
 
     from robosight.apps.compose import SourceConfig, open_config_source
     from robosight.io.streams import StreamServer
-    from robosight.io.streams.sender import check_server_options
 
-    check_server_options(host, port, token, scale, quality, fps)
+    check_flags(host, port, token, scale, quality, fps)
     config = SourceConfig(input=source, camera=camera)
     first, _, _ = open_config_source(config)  # bad input is reported before anything listens
     opened = [first]

@@ -98,11 +98,23 @@ def open_config_source(cfg: SourceConfig) -> tuple[Any, Any, bool]:
         height = cfg.height or (cam.height if cam is not None else None)
         return CameraSource(device, cam, width=width, height=height, fps=cfg.fps), cam, True
     path = Path(cfg.input)
-    if not path.exists():
-        raise InputError(f"input not found: {path}")
+    check_file_input(path)
     cam = load_camera_for(cfg.camera, path) if cfg.camera is not None else None
     src = open_source(path, cam)
     return src, cam, isinstance(src, VideoSource)
+
+
+#: Suffixes of ROS bag files (read only as ``bag:PATH`` inputs).
+BAG_SUFFIXES = (".bag", ".mcap", ".db3")
+
+
+def check_file_input(path: Path) -> None:
+    """A file or folder input exists and is not a ROS bag given without ``bag:`` (which the image and
+    video readers would only call unreadable); :class:`InputError` otherwise."""
+    if not path.exists():
+        raise InputError(f"input not found: {path}")
+    if path.suffix.lower() in BAG_SUFFIXES or (path.is_dir() and (path / "metadata.yaml").is_file()):
+        raise InputError(f"{path} looks like a ROS bag: give it as bag:{path}")
 
 
 def open_network_source(cfg: SourceConfig) -> tuple[Any, Any, bool]:
@@ -199,6 +211,9 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
     annotate: Callable | None = None
     extras: dict[str, Any] = {}
     camera_file = str(config.source.camera) if config.source.camera is not None else None
+    # A camera the source brought (a bag's CameraInfo) has no file to name: the header carries the model.
+    own_camera = ({} if camera_file is not None or cam is None else
+                  {"camera": {"K": cam.K.tolist(), "dist": cam.dist.tolist(), "size": list(cam.size)}})
     for k, s in enumerate(config.stages):
         problem = stage_problem(config, k, cam is not None)
         if problem is not None:
@@ -222,7 +237,7 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
             length = s.marker_length_m
             annotate = lambda f, r, length=length: annotate_markers(f, r, length)  # noqa: E731
             header = {"dictionary": s.dictionary, "poses": length is not None, "marker_length_m": length,
-                      "camera_file": camera_file}
+                      "camera_file": camera_file, **own_camera}
         elif isinstance(s, DetectStageConfig):
             from robosight.detect.stage import DetectStage
             from robosight.viz import annotate_detections
@@ -271,7 +286,7 @@ def _stages(config: PipelineConfig, cam: Any, is_video: bool, detectors: dict[in
             extras["arm_stage"] = stage
             record, annotate = arm_record, annotate_arm
             header = {"format": "robosight.arm_track", "arm": arm.name, "arm_file": str(s.arm),
-                      "camera_file": camera_file, "method": s.method, "joint_names": list(stage.joint_names),
+                      "camera_file": camera_file, **own_camera, "method": s.method, "joint_names": list(stage.joint_names),
                       "units": {"t": "s", "q_rad": "rad", "q_deg": "deg", "xyz_m": "m"}}
         elif isinstance(s, TrackStageConfig):
             from robosight.track.factory import make_tracker, resolve_cmc

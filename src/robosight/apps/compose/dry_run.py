@@ -24,7 +24,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from robosight.apps.compose.build import stage_problem
+from robosight.apps.compose.build import check_file_input, stage_problem
 from robosight.apps.compose.config import (
     ArmStageConfig,
     BagSinkConfig,
@@ -55,8 +55,8 @@ def check_runnable(config: PipelineConfig) -> list[Path]:
     for stage in config.stages:
         if isinstance(stage, DetectStageConfig):
             _check_model(stage)
-    if config.source.kind == "file" and not Path(config.source.input).exists():
-        raise InputError(f"input not found: {Path(config.source.input)}")
+    if config.source.kind == "file":
+        check_file_input(Path(config.source.input))
     if config.source.camera is not None:
         _check_camera_file(Path(config.source.camera))
     inputs = _input_images(config)
@@ -137,6 +137,8 @@ def _check_camera_file(path: Path) -> None:
 def _check_text_file(path: str | Path, what: str) -> None:
     """What :func:`robosight.fileformat.read_text_file` refuses before it reads."""
     p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{what} {p} is a folder, not a file")
     if not p.is_file():
         raise InputError(f"{what} not found: {p}")
 

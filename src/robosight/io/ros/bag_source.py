@@ -72,7 +72,7 @@ def open_bag(path: str | Path) -> Any:
         profile = _mcap_profile(p) if "Profile is not ros2" in str(exc) else None
         if profile is not None:
             raise InputError(f"{p} is an MCAP file but not a ROS bag (its profile is {profile!r}, not 'ros1' or "
-                             "'ros2'; robosight's foxglove sink writes such files): open it in Foxglove") from None
+                             "'ros2'; robosight's mcap sink writes such files): open it in Foxglove") from None
         raise InputError(f"cannot read bag {p}: {' '.join(str(exc).split())}") from None  # YAML errors span lines
     try:
         check_message_counts(reader, p)

@@ -64,6 +64,32 @@ def check_server_options(host: str, port: int, token: str | None, scale: float, 
                         "secret, e.g. secrets.token_urlsafe())")
 
 
+class Pacer:
+    """Paces frames at ``rate`` per second on ``clock`` (seconds), waiting with ``wait(seconds)``: each
+    :meth:`next_frame` returns when the next frame is due. The schedule runs on across the passes of a
+    looping source (a one-image source is paced too, not sent as fast as it loops); when the sender fell
+    behind by more than a frame it restarts from now rather than bursting to catch up. ``rate`` <= 0:
+    no pacing."""
+
+    def __init__(self, wait: Callable[[float], object], clock: Callable[[], float] = time.monotonic) -> None:
+        self._wait = wait
+        self._clock = clock
+        self._due: float | None = None
+
+    def next_frame(self, rate: float) -> None:
+        """Wait until the next frame at ``rate`` frames/s is due (at once for the first one)."""
+        if rate <= 0:
+            self._due = None
+            return
+        now = self._clock()
+        if self._due is None or self._due - now < -1.0 / rate:  # first frame, or behind by over a frame
+            self._due = now
+        lag = self._due - now
+        if lag > 0:
+            self._wait(lag)
+        self._due += 1.0 / rate
+
+
 class StreamServer:
     """Serve ``source`` (a robosight source, any iterable of :class:`Frame`, or a zero-argument callable
     that opens one: needed with ``loop`` for sources that cannot be iterated twice, such as a video file)
@@ -76,7 +102,8 @@ class StreamServer:
     most this many frames per second; None = the source's own ``fps`` attribute (a video file plays at
     its frame rate), 0 = as fast as the source gives them. ``loop``: start the source again when it ends.
     ``wait_for_clients``: read nothing from the source until this many clients are connected (so that
-    they get every frame from the first).
+    they get every frame from the first). ``pacer``: the frame pacing (default a :class:`Pacer` on the
+    monotonic clock, woken by :meth:`stop`).
     When the source ends (without ``loop``) every client gets the last frame and a close with code 1000
     (end of stream); :meth:`stop` closes with 1001 (going away), which clients treat as a drop.
 
@@ -99,6 +126,7 @@ class StreamServer:
         loop: bool = False,
         max_clients: int = 16,
         wait_for_clients: int = 0,
+        pacer: Pacer | None = None,
     ) -> None:
         token = check_server_options(host, port, token, scale, quality, fps)
         self._websockets = import_websockets()
@@ -125,6 +153,7 @@ class StreamServer:
         self.refused = 0
         self.error = ""
         self._stop = threading.Event()
+        self._pacer = pacer if pacer is not None else Pacer(self._stop.wait)
         self._done = threading.Event()
         self._aloop: asyncio.AbstractEventLoop | None = None
         self._server: Any = None
@@ -233,18 +262,14 @@ class StreamServer:
     def _publish_all(self, source: Iterable[Frame]) -> int:
         """Publish every frame of one pass over ``source``, paced; returns how many frames it had."""
         rate = self._frame_rate(source)
-        t0 = time.monotonic()
         n = 0
-        for n, frame in enumerate(source, 1):
+        for frame in source:
+            n += 1
             if self._stop.is_set():
                 break
-            if rate > 0:
-                due = t0 + (n - 1) / rate
-                lag = due - time.monotonic()
-                if lag > 0:
-                    self._stop.wait(lag)
-                elif lag < -1.0 / rate:  # fell behind by more than a frame: no burst to catch up
-                    t0 = time.monotonic() - (n - 1) / rate
+            self._pacer.next_frame(rate)  # one schedule over every pass of a looping source
+            if self._stop.is_set():
+                break
             self.frames_read += 1
             t_capture = time.time()
             if frame.image is None:
