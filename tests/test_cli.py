@@ -77,6 +77,38 @@ def test_demo_end_to_end_at_a_small_size_writes_the_three_outputs(tmp_path, caps
     assert "| distance |" in summary and "false positives" in summary
 
 
+def test_the_demo_camera_file_lets_markers_detect_find_the_poses_again(tmp_path, capsys):
+    """The demo writes the camera its frames were rendered with (camera.yaml): the same model as the
+    scene's, and with it markers detect on the raw demo frames gives the demo's own poses."""
+    import numpy as np
+
+    from robosight.camera import load_camera
+    from robosight.io import SyntheticSource
+    from robosight.synth import demo_scene
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--duration", "0.5", "--fps", "6", "--no-progress", "--no-video"]) == 0
+    assert str(out / "camera.yaml") in capsys.readouterr().out
+    scene = demo_scene(duration_s=0.5, fps=6, seed=0)
+    camera = load_camera(out / "camera.yaml")
+    assert np.array_equal(camera.K, scene.camera.K) and np.array_equal(camera.dist, scene.camera.dist)
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for frame in SyntheticSource(scene):
+        cv2.imwrite(str(frames / f"{frame.index:03d}.png"), frame.image)
+    again = tmp_path / "again"
+    assert main(["markers", "detect", str(frames), "--camera", str(out / "camera.yaml"), "--marker-mm", "50",
+                 "--dict", scene.dictionary, "--out", str(again), "--no-progress"]) == 0
+    demo = [json.loads(line) for line in (out / "poses.jsonl").read_text().splitlines()[1:]]
+    found = [json.loads(line) for line in (again / "poses.jsonl").read_text().splitlines()[1:]]
+    assert len(found) == len(demo) == 3
+    for d, f in zip(demo, found):
+        truth = {m["id"]: np.array(m["xyz_m"]) for m in d["markers"] if "xyz_m" in m}
+        seen = {m["id"]: np.array(m["xyz_m"]) for m in f["markers"] if "xyz_m" in m}
+        assert truth and set(truth) == set(seen)
+        assert max(float(np.linalg.norm(truth[i] - seen[i])) for i in truth) < 0.005  # 5 mm
+
+
 @pytest.mark.parametrize("wrote", [True, False])
 def test_an_interrupted_run_claims_files_only_when_it_wrote_some(tmp_path, capsys, wrote):
     """A run whose only sinks write no file (a Foxglove server, DDS topics) is interrupted: the line says how

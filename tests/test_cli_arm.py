@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from robosight.camera import save_camera
+from robosight.camera import load_camera
 from robosight.cli import main
 from robosight.robot import data_path
 
@@ -61,7 +61,10 @@ def test_arm_track_survives_the_demos_own_video(tmp_path, capsys):
     assert code == 0, capsys.readouterr().err
     capsys.readouterr()
     scene = demo_arm_scene(0.6, 5.0)[1]
-    cam = save_camera(scene.camera, tmp_path / "cam.yaml")
+    cam = demo / "camera.yaml"  # the demo writes the camera its video was rendered with
+    loaded = load_camera(cam)
+    assert np.array_equal(loaded.K, scene.camera.K) and np.array_equal(loaded.dist, scene.camera.dist)
+    assert loaded.size == scene.camera.size
     out = tmp_path / "track"
     code = main(["arm", "track", str(demo / "arm.mp4"), "--arm", str(data_path("desktop_4dof")), "--camera",
                  str(cam), "--out", str(out), "--no-progress"])

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robosight.apps.synthetic_run import SyntheticRunFigures, run_figures, speed_lines
+from robosight.camera import save_camera
 from robosight.files import atomic_write, check_all_writable
 from robosight.frames import Frame, Result
 from robosight.io import JsonlSink, SyntheticSource, VideoSink
@@ -188,14 +189,14 @@ def run_demo(
     overwrite: bool = False,
 ) -> tuple[DemoSummary, Path]:
     """Render the demo scene, run detection -> refinement -> IPPE pose on every frame, write
-    ``poses.jsonl``, ``demo.mp4`` (annotated by ``annotate`` when given) and ``summary.md`` in
-    ``out_dir``, and return the summary and the output folder. ``corner_refinement`` selects the corner
+    ``poses.jsonl``, ``demo.mp4`` (annotated by ``annotate`` when given), ``summary.md`` and the scene's
+    camera, ``camera.yaml`` (for tracking ``demo.mp4`` again), in ``out_dir``, and return the summary and the output folder. ``corner_refinement`` selects the corner
     method of :class:`MarkerDetector` (to compare robosight's with OpenCV's on the same frames);
     ``video_mode`` searches predicted regions first and resolves pose ambiguity over time. Existing
     outputs are refused before anything runs unless ``overwrite``; every file is written atomically."""
     out = Path(out_dir)
-    check_all_writable([out / "poses.jsonl", out / "summary.md"] + ([out / "demo.mp4"] if write_video else []),
-                       overwrite, make_parents=True)
+    check_all_writable([out / "poses.jsonl", out / "summary.md", out / "camera.yaml"]
+                       + ([out / "demo.mp4"] if write_video else []), overwrite, make_parents=True)
     scene = demo_scene(duration_s=duration_s, fps=fps, seed=seed)
     source = SyntheticSource(scene)
     stage = MarkerPoseStage(MarkerDetector(scene.dictionary, corner_refinement), marker_length_m=scene.marker_length_m,
@@ -218,4 +219,5 @@ def run_demo(
     summary.environment["video mode"] = "on" if video_mode else "off"
     if stats.frames_processed:
         atomic_write(out / "summary.md", summary_markdown(summary, describe_scene(scene)), overwrite)
+        save_camera(scene.camera, out / "camera.yaml", overwrite=overwrite)  # the video's exact camera
     return summary, out

@@ -164,7 +164,7 @@ def arm_demo(
     typer.echo(f"frames {summary.frames} (skipped {summary.frames_skipped}, no arm markers "
                f"{summary.frames_without_markers}); arm stage {summary.pipeline_ms_per_frame:.1f} ms/frame "
                f"({summary.pipeline_fps:.0f} fps), rendering {summary.render_ms_per_frame:.1f} ms/frame")
-    outputs = [out / o for o in ["arm.jsonl", "summary.md"] + (["arm.mp4"] if video else [])]
+    outputs = [out / o for o in ["arm.jsonl", "summary.md"] + (["arm.mp4"] if video else []) + ["camera.yaml"]]
     written = [p for p in outputs if p.exists()] + [p for v in made for p in common.viewer_recording(v)]
     typer.echo("wrote " + ", ".join(str(p) for p in written))  # as `arm track` says it (the .rrd if written)
     if summary.interrupted:

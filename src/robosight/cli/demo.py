@@ -22,7 +22,7 @@ from robosight.cli.common import (
 
 @app.command()
 def demo(
-    out: Annotated[Path, typer.Option("--out", help="Output folder for demo.mp4, poses.jsonl, summary.md.")] = Path(
+    out: Annotated[Path, typer.Option("--out", help="Output folder for demo.mp4, poses.jsonl, summary.md, camera.yaml.")] = Path(
         "robosight-demo"
     ),
     duration: Annotated[float, typer.Option("--duration", help="Scene length in seconds (0 < s <= 600).")] = 10.0,
@@ -79,7 +79,7 @@ def demo(
         f"rendering {summary.render_ms_per_frame:.1f} ms/frame, wall {summary.wall_time_s:.1f} s",
         soft_wrap=True,  # one line, never broken inside a figure (the terminal wraps it if it must)
     )
-    outputs = [folder / o for o in ["poses.jsonl", "summary.md"] + (["demo.mp4"] if video else [])]
+    outputs = [folder / o for o in ["poses.jsonl", "summary.md"] + (["demo.mp4"] if video else []) + ["camera.yaml"]]
     console.print("wrote " + ", ".join(str(p) for p in outputs if p.exists()), soft_wrap=True)
     if summary.interrupted:
         signum = int(summary.signal or 2)

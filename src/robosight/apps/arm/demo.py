@@ -112,7 +112,7 @@ def run_arm_demo(
     ``camera_distance_m`` away), track it with :class:`ArmTrackStage` and score it against the truth.
 
     ``occlusions``: default hides the forearm's markers for 1 s from t = 40 % of the duration (pass ``[]``
-    for none). Writes ``arm.jsonl``, ``summary.md`` and (``write_video``) ``arm.mp4`` in ``out_dir``
+    for none). Writes ``arm.jsonl``, ``summary.md``, the scene's camera ``camera.yaml`` and (``write_video``) ``arm.mp4`` in ``out_dir``
     (``None``: write nothing). ``viewer_factory(link_names, K)``: makes a 3-D viewer (e.g.
     :class:`robosight.viz.viewer.ArmViewer`; apps do not import viz) logged through :class:`ArmViewerSink`
     with the camera image on every ``image_every``-th frame. Returns the summary and the output folder.
@@ -122,8 +122,8 @@ def run_arm_demo(
     from robosight.io import JsonlSink, SyntheticSource, VideoSink
 
     if out_dir is not None:
-        check_all_writable([Path(out_dir) / n for n in ["arm.jsonl", "summary.md"] + (["arm.mp4"] if write_video else [])],
-                           overwrite, make_parents=True)
+        check_all_writable([Path(out_dir) / n for n in ["arm.jsonl", "summary.md", "camera.yaml"]
+                            + (["arm.mp4"] if write_video else [])], overwrite, make_parents=True)
     from robosight.synth.arm import demo_arm_scene
 
     arm, scene = demo_arm_scene(duration_s, fps, seed, occlusions, camera_distance_m)
@@ -152,5 +152,8 @@ def run_arm_demo(
     stats = run_pipeline(source, [stage], sinks, progress=progress, description="arm demo")
     summary = summarize_arm(scorer, stats, stage, source.render_time_s)
     if out is not None and stats.frames_processed:
+        from robosight.camera import save_camera
+
         atomic_write(out / "summary.md", summary_markdown(summary, scene.describe()), overwrite)
+        save_camera(scene.camera, out / "camera.yaml", overwrite=overwrite)  # the video's exact camera
     return summary, out
