@@ -92,7 +92,7 @@ def test_sigkill_leaves_the_previous_good_run_untouched(tmp_path):
                             "--no-progress"], capture_output=True, text=True, timeout=START_TIMEOUT_S)
     assert first.returncode == 0, first.stderr
     before = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in out.iterdir()}
-    assert set(before) == {"poses.jsonl", "demo.mp4", "summary.md"}
+    assert set(before) == {"poses.jsonl", "demo.mp4", "summary.md", "camera.yaml"}
     proc = _start(out, "--overwrite")
     _wait_for_records(out, proc)
     proc.kill()
