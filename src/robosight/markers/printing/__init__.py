@@ -43,6 +43,7 @@ from robosight.markers.printing.cube import (
 )
 from robosight.markers.printing.generate import (
     LayoutName,
+    LayoutOptions,
     generate,
     layout_sheets,
     write_sheets,
@@ -84,6 +85,7 @@ from robosight.markers.printing.svg import (
 __all__ = [
     "CUBE_FACES",
     "LayoutName",
+    "LayoutOptions",
     "Line",
     "MAX_PAGE_MM",
     "MIN_PAGE_MM",

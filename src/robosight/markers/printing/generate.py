@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Literal, cast
+from typing import TYPE_CHECKING, Any, Literal, TypedDict, cast
 
 from robosight.errors import InputError
 from robosight.files import atomic_write, check_all_writable
@@ -24,7 +24,25 @@ from robosight.markers.printing.png import MAX_PIXELS, raster_size_px, to_png
 from robosight.markers.printing.sheet import Sheet
 from robosight.markers.printing.svg import to_svg
 
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
+
 LayoutName = Literal["sheet", "grid", "charuco", "cube"]
+
+
+class LayoutOptions(TypedDict, total=False):
+    """The layout keywords :func:`generate` passes on to :func:`layout_sheets` (which gives their defaults
+    and meaning): ``margin_mm``, ``quiet_zone_cells``, ``cols``, ``rows``, ``separation_mm``, ``square_mm``,
+    ``cube_mm``, ``legacy_pattern``."""
+
+    margin_mm: float
+    quiet_zone_cells: float
+    cols: int | None
+    rows: int | None
+    separation_mm: float | None
+    square_mm: float | None
+    cube_mm: float | None
+    legacy_pattern: bool
 
 
 # ----- one call, or its two steps --------------------------------------------------------------------
@@ -133,16 +151,9 @@ def generate(
     dpi: float = 300,
     layout: LayoutName = "sheet",
     *,
-    margin_mm: float = 10.0,
-    quiet_zone_cells: float = 1.0,
-    cols: int | None = None,
-    rows: int | None = None,
-    separation_mm: float | None = None,
-    square_mm: float | None = None,
-    cube_mm: float | None = None,
-    legacy_pattern: bool = False,
     overwrite: bool = False,
     body_path: str | Path | None = None,
+    **options: Unpack[LayoutOptions],
 ) -> list[Path]:
     """Build a layout and write it to ``out_path``; the suffix picks the writer (``.svg``, ``.pdf``,
     ``.png`` at ``dpi``). Returns the files written: one for PDF (all pages) or a single page; for a
@@ -154,8 +165,9 @@ def generate(
     (:func:`charuco_board_sheet` with ``squares_x=cols``, ``squares_y=rows``, ``square_mm`` and
     ``marker_mm=length_mm``), ``"cube"`` (:func:`cube_sheet`, six ``ids``, ``cube_mm``; with ``body_path``
     also the cube's body file, :func:`cube_marker_body` named ``"cube"``, returned last). ``ids`` may be
-    text for :func:`parse_ids`. A named ``page`` is turned to landscape where the layout fits only that
-    way. Raises :class:`InputError` for any bad argument, before writing anything.
+    text for :func:`parse_ids`. ``options``: the layout keywords (:class:`LayoutOptions`), as
+    :func:`layout_sheets` takes them. A named ``page`` is turned to landscape where the layout fits only
+    that way. Raises :class:`InputError` for any bad argument, before writing anything.
 
     >>> import tempfile, pathlib, cv2
     >>> from robosight.markers import MarkerDetector
@@ -174,11 +186,9 @@ def generate(
     _output_suffix(path, dpi)
     if body_path is not None and layout != "cube":
         raise InputError(f"body_path is for the cube layout (its body file), not '{layout}'")
-    sheets = layout_sheets(dictionary, ids, length_mm, layout, page, margin_mm=margin_mm,
-                           quiet_zone_cells=quiet_zone_cells, cols=cols, rows=rows, separation_mm=separation_mm,
-                           square_mm=square_mm, cube_mm=cube_mm, legacy_pattern=legacy_pattern)
+    sheets = layout_sheets(dictionary, ids, length_mm, layout, page, **options)
     body = None
     if body_path is not None:  # the cube layout, laid out: its ids and cube_mm were given and checked
         body = cube_marker_body(dictionary, cast("Sequence[int] | str", ids), float(length_mm) / 1000,
-                                float(cast(float, cube_mm)) / 1000)
+                                float(cast(float, options.get("cube_mm"))) / 1000)
     return write_sheets(sheets, path, dpi, overwrite=overwrite, body=body, body_path=body_path)
