@@ -143,12 +143,17 @@ def test_a_damaged_scan_is_refused_and_libjpeg_says_nothing(tmp_path, reader):
     assert out["extraneous"] == out["clean"] and "shape" in out["clean"]  # stray bytes: the same pixels
 
 
+def detect_in_a_child(tmp_path, name: str, data: bytes) -> subprocess.CompletedProcess:
+    """``robosight detect`` (colour blobs) run in its own process on one image file holding ``data``."""
+    image = tmp_path / name
+    image.write_bytes(data)
+    return subprocess.run([sys.executable, "-m", "robosight", "detect", str(image), "--model", "color:red", "--out",
+                           str(tmp_path / "out"), "--no-progress"], capture_output=True, text=True,
+                          stdin=subprocess.DEVNULL, timeout=CHILD_TIMEOUT_S)
+
+
 def test_detect_on_a_damaged_jpeg_file_prints_robosights_lines_only(tmp_path):
-    image = tmp_path / "damaged.jpg"
-    image.write_bytes(garbage_scan_jpeg())
-    p = subprocess.run([sys.executable, "-m", "robosight", "detect", str(image), "--model", "color:red", "--out",
-                        str(tmp_path / "out"), "--no-progress"], capture_output=True, text=True,
-                       stdin=subprocess.DEVNULL, timeout=CHILD_TIMEOUT_S)
+    p = detect_in_a_child(tmp_path, "damaged.jpg", garbage_scan_jpeg())
     assert p.returncode == 1  # ran, processed nothing
     lines = p.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith("robosight: error: no frame of") and "corrupt JPEG data" in lines[0]
@@ -156,11 +161,7 @@ def test_detect_on_a_damaged_jpeg_file_prints_robosights_lines_only(tmp_path):
 
 
 def test_a_jpeg_with_stray_bytes_between_segments_decodes_quietly_in_the_cli(tmp_path):
-    image = tmp_path / "stray.jpg"
-    image.write_bytes(extraneous_jpeg())
-    p = subprocess.run([sys.executable, "-m", "robosight", "detect", str(image), "--model", "color:red", "--out",
-                        str(tmp_path / "out"), "--no-progress"], capture_output=True, text=True,
-                       stdin=subprocess.DEVNULL, timeout=CHILD_TIMEOUT_S)
+    p = detect_in_a_child(tmp_path, "stray.jpg", extraneous_jpeg())
     assert p.returncode == 0 and p.stderr == ""
     assert "frames 1 (skipped 0)" in p.stdout
 

@@ -103,22 +103,24 @@ def test_run_calibration_reports_images_read_and_those_without_the_pattern(tmp_p
     assert result.n_views_found == 13 and round(result.rms_px, 3) == 0.409
 
 
-def test_charuco_board_not_found_names_the_calibrate_flags(tmp_path, capsys):
+CHARUCO = ["--pattern", "charuco", "--squares-x", "5", "--squares-y", "7"]
+
+
+def calibrate_blank(tmp_path, capsys, *flags: str) -> str:
+    """The one error line of ``calibrate`` on blank images (no pattern anywhere) with ``flags``."""
     blank_images(tmp_path / "in")
-    err = one_error_line(capsys, ["calibrate", str(tmp_path / "in"), "--pattern", "charuco", "--squares-x", "5",
-                                  "--squares-y", "7", "--square-mm", "40", "--marker-mm", "20",
-                                  "--out", str(tmp_path / "c.yaml")])
+    return one_error_line(capsys, ["calibrate", str(tmp_path / "in"), *flags, "--out", str(tmp_path / "c.yaml")])
+
+
+def test_charuco_board_not_found_names_the_calibrate_flags(tmp_path, capsys):
+    err = calibrate_blank(tmp_path, capsys, *CHARUCO, "--square-mm", "40", "--marker-mm", "20")
     assert "check --squares-x and --squares-y (the squares across and down), --dict and --marker-mm" in err
-    err = one_error_line(capsys, ["calibrate", str(tmp_path / "in"), "--square-mm", "25",
-                                  "--out", str(tmp_path / "c.yaml")])
+    err = calibrate_blank(tmp_path, capsys, "--square-mm", "25")
     assert "check --cols and --rows (the inner corners across and down)" in err
 
 
 def test_charuco_marker_not_smaller_than_square_is_said_in_flags_and_millimetres(tmp_path, capsys):
-    blank_images(tmp_path / "in")
-    err = one_error_line(capsys, ["calibrate", str(tmp_path / "in"), "--pattern", "charuco", "--squares-x", "5",
-                                  "--squares-y", "7", "--square-mm", "20", "--marker-mm", "40",
-                                  "--out", str(tmp_path / "c.yaml")])
+    err = calibrate_blank(tmp_path, capsys, *CHARUCO, "--square-mm", "20", "--marker-mm", "40")
     assert "--marker-mm (40 mm) must be smaller than --square-mm (20 mm)" in err
     assert not (tmp_path / "c.yaml").exists() and not (tmp_path / "c_report").exists()
 

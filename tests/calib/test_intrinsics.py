@@ -271,16 +271,22 @@ def test_report_images_exist_and_markdown_lists_every_view(tmp_path):
     assert all(o.name in md for o in obs) and "| fx |" in md
 
 
-def test_video_input_samples_every_kth_frame_and_selects(tmp_path):
+def _board_video(path: Path, codec: str, repeats: int) -> list:
+    """The synthetic views written to ``path`` with ``codec``, each frame ``repeats`` times; the views."""
     images, _, _ = _synthetic_views()
-    path = tmp_path / "board.avi"
-    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (640, 480))
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), 10, (640, 480))
     if not vw.isOpened():
-        pytest.skip("no MJPG video writer in this OpenCV build")
+        pytest.skip(f"no {codec} video writer in this OpenCV build")
     for img in images:
-        vw.write(img)
-        vw.write(img)  # every frame twice: every=2 reads each view once
+        for _ in range(repeats):
+            vw.write(img)
     vw.release()
+    return images
+
+
+def test_video_input_samples_every_kth_frame_and_selects(tmp_path):
+    path = tmp_path / "board.avi"
+    images = _board_video(path, "MJPG", 2)  # every frame twice: every=2 reads each view once
     names = [n for n, _ in read_views(path, every=2)]
     assert len(names) == len(images) and names[1] == "board.avi#000002"
     r = run_calibrate(path, pattern="chessboard", cols=9, rows=6, square_m=0.03, every=2, max_views=15)
@@ -453,15 +459,8 @@ def test_genuinely_blurred_stills_are_still_dropped_and_the_report_says_so(tmp_p
 
 
 def test_a_video_of_near_duplicate_frames_selects_a_subset_and_reports_what_it_dropped(tmp_path):
-    images, _, _ = _synthetic_views()
     path = tmp_path / "hold_still.avi"
-    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), 10, (640, 480))
-    if not vw.isOpened():
-        pytest.skip("no FFV1 (lossless) video writer in this OpenCV build")
-    for img in images:
-        for _ in range(3):  # the board held still for three frames
-            vw.write(img)
-    vw.release()
+    _board_video(path, "FFV1", 3)  # lossless; the board held still for three frames
     r = run_calibrate(path, square_m=0.03, every=1, report_dir=tmp_path / "rep")
     assert r.n_views_found == 60 and 10 <= r.n_views_used <= 20
     dropped = 60 - r.n_views_used
