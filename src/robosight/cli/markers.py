@@ -33,7 +33,7 @@ def markers_detect(
     from robosight.errors import InputError
 
     def warn(message: str) -> None:
-        typer.echo(f"warning: {message}", err=True)
+        typer.echo(f"robosight: warning: {message}", err=True)
 
     # Validate every input before anything is written.
     length_mm = common.renamed_flag("--marker-mm", marker_mm, "--length-mm", old_length_mm)
@@ -49,12 +49,11 @@ def markers_detect(
     length_m: float | None = None
     if length_mm is not None:
         length_m = float(common.check_flag("--marker-mm", length_mm, "marker_length_m", scale=1e-3, unit="mm"))
-        if length_mm < 5:
-            warn(f"--marker-mm {length_mm:g} is a {length_mm:g} mm marker: did you mean metres? "
-                 f"({length_mm:g} m = {length_mm * 1000:g} mm)")
-        elif length_mm > 2000:
-            warn(f"--marker-mm {length_mm:g} is a {length_mm / 1000:g} m marker: the unit is millimetres "
-                 "(a 50 mm marker is --marker-mm 50); going on")
+        warning = marker_length_warning(length_mm)
+        if warning:
+            warn(warning)
+        for mismatch in body_length_mismatches(body or [], length_m):
+            warn(mismatch)
     # Given: into the stage's config (and --print-config's YAML); not given: the stage's default, edges.
     refinement: dict[str, Any] = {} if corner_refinement is None else {
         "corner_refinement": common.corner_refinement_choice(corner_refinement)}
@@ -77,6 +76,42 @@ def markers_detect(
         warn(f"no {dictionary} marker found, but {tally.undecoded} square candidate(s) with a marker-like border did "
              f"not decode: is --dict {dictionary} the dictionary of your markers?")
     common.finish_run(stats, summary.pipeline.sinks, source, out)
+
+
+def marker_length_warning(length_mm: float) -> str | None:
+    """The warning for a ``--marker-mm`` that looks like another unit (metres, centimetres), else None."""
+    if length_mm < 1:
+        return (f"--marker-mm {length_mm:g} is a {length_mm:g} mm marker: did you mean metres? "
+                f"({length_mm:g} m = {length_mm * 1000:g} mm)")
+    if length_mm < 10:  # a 5 mm marker is rare; a 5 cm one given as "5" is a common slip
+        return (f"--marker-mm {length_mm:g} is a {length_mm:g} mm marker: did you mean centimetres? "
+                f"({length_mm:g} cm = {length_mm * 10:g} mm)")
+    if length_mm > 2000:
+        return (f"--marker-mm {length_mm:g} is a {length_mm / 1000:g} m marker: the unit is millimetres "
+                "(a 50 mm marker is --marker-mm 50); going on")
+    return None
+
+
+def body_length_mismatches(body_files: list[Path], length_m: float | None) -> list[str]:
+    """One warning per body file whose markers have another side than ``--marker-mm``: their single-marker
+    poses (T_cam_marker) use ``--marker-mm`` while the body pose uses the file's sides. Loading here also
+    checks the files before anything is written (InputError for a bad one)."""
+    from robosight.markers import load_body
+
+    if length_m is None:
+        return []
+    warnings = []
+    for path in body_files:
+        body = load_body(path)
+        sides = {int(mid): body.marker_length_m(int(mid)) for mid in body.ids}
+        other = sorted(mid for mid, side in sides.items() if abs(side - length_m) > 1e-9 * max(side, length_m))
+        if other:
+            file_mm = ", ".join(sorted({f"{sides[mid] * 1000:g}" for mid in other}, key=float))
+            warnings.append(
+                f"{path} gives marker(s) {', '.join(map(str, other))} a {file_mm} mm side but --marker-mm is "
+                f"{length_m * 1000:g}: their T_cam_marker poses use {length_m * 1000:g} mm, the body pose the "
+                f"file's (pass --marker-mm {file_mm.split(', ')[0]} if that is your markers' size)")
+    return warnings
 
 
 @markers_app.command("generate")

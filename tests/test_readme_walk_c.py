@@ -1,0 +1,107 @@
+"""README walk (quickstart, demo, markers): regressions for what a newcomer hit, on rendered ground truth."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from robosight.camera import save_camera
+from robosight.cli import main
+from robosight.geometry import Transform
+from robosight.markers import load_body
+from robosight.synth import Imaging, Placement, Renderer, marker_target
+from robosight.synth.scenes import cluttered_background, demo_camera
+
+# README "Markers": the cube line prints 40 mm markers on a 60 mm cube.
+_CUBE = "markers generate --layout cube --ids 0-5 --marker-mm 40 --cube-mm 60 --out cube.pdf"
+
+
+@pytest.fixture()
+def cube_scene(tmp_path, monkeypatch):
+    """The README's cube (40 mm markers), rendered once at 0.45 m with three faces in view."""
+    monkeypatch.chdir(tmp_path)
+    assert main(_CUBE.split()) == 0
+    body = load_body(tmp_path / "cube.yaml")
+    cam = demo_camera()
+    save_camera(cam, tmp_path / "cam.yaml")
+    R = Rotation.from_euler("yx", [35, -30], degrees=True).as_matrix() @ np.diag([1.0, -1.0, -1.0])
+    T_cam_cube = Transform.from_rt(R, (0.01, -0.01, 0.45))
+    placements = []
+    for mid in body.ids:
+        T = T_cam_cube @ body.T_body_marker(int(mid))
+        if T.rotation[:, 2] @ T.translation < -0.3 * np.linalg.norm(T.translation):
+            placements.append(Placement(marker_target("6x6_250", int(mid), 0.04), T))
+    image = Renderer(cam).render(placements, cluttered_background(cam.size), Imaging(blur_sigma_px=0.6, noise_sigma=2.0),
+                                 np.random.default_rng(3)).image
+    (tmp_path / "img").mkdir()
+    cv2.imwrite(str(tmp_path / "img" / "cube.png"), image)
+    return tmp_path, {p.target.marker_id: p.T_cam_target for p in placements}
+
+
+def _run(capsys, marker_mm, out):
+    code = main(["markers", "detect", "img", "--camera", "cam.yaml", "--marker-mm", marker_mm, "--body", "cube.yaml",
+                 "--out", out, "--no-progress"])
+    return code, capsys.readouterr().err
+
+
+def test_a_marker_mm_that_disagrees_with_the_body_file_is_warned_about_in_one_line(cube_scene, capsys):
+    d, truth = cube_scene
+    code, err = _run(capsys, "50", "wrong")  # the README's --marker-mm 50 with its 40 mm cube
+    assert code == 0
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("robosight: warning: cube.yaml gives marker(s) 0, 1, 2, 3, 4, 5")
+    assert "a 40 mm side but --marker-mm is 50" in lines[0] and "--marker-mm 40" in lines[0]
+    # The warning is earned: the single-marker poses at 50 mm are 25 % too far; the body's are right.
+    rec = json.loads((d / "wrong" / "poses.jsonl").read_text().splitlines()[1])
+    for m in rec["markers"]:
+        assert np.linalg.norm(np.array(m["xyz_m"]) - truth[m["id"]].translation) > 0.05
+
+
+def test_a_matching_marker_mm_gives_no_warning_and_the_rendered_poses(cube_scene, capsys):
+    d, truth = cube_scene
+    code, err = _run(capsys, "40", "right")
+    assert code == 0 and err.strip() == ""
+    rec = json.loads((d / "right" / "poses.jsonl").read_text().splitlines()[1])
+    assert sorted(m["id"] for m in rec["markers"]) == sorted(truth)
+    for m in rec["markers"]:
+        assert np.linalg.norm(np.array(m["xyz_m"]) - truth[m["id"]].translation) < 0.003
+
+
+def test_a_missing_body_file_is_refused_before_anything_is_written(cube_scene, capsys):
+    d, _ = cube_scene
+    code = main(["markers", "detect", "img", "--camera", "cam.yaml", "--marker-mm", "40", "--body", "nope.yaml",
+                 "--out", "out", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("robosight: error:") and "nope.yaml" in err and "Traceback" not in err
+    assert not (d / "out").exists()
+
+
+@pytest.mark.parametrize("marker_mm,needle", [
+    ("0.05", "did you mean metres? (0.05 m = 50 mm)"),
+    ("5", "did you mean centimetres? (5 cm = 50 mm)"),  # the side in cm, not mm
+    ("2.5", "did you mean centimetres? (2.5 cm = 25 mm)"),
+    ("40000", "the unit is millimetres"),
+])
+def test_marker_mm_in_another_unit_gets_one_prefixed_warning(cube_scene, capsys, marker_mm, needle):
+    code = main(["markers", "detect", "img", "--camera", "cam.yaml", "--marker-mm", marker_mm, "--out", "o",
+                 "--no-progress"])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert code == 0 and len(err) == 1
+    assert err[0].startswith("robosight: warning: --marker-mm") and needle in err[0]
+
+
+@pytest.mark.parametrize("marker_mm", ["10", "40", "145", "2000"])
+def test_plausible_marker_sides_get_no_unit_warning(cube_scene, capsys, marker_mm):
+    assert main(["markers", "detect", "img", "--camera", "cam.yaml", "--marker-mm", marker_mm, "--out", "o",
+                 "--no-progress"]) == 0
+    assert "warning" not in capsys.readouterr().err
+
+
+def test_the_wrong_dictionary_hint_has_the_robosight_prefix(cube_scene, capsys):
+    assert main(["markers", "detect", "img", "--dict", "5x5_1000", "--out", "o", "--no-progress"]) == 0
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and err[0].startswith("robosight: warning: no 5x5_1000 marker found")
