@@ -79,3 +79,44 @@ def arm_video(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
         q.append(truth.q_true)
     writer.release()
     return d, np.array(q)
+
+
+@pytest.fixture
+def printed_cube(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    """README "Markers"'s cube (``markers generate --layout cube ... --marker-mm 40 --cube-mm 60``) printed in
+    ``tmp_path`` (the current folder: ``cube.pdf``, ``cube.yaml``), with ``cam.yaml`` and one rendered view
+    ``img/cube.png`` of it at 0.45 m showing three faces. Returns a namespace: ``folder``, ``T_cam_cube``
+    and ``marker_poses`` (the true ``T_cam_marker`` of each marker in view, by id)."""
+    from types import SimpleNamespace
+
+    import cv2
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from robosight.camera import save_camera
+    from robosight.cli import main
+    from robosight.geometry import Transform
+    from robosight.markers import load_body
+    from robosight.synth import Imaging, Placement, Renderer, marker_target
+    from robosight.synth.scenes import cluttered_background, demo_camera
+
+    monkeypatch.chdir(tmp_path)
+    assert main("markers generate --layout cube --ids 0-5 --marker-mm 40 --cube-mm 60 --out cube.pdf".split()) == 0
+    body = load_body(tmp_path / "cube.yaml")
+    cam = demo_camera()
+    save_camera(cam, tmp_path / "cam.yaml")
+    # +z face towards the camera (a half turn about x), then tilted so that three faces show
+    R = Rotation.from_euler("yx", [35, -30], degrees=True).as_matrix() @ np.diag([1.0, -1.0, -1.0])
+    T_cam_cube = Transform.from_rt(R, (0.01, -0.01, 0.45))
+    placements = []
+    for mid in body.ids:
+        T = T_cam_cube @ body.T_body_marker(int(mid))
+        if T.rotation[:, 2] @ T.translation < -0.3 * np.linalg.norm(T.translation):  # faces the camera
+            placements.append(Placement(marker_target("6x6_250", int(mid), 0.04), T))
+    assert len(placements) == 3
+    image = Renderer(cam).render(placements, cluttered_background(cam.size), Imaging(blur_sigma_px=0.6, noise_sigma=2.0),
+                                 np.random.default_rng(3)).image
+    (tmp_path / "img").mkdir()
+    cv2.imwrite(str(tmp_path / "img" / "cube.png"), image)
+    return SimpleNamespace(folder=tmp_path, T_cam_cube=T_cam_cube,
+                           marker_poses={p.target.marker_id: p.T_cam_target for p in placements})

@@ -462,36 +462,15 @@ def test_cube_body_file_is_checked_with_the_net_before_either_is_written(tmp_pat
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == ["cube.pdf", "cube.yaml"]
 
 
-def test_markers_detect_finds_the_pose_of_the_printed_cube_with_its_body_file(tmp_path, monkeypatch):
-    from scipy.spatial.transform import Rotation
-
-    from robosight.markers import load_body
-
-    monkeypatch.chdir(tmp_path)
-    assert main(_CUBE_README.split()) == 0
-    body = load_body(tmp_path / "cube.yaml")
-    cam = demo_camera()
-    save_camera(cam, tmp_path / "cam.yaml")
-    # +z face towards the camera (a half turn about x), then tilted so that three faces show
-    R = Rotation.from_euler("yx", [35, -30], degrees=True).as_matrix() @ np.diag([1.0, -1.0, -1.0])
-    T_cam_cube = Transform.from_rt(R, (0.01, -0.01, 0.45))
-    placements = []
-    for mid in body.ids:
-        T = T_cam_cube @ body.T_body_marker(int(mid))
-        if T.rotation[:, 2] @ T.translation < -0.3 * np.linalg.norm(T.translation):  # faces the camera
-            placements.append(Placement(marker_target("6x6_250", int(mid), 0.04), T))
-    assert len(placements) == 3
-    res = Renderer(cam).render(placements, cluttered_background(cam.size), Imaging(blur_sigma_px=0.6, noise_sigma=2.0),
-                               np.random.default_rng(3))
-    (tmp_path / "img").mkdir()
-    cv2.imwrite(str(tmp_path / "img" / "cube.png"), res.image)
+def test_markers_detect_finds_the_pose_of_the_printed_cube_with_its_body_file(printed_cube):
+    tmp_path, T_cam_cube = printed_cube.folder, printed_cube.T_cam_cube
     assert main(["markers", "detect", "img", "--camera", "cam.yaml", "--marker-mm", "40", "--body", "cube.yaml",
                  "--out", "out", "--no-progress"]) == 0
     rec = json.loads((tmp_path / "out" / "poses.jsonl").read_text().splitlines()[1])
     cube = rec["bodies"]["cube"]
-    assert sorted(cube["inlier_ids"]) == sorted(p.target.marker_id for p in placements)
+    assert sorted(cube["inlier_ids"]) == sorted(printed_cube.marker_poses)
     assert np.linalg.norm(np.array(cube["xyz_m"]) - T_cam_cube.translation) < 0.002
-    assert np.allclose(np.array(cube["T_cam_body"])[:3, :3], R, atol=0.01)
+    assert np.allclose(np.array(cube["T_cam_body"])[:3, :3], T_cam_cube.rotation, atol=0.01)
 
 
 # ----- `markers detect --corner-refinement` -----------------------------------------------------------------

@@ -4,42 +4,17 @@ from __future__ import annotations
 
 import json
 
-import cv2
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
-from robosight.camera import save_camera
 from robosight.cli import main
-from robosight.geometry import Transform
-from robosight.markers import load_body
-from robosight.synth import Imaging, Placement, Renderer, marker_target
-from robosight.synth.scenes import cluttered_background, demo_camera
-
-# README "Markers": the cube line prints 40 mm markers on a 60 mm cube.
-_CUBE = "markers generate --layout cube --ids 0-5 --marker-mm 40 --cube-mm 60 --out cube.pdf"
 
 
 @pytest.fixture()
-def cube_scene(tmp_path, monkeypatch):
-    """The README's cube (40 mm markers), rendered once at 0.45 m with three faces in view."""
-    monkeypatch.chdir(tmp_path)
-    assert main(_CUBE.split()) == 0
-    body = load_body(tmp_path / "cube.yaml")
-    cam = demo_camera()
-    save_camera(cam, tmp_path / "cam.yaml")
-    R = Rotation.from_euler("yx", [35, -30], degrees=True).as_matrix() @ np.diag([1.0, -1.0, -1.0])
-    T_cam_cube = Transform.from_rt(R, (0.01, -0.01, 0.45))
-    placements = []
-    for mid in body.ids:
-        T = T_cam_cube @ body.T_body_marker(int(mid))
-        if T.rotation[:, 2] @ T.translation < -0.3 * np.linalg.norm(T.translation):
-            placements.append(Placement(marker_target("6x6_250", int(mid), 0.04), T))
-    image = Renderer(cam).render(placements, cluttered_background(cam.size), Imaging(blur_sigma_px=0.6, noise_sigma=2.0),
-                                 np.random.default_rng(3)).image
-    (tmp_path / "img").mkdir()
-    cv2.imwrite(str(tmp_path / "img" / "cube.png"), image)
-    return tmp_path, {p.target.marker_id: p.T_cam_target for p in placements}
+def cube_scene(printed_cube):
+    """The README's cube (40 mm markers) rendered at 0.45 m (conftest's ``printed_cube``): the folder and the
+    true marker poses by id."""
+    return printed_cube.folder, printed_cube.marker_poses
 
 
 def _run(capsys, marker_mm, out):
